@@ -1,0 +1,56 @@
+"""What every command shares: workspace options, JSON output, the error path."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rich.console import Console
+
+#: Progress bars, tables meant for people, and log lines go to stderr; stdout carries the
+#: one JSON object of ``--json`` (or the human-readable summary without it).
+stderr = Console(stderr=True)
+stdout = Console()
+
+
+@dataclass(frozen=True)
+class Workspace:
+    """Where datasets, registry and runs live."""
+
+    home: Path
+    registry: Path
+
+    @classmethod
+    def resolve(cls, home: Path | None = None, registry: Path | None = None) -> Workspace:
+        """``--home``/``ADT_HOME`` (default ``./.adt``), ``--registry``/``ADT_REGISTRY``."""
+        h = home or Path(os.environ.get("ADT_HOME", ".adt"))
+        env_reg = os.environ.get("ADT_REGISTRY")
+        r = registry or (Path(env_reg) if env_reg else h / "registry")
+        return cls(home=h, registry=r)
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, float) and not np.isfinite(obj):
+        return None
+    return obj
+
+
+def emit_json(payload: dict[str, Any]) -> None:
+    """Print one JSON object on stdout, nothing else."""
+    sys.stdout.write(json.dumps(_jsonable(payload), indent=2, sort_keys=False) + "\n")
+    sys.stdout.flush()

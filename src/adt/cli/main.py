@@ -1,0 +1,64 @@
+"""The ``adt`` application: command registration and the error-to-exit-code path.
+
+Exit codes (DESIGN.md): 0 success, 2 bad input or usage (one line, no traceback), 1 internal
+error. ``--debug`` shows the traceback.
+"""
+
+from __future__ import annotations
+
+import sys
+import traceback
+
+import click
+import typer
+
+from adt.cli import simulate
+from adt.errors import AdtError
+
+app = typer.Typer(
+    name="adt",
+    help="Learn how an articulated dump truck slides, and prove the model in a gray-box MPC.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+simulate.register(app)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Entry point of the ``adt`` console script."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = "--debug" in args
+    if debug:
+        args.remove("--debug")
+    try:
+        app(args=args, standalone_mode=False)
+    except AdtError as exc:
+        if debug:
+            traceback.print_exc()
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    except click.exceptions.Exit as exc:
+        sys.exit(exc.exit_code)
+    except click.exceptions.Abort:
+        print("error: aborted", file=sys.stderr)
+        sys.exit(1)
+    except click.ClickException as exc:
+        if debug:
+            traceback.print_exc()
+        print(f"error: {exc.format_message()}", file=sys.stderr)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except Exception as exc:
+        if debug:
+            traceback.print_exc()
+        else:
+            print(f"internal error: {type(exc).__name__}: {exc} (run with --debug for the "
+                  "traceback)", file=sys.stderr)
+        sys.exit(1)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,60 @@
+"""The error hierarchy of adt.
+
+Every error a user can cause derives from :class:`AdtError`; the CLI prints it as one line and
+exits with code 2. Subclasses also derive from a built-in where that fits, so that library
+users can catch them either way.
+"""
+
+from __future__ import annotations
+
+
+class AdtError(Exception):
+    """Root of every error caused by bad input or usage (CLI exit code 2)."""
+
+
+class ConfigError(AdtError, ValueError):
+    """A setting, site file or parameter is invalid."""
+
+
+class TrackError(AdtError, ValueError):
+    """A track (built-in name or CSV file) cannot be used."""
+
+
+class InputFileError(AdtError, ValueError):
+    """An input file cannot be read; the message names the file and the place."""
+
+    def __init__(self, path: str, where: str, reason: str) -> None:
+        self.path = path
+        self.where = where
+        self.reason = reason
+        place = f" ({where})" if where else ""
+        super().__init__(f"{path}{place}: {reason}")
+
+
+class SignalMissingError(AdtError, KeyError):
+    """A signal that the configuration names is absent from a file."""
+
+    def __init__(self, path: str, signal: str, source: str) -> None:
+        self.path = path
+        self.signal = signal
+        self.source = source
+        super().__init__(f"{path}: signal '{signal}' (configured as '{source}') not found")
+
+    def __str__(self) -> str:  # KeyError quotes its argument; keep the plain line.
+        return str(self.args[0])
+
+
+class RegistryError(AdtError):
+    """The model registry refuses an operation (unknown version, changed artifact, bad name)."""
+
+
+class ModelNotFoundError(RegistryError, LookupError):
+    """A model reference (``v3``, ``3`` or an alias) names nothing in the registry."""
+
+
+class IntegrityError(RegistryError):
+    """A stored artifact no longer matches its recorded sha256."""
+
+
+class DatasetError(AdtError, ValueError):
+    """A dataset folder is missing, malformed or unusable for the requested step."""
