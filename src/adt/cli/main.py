@@ -12,7 +12,7 @@ import traceback
 import click
 import typer
 
-from adt.cli import simulate
+from adt.cli import demo, evaluate, ingest, models, retrain, simulate, train, validate
 from adt.errors import AdtError
 
 app = typer.Typer(
@@ -22,7 +22,8 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
-simulate.register(app)
+for _command in (simulate, ingest, train, validate, models, evaluate, retrain, demo):
+    _command.register(app)
 
 
 def main(argv: list[str] | None = None) -> None:
