@@ -9,7 +9,6 @@ from __future__ import annotations
 import sys
 import traceback
 
-import click
 import typer
 
 from adt.cli import demo, evaluate, ingest, models, retrain, simulate, train, validate
@@ -33,26 +32,17 @@ def main(argv: list[str] | None = None) -> None:
     if debug:
         args.remove("--debug")
     try:
-        app(args=args, standalone_mode=False)
+        # typer handles usage errors itself (usage line, exit 2) and --help (exit 0)
+        app(args=args, prog_name="adt")
     except AdtError as exc:
         if debug:
             traceback.print_exc()
         print(f"error: {exc}", file=sys.stderr)
         sys.exit(2)
-    except click.exceptions.Exit as exc:
-        sys.exit(exc.exit_code)
-    except click.exceptions.Abort:
-        print("error: aborted", file=sys.stderr)
-        sys.exit(1)
-    except click.ClickException as exc:
-        if debug:
-            traceback.print_exc()
-        print(f"error: {exc.format_message()}", file=sys.stderr)
-        sys.exit(2)
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         sys.exit(130)
-    except Exception as exc:
+    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence: exit 1
         if debug:
             traceback.print_exc()
         else:

@@ -1,0 +1,102 @@
+"""``adt simulate``: drive a track with the dynamic truck and write its recordings."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+from adt.cli._common import emit_json, stderr
+from adt.errors import ConfigError
+from adt.pipeline.mcap_writer import write_recording_mcap
+from adt.vehicle.params import VehicleParams
+from adt.vehicle.recording import simulate_drive
+from adt.vehicle.tracks import load_track
+
+_EXAMPLE = """
+Example:
+
+  adt simulate --track haul-road --duration 300 --seed 1 --out haul.mcap --can-log haul.blf
+"""
+
+#: Longest speed the tracks ask for [m/s], to size a random track for a duration.
+_TRACK_SPEED_MAX = 5.5
+
+
+def simulate(
+    track: Annotated[str, typer.Option(help="haul-road, test, or a CSV file with x,y[,v]")]
+    = "haul-road",
+    duration: Annotated[float, typer.Option(help="seconds of driving", min=0.1)] = 120.0,
+    seed: Annotated[int, typer.Option(help="seed for the random track and sensor noise")] = 0,
+    out: Annotated[Path, typer.Option(help="MCAP file to write")] = Path("sim.mcap"),
+    can_log: Annotated[
+        Path | None, typer.Option(help="also write the CAN side (.blf .asc .log .trc .csv)")
+    ] = None,
+    bus_load: Annotated[
+        float, typer.Option(help="background J1939 traffic up to this many frames/s in all")
+    ] = 0.0,
+    site: Annotated[str, typer.Option(help="site whose ground to drive on")] = "default",
+    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar")] = False,
+) -> None:
+    """Drive the dynamic truck on a track and write sensor + /truth channels to MCAP."""
+    params = site_vehicle_params(site)
+    length = duration * _TRACK_SPEED_MAX + 100.0
+    trk = load_track(track, seed=seed, length=length)
+    t0 = time.perf_counter()
+    with Progress(
+        TextColumn("simulate"), BarColumn(), TimeRemainingColumn(),
+        console=stderr, disable=quiet or json_out, transient=True,
+    ) as bar:
+        task = bar.add_task("drive", total=1.0)
+        rec = simulate_drive(
+            trk, duration, seed=seed, params=params,
+            progress=lambda f: bar.update(task, completed=f),
+        )
+    messages = write_recording_mcap(rec, out, site=site)
+    frames = 0
+    if can_log is not None:
+        from adt.pipeline.can import write_can_log
+
+        frames = write_can_log(can_log, rec.streams, bus_load=bus_load, seed=seed)
+    payload = {
+        "out": str(out),
+        "can_log": str(can_log) if can_log else None,
+        "track": trk.name,
+        "site": site,
+        "seed": seed,
+        "duration_s": duration,
+        "messages": messages,
+        "can_frames": frames,
+        "alpha_max_deg": math.degrees(rec.alpha_max),
+        "phi_max_deg": math.degrees(float(abs(rec.trace.phi).max())),
+        "wall_s": round(time.perf_counter() - t0, 3),
+    }
+    if json_out:
+        emit_json(payload)
+    elif not quiet:
+        stderr.print(
+            f"wrote {out} ({messages} messages"
+            + (f"; {can_log}: {frames} frames" if can_log else "")
+            + f"), {duration:g} s on {trk.name}: max |alpha| {payload['alpha_max_deg']:.2f} deg"
+        )
+
+
+def site_vehicle_params(site: str) -> VehicleParams:
+    """Vehicle and ground parameters of a named simulated site."""
+    from adt.vehicle.params import GroundParams
+
+    if site == "default":
+        return VehicleParams()
+    if site == "soft-ground":
+        return VehicleParams(ground=GroundParams.soft())
+    raise ConfigError(f"unknown site '{site}': known sites are default, soft-ground")
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``adt simulate``."""
+    app.command(help=(simulate.__doc__ or "") + _EXAMPLE)(simulate)
