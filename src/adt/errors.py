@@ -58,3 +58,23 @@ class IntegrityError(RegistryError):
 
 class DatasetError(AdtError, ValueError):
     """A dataset folder is missing, malformed or unusable for the requested step."""
+
+
+class InvalidNameError(RegistryError, ValueError):
+    """A model reference, alias or artifact file name is malformed or unsafe."""
+
+
+class ArtifactNotFoundError(RegistryError, LookupError):
+    """A model version has no artifact of the requested name."""
+
+
+class RegistryNotFoundError(RegistryError, FileNotFoundError):
+    """No registry exists at the given folder (and creating one was not asked for)."""
+
+
+class FitError(AdtError, RuntimeError):
+    """A model cannot be fitted (e.g. the kernel matrix is not positive definite)."""
+
+
+class KernelDataError(AdtError, ValueError):
+    """Kernel data (``kernel.npz`` / ``kernel.json``) is missing, malformed or of another format."""

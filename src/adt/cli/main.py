@@ -42,7 +42,7 @@ def main(argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         sys.exit(130)
-    except Exception as exc:  # noqa: BLE001 - the CLI's last line of defence: exit 1
+    except Exception as exc:
         if debug:
             traceback.print_exc()
         else:

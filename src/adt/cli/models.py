@@ -1,9 +1,195 @@
-"""`adt models`: to be built (see the issue that owns it)."""
+"""`adt models`: list, show, alias and the alias history of the registry's model versions."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated, Any
+
 import typer
+from rich.table import Table
+
+from adt.cli._common import Workspace, emit_json, stdout
+from adt.registry import AliasMove, ModelVersion, Registry
+
+models_app = typer.Typer(
+    name="models",
+    help="The model registry: versions v1, v2, ... and aliases.\n\nExample: adt models list",
+    no_args_is_help=True,
+)
+
+JsonOption = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
+HomeOption = Annotated[
+    Path | None, typer.Option("--home", help="Workspace folder (default $ADT_HOME or ./.adt).")
+]
+RegistryOption = Annotated[
+    Path | None,
+    typer.Option("--registry", help="Registry folder (default $ADT_REGISTRY or <home>/registry)."),
+]
+RefArgument = Annotated[str, typer.Argument(help="A version (v3 or 3) or an alias.")]
+AliasArgument = Annotated[str, typer.Argument(help="Alias name, e.g. production or site-north.")]
+
+
+def _open(home: Path | None, registry: Path | None, *, create: bool = False) -> Registry:
+    return Registry(Workspace.resolve(home, registry).registry, create=create)
+
+
+def _model_json(version: ModelVersion, aliases: list[str]) -> dict[str, Any]:
+    """A version as the JSON the commands print: name, number, aliases, metadata, files."""
+    payload = version.model_dump(mode="json")
+    return {
+        "version": version.name,
+        "number": version.number,
+        "aliases": aliases,
+        "metadata": payload["metadata"],
+        "files": payload["files"],
+        "sizes": payload["sizes"],
+    }
+
+
+def _move_json(move: AliasMove) -> dict[str, Any]:
+    return {
+        "from": None if move.from_version is None else f"v{move.from_version}",
+        "to": f"v{move.to_version}",
+        "who": move.who,
+        "at": move.model_dump(mode="json")["at"],
+    }
+
+
+def _metrics_text(version: ModelVersion, limit: int = 3) -> str:
+    items = list(version.metadata.validation_metrics.items())[:limit]
+    return ", ".join(f"{k}={v:.3g}" for k, v in items)
+
+
+def _show_table(version: ModelVersion, aliases: list[str]) -> Table:
+    meta = version.metadata
+    table = Table(title=f"{version.name}", show_header=False)
+    table.add_column("field", style="bold")
+    table.add_column("value")
+    rows: list[tuple[str, str]] = [
+        ("aliases", ", ".join(aliases) or "-"),
+        ("created", meta.created_at.isoformat(timespec="seconds")),
+        ("method", meta.method),
+        ("labels", meta.labels),
+        ("site", meta.site or "-"),
+        ("datasets", ", ".join(meta.dataset_ids) or "-"),
+        ("parent", f"v{meta.parent_version}" if meta.parent_version else "-"),
+        ("adt", meta.package_version),
+        ("git commit", meta.git_commit or "unknown"),
+    ]
+    rows += [(f"hyper: {k}", str(v)) for k, v in meta.hyperparameters.items()]
+    rows += [(f"metric: {k}", f"{v:.6g}") for k, v in meta.validation_metrics.items()]
+    for file_name, sha in version.files.items():
+        rows.append((f"file: {file_name}", f"{version.sizes[file_name]} B, sha256 {sha[:16]}…"))
+    for field, value in rows:
+        table.add_row(field, value)
+    return table
+
+
+@models_app.command("list")
+def list_models(
+    json_out: JsonOption = False,
+    home: HomeOption = None,
+    registry: RegistryOption = None,
+) -> None:
+    """List every model version, oldest first.
+
+    Example: adt models list --json
+    """
+    reg = _open(home, registry)
+    versions = reg.list()
+    aliases = reg.aliases()
+    by_version: dict[int, list[str]] = {}
+    for name, number in aliases.items():
+        by_version.setdefault(number, []).append(name)
+    if json_out:
+        emit_json({"models": [_model_json(v, by_version.get(v.number, [])) for v in versions]})
+        return
+    table = Table(title=f"models in {reg.root}")
+    for column in ("version", "aliases", "created (UTC)", "method", "site", "metrics"):
+        table.add_column(column)
+    for v in versions:
+        table.add_row(
+            v.name,
+            ", ".join(by_version.get(v.number, [])),
+            v.metadata.created_at.strftime("%Y-%m-%d %H:%M"),
+            v.metadata.method,
+            v.metadata.site or "",
+            _metrics_text(v),
+        )
+    stdout.print(table)
+
+
+@models_app.command("show")
+def show(
+    ref: RefArgument,
+    json_out: JsonOption = False,
+    home: HomeOption = None,
+    registry: RegistryOption = None,
+) -> None:
+    """Show one version's metadata and files.
+
+    Example: adt models show production
+    """
+    reg = _open(home, registry)
+    version = reg.resolve(ref)
+    aliases = reg.aliases_of(version)
+    if json_out:
+        emit_json({"model": _model_json(version, aliases)})
+        return
+    stdout.print(_show_table(version, aliases))
+
+
+@models_app.command("alias")
+def alias(
+    ref: RefArgument,
+    name: AliasArgument,
+    who: Annotated[
+        str | None, typer.Option("--who", help="Who moves it (default: the login name).")
+    ] = None,
+    json_out: JsonOption = False,
+    home: HomeOption = None,
+    registry: RegistryOption = None,
+) -> None:
+    """Point alias NAME at version REF (the move is kept in its history).
+
+    Example: adt models alias v3 production
+    """
+    reg = _open(home, registry)
+    reg.set_alias(ref, name, who=who)
+    version = reg.resolve(name)
+    aliases = reg.aliases_of(version)
+    if json_out:
+        emit_json({"model": _model_json(version, aliases)})
+        return
+    stdout.print(f"{name} -> {version.name}")
+
+
+@models_app.command("history")
+def history(
+    name: AliasArgument,
+    json_out: JsonOption = False,
+    home: HomeOption = None,
+    registry: RegistryOption = None,
+) -> None:
+    """Every move of alias NAME: from, to, who, when (UTC).
+
+    Example: adt models history production --json
+    """
+    reg = _open(home, registry)
+    moves = reg.alias_history(name)
+    if json_out:
+        emit_json({"alias": name, "history": [_move_json(m) for m in moves]})
+        return
+    table = Table(title=f"history of {name}")
+    for column in ("when (UTC)", "from", "to", "who"):
+        table.add_column(column)
+    for move in moves:
+        row = _move_json(move)
+        when = move.at.isoformat(timespec="seconds")
+        table.add_row(when, row["from"] or "-", row["to"], move.who)
+    stdout.print(table)
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's command(s) to the app."""
+    """Add the ``models`` command group to the app."""
+    app.add_typer(models_app, name="models")

@@ -50,11 +50,13 @@ class Track:
         """Arc length [m] (for a closed loop, one lap)."""
         return float(self.s[-1])
 
-    def _wrap(self, s: FloatArray) -> FloatArray:
+    def _wrap(self, s: float | FloatArray) -> FloatArray:
         s = np.asarray(s, dtype=float)
         return np.mod(s, self.length) if self.closed else np.clip(s, 0.0, self.length)
 
-    def at(self, s: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    def at(
+        self, s: float | FloatArray
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
         """(x, y, heading, curvature, speed) at arc length(s) ``s`` [m], interpolated."""
         s_raw = np.asarray(s, dtype=float)
         sw = self._wrap(s_raw)
@@ -77,17 +79,13 @@ class Track:
         ``window`` m around it is searched (and ``s`` keeps counting laps)."""
         if s_hint is None:
             idx = np.arange(self.s.size)
-            base = 0.0
         else:
-            lo = s_hint - window
-            n_lo = math.floor(lo / SPACING)
+            n_lo = math.floor((s_hint - window) / SPACING)
             idx_raw = np.arange(n_lo, n_lo + int(2 * window / SPACING) + 1)
-            n = self.s.size - 1 if self.closed else self.s.size
             if self.closed:
-                idx = np.mod(idx_raw, n)
+                idx = np.mod(idx_raw, self.s.size - 1)
             else:
                 idx = np.clip(idx_raw, 0, self.s.size - 1)
-            base = 0.0
         dx = self.x[idx] - x
         dy = self.y[idx] - y
         k = int(np.argmin(dx * dx + dy * dy))
@@ -113,7 +111,7 @@ class Track:
             # keep counting laps: choose the lap whose s is nearest the hint
             lap = round((s_hint - s_found) / self.length)
             s_found += lap * self.length
-        return s_found + base, best[2]
+        return s_found, best[2]
 
     def _seg(self, j0: int) -> tuple[int | None, int | None]:
         n = self.s.size
@@ -188,7 +186,9 @@ _HAUL_ROAD = [
 _CLOSING_STRAIGHTS = (2, 4)  # pieces whose straights absorb the closure error
 
 
-def _arcs_to_pieces(arcs: list[tuple[float, float, float]], extra: dict[int, float]) -> list[tuple[float, float]]:
+def _arcs_to_pieces(
+    arcs: list[tuple[float, float, float]], extra: dict[int, float]
+) -> list[tuple[float, float]]:
     pieces: list[tuple[float, float]] = []
     for i, (straight, radius, turn) in enumerate(arcs):
         length = straight + extra.get(i, 0.0)
@@ -262,7 +262,8 @@ def track_from_csv(path: Path, default_speed: float = 4.5) -> Track:
                 row = {k.strip(): v for k, v in row.items() if k is not None}
                 try:
                     vals = [float(row["x"]), float(row["y"])]
-                    vals.append(float(row["v"]) if row.get("v") not in (None, "") else default_speed)
+                    v_text = row.get("v")
+                    vals.append(float(v_text) if v_text not in (None, "") else default_speed)
                 except (TypeError, ValueError):
                     raise TrackError(f"{path} (line {line_no}): not a number: {row}") from None
                 if not all(math.isfinite(a) for a in vals):

@@ -1,0 +1,155 @@
+"""The registry's SQLite index: schema, connections and transactions.
+
+The index is one SQLite file in WAL mode (readers never wait for the writer) with a busy
+timeout (writers queue instead of failing). Versions, their artifacts and every alias move are
+append-only: triggers refuse UPDATE and DELETE on them, so a written version cannot change.
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from adt.errors import RegistryError
+
+#: Bumped when the schema changes; stored in ``PRAGMA user_version``.
+SCHEMA_VERSION = 1
+#: How long a writer waits for the lock before giving up [s].
+BUSY_TIMEOUT_S = 30.0
+
+_SCHEMA: tuple[str, ...] = (
+    """
+CREATE TABLE IF NOT EXISTS versions (
+    number     INTEGER PRIMARY KEY CHECK (number >= 1),
+    created_at TEXT NOT NULL,
+    metadata   TEXT NOT NULL
+)
+""",
+    """
+CREATE TABLE IF NOT EXISTS artifacts (
+    version INTEGER NOT NULL REFERENCES versions(number),
+    name    TEXT NOT NULL,
+    sha256  TEXT NOT NULL,
+    size    INTEGER NOT NULL CHECK (size >= 0),
+    PRIMARY KEY (version, name)
+)
+""",
+    """
+CREATE TABLE IF NOT EXISTS aliases (
+    name    TEXT PRIMARY KEY,
+    version INTEGER NOT NULL REFERENCES versions(number)
+)
+""",
+    """
+CREATE TABLE IF NOT EXISTS alias_moves (
+    id           INTEGER PRIMARY KEY AUTOINCREMENT,
+    name         TEXT NOT NULL,
+    from_version INTEGER REFERENCES versions(number),
+    to_version   INTEGER NOT NULL REFERENCES versions(number),
+    who          TEXT NOT NULL,
+    at_us        INTEGER NOT NULL
+)
+""",
+    "CREATE INDEX IF NOT EXISTS alias_moves_by_name ON alias_moves(name, at_us)",
+    """
+CREATE TRIGGER IF NOT EXISTS versions_immutable_update BEFORE UPDATE ON versions
+    BEGIN SELECT RAISE(ABORT, 'registry versions are immutable'); END
+""",
+    """
+CREATE TRIGGER IF NOT EXISTS versions_immutable_delete BEFORE DELETE ON versions
+    BEGIN SELECT RAISE(ABORT, 'registry versions are immutable'); END
+""",
+    """
+CREATE TRIGGER IF NOT EXISTS artifacts_immutable_update BEFORE UPDATE ON artifacts
+    BEGIN SELECT RAISE(ABORT, 'registry artifacts are immutable'); END
+""",
+    """
+CREATE TRIGGER IF NOT EXISTS artifacts_immutable_delete BEFORE DELETE ON artifacts
+    BEGIN SELECT RAISE(ABORT, 'registry artifacts are immutable'); END
+""",
+    """
+CREATE TRIGGER IF NOT EXISTS alias_moves_append_only_update BEFORE UPDATE ON alias_moves
+    BEGIN SELECT RAISE(ABORT, 'alias history is append-only'); END
+""",
+    """
+CREATE TRIGGER IF NOT EXISTS alias_moves_append_only_delete BEFORE DELETE ON alias_moves
+    BEGIN SELECT RAISE(ABORT, 'alias history is append-only'); END
+""",
+)
+
+
+def connect(path: Path) -> sqlite3.Connection:
+    """A connection in autocommit mode (transactions are begun explicitly) with the pragmas."""
+    conn = sqlite3.connect(path, timeout=BUSY_TIMEOUT_S, isolation_level=None)
+    conn.execute(f"PRAGMA busy_timeout = {int(BUSY_TIMEOUT_S * 1000)}")
+    conn.execute("PRAGMA foreign_keys = ON")
+    conn.execute("PRAGMA synchronous = FULL")
+    return conn
+
+
+@contextmanager
+def transaction(conn: sqlite3.Connection, *, write: bool) -> Iterator[sqlite3.Connection]:
+    """``BEGIN IMMEDIATE`` (``write``: take the write lock now) or ``BEGIN``; then commit.
+
+    Rolls back on any exception, which is re-raised.
+    """
+    conn.execute("BEGIN IMMEDIATE" if write else "BEGIN")
+    try:
+        yield conn
+    except BaseException:
+        conn.execute("ROLLBACK")
+        raise
+    conn.execute("COMMIT")
+
+
+@contextmanager
+def opened(path: Path) -> Iterator[sqlite3.Connection]:
+    """A connection to the index at ``path``, closed afterwards."""
+    conn = connect(path)
+    try:
+        yield conn
+    finally:
+        conn.close()
+
+
+def initialise(path: Path) -> None:
+    """Create the schema and switch to WAL mode; safe when many processes do it at once.
+
+    Switching the journal mode needs a moment of exclusive access, which SQLite does not wait
+    for through the busy timeout; it is retried here until the timeout instead.
+    """
+    deadline = time.monotonic() + BUSY_TIMEOUT_S
+    while True:
+        try:
+            with opened(path) as conn:
+                _initialise_once(conn)
+            return
+        except sqlite3.OperationalError as exc:
+            if "locked" not in str(exc) and "busy" not in str(exc):
+                raise RegistryError(f"cannot open the registry index {path}: {exc}") from exc
+            if time.monotonic() > deadline:
+                raise RegistryError(f"registry index {path} stayed locked: {exc}") from exc
+            time.sleep(0.05)
+        except sqlite3.DatabaseError as exc:
+            raise RegistryError(f"cannot open the registry index {path}: {exc}") from exc
+
+
+def _initialise_once(conn: sqlite3.Connection) -> None:
+    mode = conn.execute("PRAGMA journal_mode").fetchone()[0]
+    if str(mode).lower() != "wal":
+        conn.execute("PRAGMA journal_mode = WAL")
+    (current,) = conn.execute("PRAGMA user_version").fetchone()
+    if current == SCHEMA_VERSION:
+        return
+    if current > SCHEMA_VERSION:
+        raise RegistryError(
+            f"registry index schema {current} is newer than this adt understands "
+            f"({SCHEMA_VERSION}); upgrade adt"
+        )
+    with transaction(conn, write=True):
+        for statement in _SCHEMA:
+            conn.execute(statement)
+        conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")

@@ -1,0 +1,113 @@
+"""Content-addressed artifact files: ``objects/ab/abcdef...`` named by their sha256.
+
+Writes are crash safe: the bytes go to a temporary file in the target folder, are fsynced, and
+are moved into place with :func:`os.replace`, so an object file is either absent or complete.
+An object that no version refers to is garbage and harmless (see ``Registry.gc``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import stat
+import tempfile
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+from adt.registry.names import SHA256_PATTERN
+
+#: Prefix of the temporary files that :meth:`ObjectStore.put` writes before renaming them.
+TEMP_PREFIX = ".tmp-"
+
+
+def sha256_hex(data: bytes) -> str:
+    """The sha256 digest of ``data`` in lower-case hex."""
+    return hashlib.sha256(data).hexdigest()
+
+
+def _fsync_dir(folder: Path) -> None:
+    """Make a rename in ``folder`` durable (a no-op where folders cannot be opened)."""
+    if os.name != "posix":
+        return
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+class ObjectStore:
+    """Artifact bytes under ``folder``, one read-only file per distinct content."""
+
+    def __init__(self, folder: Path) -> None:
+        self.folder = folder
+
+    def path(self, digest: str) -> Path:
+        """Where the object with this sha256 lives (the digest is checked, so it stays inside)."""
+        if SHA256_PATTERN.fullmatch(digest) is None:
+            raise ValueError(f"{digest!r} is not a sha256 hex digest")
+        return self.folder / digest[:2] / digest
+
+    def put(self, data: bytes) -> str:
+        """Store ``data`` (if not there intact already) and return its sha256."""
+        digest = sha256_hex(data)
+        target = self.path(digest)
+        if self._intact(target, digest):
+            # Refresh its age so that a concurrent gc's grace period protects it until the
+            # version that now refers to it is committed (another user's object: not renewed).
+            with contextlib.suppress(PermissionError):
+                os.utime(target)
+            return digest
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(prefix=TEMP_PREFIX, dir=target.parent)
+        tmp = Path(tmp_name)
+        try:
+            with os.fdopen(fd, "wb") as handle:
+                handle.write(data)
+                handle.flush()
+                os.fsync(handle.fileno())
+            tmp.chmod(stat.S_IRUSR | stat.S_IRGRP | stat.S_IROTH)
+            os.replace(tmp, target)
+        except BaseException:
+            tmp.unlink(missing_ok=True)
+            raise
+        _fsync_dir(target.parent)
+        return digest
+
+    def get(self, digest: str) -> bytes:
+        """The stored bytes (unverified; raises FileNotFoundError if absent)."""
+        return self.path(digest).read_bytes()
+
+    def _intact(self, target: Path, digest: str) -> bool:
+        try:
+            return sha256_hex(target.read_bytes()) == digest
+        except FileNotFoundError:
+            return False
+
+    def digests(self) -> Iterator[str]:
+        """The sha256 of every object file present (by file name, not re-hashed)."""
+        for path in self.folder.glob("??/*"):
+            if SHA256_PATTERN.fullmatch(path.name) and path.parent.name == path.name[:2]:
+                yield path.name
+
+    def remove(self, digest: str) -> None:
+        """Delete one object file (absent is fine)."""
+        self.path(digest).unlink(missing_ok=True)
+
+    def stale_temp_files(self, older_than_s: float) -> list[Path]:
+        """Temporary files left by interrupted writes, older than ``older_than_s`` seconds."""
+        cutoff = time.time() - older_than_s
+        stale = []
+        for path in self.folder.glob(f"??/{TEMP_PREFIX}*"):
+            try:
+                if path.stat().st_mtime <= cutoff:
+                    stale.append(path)
+            except FileNotFoundError:
+                continue  # renamed into place by a writer meanwhile
+        return stale
+
+    def mtime(self, digest: str) -> float:
+        """Last modification time of an object file (seconds since the epoch)."""
+        return self.path(digest).stat().st_mtime

@@ -1,0 +1,364 @@
+"""The model registry: immutable versions v1, v2, ... and movable, audited aliases.
+
+Layout under the root folder::
+
+    index.sqlite3          versions, artifacts, aliases, alias moves (WAL mode)
+    objects/ab/abcdef...   artifact bytes, named by their sha256, read-only
+
+A registration first writes the artifact objects (each crash safe on its own), then inserts
+the version row and its artifact rows in one ``BEGIN IMMEDIATE`` transaction that also picks
+the next number. A process killed at any point leaves either the whole version or none of it;
+objects without a version are garbage that :meth:`Registry.gc` removes.
+
+Test-only hook: when the environment variable ``ADT_REGISTRY_TEST_PAUSE_AFTER_OBJECTS`` holds
+a number of seconds, :meth:`Registry.register` sleeps that long after writing the objects and
+the rows, before the commit, so that a test can kill it there. Do not set it otherwise.
+"""
+
+from __future__ import annotations
+
+import builtins
+import getpass
+import os
+import sqlite3
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+from adt.errors import (
+    ArtifactNotFoundError,
+    IntegrityError,
+    InvalidNameError,
+    ModelNotFoundError,
+    RegistryError,
+    RegistryNotFoundError,
+)
+from adt.registry.index import initialise, opened, transaction
+from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion, as_utc, utc_now
+from adt.registry.names import (
+    parse_version_ref,
+    validate_alias,
+    validate_file_name,
+    validate_ref,
+)
+from adt.registry.objects import ObjectStore, sha256_hex
+
+#: Name of the index file inside the registry root.
+INDEX_FILE = "index.sqlite3"
+#: Folder of the artifact objects inside the registry root.
+OBJECTS_DIR = "objects"
+#: Test-only: seconds to sleep between writing the objects and committing the version.
+PAUSE_ENV = "ADT_REGISTRY_TEST_PAUSE_AFTER_OBJECTS"
+
+
+def _to_us(when: datetime) -> int:
+    """Microseconds since the Unix epoch (UTC) of ``when``."""
+    delta = as_utc(when) - datetime(1970, 1, 1, tzinfo=UTC)
+    return (delta.days * 86_400 + delta.seconds) * 1_000_000 + delta.microseconds
+
+
+def _from_us(us: int) -> datetime:
+    return datetime.fromtimestamp(us / 1_000_000, tz=UTC)
+
+
+def _current_user() -> str:
+    try:
+        return getpass.getuser()
+    except (OSError, KeyError):
+        return "unknown"  # no login name in this environment (containers)
+
+
+def _test_pause_s() -> float:
+    raw = os.environ.get(PAUSE_ENV)
+    if not raw:
+        return 0.0
+    try:
+        return float(raw)
+    except ValueError:
+        raise RegistryError(f"{PAUSE_ENV}={raw!r} is not a number of seconds") from None
+
+
+class Registry:
+    """An embedded model registry under ``root``.
+
+    Parameters
+    ----------
+    root : the registry folder (created with its index unless ``create`` is False).
+    create : False to refuse a folder without an index (:class:`RegistryNotFoundError`).
+    """
+
+    def __init__(self, root: Path, *, create: bool = True) -> None:
+        self.root = Path(root)
+        self.index_path = self.root / INDEX_FILE
+        self.objects = ObjectStore(self.root / OBJECTS_DIR)
+        if not self.index_path.is_file():
+            if not create:
+                raise RegistryNotFoundError(f"no model registry at {self.root}")
+            if self.root.exists() and not self.root.is_dir():
+                raise RegistryError(f"registry root {self.root} is not a folder")
+            self.objects.folder.mkdir(parents=True, exist_ok=True)
+        initialise(self.index_path)
+
+    def __repr__(self) -> str:
+        return f"Registry({str(self.root)!r})"
+
+    # -- versions ------------------------------------------------------------------------
+
+    def register(self, files: dict[str, bytes], metadata: ModelMetadata) -> ModelVersion:
+        """Store ``files`` as the next version (v1, v2, ...) and return it.
+
+        The number is assigned inside the write transaction, so concurrent registrations get
+        distinct consecutive numbers. Raises :class:`InvalidNameError` for an unsafe file
+        name and :class:`ModelNotFoundError` for an unknown ``parent_version``.
+        """
+        if not isinstance(metadata, ModelMetadata):
+            raise TypeError(f"metadata must be a ModelMetadata, not {type(metadata).__name__}")
+        if not files:
+            raise RegistryError("a model version needs at least one artifact file")
+        for name, data in files.items():
+            validate_file_name(name)
+            if not isinstance(data, bytes):
+                raise TypeError(f"artifact {name!r} must be bytes, not {type(data).__name__}")
+        digests = {name: self.objects.put(data) for name, data in sorted(files.items())}
+        sizes = {name: len(data) for name, data in sorted(files.items())}
+        metadata_json = metadata.model_dump_json()
+        pause_s = _test_pause_s()
+        try:
+            with opened(self.index_path) as conn, transaction(conn, write=True):
+                (number,) = conn.execute(
+                    "SELECT COALESCE(MAX(number), 0) + 1 FROM versions"
+                ).fetchone()
+                parent = metadata.parent_version
+                if parent is not None and not self._exists(conn, parent):
+                    raise self._not_found(conn, f"v{parent}", what="parent version")
+                conn.execute(
+                    "INSERT INTO versions (number, created_at, metadata) VALUES (?, ?, ?)",
+                    (number, metadata.created_at.isoformat(), metadata_json),
+                )
+                conn.executemany(
+                    "INSERT INTO artifacts (version, name, sha256, size) VALUES (?, ?, ?, ?)",
+                    [(number, name, digests[name], sizes[name]) for name in digests],
+                )
+                if pause_s > 0:
+                    time.sleep(pause_s)
+        except sqlite3.Error as exc:
+            raise RegistryError(f"cannot register in {self.root}: {exc}") from exc
+        return ModelVersion(number=number, metadata=metadata, files=digests, sizes=sizes)
+
+    def resolve(self, ref: str) -> ModelVersion:
+        """The version that ``ref`` names: ``"v3"``, ``"3"`` or an alias.
+
+        Raises :class:`ModelNotFoundError` (one line, listing what exists) if it names nothing
+        and :class:`InvalidNameError` if it is neither a number nor a valid alias.
+        """
+        validate_ref(ref)
+        with opened(self.index_path) as conn, transaction(conn, write=False):
+            number = parse_version_ref(ref)
+            if number is None:
+                row = conn.execute("SELECT version FROM aliases WHERE name = ?", (ref,))
+                found = row.fetchone()
+                number = None if found is None else int(found[0])
+            version = None if number is None else self._load(conn, number)
+            if version is None:
+                raise self._not_found(conn, ref)
+            return version
+
+    def read(self, version: ModelVersion, name: str) -> bytes:
+        """The bytes of artifact ``name`` of ``version``, checked against its sha256.
+
+        Raises :class:`ArtifactNotFoundError` if the version has no such file and
+        :class:`IntegrityError` if the stored object is missing or changed.
+        """
+        validate_file_name(name)
+        digest = version.files.get(name)
+        if digest is None:
+            have = ", ".join(sorted(version.files)) or "none"
+            raise ArtifactNotFoundError(f"{version.name} has no file {name!r} (has: {have})")
+        path = self.objects.path(digest)
+        try:
+            data = self.objects.get(digest)
+        except FileNotFoundError:
+            raise IntegrityError(
+                f"artifact {name!r} of {version.name} is missing ({path})"
+            ) from None
+        if sha256_hex(data) != digest:
+            raise IntegrityError(
+                f"artifact {name!r} of {version.name} was changed: sha256 mismatch ({path})"
+            )
+        return data
+
+    def list(self) -> builtins.list[ModelVersion]:
+        """Every version, oldest first."""
+        with opened(self.index_path) as conn, transaction(conn, write=False):
+            numbers = [n for (n,) in conn.execute("SELECT number FROM versions ORDER BY number")]
+            loaded = [self._load(conn, n) for n in numbers]
+        return [v for v in loaded if v is not None]
+
+    # -- aliases -------------------------------------------------------------------------
+
+    def set_alias(self, ref: str, name: str, who: str | None = None) -> None:
+        """Point alias ``name`` at the version ``ref`` names, recording the move.
+
+        ``who`` defaults to the login name. Pointing an alias where it already points is a
+        no-op and adds no history.
+        """
+        validate_alias(name)
+        validate_ref(ref)
+        actor = who if who is not None else _current_user()
+        if not actor or "\n" in actor:
+            raise InvalidNameError(f"invalid 'who' {actor!r}: give a non-empty single line")
+        with opened(self.index_path) as conn, transaction(conn, write=True):
+            target = self._resolve_number(conn, ref)
+            found = conn.execute("SELECT version FROM aliases WHERE name = ?", (name,))
+            row = found.fetchone()
+            current = None if row is None else int(row[0])
+            if current == target:
+                return
+            conn.execute(
+                "INSERT INTO aliases (name, version) VALUES (?, ?) "
+                "ON CONFLICT(name) DO UPDATE SET version = excluded.version",
+                (name, target),
+            )
+            conn.execute(
+                "INSERT INTO alias_moves (name, from_version, to_version, who, at_us) "
+                "VALUES (?, ?, ?, ?, ?)",
+                (name, current, target, actor, _to_us(utc_now())),
+            )
+
+    def alias_history(self, name: str) -> builtins.list[AliasMove]:
+        """Every move of alias ``name``, oldest first (:class:`ModelNotFoundError` if none)."""
+        validate_alias(name)
+        with opened(self.index_path) as conn, transaction(conn, write=False):
+            rows = conn.execute(
+                "SELECT from_version, to_version, who, at_us FROM alias_moves "
+                "WHERE name = ? ORDER BY at_us, id",
+                (name,),
+            ).fetchall()
+            if not rows:
+                raise self._not_found(conn, name, what="alias")
+        return [
+            AliasMove(alias=name, from_version=f, to_version=t, who=w, at=_from_us(at))
+            for f, t, w, at in rows
+        ]
+
+    def alias_at(self, name: str, when: datetime) -> ModelVersion | None:
+        """The version alias ``name`` pointed at, at time ``when`` (naive = UTC).
+
+        None if the alias did not exist yet then; :class:`ModelNotFoundError` if it never did.
+        """
+        history = self.alias_history(name)
+        at = as_utc(when)
+        current: int | None = None
+        for move in history:
+            if move.at > at:
+                break
+            current = move.to_version
+        return None if current is None else self.resolve(str(current))
+
+    def aliases_of(self, version: ModelVersion) -> builtins.list[str]:
+        """The aliases that point at ``version`` now, sorted."""
+        with opened(self.index_path) as conn:
+            rows = conn.execute(
+                "SELECT name FROM aliases WHERE version = ? ORDER BY name", (version.number,)
+            ).fetchall()
+        return [name for (name,) in rows]
+
+    def aliases(self) -> dict[str, int]:
+        """Every alias and the version number it points at now."""
+        with opened(self.index_path) as conn:
+            rows = conn.execute("SELECT name, version FROM aliases ORDER BY name").fetchall()
+        return {name: int(number) for name, number in rows}
+
+    # -- integrity -----------------------------------------------------------------------
+
+    def verify(self) -> builtins.list[str]:
+        """Check every artifact of every version; one line per problem (empty: all good)."""
+        problems: builtins.list[str] = []
+        for version in self.list():
+            for name in version.files:
+                try:
+                    self.read(version, name)
+                except IntegrityError as exc:
+                    problems.append(str(exc))
+        return problems
+
+    def gc(self, older_than_s: float = 3600.0) -> builtins.list[Path]:
+        """Delete objects no version refers to, and temporary files of interrupted writes.
+
+        Only files older than ``older_than_s`` seconds are touched, so that a registration in
+        progress (objects written, row not yet committed) keeps its objects. Returns the
+        paths removed.
+        """
+        with opened(self.index_path) as conn:
+            referenced = {d for (d,) in conn.execute("SELECT DISTINCT sha256 FROM artifacts")}
+        cutoff = time.time() - older_than_s
+        removed: builtins.list[Path] = []
+        for digest in builtins.list(self.objects.digests()):
+            if digest in referenced:
+                continue
+            path = self.objects.path(digest)
+            try:
+                if self.objects.mtime(digest) > cutoff:
+                    continue
+            except FileNotFoundError:
+                continue  # removed by a concurrent gc
+            self.objects.remove(digest)
+            removed.append(path)
+        for tmp in self.objects.stale_temp_files(older_than_s):
+            tmp.unlink(missing_ok=True)
+            removed.append(tmp)
+        return removed
+
+    # -- helpers -------------------------------------------------------------------------
+
+    @staticmethod
+    def _exists(conn: sqlite3.Connection, number: int) -> bool:
+        row = conn.execute("SELECT 1 FROM versions WHERE number = ?", (number,)).fetchone()
+        return row is not None
+
+    def _resolve_number(self, conn: sqlite3.Connection, ref: str) -> int:
+        number = parse_version_ref(ref)
+        if number is None:
+            row = conn.execute("SELECT version FROM aliases WHERE name = ?", (ref,)).fetchone()
+            number = None if row is None else int(row[0])
+        if number is None or not self._exists(conn, number):
+            raise self._not_found(conn, ref)
+        return number
+
+    def _load(self, conn: sqlite3.Connection, number: int) -> ModelVersion | None:
+        row = conn.execute("SELECT metadata FROM versions WHERE number = ?", (number,)).fetchone()
+        if row is None:
+            return None
+        artifacts = conn.execute(
+            "SELECT name, sha256, size FROM artifacts WHERE version = ? ORDER BY name", (number,)
+        ).fetchall()
+        try:
+            metadata = ModelMetadata.model_validate_json(row[0])
+        except ValueError as exc:
+            first = str(exc).splitlines()[0]
+            raise RegistryError(
+                f"v{number} in {self.root} has unreadable metadata: {first}"
+            ) from exc
+        return ModelVersion(
+            number=number,
+            metadata=metadata,
+            files={name: sha for name, sha, _ in artifacts},
+            sizes={name: int(size) for name, _, size in artifacts},
+        )
+
+    def _not_found(
+        self, conn: sqlite3.Connection, ref: str, what: str = "model"
+    ) -> ModelNotFoundError:
+        (low, high, count) = conn.execute(
+            "SELECT MIN(number), MAX(number), COUNT(*) FROM versions"
+        ).fetchone()
+        names = [n for (n,) in conn.execute("SELECT name FROM aliases ORDER BY name")]
+        if count == 0:
+            have = "the registry is empty"
+        elif low == high:
+            have = f"have v{low}"
+        else:
+            have = f"have v{low}..v{high}"
+        alias_part = f"; aliases: {', '.join(names)}" if names else ""
+        return ModelNotFoundError(f"no {what} {ref!r} in {self.root} ({have}{alias_part})")
+

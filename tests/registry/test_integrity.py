@@ -1,0 +1,66 @@
+"""Changed or missing artifacts are refused; verify() reports them; gc() removes garbage."""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+
+import pytest
+
+from adt.errors import IntegrityError
+from adt.registry import ModelMetadata, Registry
+
+Make = Callable[..., ModelMetadata]
+FILES = {"kernel.npz": b"the weights", "kernel.json": b'{"n": 3}'}
+
+
+def test_tampered_artifact_is_refused(registry: Registry, make_metadata: Make) -> None:
+    version = registry.register(FILES, make_metadata())
+    path = registry.objects.path(version.files["kernel.npz"])
+    assert not os.access(path, os.W_OK) or os.geteuid() == 0  # stored read-only
+    path.chmod(0o644)
+    path.write_bytes(b"the weightZ")
+    with pytest.raises(IntegrityError) as info:
+        registry.read(registry.resolve("v1"), "kernel.npz")
+    message = str(info.value)
+    assert "\n" not in message
+    assert "'kernel.npz'" in message and "v1" in message and "sha256 mismatch" in message
+    assert registry.read(version, "kernel.json") == FILES["kernel.json"]
+    assert registry.verify() == [message]
+
+
+def test_missing_artifact_is_refused(registry: Registry, make_metadata: Make) -> None:
+    version = registry.register(FILES, make_metadata())
+    registry.objects.path(version.files["kernel.json"]).unlink()
+    with pytest.raises(IntegrityError, match=r"'kernel\.json' of v1 is missing"):
+        registry.read(version, "kernel.json")
+    assert len(registry.verify()) == 1
+
+
+def test_reregistering_repairs_a_damaged_object(registry: Registry, make_metadata: Make) -> None:
+    version = registry.register(FILES, make_metadata())
+    path = registry.objects.path(version.files["kernel.npz"])
+    path.chmod(0o644)
+    path.write_bytes(b"garbage")
+    registry.register(FILES, make_metadata())
+    assert registry.verify() == []
+    assert registry.read(version, "kernel.npz") == FILES["kernel.npz"]
+
+
+def test_verify_is_empty_when_all_is_well(registry: Registry, make_metadata: Make) -> None:
+    registry.register(FILES, make_metadata())
+    registry.register({"other.bin": b"\x00\x01"}, make_metadata())
+    assert registry.verify() == []
+
+
+def test_gc_removes_only_unreferenced_old_files(registry: Registry, make_metadata: Make) -> None:
+    version = registry.register(FILES, make_metadata())
+    orphan = registry.objects.put(b"written by a registration that never committed")
+    tmp = registry.objects.path(orphan).parent / ".tmp-interrupted"
+    tmp.write_bytes(b"half")
+    assert registry.gc() == []  # too young: could belong to a registration in progress
+    removed = registry.gc(older_than_s=0)
+    assert sorted(removed) == sorted([registry.objects.path(orphan), tmp])
+    assert not tmp.exists()
+    assert registry.verify() == []
+    assert registry.read(version, "kernel.npz") == FILES["kernel.npz"]
