@@ -54,3 +54,19 @@ def emit_json(payload: dict[str, Any]) -> None:
     """Print one JSON object on stdout, nothing else."""
     sys.stdout.write(json.dumps(_jsonable(payload), indent=2, sort_keys=False) + "\n")
     sys.stdout.flush()
+
+
+def resolve_datasets(refs: list[str], home: Path) -> list[Any]:
+    """Datasets named by folder path or by id (``<home>/datasets/<id>``)."""
+    from adt.errors import DatasetError
+    from adt.pipeline.dataset import load_dataset
+
+    out = []
+    for ref in refs:
+        path = Path(ref)
+        if not path.is_dir() and (home / "datasets" / ref).is_dir():
+            path = home / "datasets" / ref
+        if not path.is_dir():
+            raise DatasetError(f"{ref}: no dataset folder (nor id under {home / 'datasets'})")
+        out.append(load_dataset(path))
+    return out

@@ -1,9 +1,86 @@
-"""`adt train`: to be built (see the issue that owns it)."""
+"""``adt train``: fit the sideslip GP, validate it, register it."""
 
 from __future__ import annotations
 
+from contextlib import nullcontext
+from pathlib import Path
+from typing import Annotated
+
 import typer
+from rich.table import Table
+
+from adt.cli._common import Workspace, emit_json, resolve_datasets, stderr
+from adt.gp_training.registration import headline_metrics, register_trained
+from adt.gp_training.settings import GpSettings
+from adt.gp_training.train import train_model
+from adt.registry import Registry
+
+_EXAMPLE = """
+Example:
+
+  adt train --data .adt/datasets/ds-1a2b3c --hyperparameters learn --alias production --json
+"""
+
+
+def train(
+    data: Annotated[list[str], typer.Option("--data", help="dataset folder or id (repeat)")],
+    hyperparameters: Annotated[str, typer.Option(help="paper | learn")] = "learn",
+    method: Annotated[str, typer.Option(help="exact | sparse")] = "exact",
+    max_points: Annotated[int, typer.Option(help="support points of the exact GP")] = 2000,
+    labels: Annotated[
+        str | None, typer.Option(help="truth | ekf (default: truth where the data has it)")
+    ] = None,
+    validate_on: Annotated[
+        list[str] | None, typer.Option("--validate-on", help="validate on these datasets")
+    ] = None,
+    alias: Annotated[str | None, typer.Option(help="point this alias at the new version")] = None,
+    site: Annotated[str | None, typer.Option(help="site the model is for")] = None,
+    home: Annotated[Path | None, typer.Option(help="workspace (default ADT_HOME or ./.adt)")] = None,
+    registry: Annotated[Path | None, typer.Option(help="registry folder")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="no progress output")] = False,
+) -> None:
+    """Fit alpha = g(phi, omega, vx), validate on held-out segments, register a version."""
+    ws = Workspace.resolve(home, registry)
+    settings = GpSettings.model_validate(
+        {"hyperparameters": hyperparameters, "method": method, "max_points": max_points,
+         "labels": labels}
+    )
+    datasets = resolve_datasets(data, ws.home)
+    held_out = resolve_datasets(validate_on, ws.home) if validate_on else None
+    reg = Registry(ws.registry)
+    plots = ws.home / "runs" / "train-latest"
+    status = stderr.status("fitting the sideslip GP") if not (quiet or json_out) else nullcontext()
+    with status:
+        result = train_model(datasets, settings, validate_on=held_out, plot_dir=plots)
+    version = register_trained(
+        reg, result, settings, [d.id for d in datasets], site=site,
+        extra={"validated_on": [d.id for d in held_out] if held_out else "held-out segments",
+               "plots": result.test_metrics.plots},
+    )
+    if alias:
+        reg.set_alias(version.name, alias)
+    metrics = headline_metrics(result.test_metrics)
+    if json_out:
+        emit_json({"version": version.name, "alias": alias, "metrics": metrics,
+                   "train_metrics": headline_metrics(result.train_metrics),
+                   "labels": result.test_metrics.label_source,
+                   "plots": result.test_metrics.plots})
+        return
+    if not quiet:
+        print_metrics(f"{version.name} registered in {ws.registry}", metrics)
+
+
+def print_metrics(title: str, metrics: dict[str, float]) -> None:
+    """A two-column table of metrics on stderr."""
+    table = Table(title=title)
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    for k, v in metrics.items():
+        table.add_row(k, f"{v:.3f}")
+    stderr.print(table)
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's command(s) to the app."""
+    """Add ``adt train``."""
+    app.command(help=(train.__doc__ or "") + _EXAMPLE)(train)

@@ -1,9 +1,51 @@
-"""`adt validate`: to be built (see the issue that owns it)."""
+"""``adt validate``: open-loop check of a registered model on a dataset."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated
+
 import typer
+
+from adt.cli._common import Workspace, emit_json, resolve_datasets
+from adt.cli.train import print_metrics
+from adt.gp_training.registration import headline_metrics, load_runtime
+from adt.gp_training.validation import validate_model
+from adt.registry import Registry
+
+_EXAMPLE = """
+Example:
+
+  adt validate --model production --data .adt/datasets/ds-9f8e7d --json
+"""
+
+
+def validate(
+    model: Annotated[str, typer.Option(help="v3, 3 or an alias")],
+    data: Annotated[list[str], typer.Option("--data", help="dataset folder or id (repeat)")],
+    labels: Annotated[str | None, typer.Option(help="truth | ekf")] = None,
+    out: Annotated[Path | None, typer.Option(help="folder for the plots")] = None,
+    home: Annotated[Path | None, typer.Option(help="workspace (default ADT_HOME or ./.adt)")] = None,
+    registry: Annotated[Path | None, typer.Option(help="registry folder")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="no table")] = False,
+) -> None:
+    """Alpha and lateral-velocity errors of a model on a dataset, beside alpha = 0."""
+    ws = Workspace.resolve(home, registry)
+    datasets = resolve_datasets(data, ws.home)
+    version, runtime = load_runtime(Registry(ws.registry, create=False), model)
+    plot_dir = out or ws.home / "runs" / f"validate-{version.name}"
+    result = validate_model(runtime, datasets, labels=labels, plot_dir=plot_dir)
+    metrics = headline_metrics(result)
+    if json_out:
+        emit_json({"model": version.name, "datasets": [d.id for d in datasets],
+                   "labels": result.label_source, "rows": result.n_rows, **metrics,
+                   "zero_alpha": result.zero.model_dump(), "plots": result.plots})
+        return
+    if not quiet:
+        print_metrics(f"{version.name} on {', '.join(d.id for d in datasets)}", metrics)
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's command(s) to the app."""
+    """Add ``adt validate``."""
+    app.command(help=(validate.__doc__ or "") + _EXAMPLE)(validate)

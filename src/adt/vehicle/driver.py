@@ -27,9 +27,9 @@ class DriverSettings:
     """articulation correction per metre of lateral error [rad/m]"""
     heading_gain: float = 1.0
     """articulation correction per radian of heading error [-]"""
-    gain: float = 1.0
+    gain: float = 0.8
     """articulation-rate command per articulation error [1/s]"""
-    rate_max: float = math.radians(15.0)
+    rate_max: float = math.radians(12.0)
     """articulation-rate command limit [rad/s]"""
     phi_max: float = math.radians(43.0)
     """largest articulation the driver asks for [rad]"""

@@ -180,7 +180,7 @@ _HAUL_ROAD = [
     (15.0, 18.0, -60.0),
     (20.0, 7.0, 105.0),
     (30.0, 25.0, 90.0),
-    (20.0, 14.0, -45.0),
+    (20.0, 9.0, -75.0),
     (0.0, 20.0, 105.0),
 ]
 _CLOSING_STRAIGHTS = (2, 4)  # pieces whose straights absorb the closure error
