@@ -1,9 +1,114 @@
-"""`adt evaluate`: to be built (see the issue that owns it)."""
+"""``adt evaluate``: the three MPCs in closed loop on the dynamic truck, one track."""
 
 from __future__ import annotations
 
+import time
+from contextlib import nullcontext
+from pathlib import Path
+from typing import Annotated, Any
+
 import typer
+
+from adt.cli._common import Workspace, emit_json, stderr
+from adt.cli.simulate import site_vehicle_params
+from adt.controller.evaluate import CONTROLLERS, evaluate
+from adt.controller.report import summary_table, write_report
+from adt.controller.settings import ClosedLoopSettings, MpcSettings
+from adt.errors import ConfigError
+from adt.vehicle.tracks import load_track
+
+_EXAMPLE = """
+Example:
+
+  adt evaluate --model production --track haul-road --out report/ --json
+"""
+
+_METRIC_KEYS = (
+    "lat_err_max_m", "lat_err_mean_m", "lat_err_rms_m", "lat_err_p95_m", "heading_err_max_deg",
+    "solve_ms_median", "solve_ms_p99", "infeasible_steps", "fallback_steps",
+    "out_of_domain_steps", "nan_state_steps", "constraint_violations", "completed",
+    "diverged", "alpha_max_deg", "realtime_factor",
+)
+
+
+def evaluate_command(
+    track: Annotated[str, typer.Option(help="haul-road, test, or a CSV file with x,y[,v]")]
+    = "haul-road",
+    model: Annotated[
+        str | None, typer.Option(help="sideslip model for graybox: v3, 3 or an alias")
+    ] = None,
+    controllers: Annotated[
+        str, typer.Option(help="comma-separated: kinematic,kinematic-slip,graybox")
+    ] = ",".join(CONTROLLERS),
+    feedback: Annotated[str, typer.Option(help="truth | ekf")] = "truth",
+    linearisation: Annotated[
+        str | None, typer.Option(help="trajectory | operating-point (default: trajectory)")
+    ] = None,
+    laps: Annotated[float, typer.Option(help="laps of a closed track", min=0.05)] = 1.0,
+    duration: Annotated[float | None, typer.Option(help="simulated seconds instead")] = None,
+    seed: Annotated[int, typer.Option(help="seed of a random track")] = 0,
+    site: Annotated[str, typer.Option(help="site whose ground the plant drives on")]
+    = "default",
+    out: Annotated[Path | None, typer.Option(help="report folder")] = None,
+    home: Annotated[Path | None, typer.Option(help="workspace (default ADT_HOME or ./.adt)")] = None,
+    registry: Annotated[Path | None, typer.Option(help="registry folder")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="no table")] = False,
+) -> None:
+    """Run the kinematic, kinematic-slip and gray-box MPCs on the same truck and track."""
+    ws = Workspace.resolve(home, registry)
+    names = [c.strip() for c in controllers.split(",") if c.strip()]
+    if "graybox" in names and model is None:
+        raise ConfigError("--model is needed for the graybox controller "
+                          "(or leave graybox out of --controllers)")
+    params = site_vehicle_params(site)
+    trk = load_track(track, seed=seed, length=(duration or 600.0) * 5.5 + 100.0)
+    runtime = None
+    version_name = None
+    if model is not None:
+        from adt.gp_training.registration import load_runtime
+        from adt.registry import Registry
+
+        version, runtime = load_runtime(Registry(ws.registry, create=False), model)
+        version_name = version.name
+    mpc = MpcSettings.model_validate(
+        {} if linearisation is None else {"linearisation": linearisation}
+    )
+    cl = ClosedLoopSettings(laps=laps, duration=duration)
+    est_factory = _estimator_factory(feedback, params)
+    t0 = time.perf_counter()
+    with stderr.status("closed loop", spinner="dots") if not (quiet or json_out) else nullcontext():
+        result = evaluate(
+            trk, names, sideslip_model=runtime, settings=mpc, plant_params=params,
+            feedback=est_factory, closed_loop=cl,
+        )
+    wall = time.perf_counter() - t0
+    out_dir = out or ws.home / "runs" / f"evaluate-{trk.name}-{time.strftime('%Y%m%dT%H%M%S')}"
+    report = write_report(result, out_dir, trk)
+    payload: dict[str, Any] = {
+        "track": trk.name, "model": version_name, "feedback": feedback, "site": site,
+        "linearisation": mpc.linearisation, "report": str(report), "wall_s": round(wall, 3),
+        "controllers": {
+            n: {k: getattr(m, k) for k in _METRIC_KEYS} for n, m in result.metrics.items()
+        },
+    }
+    if json_out:
+        emit_json(payload)
+    elif not quiet:
+        stderr.print(summary_table(result))
+        stderr.print(f"report: {report}")
+
+
+def _estimator_factory(feedback: str, params: Any) -> Any:
+    if feedback == "truth":
+        return "truth"
+    if feedback == "ekf":
+        from adt.controller.ekf_feedback import EkfFeedback
+
+        return lambda: EkfFeedback(params)
+    raise ConfigError(f"unknown feedback '{feedback}': use truth or ekf")
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's command(s) to the app."""
+    """Add ``adt evaluate``."""
+    app.command("evaluate", help=(evaluate_command.__doc__ or "") + _EXAMPLE)(evaluate_command)
