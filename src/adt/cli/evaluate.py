@@ -50,7 +50,7 @@ def evaluate_command(
     site: Annotated[str, typer.Option(help="site whose ground the plant drives on")]
     = "default",
     out: Annotated[Path | None, typer.Option(help="report folder")] = None,
-    home: Annotated[Path | None, typer.Option(help="workspace (default ADT_HOME or ./.adt)")] = None,
+    home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     registry: Annotated[Path | None, typer.Option(help="registry folder")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no table")] = False,

@@ -35,7 +35,7 @@ def train(
     ] = None,
     alias: Annotated[str | None, typer.Option(help="point this alias at the new version")] = None,
     site: Annotated[str | None, typer.Option(help="site the model is for")] = None,
-    home: Annotated[Path | None, typer.Option(help="workspace (default ADT_HOME or ./.adt)")] = None,
+    home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     registry: Annotated[Path | None, typer.Option(help="registry folder")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress output")] = False,

@@ -25,7 +25,7 @@ def validate(
     data: Annotated[list[str], typer.Option("--data", help="dataset folder or id (repeat)")],
     labels: Annotated[str | None, typer.Option(help="truth | ekf")] = None,
     out: Annotated[Path | None, typer.Option(help="folder for the plots")] = None,
-    home: Annotated[Path | None, typer.Option(help="workspace (default ADT_HOME or ./.adt)")] = None,
+    home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     registry: Annotated[Path | None, typer.Option(help="registry folder")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no table")] = False,
