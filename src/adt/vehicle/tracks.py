@@ -24,7 +24,9 @@ from adt.errors import TrackError
 
 FloatArray = NDArray[np.float64]
 SPACING = 0.25  # m between path samples
-_TRANSITION = 6.0  # m of clothoid between constant-curvature pieces
+_TRANSITION = 6.0  # m: shortest clothoid between constant-curvature pieces
+_TRANSITION_MAX = 16.0  # m: longest clothoid
+_TRANSITION_PER_CURVATURE = 110.0  # m of clothoid per 1/m of curvature change
 _ACCEL = 0.3  # m/s^2 allowed by the speed profile
 
 
@@ -140,16 +142,41 @@ def _speed_profile(curvature: FloatArray, v_max: float, v_min: float, closed: bo
     return vv[v.size : 2 * v.size] if closed else vv
 
 
+def _transition_lengths(pieces: list[tuple[float, float]]) -> list[float]:
+    """Clothoid length [m] after each piece (the last wraps to the first).
+
+    Long enough that the articulation the curvature change asks for can be reached at the
+    steering's rate limit (about ``_TRANSITION_PER_CURVATURE`` m per 1/m of curvature
+    change), at least ``_TRANSITION`` m, and short enough to leave each piece 2 m of its
+    own curvature.
+    """
+    n = len(pieces)
+    ramps = []
+    for i in range(n):
+        dk = abs(pieces[(i + 1) % n][1] - pieces[i][1])
+        ramps.append(0.0 if dk == 0 else min(max(dk * _TRANSITION_PER_CURVATURE, _TRANSITION),
+                                             _TRANSITION_MAX))
+    for i in range(n):
+        room = max(pieces[i][0] - 2.0, 0.0)
+        used = 0.5 * (ramps[i - 1] + ramps[i])
+        if used > room:
+            f = room / used
+            ramps[i - 1] *= f
+            ramps[i] *= f
+    return ramps
+
+
 def _curvature_profile(pieces: list[tuple[float, float]]) -> tuple[FloatArray, FloatArray]:
     """Piecewise-linear curvature knots from (length [m], curvature [1/m]) pieces, with a
-    clothoid of ``_TRANSITION`` m between pieces of different curvature."""
+    clothoid between pieces of different curvature (:func:`_transition_lengths`)."""
+    ramps = _transition_lengths(pieces)
     knots_s = [0.0]
     knots_k = [pieces[0][1]]
     s = 0.0
-    prev_ramp = 0.0
+    prev_ramp = 0.0  # tracks start on a straight, so nothing ramps into the first piece
     for i, (length, k) in enumerate(pieces):
         k_next = pieces[i + 1][1] if i + 1 < len(pieces) else pieces[0][1]
-        ramp = _TRANSITION if k_next != k else 0.0
+        ramp = ramps[i]
         s += length - ramp / 2 - prev_ramp / 2
         prev_ramp = ramp
         knots_s.append(s)
@@ -177,11 +204,11 @@ def _integrate(
 _HAUL_ROAD = [
     (50.0, 35.0, 90.0),
     (25.0, 12.0, 75.0),
-    (15.0, 18.0, -30.0),
-    (20.0, 7.0, 105.0),
-    (30.0, 25.0, 90.0),
-    (20.0, 9.0, -75.0),
-    (0.0, 20.0, 105.0),
+    (15.0, 30.0, -30.0),
+    (20.0, 7.5, 150.0),
+    (30.0, 25.0, 60.0),
+    (20.0, 9.0, -90.0),
+    (10.0, 20.0, 105.0),
 ]
 _CLOSING_STRAIGHTS = (2, 4)  # pieces whose straights absorb the closure error
 
@@ -235,6 +262,9 @@ def test_track(seed: int = 0, length: float = 1500.0) -> Track:
         tight = rng.random() < 0.35
         radius = float(rng.uniform(4.5, 6.5) if tight else rng.uniform(9.0, 35.0))
         turn = math.radians(float(rng.uniform(45.0, 120.0)))
+        # tight curves turn further, so their clothoids fit (the road's switchbacks)
+        ramp = min(max(_TRANSITION_PER_CURVATURE / radius, _TRANSITION), _TRANSITION_MAX)
+        turn = max(turn, (ramp + 2.0) / radius)
         sign = -sign if rng.random() < 0.7 else sign
         pieces.append((straight, 0.0))
         pieces.append((turn * radius, sign / radius))
