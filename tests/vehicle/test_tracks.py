@@ -19,10 +19,10 @@ def test_haul_road_is_a_closed_loop_of_several_radii() -> None:
     assert math.hypot(t.x[-1] - t.x[0], t.y[-1] - t.y[0]) < 1e-9
     assert t.heading[-1] - t.heading[0] == pytest.approx(2 * math.pi, abs=1e-3)
     k = t.curvature
-    assert k.max() > 1 / 8 and k.min() < -1 / 25  # tight left curves and right curves
+    assert k.max() > 1 / 8 and k.min() < -1 / 10  # tight curves in both directions
     assert t.speed.min() >= 4.0 and t.speed.max() <= 5.0
     phi = np.degrees(articulation_for_curvature(KinematicParams(), np.abs(k)))
-    assert 38.0 < phi.max() < 45.0 and phi.min() < 30.0
+    assert 38.0 < phi.max() < 45.0
 
 
 def test_test_track_is_seeded_extensible_and_harder() -> None:

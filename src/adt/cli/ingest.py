@@ -1,9 +1,94 @@
-"""`adt ingest`: to be built (see the issue that owns it)."""
+"""``adt ingest``: recordings (MCAP, CAN logs) to a clean, versioned dataset."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import TYPE_CHECKING, Annotated
+
 import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+from adt.cli._common import Workspace, emit_json, stderr
+from adt.errors import ConfigError, DatasetError
+
+if TYPE_CHECKING:
+    from adt.pipeline.ingest import FileResult
+    from adt.pipeline.site import SiteConfig
+
+_EXAMPLE = """
+Example:
+
+  adt ingest haul.mcap haul.blf --site default --jobs 2 --json
+"""
+
+
+def _site(site: str | None, site_file: Path | None) -> SiteConfig:
+    from adt.pipeline.site import load_site, load_site_file
+
+    if site is not None and site_file is not None:
+        raise ConfigError("give --site or --site-file, not both")
+    if site_file is not None:
+        return load_site_file(site_file)
+    return load_site(site or "default")
+
+
+def ingest_command(
+    files: Annotated[list[Path], typer.Argument(help="MCAP files and CAN logs")],
+    site: Annotated[str | None, typer.Option(help="built-in site name (default: default)")]
+    = None,
+    site_file: Annotated[Path | None, typer.Option(help="site TOML file")] = None,
+    dbc: Annotated[Path | None, typer.Option(help="DBC for CAN logs (default: shipped)")]
+    = None,
+    out: Annotated[Path | None, typer.Option(help="dataset folder (default: "
+                                             "<home>/datasets/<id>)")] = None,
+    jobs: Annotated[int, typer.Option(help="files in parallel (process pool)", min=1)] = 1,
+    strict: Annotated[bool, typer.Option("--strict", help="any rejected file fails the run")]
+    = False,
+    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    home: Annotated[Path | None, typer.Option(help="workspace (default: $ADT_HOME or .adt)")]
+    = None,
+) -> None:
+    """Read recordings, estimate sideslip with an EKF + RTS smoother, write a dataset."""
+    from adt.pipeline.ingest import ingest  # the command's imports, only when it runs
+
+    cfg = _site(site, site_file)
+    ws = Workspace.resolve(home)
+    with Progress(
+        TextColumn("ingest"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.description}"),
+        console=stderr, disable=json_out, transient=True,
+    ) as bar:
+        task = bar.add_task("", total=len(files))
+
+        def step(res: FileResult) -> None:
+            bar.update(task, advance=1, description=Path(res.path).name)
+
+        result = ingest([str(f) for f in files], cfg, dbc=dbc, out=out,
+                        datasets_root=ws.home / "datasets", jobs=jobs, strict=strict,
+                        progress=step)
+    for r in result.rejected:
+        stderr.print(f"rejected: {r.reason}", highlight=False, markup=False, soft_wrap=True)
+    if result.dataset is None:
+        raise DatasetError(f"every input file was rejected ({len(result.rejected)}); "
+                           "no dataset written")
+    payload = {
+        "dataset": str(result.dataset),
+        "id": result.id,
+        "created": result.created,
+        "rows": result.rows,
+        "segments": result.segments,
+        "files": result.files,
+        "rejected": [r.model_dump() for r in result.rejected],
+        "outliers_gated": result.metadata.quality.outliers_gated if result.metadata else 0,
+    }
+    if json_out:
+        emit_json(payload)
+    else:
+        verb = "wrote" if result.created else "reused"
+        stderr.print(f"{verb} {result.dataset}: {result.rows} rows, {result.segments} "
+                     f"segment(s) from {len(result.files)} file(s), "
+                     f"{len(result.rejected)} rejected", highlight=False, soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's command(s) to the app."""
+    """Add ``adt ingest``."""
+    app.command(name="ingest", help=(ingest_command.__doc__ or "") + _EXAMPLE)(ingest_command)
