@@ -1,0 +1,327 @@
+"""Benchmark of the LTV-MPC: step time, a do-mpc comparison, the closed loop vs real time.
+
+    .venv/bin/python benchmarks/mpc.py [--quick] [--no-dompc] [--json OUT]
+
+1. One MPC step (delay prediction, linearise, discretise, QP update, solve) of the gray-box
+   MPC with a 2000-support-point GP stand-in (an RBF mean + gradient in numpy, random
+   support points and weights), timed inside a closed loop on ``haul-road`` (realistic
+   warm starts). Both linearisations; the kinematic MPC beside it.
+2. The same tracking task (haul-road, the dynamic truck, the same dead-time compensation)
+   with do-mpc (CasADi + IPOPT, nonlinear MPC on the kinematic model): step time and
+   lateral error beside the LTV-MPC's kinematic one.
+3. The whole evaluation of haul-road with the three controllers (the gray-box one with a
+   2000-point RBF fitted to a kinematic run's true sideslip) as a multiple of real time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np
+from numpy.typing import NDArray
+
+from adt.controller.closed_loop import RunLog, run_closed_loop
+from adt.controller.delay import CommandBuffer, predict_with_model
+from adt.controller.evaluate import evaluate
+from adt.controller.metrics import compute_metrics
+from adt.controller.models import KinematicPrediction
+from adt.controller.mpc import LtvMpc, MpcStep, make_model
+from adt.controller.settings import ClosedLoopSettings, MpcSettings
+from adt.vehicle.params import KinematicParams, VehicleParams
+from adt.vehicle.tracks import load_track
+from adt.vehicle.truck import DynamicTruck
+
+FloatArray = NDArray[np.float64]
+
+
+class RbfSideslip:
+    """A GP posterior mean stand-in: alpha = sum_i w_i exp(-|z - Z_i|^2_L / 2) + gradient."""
+
+    def __init__(self, Z: FloatArray, w: FloatArray, length_scales: FloatArray,
+                 lo: FloatArray, hi: FloatArray) -> None:
+        self.Z = Z
+        self.w = w
+        self.il = 1.0 / np.asarray(length_scales) ** 2
+        self.ZsT = np.ascontiguousarray((Z * self.il).T)
+        self.c = -0.5 * np.sum(Z * Z * self.il, axis=1)
+        self.lo, self.hi = lo, hi
+
+    @classmethod
+    def random(cls, n: int = 2000, seed: int = 0) -> RbfSideslip:
+        """Random support points over the training box and small random weights."""
+        r = np.random.default_rng(seed)
+        lo, hi = np.array([-0.8, -0.3, 0.0]), np.array([0.8, 0.3, 6.0])
+        Z = r.uniform(lo, hi, size=(n, 3))
+        return cls(Z, r.normal(0.0, 2e-3, n), np.array([0.3, 0.1, 1.5]), lo, hi)
+
+    @classmethod
+    def fit(cls, z: FloatArray, alpha: FloatArray, n: int = 2000, seed: int = 0,
+            length_scales: tuple[float, float, float] = (0.15, 0.1, 1.0),
+            noise: float = 1e-4) -> RbfSideslip:
+        """Kernel ridge regression on n points drawn from (z (m, 3), alpha (m,))."""
+        r = np.random.default_rng(seed)
+        idx = r.choice(len(z), min(n, len(z)), replace=False)
+        Z, y = z[idx], alpha[idx]
+        il = 1.0 / np.asarray(length_scales) ** 2
+        d2 = np.sum((Z[:, None, :] - Z[None, :, :]) ** 2 * il, axis=-1)
+        K = np.exp(-0.5 * d2) + noise * np.eye(len(Z))
+        w = np.linalg.solve(K, y)
+        return cls(Z, w, np.asarray(length_scales), z.min(axis=0), z.max(axis=0))
+
+    def mean_and_gradient(self, z: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """alpha (n,), d alpha / dz (n, 3) for z (n, 3)."""
+        e = z @ self.ZsT
+        e += self.c
+        e -= 0.5 * np.sum(z * z * self.il, axis=1)[:, None]
+        kw = np.exp(e, out=e)
+        kw *= self.w
+        m = kw.sum(axis=1)
+        return m, (kw @ self.Z - z * m[:, None]) * self.il
+
+    def clamp(self, z: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """z clipped to the box and the out-of-box mask."""
+        zc = np.clip(z, self.lo, self.hi)
+        return zc, np.any(zc != z, axis=1)
+
+
+def _stats(ms: list[float]) -> dict[str, float]:
+    a = np.asarray(ms)
+    return {"median_ms": float(np.median(a)), "p99_ms": float(np.percentile(a, 99)),
+            "min_ms": float(a.min())}
+
+
+def _closed(name: str, st: MpcSettings, sideslip: object | None, track_name: str,
+            duration: float | None) -> RunLog:
+    vp = VehicleParams()
+    mpc = LtvMpc(vp.kinematic(), make_model(name, st, sideslip), st)  # type: ignore[arg-type]
+    return run_closed_loop(load_track(track_name), mpc, DynamicTruck(vp),
+                           ClosedLoopSettings(duration=duration))
+
+
+# -- do-mpc --------------------------------------------------------------------------------
+class DoMpcController:
+    """do-mpc (CasADi + IPOPT, orthogonal collocation) on the kinematic model (eq. 1), with
+    the same cost, bounds and dead-time compensation as :class:`LtvMpc`; duck-types the
+    part of :class:`LtvMpc` that the closed loop uses."""
+
+    name = "do-mpc"
+
+    def __init__(self, params: KinematicParams, settings: MpcSettings) -> None:
+        import do_mpc
+        from casadi import cos, sin
+
+        self.params = params
+        self.settings = settings
+        self.dead_time = params.T_d
+        p = params
+        model = do_mpc.model.Model("continuous")
+        x1 = model.set_variable("_x", "x1")
+        y1 = model.set_variable("_x", "y1")
+        psi = model.set_variable("_x", "psi")
+        phi = model.set_variable("_x", "phi")
+        om = model.set_variable("_x", "omega")
+        vx = model.set_variable("_x", "vx")
+        vd = model.set_variable("_u", "v_d")
+        wd = model.set_variable("_u", "omega_d")
+        xr = model.set_variable("_tvp", "x_ref")
+        yr = model.set_variable("_tvp", "y_ref")
+        model.set_rhs("x1", vx * cos(psi))
+        model.set_rhs("y1", vx * sin(psi))
+        model.set_rhs("psi", (sin(phi) * vx + p.l2 * om) / (p.l2 + p.l1 * cos(phi)))
+        model.set_rhs("phi", om)
+        model.set_rhs("omega", (-om + p.k_omega * wd) / p.T_omega)
+        model.set_rhs("vx", (-vx + p.k_v * vd) / p.T_v)
+        model.setup()
+        _ = (x1, y1)
+        mpc = do_mpc.controller.MPC(model)
+        mpc.settings.n_horizon = settings.N
+        mpc.settings.t_step = settings.Ts
+        mpc.settings.store_full_solution = False
+        mpc.settings.nlpsol_opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.sb": "yes"}
+        q = settings.q_diag
+        cost = q[0] * (model.x["x1"] - xr) ** 2 + q[1] * (model.x["y1"] - yr) ** 2
+        mpc.set_objective(lterm=cost, mterm=cost)
+        mpc.set_rterm(v_d=settings.r_diag[0], omega_d=settings.r_diag[1])
+        mpc.bounds["lower", "_u", "v_d"] = settings.v_d_min
+        mpc.bounds["upper", "_u", "v_d"] = settings.v_d_max
+        mpc.bounds["lower", "_u", "omega_d"] = -settings.omega_d_max
+        mpc.bounds["upper", "_u", "omega_d"] = settings.omega_d_max
+        mpc.set_nl_cons("phi_up", model.x["phi"], ub=settings.phi_max, soft_constraint=True,
+                        penalty_term_cons=settings.slack_quadratic)
+        mpc.set_nl_cons("phi_lo", -model.x["phi"], ub=settings.phi_max, soft_constraint=True,
+                        penalty_term_cons=settings.slack_quadratic)
+        tvp = mpc.get_tvp_template()
+        self._ref = np.zeros((settings.N, 6))
+
+        def tvp_fun(t_now: float) -> object:
+            for k in range(settings.N + 1):
+                r = self._ref[max(k - 1, 0)] if k > 0 else self._ref[0]
+                tvp["_tvp", k, "x_ref"] = r[0]
+                tvp["_tvp", k, "y_ref"] = r[1]
+            return tvp
+
+        mpc.set_tvp_fun(tvp_fun)
+        mpc.setup()
+        self._mpc = mpc
+        self._model = KinematicPrediction()
+        self.buffer = CommandBuffer(0.0, np.zeros(2))
+        self._started = False
+
+    def reset(self, t0: float, u0: FloatArray) -> None:
+        """A new run; u0 (2,) what the plant has been receiving."""
+        self.buffer.reset(t0, u0)
+        self._mpc.u0 = np.asarray(u0, dtype=float).reshape(2, 1)
+        self._started = False
+
+    def horizon_times(self) -> FloatArray:
+        """Times [s] from now of x_1..x_N."""
+        return self.dead_time + self.settings.Ts * np.arange(1, self.settings.N + 1,
+                                                             dtype=np.float64)
+
+    def step(self, t: float, x: FloatArray, alpha: float, x_ref: FloatArray) -> MpcStep:
+        """One call (same compensation as LtvMpc)."""
+        t0 = time.perf_counter()
+        c0 = time.thread_time()
+        x0, _ = predict_with_model(self.params, self._model, x,
+                                   self.buffer.segments(t, self.dead_time))
+        self._ref = x_ref
+        x0c = x0.reshape(6, 1)
+        if not self._started:
+            self._mpc.x0 = x0c
+            self._mpc.set_initial_guess()
+            self._started = True
+        u = np.asarray(self._mpc.make_step(x0c), dtype=float).ravel()
+        stats = self._mpc.solver_stats
+        ok = bool(stats.get("success", False))
+        u = np.array([np.clip(u[0], self.settings.v_d_min, self.settings.v_d_max),
+                      np.clip(u[1], -self.settings.omega_d_max, self.settings.omega_d_max)])
+        self.buffer.push(t, u)
+        dt = time.perf_counter() - t0
+        N = self.settings.N
+        return MpcStep(u=u, X=np.zeros((N, 6)), U=np.zeros((N, 2)), x0=x0, solved=ok,
+                       fallback=not ok, status=str(stats.get("return_status", "")),
+                       slack_max=0.0, out_of_domain=0, step_s=dt,
+                       step_cpu_s=time.thread_time() - c0,
+                       qp_s=float(stats.get("t_wall_total", dt)),
+                       iterations=int(stats.get("iter_count", 0)))
+
+    def safe_step(self, t: float, deceleration: float = 1.0) -> FloatArray:
+        """Safe command on a non-finite state."""
+        u = np.array([max(0.0, float(self.buffer.last[0]) - deceleration * self.settings.Ts),
+                      0.0])
+        self.buffer.push(t, u)
+        return u
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="40 s of driving instead of a lap")
+    ap.add_argument("--no-dompc", action="store_true", help="skip the do-mpc comparison")
+    ap.add_argument("--json", help="also write the results here")
+    args = ap.parse_args(argv)
+    duration = 40.0 if args.quick else None
+    out: dict[str, object] = {"machine_load": os.getloadavg()}
+
+    # 1. step time of the gray-box MPC with a 2000-point stand-in
+    gp = RbfSideslip.random(2000)
+    steps: dict[str, object] = {}
+    for lin in ("trajectory", "operating_point"):
+        st = MpcSettings(linearisation=lin)
+        log = _closed("graybox", st, gp, "haul-road", duration)
+        steps[f"graybox/{lin}"] = {**_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms),
+                                   "qp": _stats(log.qp_ms), "steps": len(log.step_ms)}
+        log = _closed("kinematic", st, None, "haul-road", duration)
+        steps[f"kinematic/{lin}"] = {**_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms),
+                                     "qp": _stats(log.qp_ms)}
+    try:
+        from adt.controller.sideslip import (
+            KERNEL_FORMAT,
+            KERNEL_FORMAT_VERSION,
+            SideslipRuntime,
+        )
+
+        n = 2000
+        arrays = {
+            "support": gp.Z, "weights": gp.w, "mean": np.array(0.0),
+            "length_scales": np.array([0.3, 0.1, 1.5]), "signal_variance": np.array(1.0),
+            "noise_variance": np.array(1e-3), "input_offset": np.zeros(3),
+            "input_scale": np.ones(3), "var_neg": np.zeros((1, n)), "var_pos": np.zeros((0, n)),
+            "box_min": gp.lo, "box_max": gp.hi,
+        }
+        rt = SideslipRuntime(arrays, {"format": KERNEL_FORMAT,
+                                      "format_version": KERNEL_FORMAT_VERSION})
+        log = _closed("graybox", MpcSettings(), rt, "haul-road", duration)
+        steps["graybox/trajectory/SideslipRuntime"] = {
+            **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms)}
+    except ImportError as exc:  # the runtime is another module's; the stand-in suffices
+        steps["graybox/trajectory/SideslipRuntime"] = f"not available: {exc}"
+    out["step"] = steps
+    print(json.dumps({"step": steps}, indent=1), file=sys.stderr)
+
+    # 2. do-mpc beside the LTV-MPC (kinematic model, same task)
+    if not args.no_dompc:
+        try:
+            st = MpcSettings()
+            vp = VehicleParams()
+            dm = DoMpcController(vp.kinematic(), st)
+            log = run_closed_loop(load_track("haul-road"), dm, DynamicTruck(vp),  # type: ignore[arg-type]
+                                  ClosedLoopSettings(duration=duration))
+            m = compute_metrics(log, st)
+            ltv = compute_metrics(_closed("kinematic", st, None, "haul-road", duration), st)
+            out["do_mpc"] = {
+                "do_mpc": {"step": _stats(log.step_ms), "cpu": _stats(log.step_cpu_ms),
+                           "lat_err_max_m": m.lat_err_max_m,
+                           "lat_err_mean_m": m.lat_err_mean_m, "completed": m.completed,
+                           "not_solved": m.infeasible_steps},
+                "ltv_kinematic": {"step_median_ms": ltv.solve_ms_median,
+                                  "step_p99_ms": ltv.solve_ms_p99,
+                                  "cpu_median_ms": ltv.solve_cpu_ms_median,
+                                  "cpu_p99_ms": ltv.solve_cpu_ms_p99,
+                                  "lat_err_max_m": ltv.lat_err_max_m,
+                                  "lat_err_mean_m": ltv.lat_err_mean_m},
+            }
+            out["do_mpc_speedup_median"] = float(np.median(log.step_ms)) / ltv.solve_ms_median
+        except ImportError as exc:
+            out["do_mpc"] = f"not available: {exc}"
+        print(json.dumps({"do_mpc": out["do_mpc"]}, indent=1), file=sys.stderr)
+
+    # 3. the whole evaluation of haul-road, three controllers, vs real time
+    vp = VehicleParams()
+    st = MpcSettings()
+    # training data: one lap of each white-box MPC's linearisation (truth alpha)
+    runs = [_closed("kinematic", MpcSettings(linearisation=lin), None, "haul-road", None)
+            for lin in ("trajectory", "operating_point")]
+    zs = np.vstack([np.asarray(r.state)[:, 3:6] for r in runs])
+    fitted = RbfSideslip.fit(zs, np.concatenate([np.asarray(r.alpha) for r in runs]), n=2000)
+    track = load_track("haul-road")
+    fields = ("lat_err_max_m", "lat_err_mean_m", "lat_err_rms_m", "lat_err_p95_m",
+              "solve_ms_median", "solve_ms_p99", "solve_cpu_ms_median", "solve_cpu_ms_p99",
+              "infeasible_steps", "out_of_domain_steps", "completed")
+    for lin in ("trajectory", "operating_point"):
+        st = MpcSettings(linearisation=lin)
+        t0 = time.perf_counter()
+        res = evaluate(track, sideslip_model=fitted, settings=st, plant_params=vp,
+                       closed_loop=ClosedLoopSettings(duration=duration))
+        wall = time.perf_counter() - t0
+        sim = sum(m.sim_s for m in res.metrics.values())
+        out[f"evaluate/{lin}"] = {
+            "wall_s": wall, "sim_s": sim, "realtime_factor": sim / wall,
+            "controllers": {k: {f: getattr(m, f) for f in fields}
+                            for k, m in res.metrics.items()},
+        }
+    print(json.dumps(out, indent=1, default=float))
+    if args.json:
+        with open(args.json, "w") as fh:
+            json.dump(out, fh, indent=1, default=float)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

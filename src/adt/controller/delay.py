@@ -1,0 +1,140 @@
+"""Dead-time compensation: the commands already sent, and the state they lead to.
+
+The plant applies a command sent at ``t_s`` from ``t_s + T_d`` on (the dead time acts before
+the actuator lags). At an MPC call at ``t`` the commands sent in ``(t - T_d - Ts, t)`` still
+decide the motion up to ``t + T_d``; the controller keeps them and predicts the state at
+``t + T_d`` with its own model, so its first optimised input acts on the state it was
+optimised for. All three MPCs use the same compensation (each with its own model).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+from numpy.typing import NDArray
+
+from adt.controller.models import PredictionModel
+from adt.vehicle.params import KinematicParams
+
+FloatArray = NDArray[np.float64]
+_EPS = 1e-9
+
+
+class CommandBuffer:
+    """The commands sent to the plant with their send times [s]."""
+
+    def __init__(self, t0: float, u0: FloatArray, keep: float = 3.0) -> None:
+        self._keep = keep
+        self._q: deque[tuple[float, float, float]] = deque()
+        self.reset(t0, u0)
+
+    def reset(self, t0: float, u0: FloatArray) -> None:
+        """Forget everything; ``u0`` (2,) counts as sent long before ``t0``."""
+        self._q.clear()
+        self._q.append((-math.inf, float(u0[0]), float(u0[1])))
+        self._t_last = t0
+
+    def push(self, t: float, u: FloatArray) -> None:
+        """Record ``u`` (2,) [m/s, rad/s] sent at ``t`` [s]."""
+        self._q.append((float(t), float(u[0]), float(u[1])))
+        while len(self._q) > 2 and self._q[1][0] < t - self._keep:
+            self._q.popleft()
+
+    @property
+    def last(self) -> FloatArray:
+        """The latest command sent (2,)."""
+        _, v, w = self._q[-1]
+        return np.array([v, w])
+
+    def segments(self, t: float, dead_time: float) -> list[tuple[float, float, float]]:
+        """The plant's inputs over ``[t, t + dead_time]``: (duration [s], v_d, omega_d)."""
+        if dead_time <= 0.0:
+            return []
+        start, end = t, t + dead_time
+        out: list[tuple[float, float, float]] = []
+        b = math.inf  # when the next (later) command takes over
+        for ts, v, w in reversed(self._q):
+            a = ts + dead_time
+            lo, hi = max(a, start), min(b, end)
+            if hi - lo > _EPS:
+                out.append((hi - lo, v, w))
+            if a <= start:
+                break
+            b = a
+        out.reverse()
+        return out
+
+
+def _rhs(p: KinematicParams, x: list[float], vd: float, wd: float, a: float,
+         a_yaw: float) -> list[float]:
+    """Eq. (2) for one state (pure Python: this runs a few times per call)."""
+    psi, phi, om, vx = x[2], x[3], x[4], x[5]
+    den = p.l2 + p.l1 * math.cos(phi)
+    return [
+        vx * math.cos(psi + a),
+        vx * math.sin(psi + a),
+        (math.sin(phi + a_yaw) * vx + p.l2 * om) / den,
+        om,
+        (-om + p.k_omega * wd) / p.T_omega,
+        (-vx + p.k_v * vd) / p.T_v,
+    ]
+
+
+def substeps(
+    segments: list[tuple[float, float, float]], substep: float = 0.25
+) -> list[tuple[float, float, float, float]]:
+    """The RK4 steps over the segments: (h [s], v_d, omega_d, tau at the step's start [s])."""
+    out: list[tuple[float, float, float, float]] = []
+    tau = 0.0
+    for dur, vd, wd in segments:
+        n = max(1, math.ceil(dur / substep - 1e-9))
+        h = dur / n
+        for _ in range(n):
+            out.append((h, vd, wd, tau))
+            tau += h
+    return out
+
+
+def predict_over_delay(
+    p: KinematicParams,
+    x: FloatArray,
+    steps: list[tuple[float, float, float, float]],
+    alpha: FloatArray,
+    alpha_yaw: FloatArray,
+) -> FloatArray:
+    """The state (6,) after the RK4 ``steps`` (from :func:`substeps`) from x (6,).
+
+    ``alpha``, ``alpha_yaw`` (n_steps,) [rad]: the sideslip in the velocity direction and in
+    the yaw equation, held over each step (the model's values at the step's start time,
+    queried by the caller in one batch with the horizon's points).
+    """
+    s = [float(a) for a in x]
+    for (h, vd, wd, _), a, ay in zip(steps, alpha.tolist(), alpha_yaw.tolist(), strict=True):
+        k1 = _rhs(p, s, vd, wd, a, ay)
+        k2 = _rhs(p, [si + 0.5 * h * ki for si, ki in zip(s, k1, strict=True)], vd, wd, a, ay)
+        k3 = _rhs(p, [si + 0.5 * h * ki for si, ki in zip(s, k2, strict=True)], vd, wd, a, ay)
+        k4 = _rhs(p, [si + h * ki for si, ki in zip(s, k3, strict=True)], vd, wd, a, ay)
+        s = [
+            si + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+            for si, a1, a2, a3, a4 in zip(s, k1, k2, k3, k4, strict=True)
+        ]
+    return np.array(s)
+
+
+def predict_with_model(
+    p: KinematicParams,
+    model: PredictionModel,
+    x: FloatArray,
+    segments: list[tuple[float, float, float]],
+    substep: float = 0.25,
+) -> tuple[FloatArray, int]:
+    """:func:`predict_over_delay` with the model's sideslip at the measured state x (6,) at
+    each step's start time; returns the state (6,) and the out-of-domain query count."""
+    steps = substeps(segments, substep)
+    if not steps:
+        return np.asarray(x, dtype=float).copy(), 0
+    pts = np.repeat(np.asarray(x, dtype=float)[None, :], len(steps), axis=0)
+    ss = model.sideslip(pts, np.array([st[3] for st in steps]))
+    return predict_over_delay(p, x, steps, ss.alpha, ss.alpha_yaw), ss.out_of_domain

@@ -1,0 +1,80 @@
+"""The library entry of ``adt evaluate``: several controllers, one plant, one track."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Literal
+
+from adt.controller.closed_loop import RunLog, StateEstimator, TruthFeedback, run_closed_loop
+from adt.controller.metrics import ControllerMetrics, compute_metrics
+from adt.controller.models import SideslipModel
+from adt.controller.mpc import LtvMpc, make_model
+from adt.controller.plant import Plant
+from adt.controller.reference import TrackLike
+from adt.controller.settings import ClosedLoopSettings, ControllerName, MpcSettings
+from adt.errors import ConfigError
+from adt.vehicle.params import VehicleParams
+
+CONTROLLERS: tuple[ControllerName, ...] = ("kinematic", "kinematic-slip", "graybox")
+
+
+@dataclass(frozen=True)
+class EvaluationResult:
+    """Per controller (in the order run): ``metrics`` and the ``logs`` (time series)."""
+
+    track: str
+    metrics: dict[str, ControllerMetrics]
+    logs: dict[str, RunLog] = field(repr=False)
+    settings: MpcSettings
+    closed_loop: ClosedLoopSettings
+    feedback: str
+
+
+def _default_plant(params: VehicleParams, dt: float) -> Plant:
+    from adt.vehicle.truck import DynamicTruck
+
+    return DynamicTruck(params, dt=dt)
+
+
+def evaluate(
+    track: TrackLike,
+    controllers: Sequence[str] = CONTROLLERS,
+    sideslip_model: SideslipModel | None = None,
+    settings: MpcSettings | None = None,
+    plant_params: VehicleParams | None = None,
+    feedback: Literal["truth"] | Callable[[], StateEstimator] = "truth",
+    closed_loop: ClosedLoopSettings | None = None,
+    plant_factory: Callable[[VehicleParams, float], Plant] | None = None,
+) -> EvaluationResult:
+    """Run each controller in closed loop on the same plant and track.
+
+    ``controllers``: names among kinematic, kinematic-slip, graybox (graybox needs
+    ``sideslip_model``). The MPC's model uses ``plant_params.kinematic()`` (Table I). The
+    plant is ``adt.vehicle.truck.DynamicTruck`` unless ``plant_factory(params, dt)`` says
+    otherwise; ``feedback`` is ``"truth"`` or a factory of a :class:`StateEstimator`.
+    """
+    mpc_settings = settings or MpcSettings()
+    cl = closed_loop or ClosedLoopSettings()
+    params = plant_params or VehicleParams()
+    make_plant = plant_factory or _default_plant
+    names = list(dict.fromkeys(controllers))
+    for n in names:
+        if n not in CONTROLLERS:
+            raise ConfigError(f"unknown controller '{n}': use {', '.join(CONTROLLERS)}")
+    if "graybox" in names and sideslip_model is None:
+        raise ConfigError("the graybox controller needs a sideslip model")
+    metrics: dict[str, ControllerMetrics] = {}
+    logs: dict[str, RunLog] = {}
+    for n in names:
+        model = make_model(n, mpc_settings, sideslip_model)  # type: ignore[arg-type]
+        mpc = LtvMpc(params.kinematic(), model, mpc_settings)
+        estimator = TruthFeedback() if feedback == "truth" else feedback()
+        log = run_closed_loop(track, mpc, make_plant(params, cl.plant_dt), cl, estimator)
+        logs[n] = log
+        metrics[n] = compute_metrics(log, mpc_settings)
+    return EvaluationResult(
+        track=str(getattr(track, "name", "track")), metrics=metrics, logs=logs,
+        settings=mpc_settings, closed_loop=cl,
+        feedback=feedback if isinstance(feedback, str) else "custom",
+    )

@@ -1,0 +1,246 @@
+"""The linear time-varying MPC of the paper's section IV.
+
+Each call: compensate the dead time (predict the state at ``t + T_d`` with the commands
+already sent), linearise the chosen model (analytic Jacobians of :mod:`adt.vehicle`) at the
+operating point or along the previous solution shifted by one sample, discretise every
+stage with ZOH at Ts (batched matrix exponential, with the affine term of a
+non-equilibrium linearisation point), update the fixed-structure OSQP problem and solve it
+warm-started. A QP that is not solved falls back to the previous plan, shifted.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from adt.controller.delay import CommandBuffer, predict_over_delay, substeps
+from adt.controller.discretise import zoh_affine
+from adt.controller.models import (
+    GrayBoxPrediction,
+    KinematicPrediction,
+    KinematicSlipPrediction,
+    PredictionModel,
+    SideslipModel,
+    linearise,
+)
+from adt.controller.qp import QpSolution, TrackingQp
+from adt.controller.settings import ControllerName, MpcSettings
+from adt.errors import ConfigError
+from adt.vehicle.params import KinematicParams
+
+FloatArray = NDArray[np.float64]
+NX, NU = 6, 2
+
+
+@dataclass(frozen=True)
+class MpcStep:
+    """The outcome of one call.
+
+    ``u`` (2,) the command sent [m/s, rad/s]; ``X`` (N, 6) predicted states at
+    ``t + T_d + k Ts`` (k = 1..N), ``U`` (N, 2) the plan; ``x0`` (6,) the delay-compensated
+    state; ``solved``: the QP was solved (else ``fallback``: the shifted previous plan or,
+    with no plan, the last command); ``slack_max`` [rad]; ``out_of_domain``: sideslip
+    queries clamped to the model's box; ``step_s`` wall time of the whole call [s],
+    ``step_cpu_s`` its CPU time on this thread [s] (blind to other processes on a busy
+    machine), ``qp_s`` OSQP's solve time [s], ``iterations``.
+    """
+
+    u: FloatArray
+    X: FloatArray
+    U: FloatArray
+    x0: FloatArray
+    solved: bool
+    fallback: bool
+    status: str
+    slack_max: float
+    out_of_domain: int
+    step_s: float
+    qp_s: float
+    iterations: int
+    step_cpu_s: float = 0.0
+
+
+def make_model(name: ControllerName, settings: MpcSettings,
+               sideslip: SideslipModel | None = None) -> PredictionModel:
+    """The prediction model of a controller name (``graybox`` needs ``sideslip``)."""
+    if name == "kinematic":
+        return KinematicPrediction()
+    if name == "kinematic-slip":
+        return KinematicSlipPrediction.from_settings(settings)
+    if name == "graybox":
+        if sideslip is None:
+            raise ConfigError("the graybox controller needs a sideslip model")
+        return GrayBoxPrediction(sideslip)
+    raise ConfigError(f"unknown controller '{name}': use kinematic, kinematic-slip or graybox")
+
+
+class LtvMpc:
+    """LTV-MPC for the front-axle tracking of the ADT.
+
+    ``params``: the kinematic model's parameters (Table I); ``model``: the prediction model;
+    ``settings``: :class:`MpcSettings`. Call :meth:`reset` before a run, then :meth:`step`
+    every ``settings.Ts`` seconds with the reference from :meth:`horizon_times`.
+    """
+
+    def __init__(self, params: KinematicParams, model: PredictionModel,
+                 settings: MpcSettings | None = None) -> None:
+        self.params = params
+        self.model = model
+        self.settings = settings or MpcSettings()
+        s = self.settings
+        self.dead_time = params.T_d if s.dead_time is None else s.dead_time
+        self._delay = self.dead_time if s.delay_compensation else 0.0
+        self._qp = TrackingQp(s)
+        self._tau: FloatArray = self._delay + s.Ts * np.arange(s.N, dtype=np.float64)
+        # (stage start times after the measurement [s])
+        self.buffer = CommandBuffer(0.0, np.zeros(NU))
+        self._plan_X: FloatArray | None = None
+        self._plan_U: FloatArray | None = None
+        self._plan_age = 0
+
+    @property
+    def name(self) -> str:
+        """The model's name."""
+        return self.model.name
+
+    def reset(self, t0: float, u0: FloatArray) -> None:
+        """Start a run at ``t0`` [s]; ``u0`` (2,) is what the plant has been receiving."""
+        self.buffer.reset(t0, np.asarray(u0, dtype=float))
+        self._plan_X = None
+        self._plan_U = None
+        self._plan_age = 0
+
+    def horizon_times(self) -> FloatArray:
+        """Times [s] from now of the predicted states x_1..x_N (N,)."""
+        s = self.settings
+        return self._delay + s.Ts * np.arange(1, s.N + 1, dtype=np.float64)
+
+    # -- the call ----------------------------------------------------------------------
+    def step(self, t: float, x: FloatArray, alpha: float, x_ref: FloatArray) -> MpcStep:
+        """One MPC call at time ``t`` [s] for the measured state x (6,), measured sideslip
+        ``alpha`` [rad] (used by kinematic-slip only) and reference x_ref (N, 6) at
+        :meth:`horizon_times`. Sends (records) and returns the command."""
+        t_start = time.perf_counter()
+        c_start = time.thread_time()
+        s = self.settings
+        p = self.params
+        x = np.asarray(x, dtype=float)
+        self.model.measure(x, alpha)
+        u_last = self.buffer.last
+        steps = substeps(self.buffer.segments(t, self._delay), s.delay_substep)
+        n_d = len(steps)
+        x_meas = np.repeat(x[None, :], n_d, axis=0)
+        tau_d = np.array([st[3] for st in steps])
+        plan = self._shifted_plan() if s.linearisation == "trajectory" else None
+        if plan is not None:
+            # every linearisation point is known before the delay prediction: one batched
+            # sideslip query for the dead-time steps and the N stages
+            xbar, ubar = plan
+            ss_all = self.model.sideslip(np.vstack([x_meas, xbar]),
+                                         np.concatenate([tau_d, self._tau]))
+            ss_d, ss = ss_all.split(n_d)
+            x0 = predict_over_delay(p, x, steps, ss_d.alpha, ss_d.alpha_yaw) if n_d else x
+        else:
+            ss_d = self.model.sideslip(x_meas, tau_d)
+            x0 = predict_over_delay(p, x, steps, ss_d.alpha, ss_d.alpha_yaw) if n_d else x
+            xbar, ubar = self._first_points(x0, u_last, x_ref)
+            ss = self.model.sideslip(xbar, self._tau[: xbar.shape[0]])
+        n_out = ss_d.out_of_domain + ss.out_of_domain
+        f, A, B = linearise(p, ss, xbar, ubar)
+        c = f - np.einsum("nij,nj->ni", A, xbar) - np.einsum("nij,nj->ni", B, ubar)
+        Ad, Bd, cd = zoh_affine(A, B, c, s.Ts)
+        if Ad.shape[0] == 1:
+            Ad = np.broadcast_to(Ad, (s.N, NX, NX))
+            Bd = np.broadcast_to(Bd, (s.N, NX, NU))
+            cd = np.broadcast_to(cd, (s.N, NX))
+        # a frame at the start position keeps the QP well scaled
+        origin = x0[:2].copy()
+        shift = np.zeros(NX)
+        shift[:2] = origin
+        cd_local = cd - shift + np.einsum("nij,j->ni", Ad, shift)
+        sol = self._qp.solve(x0 - shift, Ad, Bd, cd_local, x_ref - shift, u_last, origin)
+        return self._finish(t, t_start, c_start, x0, sol, shift, n_out)
+
+    def _shifted_plan(self) -> tuple[FloatArray, FloatArray] | None:
+        """The previous plan moved to this call: stage k's (xbar, ubar) is the previous
+        plan's (x_k, u_k) shifted by the plan's age (N, 6), (N, 2); None without a plan."""
+        if self._plan_X is None or self._plan_U is None:
+            return None
+        N = self.settings.N
+        a = self._plan_age
+        # the previous plan's x_{j} (j = 1..N) lies at its t + T_d + j Ts = now + T_d + (j - a) Ts
+        Xfull = np.vstack([self._plan_X, np.repeat(self._plan_X[-1:], a, axis=0)])
+        Ufull = np.vstack([self._plan_U, np.repeat(self._plan_U[-1:], a, axis=0)])
+        xbar = Xfull[a - 1 : a - 1 + N]
+        ubar = Ufull[a : a + N]
+        return xbar, ubar
+
+    def _first_points(self, x0: FloatArray, u_last: FloatArray,
+                      x_ref: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(xbar (n, 6), ubar (n, 2)): the operating point (n = 1) or, without a plan to
+        follow, the reference from the compensated state on (n = N)."""
+        s = self.settings
+        if s.linearisation == "operating_point":
+            return x0[None, :], u_last[None, :]
+        N = s.N
+        xbar = np.empty((N, NX))
+        ubar = np.empty((N, NU))
+        xbar[0] = x0
+        xbar[1:] = x_ref[: N - 1]
+        ubar[:, 0] = np.append(x_ref[: N - 1, 5], x_ref[N - 2, 5])
+        ubar[:, 1] = 0.0
+        return xbar, ubar
+
+    def _finish(self, t: float, t_start: float, c_start: float, x0: FloatArray,
+                sol: QpSolution,
+                shift: FloatArray, n_out: int) -> MpcStep:
+        s = self.settings
+        if sol.solved:
+            X = sol.X + shift
+            U = sol.U
+            self._plan_X, self._plan_U, self._plan_age = X, U, 1
+            u = U[0].copy()
+            fallback = False
+            slack = float(np.max(sol.slack))
+        else:
+            fallback = True
+            slack = 0.0
+            if self._plan_X is not None and self._plan_U is not None:
+                a = min(self._plan_age, s.N - 1)
+                u = self._plan_U[a].copy()
+                X, U = self._plan_X, self._plan_U
+                self._plan_age += 1
+            else:
+                u = self.buffer.last
+                X = np.repeat(x0[None, :], s.N, axis=0)
+                U = np.repeat(u[None, :], s.N, axis=0)
+        u = self._clip(u)
+        self.buffer.push(t, u)
+        return MpcStep(
+            u=u, X=X, U=U, x0=x0, solved=sol.solved, fallback=fallback, status=sol.status,
+            slack_max=slack, out_of_domain=n_out, step_s=time.perf_counter() - t_start,
+            qp_s=sol.solve_s, iterations=sol.iterations,
+            step_cpu_s=time.thread_time() - c_start,
+        )
+
+    def _clip(self, u: FloatArray) -> FloatArray:
+        s = self.settings
+        return np.array([
+            min(max(float(u[0]), s.v_d_min), s.v_d_max),
+            min(max(float(u[1]), -s.omega_d_max), s.omega_d_max),
+        ])
+
+    def safe_step(self, t: float, deceleration: float = 1.0) -> FloatArray:
+        """A safe command when the state is unusable: the speed command ramps down by
+        ``deceleration`` [m/s^2], the articulation rate is zero; recorded as sent.
+        Returns u (2,)."""
+        s = self.settings
+        v = max(s.v_d_min, float(self.buffer.last[0]) - deceleration * s.Ts)
+        u = np.array([v, 0.0])
+        self.buffer.push(t, u)
+        if self._plan_U is not None:
+            self._plan_age += 1
+        return u

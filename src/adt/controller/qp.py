@@ -1,0 +1,255 @@
+"""The LTV-MPC's quadratic programme in sparse form, built once and updated every step.
+
+Variables ``z = [x_1 .. x_N, u_0 .. u_{N-1}, s_1 .. s_N]`` (states as variables, so the
+sparsity never changes; ``x_0`` is the delay-compensated measurement). With
+``x_{k+1} = Ad_k x_k + Bd_k u_k + cd_k`` the QP is
+
+    min  sum_k ||x_k - x*_k||^2_Q + ||u_k - u_{k-1}||^2_R + w2 s_k^2 + w1 s_k
+    s.t. x_1 - Bd_0 u_0 = Ad_0 x_0 + cd_0,  x_{k+1} - Ad_k x_k - Bd_k u_k = cd_k,
+         -phi_max - s_k <= phi_k <= phi_max + s_k,  s_k >= 0,  u_min <= u_k <= u_max
+
+in OSQP's form ``1/2 z'Pz + q'z``, ``l <= Az <= u``. Ad_k and Bd_k are stored as dense
+blocks (explicit zeros included) so that ``update(Ax=...)`` only rewrites values.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+from adt.controller.settings import MpcSettings
+
+FloatArray = NDArray[np.float64]
+NX, NU = 6, 2
+_PHI = 3  # index of the articulation in the state
+_INF = np.inf
+
+
+@dataclass(frozen=True)
+class QpSolution:
+    """One solve: ``X`` (N, 6) predicted states x_1..x_N, ``U`` (N, 2) inputs u_0..u_{N-1},
+    ``slack`` (N,) [rad], ``solved`` (status is 'solved'), ``status`` text, ``iterations``,
+    ``solve_s`` OSQP's own solve time [s], ``wall_s`` update + solve wall time [s]."""
+
+    X: FloatArray
+    U: FloatArray
+    slack: FloatArray
+    solved: bool
+    status: str
+    iterations: int
+    solve_s: float
+    wall_s: float
+
+
+class TrackingQp:
+    """The fixed-structure QP of the LTV-MPC (see the module docstring)."""
+
+    def __init__(self, settings: MpcSettings) -> None:
+        self.settings = settings
+        N = settings.N
+        self.N = N
+        self._ix = 0
+        self._iu = NX * N
+        self._is = (NX + NU) * N
+        self.nz = (NX + NU + 1) * N
+        self._P = self._build_cost()
+        self._build_constraints()
+        q = np.zeros(self.nz)
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            self._P,
+            q,
+            self._A,
+            self._l,
+            self._u,
+            eps_abs=settings.osqp_eps_abs,
+            eps_rel=settings.osqp_eps_rel,
+            max_iter=settings.osqp_max_iter,
+            polishing=settings.osqp_polish,
+            check_termination=settings.osqp_check_termination,
+            adaptive_rho_interval=settings.osqp_adaptive_rho_interval,
+            warm_starting=True,
+            verbose=False,
+        )
+        self._z_prev: FloatArray | None = None
+        self._y_prev: FloatArray | None = None
+
+    # -- structure ---------------------------------------------------------------------
+    def _build_cost(self) -> sp.csc_matrix:
+        s = self.settings
+        N = self.N
+        q = np.asarray(s.q_diag) + s.state_regularisation
+        px = np.tile(2.0 * q, N)
+        r = 2.0 * np.asarray(s.r_diag)
+        # sum_{k=0}^{N-1} (u_k - u_{k-1})' R (u_k - u_{k-1}), u_{-1} given (linear term)
+        main = np.full(N, 2.0)
+        main[-1] = 1.0
+        Pu_scalar = sp.diags([main, -np.ones(N - 1)], [0, 1], shape=(N, N))
+        Pu = sp.kron(Pu_scalar, sp.diags(r))
+        ps = np.full(N, 2.0 * s.slack_quadratic)
+        P = sp.block_diag([sp.diags(px), Pu, sp.diags(ps)], format="csc")
+        return sp.triu(P, format="csc")
+
+    def _build_constraints(self) -> None:
+        s = self.settings
+        N = self.N
+        rows: list[NDArray[np.int64]] = []
+        cols: list[NDArray[np.int64]] = []
+        vals: list[FloatArray] = []
+
+        def add(r: NDArray[Any], c: NDArray[Any], v: NDArray[Any]) -> None:
+            rows.append(np.asarray(r, dtype=np.int64).ravel())
+            cols.append(np.asarray(c, dtype=np.int64).ravel())
+            vals.append(np.asarray(v, dtype=float).ravel())
+
+        k = np.arange(N)
+        # dynamics rows 6k..6k+5: +I on x_{k+1}
+        i6 = np.arange(NX)
+        add((NX * k[:, None] + i6).ravel(), (self._ix + NX * k[:, None] + i6).ravel(),
+            np.ones(N * NX))
+        n_static = N * NX
+        # -Ad_k on x_k for k >= 1, dense 6x6 blocks (stage-major, row-major inside)
+        kk = np.arange(1, N)
+        r_ad = NX * kk[:, None, None] + i6[None, :, None] + 0 * i6[None, None, :]
+        c_ad = self._ix + NX * (kk[:, None, None] - 1) + 0 * i6[None, :, None] + i6
+        add(r_ad, c_ad, np.full(r_ad.size, np.nan))
+        self._ad_slice = slice(n_static, n_static + r_ad.size)
+        # -Bd_k on u_k for k >= 0, dense 6x2 blocks
+        j2 = np.arange(NU)
+        r_bd = NX * k[:, None, None] + i6[None, :, None] + 0 * j2[None, None, :]
+        c_bd = self._iu + NU * k[:, None, None] + 0 * i6[None, :, None] + j2
+        start = self._ad_slice.stop
+        add(r_bd, c_bd, np.full(r_bd.size, np.nan))
+        self._bd_slice = slice(start, start + r_bd.size)
+        row = NX * N
+        # phi_k - s_k <= phi_max ; phi_k + s_k >= -phi_max
+        phi_cols = self._ix + NX * k + _PHI
+        s_cols = self._is + k
+        add(row + k, phi_cols, np.ones(N))
+        add(row + k, s_cols, -np.ones(N))
+        add(row + N + k, phi_cols, np.ones(N))
+        add(row + N + k, s_cols, np.ones(N))
+        row += 2 * N
+        # input bounds, slack >= 0
+        add(row + np.arange(NU * N), self._iu + np.arange(NU * N), np.ones(NU * N))
+        row += NU * N
+        add(row + k, s_cols, np.ones(N))
+        row += N
+        r_all = np.concatenate(rows)
+        c_all = np.concatenate(cols)
+        v_all = np.concatenate(vals)
+        ids = np.arange(1, v_all.size + 1, dtype=float)
+        A_ids = sp.csc_matrix((ids, (r_all, c_all)), shape=(row, self.nz))
+        A_ids.sort_indices()
+        if A_ids.nnz != v_all.size:
+            raise RuntimeError("duplicate entries in the QP constraint pattern")
+        self._perm = A_ids.data.astype(np.int64) - 1
+        self._coo_vals = np.where(np.isnan(v_all), 0.0, v_all)
+        self._A = sp.csc_matrix(
+            (self._coo_vals[self._perm], A_ids.indices.copy(), A_ids.indptr.copy()),
+            shape=A_ids.shape,
+        )
+        self._l = np.zeros(row)
+        self._u = np.zeros(row)
+        r = NX * N
+        self._l[r : r + N] = -_INF
+        self._u[r : r + N] = s.phi_max
+        self._l[r + N : r + 2 * N] = -s.phi_max
+        self._u[r + N : r + 2 * N] = _INF
+        r += 2 * N
+        self._l[r : r + NU * N] = np.tile([s.v_d_min, -s.omega_d_max], N)
+        self._u[r : r + NU * N] = np.tile([s.v_d_max, s.omega_d_max], N)
+        r += NU * N
+        self._l[r : r + N] = 0.0
+        self._u[r : r + N] = _INF
+        self._n_dyn = NX * N
+
+    @property
+    def constraint_matrix(self) -> sp.csc_matrix:
+        """The constraint matrix with the values of the last update (for tests)."""
+        return self._A
+
+    # -- per step ----------------------------------------------------------------------
+    def solve(
+        self,
+        x0: FloatArray,
+        Ad: FloatArray,
+        Bd: FloatArray,
+        cd: FloatArray,
+        x_ref: FloatArray,
+        u_prev: FloatArray,
+        origin: FloatArray | None = None,
+    ) -> QpSolution:
+        """Update the values and solve.
+
+        x0 (6,) initial state, Ad (N, 6, 6), Bd (N, 6, 2), cd (N, 6), x_ref (N, 6) the
+        reference for x_1..x_N, u_prev (2,) the input before u_0 (for the rate cost), all in
+        a frame whose origin is ``origin`` (2,) [m] in absolute coordinates (positions near
+        zero keep the QP well scaled; the warm start is moved between frames).
+        """
+        org = np.zeros(2) if origin is None else np.asarray(origin, dtype=float)
+        t0 = time.perf_counter()
+        s = self.settings
+        N = self.N
+        vals = self._coo_vals
+        vals[self._ad_slice] = -Ad[1:].ravel()
+        vals[self._bd_slice] = -Bd.ravel()
+        Ax = vals[self._perm]
+        beq = cd.copy()
+        beq[0] += Ad[0] @ x0
+        beq = beq.ravel()
+        self._l[: self._n_dyn] = beq
+        self._u[: self._n_dyn] = beq
+        q = np.zeros(self.nz)
+        Q = np.asarray(s.q_diag) + s.state_regularisation
+        q[: NX * N] = (-2.0 * Q * x_ref).ravel()
+        q[self._iu : self._iu + NU] = -2.0 * np.asarray(s.r_diag) * u_prev
+        q[self._is :] = s.slack_linear
+        self._solver.update(q=q, l=self._l, u=self._u, Ax=Ax)
+        if self._z_prev is not None:
+            zw = self._shift(self._z_prev)
+            xw = zw[: NX * N].reshape(N, NX)
+            xw[:, :2] -= org
+            self._solver.warm_start(x=zw, y=self._y_prev)
+        res = self._solver.solve(raise_error=False)
+        wall = time.perf_counter() - t0
+        info = res.info
+        solved = int(info.status_val) == int(osqp.SolverStatus.OSQP_SOLVED)
+        z = np.asarray(res.x, dtype=float)
+        if solved and np.all(np.isfinite(z)):
+            self._z_prev = z.copy()
+            self._z_prev[: NX * N].reshape(N, NX)[:, :2] += org
+            self._y_prev = np.asarray(res.y, dtype=float).copy()
+        else:
+            solved = False
+            z = np.full(self.nz, np.nan)
+        return QpSolution(
+            X=z[: NX * N].reshape(N, NX),
+            U=z[self._iu : self._is].reshape(N, NU),
+            slack=z[self._is :],
+            solved=solved,
+            status=str(info.status),
+            iterations=int(info.iter),
+            solve_s=float(info.solve_time),
+            wall_s=wall,
+        )
+
+    def _shift(self, z: FloatArray) -> FloatArray:
+        """The previous solution moved one stage ahead (the last stage repeated)."""
+        N = self.N
+        X = z[: NX * N].reshape(N, NX)
+        U = z[self._iu : self._is].reshape(N, NU)
+        S = z[self._is :]
+        return np.concatenate(
+            [
+                np.vstack([X[1:], X[-1:]]).ravel(),
+                np.vstack([U[1:], U[-1:]]).ravel(),
+                np.append(S[1:], S[-1]),
+            ]
+        )

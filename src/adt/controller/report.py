@@ -1,0 +1,127 @@
+"""The evaluation report folder: metrics JSON, the paper's Figs. 8 and 9, paths, summary.
+
+``write_report(result, out)`` writes
+
+- ``metrics.json``: per controller the :class:`ControllerMetrics`, plus the settings;
+- ``timeseries.json``: per controller t [s], s [m], lateral error [m] (the figures' data);
+- ``lateral_error.png``: lateral error along the route for all controllers (Fig. 8);
+- ``lateral_error_box.png``: box plot of the absolute lateral error (Fig. 9);
+- ``paths.png``: the driven paths over the reference;
+- ``summary.md``: a short table.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from adt.controller.evaluate import EvaluationResult
+from adt.controller.reference import TrackLike
+
+_COLUMNS = (
+    ("lat_err_max_m", "max |e| [m]", "{:.2f}"),
+    ("lat_err_mean_m", "mean |e| [m]", "{:.2f}"),
+    ("lat_err_rms_m", "RMS e [m]", "{:.2f}"),
+    ("lat_err_p95_m", "p95 |e| [m]", "{:.2f}"),
+    ("heading_err_max_deg", "max heading err [deg]", "{:.1f}"),
+    ("solve_ms_median", "step median [ms]", "{:.2f}"),
+    ("solve_ms_p99", "step p99 [ms]", "{:.2f}"),
+    ("infeasible_steps", "infeasible", "{}"),
+    ("fallback_steps", "fallback", "{}"),
+    ("out_of_domain_steps", "out of domain", "{}"),
+    ("constraint_violations", "violations", "{}"),
+    ("completed", "completed", "{}"),
+)
+
+
+def summary_table(result: EvaluationResult) -> str:
+    """The metrics as a Markdown table (one row per controller)."""
+    head = "| controller | " + " | ".join(c[1] for c in _COLUMNS) + " |"
+    sep = "| --- " * (len(_COLUMNS) + 1) + "|"
+    rows = [head, sep]
+    for name, m in result.metrics.items():
+        d = m.model_dump()
+        rows.append(f"| {name} | " + " | ".join(fmt.format(d[k]) for k, _, fmt in _COLUMNS)
+                    + " |")
+    return "\n".join(rows)
+
+
+def write_report(result: EvaluationResult, out: Path, track: TrackLike | None = None) -> Path:
+    """Write the report folder ``out`` (created if needed); returns it."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    payload = {
+        "track": result.track,
+        "feedback": result.feedback,
+        "controllers": {k: m.model_dump() for k, m in result.metrics.items()},
+        "mpc_settings": result.settings.model_dump(),
+        "closed_loop_settings": result.closed_loop.model_dump(),
+    }
+    (out / "metrics.json").write_text(json.dumps(payload, indent=2, allow_nan=True) + "\n")
+    series = {
+        k: {"t": log.t, "s": log.s, "lateral_error": log.lateral_error}
+        for k, log in result.logs.items()
+    }
+    (out / "timeseries.json").write_text(json.dumps(series) + "\n")
+
+    names = list(result.logs)
+    fig, ax = plt.subplots(figsize=(9, 3.5))
+    for k in names:
+        log = result.logs[k]
+        ax.plot(log.s, log.lateral_error, label=k, lw=1.0)
+    ax.axhline(0.0, color="k", lw=0.5)
+    ax.set_xlabel("arc length s [m]")
+    ax.set_ylabel("lateral error [m]")
+    ax.set_title(f"Lateral error of the front axle, {result.track}")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "lateral_error.png", dpi=120)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(5, 3.5))
+    data = [np.abs(np.asarray(result.logs[k].lateral_error)) for k in names]
+    ax.boxplot(data, tick_labels=names)
+    ax.set_ylabel("|lateral error| [m]")
+    ax.set_title("Absolute lateral error")
+    ax.grid(alpha=0.3, axis="y")
+    fig.tight_layout()
+    fig.savefig(out / "lateral_error_box.png", dpi=120)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(7, 7))
+    if track is not None:
+        ax.plot(track.x, track.y, "k--", lw=1.0, label="reference")
+    for k in names:
+        st = np.asarray(result.logs[k].state).reshape(-1, 6)
+        ax.plot(st[:, 0], st[:, 1], lw=1.0, label=k)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "paths.png", dpi=120)
+    plt.close(fig)
+
+    lines = [
+        f"# Closed-loop evaluation: {result.track}",
+        "",
+        f"Feedback: {result.feedback}; linearisation: {result.settings.linearisation}; "
+        f"kinematic-slip hold: {result.settings.slip_hold}; Ts = {result.settings.Ts} s, "
+        f"N = {result.settings.N}.",
+        "",
+        summary_table(result),
+        "",
+        "Figures: `lateral_error.png` (Fig. 8), `lateral_error_box.png` (Fig. 9), `paths.png`.",
+        "",
+    ]
+    (out / "summary.md").write_text("\n".join(lines))
+    return out

@@ -1,0 +1,124 @@
+"""Settings of the LTV-MPC and the closed-loop evaluation (frozen pydantic models).
+
+Defaults are the paper's Table I (Shahirpour et al., "Gray-Box MPC for ADTs via GP learning
+of sideslip"); angles are stored in radians, the degree values of Table I in the comments.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+Linearisation = Literal["operating_point", "trajectory"]
+"""Where the model is linearised: at the current (delay-compensated) operating point for the
+whole horizon, as the paper does, or stage by stage along the previous solution's trajectory
+shifted by one sample."""
+
+SlipHold = Literal["constant", "velocity", "decay", "ratio"]
+"""How the kinematic-slip MPC holds the measured sideslip over its horizon (see
+:mod:`adt.controller.models`): ``constant`` in eq. (2) as written (the paper's literal
+reading; oscillates at 4-5 m/s), ``velocity`` in the velocity direction only, ``decay``
+fading to zero with ``slip_decay_s``, ``ratio`` as a fraction of the articulation."""
+
+ControllerName = Literal["kinematic", "kinematic-slip", "graybox"]
+
+
+class MpcSettings(BaseModel):
+    """Everything the LTV-MPC needs besides the vehicle parameters."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    Ts: float = Field(0.3, gt=0, description="sample time [s] (Table I)")
+    N: int = Field(20, ge=2, le=200, description="horizon length [samples] (Table I)")
+    q_diag: tuple[float, float, float, float, float, float] = Field(
+        (100.0, 100.0, 0.0, 0.0, 0.0, 0.0),
+        description="state weights Q on [x1, y1, psi1, phi, omega, vx] (Table I)",
+    )
+    r_diag: tuple[float, float] = Field(
+        (1.0, 1.0), description="input-rate weights R on [v_d, omega_d] (Table I)"
+    )
+    state_regularisation: float = Field(
+        1e-6, ge=0, description="tiny weight added to every state so P keeps a fixed pattern"
+    )
+    phi_max: float = Field(
+        math.radians(42.0), gt=0, lt=math.pi / 2, description="|phi| bound [rad] (42 deg), soft"
+    )
+    omega_d_max: float = Field(
+        math.radians(12.0), gt=0, description="|omega_d| bound [rad/s] (12 deg/s)"
+    )
+    v_d_max: float = Field(8.0, gt=0, description="|v_d| bound [m/s] (Table I)")
+    v_d_min: float = Field(
+        0.0, description="lowest speed command [m/s]: forward driving only by default"
+    )
+    slack_quadratic: float = Field(
+        1e5, gt=0, description="quadratic weight on the phi-bound slack [1/rad^2]"
+    )
+    slack_linear: float = Field(
+        1e4, ge=0, description="linear (exact-penalty) weight on the phi-bound slack [1/rad]"
+    )
+    linearisation: Linearisation = Field(
+        "trajectory", description="linearisation point; 'trajectory' measured better"
+    )
+    delay_compensation: bool = Field(
+        True, description="predict the state over the dead time with the commands already sent"
+    )
+    dead_time: float | None = Field(
+        None, ge=0, description="dead time the MPC compensates [s]; None: the params' T_d"
+    )
+    delay_substep: float = Field(
+        0.25, gt=0, description="RK4 step over the dead-time prediction [s]"
+    )
+    slip_hold: SlipHold = Field(
+        "decay", description="how the kinematic-slip MPC holds the measured alpha"
+    )
+    slip_decay_s: float = Field(
+        0.5, gt=0, description="time constant of slip_hold='decay' [s] (T_omega)"
+    )
+    slip_ratio_phi_eps: float = Field(
+        math.radians(3.0), gt=0, description="regularisation of slip_hold='ratio' [rad]"
+    )
+    osqp_eps_abs: float = Field(1e-4, gt=0, description="OSQP absolute tolerance")
+    osqp_eps_rel: float = Field(1e-4, gt=0, description="OSQP relative tolerance")
+    osqp_max_iter: int = Field(4000, ge=10, description="OSQP iteration limit")
+    osqp_polish: bool = Field(False, description="OSQP solution polishing")
+    osqp_check_termination: int = Field(
+        10, ge=1, description="OSQP checks convergence every n iterations"
+    )
+    osqp_adaptive_rho_interval: int = Field(
+        25, ge=1,
+        description="OSQP rho update interval [iterations]; fixed, because OSQP's automatic "
+        "choice depends on measured times and makes closed loops irreproducible",
+    )
+
+    @model_validator(mode="after")
+    def _check_bounds(self) -> MpcSettings:
+        if self.v_d_min >= self.v_d_max:
+            raise ValueError(f"v_d_min ({self.v_d_min}) must be below v_d_max ({self.v_d_max})")
+        if self.v_d_min < -self.v_d_max:
+            raise ValueError(f"v_d_min ({self.v_d_min}) must be >= -v_d_max ({-self.v_d_max})")
+        return self
+
+
+class ClosedLoopSettings(BaseModel):
+    """How the closed loop is run and judged."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    plant_dt: float = Field(0.01, gt=0, le=0.01, description="plant integration step [s]")
+    log_every: int = Field(5, ge=1, description="record the plant every n plant steps")
+    duration: float | None = Field(
+        None, gt=0, description="simulated time [s]; None: one lap / the whole open track"
+    )
+    laps: float = Field(1.0, gt=0, description="laps of a closed track when duration is None")
+    diverged_lateral_error: float = Field(
+        15.0, gt=0, description="a run stops as diverged beyond this lateral error [m]"
+    )
+    diverged_heading_error: float = Field(
+        math.radians(90.0), gt=0,
+        description="a run stops as diverged (spun out) beyond this heading error [rad]",
+    )
+    safe_deceleration: float = Field(
+        1.0, gt=0, description="speed-command ramp-down on a NaN state [m/s^2]"
+    )

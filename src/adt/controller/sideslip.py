@@ -1,0 +1,257 @@
+"""The sideslip runtime: GP mean, variance and gradient from kernel data, numpy only.
+
+This module runs on the truck's computer: it imports neither torch nor ``adt.gp_training``
+and defines the kernel-data format that ``gp_training`` writes.
+
+Kernel data: ``kernel.npz`` (loaded with ``allow_pickle=False``) with
+
+==================  =========  ====================================================
+name                shape      meaning
+==================  =========  ====================================================
+support             (n, 3)     support / inducing points (phi [rad], omega [rad/s], vx [m/s])
+weights             (n,)       alpha_w = (K + s^2 I)^-1 (y - m) (or the SGPR equivalent)
+mean                ()         constant prior mean m [rad]
+length_scales       (3,)       ARD length scales, in standardised input units
+signal_variance     ()         sigma_F^2 [rad^2]
+noise_variance      ()         s^2 [rad^2]
+input_offset        (3,)       standardisation: z_std = (z - input_offset) / input_scale
+input_scale         (3,)
+var_neg             (p, n)     latent variance = sigma_F^2 - |var_neg k|^2 + |var_pos k|^2
+var_pos             (q, n)     (exact GP: var_neg = L^-1, q = 0; SGPR: Lu^-1, LB^-1 Lu^-1)
+box_min, box_max    (3,)       the training inputs' range
+==================  =========  ====================================================
+
+plus ``kernel.json`` with at least ``format`` and ``format_version``.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from adt.errors import KernelDataError
+
+FloatArray = NDArray[np.float64]
+
+KERNEL_FORMAT = "adt.sideslip-kernel"
+KERNEL_FORMAT_VERSION = 1
+NPZ_NAME = "kernel.npz"
+JSON_NAME = "kernel.json"
+
+#: name -> number of dimensions ("n" rows must agree between support, weights, var_*).
+ARRAYS: dict[str, int] = {
+    "support": 2, "weights": 1, "mean": 0, "length_scales": 1, "signal_variance": 0,
+    "noise_variance": 0, "input_offset": 1, "input_scale": 1, "var_neg": 2, "var_pos": 2,
+    "box_min": 1, "box_max": 1,
+}
+
+
+class _Registry(Protocol):
+    def resolve(self, ref: str) -> Any: ...
+    def read(self, version: Any, name: str) -> bytes: ...
+
+
+def _check(arrays: Mapping[str, np.ndarray], where: str) -> None:
+    missing = sorted(set(ARRAYS) - set(arrays))
+    if missing:
+        raise KernelDataError(f"{where}: missing array(s) {', '.join(missing)}")
+    for name, ndim in ARRAYS.items():
+        a = arrays[name]
+        if a.ndim != ndim or not np.all(np.isfinite(a)):
+            raise KernelDataError(f"{where}: '{name}' must be a finite {ndim}-d array, "
+                                  f"got shape {a.shape}")
+    n = arrays["support"].shape[0]
+    shapes_ok = (
+        arrays["support"].shape[1] == 3 and arrays["weights"].shape == (n,)
+        and arrays["var_neg"].shape[1] == n and arrays["var_pos"].shape[1] == n
+        and all(arrays[k].shape == (3,) for k in
+                ("length_scales", "input_offset", "input_scale", "box_min", "box_max"))
+    )
+    if not shapes_ok:
+        raise KernelDataError(
+            f"{where}: inconsistent shapes " +
+            ", ".join(f"{k}={arrays[k].shape}" for k in ARRAYS)
+        )
+    if np.any(arrays["length_scales"] <= 0) or np.any(arrays["input_scale"] <= 0):
+        raise KernelDataError(f"{where}: length scales and input scales must be > 0")
+
+
+class SideslipRuntime:
+    """alpha = g(phi, omega, vx) from kernel data: mean, variance, gradient, domain box.
+
+    z is (3,) or (b, 3) of (phi [rad], omega [rad/s], vx [m/s]); alpha in rad. The one-point
+    methods reuse internal buffers: one instance must not be shared between threads.
+    """
+
+    def __init__(self, arrays: Mapping[str, np.ndarray], metadata: Mapping[str, Any]) -> None:
+        a = {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items() if k in ARRAYS}
+        _check(a, "kernel data")
+        fmt = metadata.get("format")
+        ver = metadata.get("format_version")
+        if fmt != KERNEL_FORMAT or not isinstance(ver, int) or ver > KERNEL_FORMAT_VERSION:
+            raise KernelDataError(
+                f"kernel.json: format {fmt!r} version {ver!r} is not "
+                f"{KERNEL_FORMAT!r} <= {KERNEL_FORMAT_VERSION}"
+            )
+        self.metadata: dict[str, Any] = dict(metadata)
+        self.support: FloatArray = a["support"]
+        self.prior_mean = float(a["mean"])
+        self.signal_variance = float(a["signal_variance"])
+        self.noise_variance = float(a["noise_variance"])
+        self.box: tuple[FloatArray, FloatArray] = (a["box_min"], a["box_max"])
+        # z -> u = (z - offset) / (input_scale * length_scales);
+        # k_i(z) = exp(-|u|^2 / 2) * exp(xa_i . [u, 1]) with xa_i = [xu_i, log sf^2 - |xu_i|^2/2]:
+        # one matrix product and one exp per call; the factor exp(-|u|^2/2) is applied to the
+        # reduced results only. wx_i = w_i [xu_i, 1] gives the gradient and the mean at once.
+        self._offset = a["input_offset"]
+        self._cscale = a["input_scale"] * a["length_scales"]
+        xu = (self.support - self._offset) / self._cscale
+        c = math.log(self.signal_variance) - 0.5 * (xu**2).sum(axis=1)
+        self._xa = np.ascontiguousarray(np.column_stack([xu, c]))
+        self._xaT = np.ascontiguousarray(self._xa.T)
+        self._w = np.ascontiguousarray(a["weights"])
+        self._wx = np.ascontiguousarray(self._w[:, None] * np.column_stack([xu, np.ones(len(c))]))
+        self._wxT = np.ascontiguousarray(self._wx.T)  # (4, n): row-major matvecs are fastest
+        self._var_neg = np.ascontiguousarray(a["var_neg"])
+        self._var_pos = np.ascontiguousarray(a["var_pos"])
+        self._buf = np.empty(self._w.shape[0])
+        self._u1 = np.ones(4)
+        # xa . [u, 1] <= |u|^2 / 2 + log sf^2: beyond this |u|^2 exp() could overflow, so the
+        # direct form exp(xa . [u, 1] - |u|^2 / 2) is used there
+        self._u2_max = 1200.0 - 2.0 * abs(math.log(self.signal_variance))
+
+    # ---- loading ---------------------------------------------------------------------------
+    @classmethod
+    def from_bytes(cls, npz: bytes, meta: bytes) -> SideslipRuntime:
+        """From the bytes of ``kernel.npz`` and ``kernel.json``."""
+        try:
+            with np.load(io.BytesIO(npz), allow_pickle=False) as f:
+                arrays = {k: f[k] for k in f.files}
+        except (ValueError, OSError, EOFError) as exc:
+            raise KernelDataError(f"{NPZ_NAME}: not a readable npz file ({exc})") from exc
+        try:
+            metadata = json.loads(meta.decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise KernelDataError(f"{JSON_NAME}: not valid JSON ({exc})") from exc
+        if not isinstance(metadata, dict):
+            raise KernelDataError(f"{JSON_NAME}: must hold a JSON object")
+        return cls(arrays, metadata)
+
+    @classmethod
+    def from_files(cls, npz_path: str | Path, json_path: str | Path) -> SideslipRuntime:
+        """From ``kernel.npz`` and ``kernel.json`` on disk."""
+        try:
+            npz, meta = Path(npz_path).read_bytes(), Path(json_path).read_bytes()
+        except OSError as exc:
+            raise KernelDataError(f"cannot read kernel data: {exc}") from exc
+        return cls.from_bytes(npz, meta)
+
+    @classmethod
+    def from_registry(cls, registry: _Registry, ref: str) -> SideslipRuntime:
+        """From a registry version (``v3``, ``3`` or an alias)."""
+        version = registry.resolve(ref)
+        return cls.from_bytes(registry.read(version, NPZ_NAME), registry.read(version, JSON_NAME))
+
+    @property
+    def n_support(self) -> int:
+        """Number of support (or inducing) points."""
+        return int(self._w.shape[0])
+
+    # ---- evaluation ------------------------------------------------------------------------
+    def _scaled(self, z: FloatArray) -> FloatArray:
+        return (z - self._offset) / self._cscale
+
+    def _exp_part(self, z: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(exp(xa . [u, 1]) (b, n), u (b, 3), exp(-|u|^2/2) (b,)) for a batch z (b, 3)."""
+        u = self._scaled(z)
+        u2 = (u * u).sum(axis=1)
+        e = u @ self._xaT[:3]
+        e += self._xaT[3]
+        if np.any(u2 > self._u2_max):  # far outside the data: fold the factor in first
+            e -= 0.5 * u2[:, None]
+            return np.exp(e, out=e), u, np.ones_like(u2)
+        return np.exp(e, out=e), u, np.exp(-0.5 * u2)
+
+    def _one(self, z: FloatArray) -> tuple[FloatArray, FloatArray, float] | None:
+        """(exp part (n,) in the buffer, u (3,), factor) for one point; None when far out."""
+        if z.shape != (3,):
+            raise ValueError(f"z must have shape (3,) or (b, 3), got {z.shape}")
+        u1 = self._u1
+        u = u1[:3]
+        np.subtract(z, self._offset, out=u)
+        np.divide(u, self._cscale, out=u)
+        u2 = float(u @ u)
+        if u2 > self._u2_max:
+            return None
+        e = np.dot(u1, self._xaT, out=self._buf)
+        return np.exp(e, out=e), u, math.exp(-0.5 * u2)
+
+    def kernel_vector(self, z: ArrayLike) -> FloatArray:
+        """k(z, support): (n,) for z (3,), (b, n) for z (b, 3)."""
+        zz = np.asarray(z, dtype=np.float64)
+        e, _, f = self._exp_part(_batch(zz) if zz.ndim == 2 else zz[None, :])
+        e *= f[:, None]
+        return e[0] if zz.ndim == 1 else e
+
+    def mean(self, z: ArrayLike) -> FloatArray:
+        """Posterior mean alpha [rad]: () for z (3,), (b,) for z (b, 3)."""
+        zz = np.asarray(z, dtype=np.float64)
+        if zz.ndim == 1:
+            one = self._one(zz)
+            if one is not None:
+                e1, _, f1 = one
+                return np.asarray(self.prior_mean + f1 * float(e1 @ self._w))
+            return np.asarray(self.mean(zz[None, :])[0])
+        e, _, f = self._exp_part(_batch(zz))
+        return np.asarray(self.prior_mean + f * (e @ self._w))
+
+    def variance(self, z: ArrayLike) -> FloatArray:
+        """Latent posterior variance [rad^2] (no noise term): () for (3,), (b,) for (b, 3)."""
+        zz = np.asarray(z, dtype=np.float64)
+        kt = np.atleast_2d(self.kernel_vector(zz)).T
+        v = self.signal_variance - ((self._var_neg @ kt) ** 2).sum(axis=0)
+        if self._var_pos.shape[0]:
+            v = v + ((self._var_pos @ kt) ** 2).sum(axis=0)
+        v = np.maximum(v, 0.0)
+        return np.asarray(v[0]) if zz.ndim == 1 else v
+
+    def mean_and_gradient(self, z: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """(alpha, d alpha / d z): ((), (3,)) for z (3,), ((b,), (b, 3)) for z (b, 3).
+
+        The gradient is per (phi, omega, vx): [1, s, s/m].
+        """
+        zz = np.asarray(z, dtype=np.float64)
+        if zz.ndim == 1:
+            one = self._one(zz)
+            if one is not None:
+                e, u, f = one
+                r = self._wxT @ e  # (4,): sum_i k_i w_i xu_i, sum_i k_i w_i (without f)
+                r *= f
+                g = (r[:3] - u * r[3]) / self._cscale
+                return np.asarray(self.prior_mean + r[3]), g
+            m, g2 = self.mean_and_gradient(zz[None, :])
+            return np.asarray(m[0]), g2[0]
+        e, ub, fb = self._exp_part(_batch(zz))
+        r = e @ self._wx
+        r *= fb[:, None]
+        gb = (r[:, :3] - ub * r[:, 3:4]) / self._cscale
+        return self.prior_mean + r[:, 3], gb
+
+    def clamp(self, z: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
+        """z clipped into the training box, and whether it was outside: ((3,), ()) or batched."""
+        zz = np.asarray(z, dtype=np.float64)
+        zc = np.clip(zz, self.box[0], self.box[1])
+        return zc, np.asarray(np.any(zc != zz, axis=-1))
+
+
+def _batch(z: FloatArray) -> FloatArray:
+    if z.ndim != 2 or z.shape[1] != 3:
+        raise ValueError(f"z must have shape (3,) or (b, 3), got {z.shape}")
+    return z

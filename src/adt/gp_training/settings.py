@@ -1,0 +1,82 @@
+"""Settings of the sideslip GP fit (one frozen pydantic model, validated once at the boundary)."""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+#: The paper's hand-picked hyperparameters (section III-C): sigma_F = 1, noise variance 0.001,
+#: all three length scales 6. Labels are in rad; see ``GpSettings.paper_length_scale_units``.
+PAPER_SIGNAL_VARIANCE = 1.0
+PAPER_NOISE_VARIANCE = 1e-3
+PAPER_LENGTH_SCALE = 6.0
+
+Method = Literal["exact", "sparse"]
+Hyperparameters = Literal["paper", "learn"]
+Labels = Literal["truth", "ekf"]
+LengthScaleUnits = Literal["standardised", "degrees", "si"]
+
+
+class GpSettings(BaseModel):
+    """How to fit alpha = g(phi, omega, vx).
+
+    Inputs z = (phi [rad], omega [rad/s], vx [m/s]); the label alpha [rad].
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    method: Method = Field(
+        "exact",
+        description="'exact': Cholesky GP on a selected subset; 'sparse': SGPR (Titsias) with "
+        "inducing points on all rows",
+    )
+    hyperparameters: Hyperparameters = Field(
+        "learn",
+        description="'paper': sigma_F=1, noise variance 0.001, length scales 6; 'learn': "
+        "maximise the log marginal likelihood (L-BFGS, restarts, noise floor)",
+    )
+    labels: Labels | None = Field(
+        None,
+        description="'truth' (truth_* columns), 'ekf' (estimated columns) or None: truth where "
+        "the dataset has truth_alpha, else ekf. Inputs and labels come from the same source.",
+    )
+    max_points: int = Field(
+        2000, ge=10, le=20_000,
+        description="exact GP: support points chosen by k-center cover of the standardised "
+        "inputs; sparse: points for learning the hyperparameters",
+    )
+    paper_length_scale_units: LengthScaleUnits = Field(
+        "standardised",
+        description="the units the paper's length scale 6 applies to: standardised inputs "
+        "(z - mean) / std, degrees (deg, deg/s, m/s) or SI (rad, rad/s, m/s)",
+    )
+    noise_std_min: float = Field(
+        math.radians(0.2), gt=0,
+        description="lower bound on the learned noise std [rad] (0.2 deg; stops overfitting)",
+    )
+    restarts: int = Field(3, ge=1, le=32, description="L-BFGS starts (on a small subset)")
+    restart_points: int = Field(
+        200, ge=10,
+        description="size of the k-center subset the restarts run on; the best start is then "
+        "refined on 3x as many points and finally on refine_points",
+    )
+    max_iter: int = Field(60, ge=1, description="L-BFGS iterations per start")
+    refine_points: int = Field(
+        2000, ge=10,
+        description="size of the last k-center subset (of the support points) the "
+        "hyperparameters are refined on; the posterior itself uses all support points",
+    )
+    refine_iter: int = Field(8, ge=0, description="L-BFGS iterations per refinement step")
+    inducing_points: int = Field(
+        300, ge=8, le=4000, description="sparse: number of inducing points (k-center)"
+    )
+    chunk_rows: int = Field(
+        32_768, ge=256, description="sparse: rows per chunk when accumulating the SGPR terms"
+    )
+    candidate_cap: int = Field(
+        30_000, ge=100,
+        description="k-center runs on a random subsample of at most this many rows",
+    )
+    seed: int = Field(0, description="seed of the random subsampling and restarts")

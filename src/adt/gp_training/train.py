@@ -1,0 +1,60 @@
+"""The library function behind ``adt train``: gather, split, fit, validate, export."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from adt.gp_training.data import SideslipData, gather
+from adt.gp_training.export import KernelData
+from adt.gp_training.model import SideslipGP
+from adt.gp_training.settings import GpSettings
+from adt.gp_training.validation import Split, ValidationResult, split_rows, validate_samples
+
+
+@dataclass(frozen=True)
+class TrainResult:
+    """A fitted model, its kernel data and its metrics on train and held-out rows."""
+
+    model: SideslipGP
+    kernel: KernelData
+    train_metrics: ValidationResult
+    test_metrics: ValidationResult
+    split: Split | None  # None when validated on separate datasets
+
+
+def train_model(
+    data: SideslipData | Sequence[SideslipData],
+    settings: GpSettings | None = None,
+    *,
+    validate_on: SideslipData | Sequence[SideslipData] | None = None,
+    test_fraction: float = 0.25,
+    plot_dir: str | Path | None = None,
+) -> TrainResult:
+    """Fit on ``data`` and validate on its held-out segments, or on ``validate_on``.
+
+    Without ``validate_on`` the rows are split by segment (time block for a single segment,
+    see :func:`split_rows`); with it the model is fitted on all of ``data``. The split and the
+    label source are recorded in the kernel data's metadata.
+    """
+    s = settings if settings is not None else GpSettings()
+    samples = gather(data, s.labels)
+    split: Split | None = None
+    if validate_on is None:
+        split = split_rows(samples, test_fraction, s.seed)
+        train, test = samples.take(split.train), samples.take(split.test)
+    else:
+        train = samples
+        test = gather(validate_on, train.label_source if s.labels is None else s.labels)
+    model = SideslipGP(s).fit_samples(train)
+    train_metrics = validate_samples(model, train, max_std_rows=2000)
+    test_metrics = validate_samples(model, test, plot_dir=plot_dir, train=train)
+    kernel = model.export()
+    meta = dict(kernel.metadata)
+    meta["validation"] = {
+        "split": split.how if split else "datasets",
+        "test_segments": list(split.test_groups) if split else list(test.groups),
+        "test_metrics": test_metrics.model_dump(exclude={"plots"}),
+    }
+    return TrainResult(model, KernelData(kernel.arrays, meta), train_metrics, test_metrics, split)

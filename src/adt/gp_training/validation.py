@@ -1,0 +1,240 @@
+"""Open-loop validation of a sideslip model: splits, metrics in degrees and percent, plots.
+
+Splits are by segment (or by time block when there is one segment), never by random rows:
+neighbouring rows of a drive are nearly equal and would leak into the test set.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+from pydantic import BaseModel, ConfigDict, computed_field
+
+from adt.controller.sideslip import SideslipRuntime
+from adt.errors import DatasetError
+from adt.gp_training.data import FloatArray, SideslipData, SideslipSamples, gather
+from adt.gp_training.model import SideslipGP
+
+SMALL_ALPHA_DEG = 10.0  # the paper's "alpha < 10 deg" subset
+VY_MIN = 0.3  # [m/s]: v_y error percentages only where |v_y| >= 0.3 m/s (the paper's rule)
+Z95 = 1.959963984540054
+
+
+class ErrorStats(BaseModel):
+    """Absolute alpha error [deg] over ``n`` rows (None when n = 0)."""
+
+    model_config = ConfigDict(frozen=True)
+
+    n: int
+    mean_deg: float | None
+    median_deg: float | None
+    p95_deg: float | None
+    max_deg: float | None
+
+
+class VyStats(BaseModel):
+    """|v_y,pred - v_y| / |v_y| [%] over the ``n`` rows with |v_y| >= 0.3 m/s."""
+
+    model_config = ConfigDict(frozen=True)
+
+    n: int
+    err_mean_pct: float | None
+    err_max_pct: float | None
+
+
+class Metrics(BaseModel):
+    """One predictor's metrics on one set of rows."""
+
+    model_config = ConfigDict(frozen=True)
+
+    alpha: ErrorStats
+    alpha_small: ErrorStats  # rows with |alpha| < 10 deg
+    vy: VyStats
+    calibration_95: float | None  # share of labels inside the 95 % interval (mean +- 1.96 std)
+
+
+class ValidationResult(BaseModel):
+    """The model's metrics next to those of alpha = 0 (the kinematic model's assumption)."""
+
+    model_config = ConfigDict(frozen=True)
+
+    dataset_ids: list[str]
+    label_source: str
+    n_rows: int
+    model: Metrics
+    zero: Metrics
+    plots: list[str] = []
+
+    @computed_field  # type: ignore[prop-decorator]
+    @property
+    def alpha_mae_deg(self) -> float | None:
+        return self.model.alpha.mean_deg
+
+    @computed_field  # type: ignore[prop-decorator]
+    @property
+    def alpha_max_deg(self) -> float | None:
+        return self.model.alpha.max_deg
+
+    @computed_field  # type: ignore[prop-decorator]
+    @property
+    def vy_err_mean_pct(self) -> float | None:
+        return self.model.vy.err_mean_pct
+
+    @computed_field  # type: ignore[prop-decorator]
+    @property
+    def vy_err_max_pct(self) -> float | None:
+        return self.model.vy.err_max_pct
+
+
+@dataclass(frozen=True)
+class Split:
+    """Row indices of the train and test parts and how they were cut."""
+
+    train: NDArray[np.int64]
+    test: NDArray[np.int64]
+    how: Literal["segment", "time-block"]
+    test_groups: tuple[str, ...]
+
+
+def split_rows(samples: SideslipSamples, test_fraction: float = 0.25, seed: int = 0) -> Split:
+    """Hold out whole segments (random order, until ``test_fraction`` of the rows), or, with a
+    single segment, the last time block of that fraction."""
+    if not 0.0 < test_fraction < 1.0:
+        raise DatasetError(f"test_fraction must be in (0, 1), got {test_fraction}")
+    n = len(samples)
+    groups, counts = np.unique(samples.group, return_counts=True)
+    if groups.shape[0] >= 2:
+        order = np.random.default_rng(seed).permutation(groups.shape[0])
+        test_g: list[int] = []
+        rows = 0
+        for i in order[:-1]:  # keep at least one segment for training
+            test_g.append(int(groups[i]))
+            rows += int(counts[i])
+            if rows >= test_fraction * n:
+                break
+        mask = np.isin(samples.group, test_g)
+        names = tuple(samples.groups[g] for g in sorted(test_g))
+        return Split(np.flatnonzero(~mask), np.flatnonzero(mask), "segment", names)
+    if n < 10:
+        raise DatasetError(f"{n} rows are too few to split into train and test")
+    order = np.argsort(samples.t, kind="stable")
+    cut = round(n * (1.0 - test_fraction))
+    return Split(np.sort(order[:cut]), np.sort(order[cut:]), "time-block", samples.groups)
+
+
+def _error_stats(err_deg: FloatArray) -> ErrorStats:
+    if err_deg.size == 0:
+        return ErrorStats(n=0, mean_deg=None, median_deg=None, p95_deg=None, max_deg=None)
+    return ErrorStats(
+        n=int(err_deg.size), mean_deg=float(err_deg.mean()), median_deg=float(np.median(err_deg)),
+        p95_deg=float(np.percentile(err_deg, 95)), max_deg=float(err_deg.max()),
+    )
+
+
+def lateral_velocity_truth(samples: SideslipSamples) -> FloatArray:
+    """v_y [m/s]: truth_vy when the samples carry it, else vx sin(alpha label)."""
+    if samples.vy is not None:
+        return samples.vy
+    return np.asarray(samples.z[:, 2] * np.sin(samples.alpha))
+
+
+def compute_metrics(
+    alpha: FloatArray, pred: FloatArray, std: FloatArray | None, vx: FloatArray, vy: FloatArray
+) -> Metrics:
+    """Metrics of predictions ``pred`` (n,) [rad] with total std (n,) [rad] against labels
+    ``alpha`` (n,) [rad]; v_y,pred = vx sin(pred) against ``vy`` (n,) [m/s].
+
+    The calibration uses the rows where ``std`` is finite.
+    """
+    err = np.degrees(np.abs(pred - alpha))
+    small = np.abs(alpha) < math.radians(SMALL_ALPHA_DEG)
+    big = np.abs(vy) >= VY_MIN
+    vy_err = 100.0 * np.abs(vx[big] * np.sin(pred[big]) - vy[big]) / np.abs(vy[big])
+    vy_stats = VyStats(
+        n=int(big.sum()),
+        err_mean_pct=float(vy_err.mean()) if vy_err.size else None,
+        err_max_pct=float(vy_err.max()) if vy_err.size else None,
+    )
+    calib = None
+    if std is not None and np.isfinite(std).any():
+        ok = np.isfinite(std)
+        calib = float(np.mean(np.abs(pred[ok] - alpha[ok]) <= Z95 * std[ok]))
+    return Metrics(alpha=_error_stats(err), alpha_small=_error_stats(err[small]), vy=vy_stats,
+                   calibration_95=calib)
+
+
+def predict_samples(
+    model: SideslipGP | SideslipRuntime, z: FloatArray, max_std_rows: int = 20_000,
+    chunk: int = 4096,
+) -> tuple[FloatArray, FloatArray]:
+    """(mean (n,), total std (n,)) [rad] from the numpy runtime (what the controller runs).
+
+    The std (latent variance plus the noise variance) costs O(n_support^2) per row, so it is
+    computed on at most ``max_std_rows`` evenly spaced rows and NaN elsewhere.
+    """
+    runtime = model.export().runtime() if isinstance(model, SideslipGP) else model
+    n = z.shape[0]
+    mean = np.empty(n)
+    for start in range(0, n, chunk):
+        mean[start:start + chunk] = runtime.mean(z[start:start + chunk])
+    std = np.full(n, np.nan)
+    rows = (np.arange(n) if n <= max_std_rows
+            else np.unique(np.linspace(0, n - 1, max_std_rows).astype(np.int64)))
+    for start in range(0, rows.shape[0], chunk):
+        r = rows[start:start + chunk]
+        std[r] = np.sqrt(runtime.variance(z[r]) + runtime.noise_variance)
+    return mean, std
+
+
+def validate_samples(
+    model: SideslipGP | SideslipRuntime,
+    samples: SideslipSamples,
+    *,
+    plot_dir: str | Path | None = None,
+    train: SideslipSamples | None = None,
+    max_std_rows: int = 20_000,
+) -> ValidationResult:
+    """Metrics (and, with ``plot_dir``, the paper's Figs. 4-7 as PNG) of ``model`` on samples.
+
+    ``train`` adds the training rows' errors to the box plot; the calibration uses at most
+    ``max_std_rows`` rows (see :func:`predict_samples`).
+    """
+    pred, std = predict_samples(model, samples.z, max_std_rows)
+    vx = samples.z[:, 2]
+    vy = lateral_velocity_truth(samples)
+    zeros = np.zeros_like(pred)
+    plots: list[str] = []
+    if plot_dir is not None:
+        from adt.gp_training.plots import write_validation_plots
+
+        train_err = None
+        if train is not None and len(train):
+            train_err = np.degrees(np.abs(
+                predict_samples(model, train.z, max_std_rows=0)[0] - train.alpha))
+        plots = [str(p) for p in write_validation_plots(
+            Path(plot_dir), samples.t, samples.alpha, pred, std, vx, vy, train_err)]
+    return ValidationResult(
+        dataset_ids=list(samples.dataset_ids), label_source=samples.label_source,
+        n_rows=len(samples), model=compute_metrics(samples.alpha, pred, std, vx, vy),
+        zero=compute_metrics(samples.alpha, zeros, None, vx, vy), plots=plots,
+    )
+
+
+def validate_model(
+    model: SideslipGP | SideslipRuntime,
+    data: SideslipData | Sequence[SideslipData],
+    *,
+    labels: str | None = None,
+    plot_dir: str | Path | None = None,
+) -> ValidationResult:
+    """Validate a fitted model (or the runtime loaded from a registry) on whole datasets.
+
+    ``labels`` as in :class:`GpSettings` (None: truth where the data has it).
+    """
+    return validate_samples(model, gather(data, labels), plot_dir=plot_dir)

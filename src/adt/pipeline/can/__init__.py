@@ -1,0 +1,52 @@
+"""The CAN side of the pipeline: J1939 logs in and out, vectorised decoding, quality counts.
+
+- :func:`write_can_log` writes sensor streams as a CAN log (cantools + python-can).
+- :func:`read_can_file` / :func:`read_can_files` read logs into :class:`CanFrames`
+  (vectorised BLF reader, python-can for the text formats).
+- :func:`decode_frames` / :func:`decode_can_log` decode signals by PGN with numpy.
+"""
+
+from adt.pipeline.can.api import decode_can_log, decode_can_log_report
+from adt.pipeline.can.blf_fast import read_blf_fast
+from adt.pipeline.can.dbc import default_dbc_path, load_dbc
+from adt.pipeline.can.decode import (
+    CanDecodeResult,
+    SignalSeries,
+    decode_all_signals,
+    decode_frames,
+    decode_frames_report,
+)
+from adt.pipeline.can.frames import CanFrames, concat_frames, frames_from_messages
+from adt.pipeline.can.matcher import MessageMatcher
+from adt.pipeline.can.pgn import pgn_of, pgns_of
+from adt.pipeline.can.quality import CanFileCounts, CanQuality
+from adt.pipeline.can.readers import CanFileResult, read_can_file, read_can_files
+from adt.pipeline.can.streams import SensorStreamLike
+from adt.pipeline.can.writer import SIM_START_TIME, write_can_log
+
+__all__ = [
+    "SIM_START_TIME",
+    "CanDecodeResult",
+    "CanFileCounts",
+    "CanFileResult",
+    "CanFrames",
+    "CanQuality",
+    "MessageMatcher",
+    "SensorStreamLike",
+    "SignalSeries",
+    "concat_frames",
+    "decode_all_signals",
+    "decode_can_log",
+    "decode_can_log_report",
+    "decode_frames",
+    "decode_frames_report",
+    "default_dbc_path",
+    "frames_from_messages",
+    "load_dbc",
+    "pgn_of",
+    "pgns_of",
+    "read_blf_fast",
+    "read_can_file",
+    "read_can_files",
+    "write_can_log",
+]

@@ -1,0 +1,64 @@
+"""File-level decoding: read a CAN log and decode the signals a site needs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from cantools.database.can import Database
+
+from adt.errors import InputFileError, SignalMissingError
+from adt.pipeline.can.dbc import load_dbc
+from adt.pipeline.can.decode import (
+    CanDecodeResult,
+    SignalRequest,
+    SignalSeries,
+    _requests,
+    decode_frames_report,
+)
+from adt.pipeline.can.pgn import pgn_of
+from adt.pipeline.can.readers import read_can_file
+
+
+def decode_can_log_report(
+    path: str | Path,
+    dbc: Database | str | Path | None,
+    signals: SignalRequest,
+    *,
+    reader: str = "fast",
+) -> CanDecodeResult:
+    """Read ``path`` and decode ``signals`` (names, or key -> name); every one is required.
+
+    Raises :class:`SignalMissingError` for a signal with no frame in the file (its source
+    is the request key), :class:`InputFileError` for unreadable files and for NaN or
+    infinite decoded values (naming the frame).
+    """
+    db = load_dbc(dbc)
+    frames = read_can_file(path, reader=reader)
+    result = decode_frames_report(frames, db, signals)
+    requests = _requests(signals)
+    for key, series in result.signals.items():
+        if len(series) == 0:
+            msg = db.get_message_by_name(series.message)
+            source = (
+                key
+                if key != requests[key]
+                else f"{series.message} PGN 0x{pgn_of(msg.frame_id):05X}"
+            )
+            raise SignalMissingError(str(path), f"{series.message}.{series.signal}", source)
+    for key, first in result.quality.first_non_finite_frame.items():
+        count = result.quality.non_finite[key]
+        raise InputFileError(
+            str(path), f"frame {first}", f"signal {key} decodes to NaN/inf ({count} values)"
+        )
+    return result
+
+
+def decode_can_log(
+    path: str | Path,
+    dbc: Database | str | Path | None,
+    signals: SignalRequest,
+    *,
+    reader: str = "fast",
+) -> dict[str, SignalSeries]:
+    """Read ``path`` and decode ``signals``; see :func:`decode_can_log_report`."""
+    return decode_can_log_report(path, dbc, signals, reader=reader).signals

@@ -1,0 +1,461 @@
+"""A vectorised reader for Vector BLF files.
+
+The file is a header followed by ``LOBJ`` objects; CAN traffic sits in ``LOG_CONTAINER``
+objects whose payload (usually zlib-compressed) is itself a stream of ``LOBJ`` objects.
+This reader decompresses every container, joins them (objects may span containers), finds
+the objects with numpy and parses the common object types (``CAN_MESSAGE``,
+``CAN_MESSAGE2``, ``CAN_FD_MESSAGE``, ``CAN_ERROR_EXT``) all at once through structured
+views; ``CAN_FD_MESSAGE_64`` objects are parsed one by one. The result is the same frames,
+flags and timestamps as python-can's :class:`can.BLFReader` (tested), which stays the
+reference; it follows that reader's rules where the format leaves room (object search
+within 4 bytes after the previous object, time units from the object flags).
+"""
+
+from __future__ import annotations
+
+import struct
+import zlib
+from pathlib import Path
+
+import numpy as np
+from can.io import blf as _blf
+from can.util import dlc2len
+from numpy.typing import NDArray
+
+from adt.errors import InputFileError
+from adt.pipeline.can.frames import CLASSIC_WIDTH, FD_WIDTH, CanFrames, frames_from_columns
+
+_SIGNATURE = np.frombuffer(b"LOBJ", dtype=np.uint8)
+_BASE = _blf.OBJ_HEADER_BASE_STRUCT.size  # 16 bytes: signature, sizes, type
+_SEARCH = 4  # python-can looks for the next "LOBJ" within 4 bytes after an object
+_DLC2LEN = np.array([dlc2len(d) for d in range(256)], dtype=np.uint8)
+
+
+def read_blf_fast(path: str | Path) -> CanFrames:
+    """Read every CAN frame of a BLF file (or ``.blf.gz``) into :class:`CanFrames`.
+
+    Raises :class:`adt.errors.InputFileError` naming the object or byte offset when the file
+    is not a BLF file or its object stream is broken.
+    """
+    name = str(path)
+    raw = _read_bytes(Path(path))
+    start_timestamp, offset = _file_header(name, raw)
+    stream = _join_containers(name, raw, offset)
+    return _parse_stream(name, stream, start_timestamp)
+
+
+def _read_bytes(path: Path) -> bytes:
+    if path.suffix.lower() == ".gz":
+        import gzip
+
+        with gzip.open(path, "rb") as fh:
+            return fh.read()
+    return path.read_bytes()
+
+
+def _file_header(name: str, raw: bytes) -> tuple[float, int]:
+    size = _blf.FILE_HEADER_STRUCT.size
+    if len(raw) < size:
+        raise InputFileError(name, "byte 0", f"too short for a BLF header ({len(raw)} bytes)")
+    header = _blf.FILE_HEADER_STRUCT.unpack_from(raw, 0)
+    if header[0] != b"LOGG":
+        raise InputFileError(name, "byte 0", "not a BLF file (no LOGG signature)")
+    start = _blf.systemtime_to_timestamp(header[14:22])
+    return float(start), int(header[1])
+
+
+def _join_containers(name: str, raw: bytes, pos: int) -> bytes:
+    """Decompress the LOG_CONTAINER objects at file level and join their payloads."""
+    chunks: list[bytes] = []
+    count = 0
+    unpack_base = _blf.OBJ_HEADER_BASE_STRUCT.unpack_from
+    unpack_container = _blf.LOG_CONTAINER_STRUCT.unpack_from
+    end = len(raw)
+    while pos < end:
+        if pos + _BASE > end:
+            break  # trailing bytes too short for an object header (python-can stops too)
+        signature, _, _, obj_size, obj_type = unpack_base(raw, pos)
+        if signature != b"LOBJ":
+            raise InputFileError(name, f"object {count}", f"no LOBJ signature at byte {pos}")
+        if obj_size < _BASE:
+            raise InputFileError(name, f"object {count}", f"object size {obj_size} < {_BASE}")
+        body = raw[pos + _BASE : pos + obj_size]
+        pos += obj_size + obj_size % 4
+        if obj_type == _blf.LOG_CONTAINER:
+            try:
+                method, _ = unpack_container(body)
+            except struct.error as exc:
+                raise InputFileError(name, f"object {count}", "truncated container") from exc
+            payload = body[_blf.LOG_CONTAINER_STRUCT.size :]
+            if method == _blf.ZLIB_DEFLATE:
+                try:
+                    chunks.append(zlib.decompressobj().decompress(payload))
+                except zlib.error as exc:
+                    raise InputFileError(
+                        name, f"object {count}", f"corrupt zlib container: {exc}"
+                    ) from exc
+            elif method == _blf.NO_COMPRESSION:
+                chunks.append(payload)
+        count += 1
+    return b"".join(chunks)
+
+
+_HEADER = np.dtype(
+    [
+        ("signature", "S4"),
+        ("header_size", "<u2"),
+        ("header_version", "<u2"),
+        ("object_size", "<u4"),
+        ("object_type", "<u4"),
+        ("time_flags", "<u4"),  # v1 and v2 both keep the flags here ...
+        ("_mid", "V4"),
+        ("time", "<u8"),  # ... and the timestamp here
+    ]
+)
+_BASE_HEADER = np.dtype(
+    [
+        ("signature", "S4"),
+        ("header_size", "<u2"),
+        ("header_version", "<u2"),
+        ("object_size", "<u4"),
+        ("object_type", "<u4"),
+    ]
+)
+_CAN_MSG = np.dtype(
+    [("channel", "<u2"), ("flags", "u1"), ("dlc", "u1"), ("id", "<u4"), ("data", "u1", (8,))]
+)
+_CAN_FD_MSG = np.dtype(
+    [
+        ("channel", "<u2"),
+        ("flags", "u1"),
+        ("dlc", "u1"),
+        ("id", "<u4"),
+        ("frame_length", "<u4"),
+        ("bit_count", "u1"),
+        ("fd_flags", "u1"),
+        ("valid_bytes", "u1"),
+        ("_pad", "V5"),
+        ("data", "u1", (64,)),
+    ]
+)
+_CAN_ERROR_EXT = np.dtype(
+    [
+        ("channel", "<u2"),
+        ("length", "<u2"),
+        ("flags", "<u4"),
+        ("ecc", "u1"),
+        ("position", "u1"),
+        ("dlc", "u1"),
+        ("_pad", "V1"),
+        ("frame_length", "<u4"),
+        ("id", "<u4"),
+        ("flags_ext", "<u2"),
+        ("_pad2", "V2"),
+        ("data", "u1", (8,)),
+    ]
+)
+
+
+def _records(stream: bytes, dtype: np.dtype, at: NDArray[np.intp]) -> NDArray[np.void]:
+    """Records of ``dtype`` starting at byte offsets ``at``.
+
+    Evenly spaced offsets (a log of one object type) give a zero-copy strided view of the
+    stream; otherwise a byte-strided view is gathered at ``at``.
+    """
+    if at.shape[0] == 0:
+        return np.zeros(0, dtype=dtype)
+    if at.shape[0] > 1:
+        step = int(at[1] - at[0])
+        last = int(at[-1]) + dtype.itemsize
+        if step >= dtype.itemsize and last <= len(stream) and _evenly_spaced(at, step):
+            return np.ndarray(
+                shape=at.shape, dtype=dtype, buffer=stream, offset=int(at[0]), strides=(step,)
+            )
+    count = len(stream) - dtype.itemsize + 1
+    view: NDArray[np.void] = np.ndarray(
+        shape=(count,), dtype=dtype, buffer=stream, offset=0, strides=(1,)
+    )
+    return view[at]
+
+
+def _evenly_spaced(at: NDArray[np.intp], step: int) -> bool:
+    return bool(int(at[-1]) - int(at[0]) == step * (at.shape[0] - 1)) and bool(
+        np.all(np.diff(at) == step)
+    )
+
+
+def _regular_offsets(stream: bytes) -> NDArray[np.intp] | None:
+    """Offsets when the stream is one object size back to back (python-can's own logs)."""
+    n = len(stream)
+    if n < _BASE:
+        return None
+    size = int.from_bytes(stream[8:12], "little")
+    if stream[:4] != b"LOBJ" or size < _BASE or n % size:
+        return None
+    count = n // size
+    rec = np.ndarray(shape=(count,), dtype=_BASE_HEADER, buffer=stream, offset=0, strides=(size,))
+    if bool(np.all(rec["signature"] == b"LOBJ")) and bool(np.all(rec["object_size"] == size)):
+        return np.arange(count, dtype=np.intp) * size
+    return None
+
+
+_U32 = np.dtype("<u4")
+
+
+def _object_offsets(name: str, stream: bytes) -> NDArray[np.intp]:
+    """Offsets of the objects in the joined container stream, as python-can walks them."""
+    regular = _regular_offsets(stream)
+    if regular is not None:
+        return regular
+    buf = np.frombuffer(stream, dtype=np.uint8)
+    n = buf.shape[0]
+    if n < 8:
+        return np.zeros(0, dtype=np.intp)
+    cand = np.flatnonzero(buf[: n - 3] == _SIGNATURE[0])
+    for k in (1, 2, 3):
+        cand = cand[buf[cand + k] == _SIGNATURE[k]]
+    cand = cand[cand + _BASE <= n]
+    if cand.shape[0] == 0:
+        raise InputFileError(name, "object 0", "no LOBJ object in the log containers")
+    sizes = _records(stream, _U32, cand + 8).astype(np.intp)
+    ends = cand + sizes
+    nxt = np.searchsorted(cand, ends)
+    has_next = nxt < cand.shape[0]
+    gap = np.where(has_next, cand[np.minimum(nxt, cand.shape[0] - 1)] - ends, -1)
+    linked = has_next & (gap >= 0) & (gap <= _SEARCH) & (sizes >= _BASE)
+    if cand[0] > _SEARCH:
+        raise InputFileError(name, "object 0", "container data does not start with an object")
+    in_order = linked[:-1] & (nxt[:-1] == np.arange(1, cand.shape[0]))
+    keep = np.ones(cand.shape[0], dtype=np.bool_) if bool(np.all(in_order)) else _walk(nxt, linked)
+    # python-can stops at the first object that runs past the end of the data
+    inside = ends <= n
+    if not bool(np.all(inside[keep])):
+        keep[int(np.flatnonzero(keep & ~inside)[0]) :] = False
+    # after the last object, either the stream ends (< 8 bytes left) or it is broken
+    kept = np.flatnonzero(keep)
+    if kept.shape[0]:
+        last = int(kept[-1])
+        if inside[last] and not linked[last] and ends[last] + 8 <= n:
+            raise InputFileError(
+                name, f"object {kept.shape[0]}", "could not find the next object in a container"
+            )
+    return cand[keep]
+
+
+def _walk(nxt: NDArray[np.intp], linked: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Follow the object chain one by one (only when a payload contains ``LOBJ`` bytes)."""
+    keep = np.zeros(nxt.shape[0], dtype=np.bool_)
+    nxt_l = nxt.tolist()
+    linked_l = linked.tolist()
+    i = 0
+    while True:
+        keep[i] = True
+        if not linked_l[i]:
+            break
+        i = nxt_l[i]
+    return keep
+
+
+_KINDS = np.array(
+    sorted(
+        [
+            _blf.CAN_MESSAGE,
+            _blf.CAN_ERROR_EXT,
+            _blf.CAN_MESSAGE2,
+            _blf.CAN_FD_MESSAGE,
+            _blf.CAN_FD_MESSAGE_64,
+        ]
+    )
+)
+_RECORD_SIZE = np.array(
+    [
+        {
+            _blf.CAN_MESSAGE: _CAN_MSG.itemsize,
+            _blf.CAN_MESSAGE2: _CAN_MSG.itemsize,
+            _blf.CAN_ERROR_EXT: _CAN_ERROR_EXT.itemsize,
+            _blf.CAN_FD_MESSAGE: _CAN_FD_MSG.itemsize,
+            _blf.CAN_FD_MESSAGE_64: _blf.CAN_FD_MSG_64_STRUCT.size,
+        }[int(k)]
+        for k in _KINDS
+    ]
+)
+
+
+def _padded(stream: bytes, reach: int) -> bytes:
+    """``stream`` zero-extended to ``reach`` bytes if it is shorter (copies only then)."""
+    return stream if reach <= len(stream) else stream + bytes(reach - len(stream))
+
+
+def _select(mask: NDArray[np.bool_]) -> NDArray[np.intp] | slice | None:
+    """Rows where ``mask`` holds: all rows as a slice (no gather), an index, or None."""
+    if bool(np.all(mask)):
+        return slice(None)
+    rows = np.flatnonzero(mask)
+    return rows if rows.shape[0] else None
+
+
+def _parse_stream(name: str, stream: bytes, start_timestamp: float) -> CanFrames:
+    offsets = _object_offsets(name, stream)
+    if offsets.shape[0] == 0:
+        return CanFrames.empty()
+    stream = _padded(stream, int(offsets[-1]) + _HEADER.itemsize)
+    head = _records(stream, _HEADER, offsets)
+    version = head["header_version"]
+    obj_type = head["object_type"]
+    payload_at = offsets + np.where(version == 2, 40, 32)
+    known = (version == 1) | (version == 2)
+    kind = np.where(known, obj_type, 0)
+    wanted = np.isin(
+        kind,
+        [
+            _blf.CAN_MESSAGE,
+            _blf.CAN_MESSAGE2,
+            _blf.CAN_FD_MESSAGE,
+            _blf.CAN_ERROR_EXT,
+            _blf.CAN_FD_MESSAGE_64,
+        ],
+    )
+    if bool(np.all(wanted)):
+        idx = np.arange(offsets.shape[0], dtype=np.intp)
+    else:
+        idx = np.flatnonzero(wanted)
+        kind, payload_at, head = kind[idx], payload_at[idx], head[idx]
+    m = idx.shape[0]
+    at = payload_at
+    if m:  # fixed-size records of a short last object stay inside the buffer
+        stream = _padded(stream, int(np.max(at + _RECORD_SIZE[np.searchsorted(_KINDS, kind)])))
+    # exact: raw / 1e5 or raw / 1e9 is the correctly rounded quotient, as python-can's
+    # float(Decimal(raw) * Decimal("1e-9")) for raw < 2**53
+    factor = np.where(head["time_flags"] == _blf.TIME_TEN_MICS, 1e5, 1e9)
+    timestamp = head["time"].astype(np.float64) / factor + start_timestamp
+
+    is_fd_obj = (kind == _blf.CAN_FD_MESSAGE) | (kind == _blf.CAN_FD_MESSAGE_64)
+    width = FD_WIDTH if bool(np.any(is_fd_obj)) else CLASSIC_WIDTH
+    channel = np.zeros(m, dtype=np.int32)
+    ids = np.zeros(m, dtype=np.uint32)
+    dlc = np.zeros(m, dtype=np.uint8)
+    length = np.zeros(m, dtype=np.uint8)
+    remote = np.zeros(m, dtype=np.bool_)
+    is_rx = np.ones(m, dtype=np.bool_)
+    is_fd = np.zeros(m, dtype=np.bool_)
+    brs = np.zeros(m, dtype=np.bool_)
+    esi = np.zeros(m, dtype=np.bool_)
+    data = np.zeros((m, width), dtype=np.uint8)
+
+    sel = _select((kind == _blf.CAN_MESSAGE) | (kind == _blf.CAN_MESSAGE2))
+    if sel is not None:
+        rec = _records(stream, _CAN_MSG, at[sel])
+        channel[sel] = rec["channel"]
+        ids[sel] = rec["id"]
+        dlc[sel] = rec["dlc"]
+        length[sel] = np.minimum(rec["dlc"], 8)
+        remote[sel] = (rec["flags"] & _blf.REMOTE_FLAG) != 0
+        is_rx[sel] = (rec["flags"] & _blf.DIR) == 0
+        data[sel, :8] = rec["data"]
+    sel = _select(kind == _blf.CAN_ERROR_EXT)
+    if sel is not None:
+        rec = _records(stream, _CAN_ERROR_EXT, at[sel])
+        channel[sel] = rec["channel"]
+        ids[sel] = rec["id"]
+        dlc[sel] = rec["dlc"]
+        length[sel] = np.minimum(rec["dlc"], 8)
+        data[sel, :8] = rec["data"]
+    sel = _select(kind == _blf.CAN_FD_MESSAGE)
+    if sel is not None:
+        rec = _records(stream, _CAN_FD_MSG, at[sel])
+        channel[sel] = rec["channel"]
+        ids[sel] = rec["id"]
+        dlc[sel] = _DLC2LEN[rec["dlc"]]
+        length[sel] = np.minimum(rec["valid_bytes"], 64)
+        remote[sel] = (rec["flags"] & _blf.REMOTE_FLAG) != 0
+        is_rx[sel] = (rec["flags"] & _blf.DIR) == 0
+        is_fd[sel] = (rec["fd_flags"] & _blf.EDL) != 0
+        brs[sel] = (rec["fd_flags"] & _blf.BRS) != 0
+        esi[sel] = (rec["fd_flags"] & _blf.ESI) != 0
+        data[sel] = rec["data"]
+    for k in np.flatnonzero(kind == _blf.CAN_FD_MESSAGE_64).tolist():
+        fields = _parse_fd64(
+            stream, int(payload_at[k]), int(head["object_size"][k]), int(head["header_size"][k])
+        )
+        (
+            channel[k],
+            dlc[k],
+            length[k],
+            ids[k],
+            remote[k],
+            is_fd[k],
+            is_rx[k],
+            brs[k],
+            esi[k],
+            payload,
+        ) = fields
+        data[k, : len(payload)] = np.frombuffer(payload, dtype=np.uint8)
+
+    # bytes past the length are zero; python-can's Message drops the payload of remote frames
+    length[remote] = 0
+    short = np.flatnonzero(length < width)
+    if short.shape[0]:
+        block = data[short]
+        block[np.arange(width)[None, :] >= length[short, None]] = 0
+        data[short] = block
+    return frames_from_columns(
+        {
+            "timestamp": timestamp,
+            "arbitration_id": ids & np.uint32(0x1FFFFFFF),
+            "is_extended": (ids & np.uint32(_blf.CAN_MSG_EXT)) != 0,
+            "is_remote": remote,
+            "is_error": kind == _blf.CAN_ERROR_EXT,
+            "is_fd": is_fd,
+            "is_rx": is_rx,
+            "bitrate_switch": brs,
+            "error_state_indicator": esi,
+            "channel": channel - 1,
+            "dlc": dlc,
+            "length": length,
+            "data": data,
+        },
+        m,
+    )
+
+
+def _parse_fd64(
+    stream: bytes, pos: int, obj_size: int, header_size: int
+) -> tuple[int, int, int, int, bool, bool, bool, bool, bool, bytes]:
+    """One CAN_FD_MESSAGE_64 object, as python-can parses it (issue 1905 padding included).
+
+    The payload is cut at 64 bytes (python-can would keep up to 255 padded bytes).
+    """
+    (
+        channel,
+        dlc,
+        valid_bytes,
+        _,
+        can_id,
+        _,
+        fd_flags,
+        _,
+        _,
+        _,
+        _,
+        _,
+        direction,
+        ext_data_offset,
+        _,
+    ) = _blf.CAN_FD_MSG_64_STRUCT.unpack_from(stream, pos)
+    size = _blf.CAN_FD_MSG_64_STRUCT.size
+    field_length = min(valid_bytes, (ext_data_offset or obj_size) - header_size - size)
+    data_at = pos + size
+    payload = stream[data_at : data_at + max(field_length, 0)].ljust(valid_bytes, b"\x00")
+    payload = payload[:FD_WIDTH]
+    return (
+        channel,
+        dlc2len(dlc),
+        len(payload),
+        can_id,
+        bool(fd_flags & 0x0010),
+        bool(fd_flags & 0x1000),
+        not direction,
+        bool(fd_flags & 0x2000),
+        bool(fd_flags & 0x4000),
+        payload,
+    )

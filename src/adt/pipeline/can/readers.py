@@ -1,0 +1,240 @@
+"""Read CAN logs (BLF, ASC, candump .log, TRC, CSV, and their .gz) into :class:`CanFrames`.
+
+Text formats go through python-can's readers, fed through a line counter so that a parse
+error names its line; BLF goes through the vectorised reader (:mod:`blf_fast`) unless the
+caller asks for python-can's. Files are opened read-only. Every failure is an
+:class:`adt.errors.InputFileError` naming the file and the line, frame or object.
+"""
+
+from __future__ import annotations
+
+import binascii
+import gzip
+import re
+import struct
+import zlib
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import IO, Any, BinaryIO, cast
+
+import can
+import numpy as np
+from can.io.blf import BLFParseError
+
+from adt.errors import AdtError, InputFileError
+from adt.pipeline.can.blf_fast import read_blf_fast
+from adt.pipeline.can.frames import CanFrames, frames_from_messages
+from adt.pipeline.can.quality import CanFileCounts
+
+SUFFIXES = (".blf", ".asc", ".log", ".trc", ".csv")
+"""Log formats read, each optionally gzip-compressed (``.asc.gz``)."""
+
+_TEXT_READERS: dict[str, Callable[..., Iterable[can.Message]]] = {
+    ".asc": can.ASCReader,
+    ".log": can.CanutilsLogReader,
+    ".trc": can.TRCReader,
+    ".csv": can.CSVReader,
+}
+# What python-can's readers raise on malformed input (never a bare Exception).
+_PARSE_ERRORS = (
+    ValueError,
+    IndexError,
+    KeyError,
+    TypeError,
+    struct.error,
+    zlib.error,
+    binascii.Error,
+    EOFError,
+    UnicodeDecodeError,
+    BLFParseError,
+    NotImplementedError,
+    gzip.BadGzipFile,
+)
+_ASC_KEYWORDS = re.compile(
+    r"^(date\b|base\b|internal events logged|no internal events logged|"
+    r"begin\s+triggerblock|end\s+triggerblock|//|;)",
+    re.IGNORECASE,
+)
+_NUMBER = re.compile(r"^[+-]?\d+(\.\d*)?\b")
+
+
+def _check_asc_line(line: str) -> str | None:
+    """Reason an ASC line is garbage, or None: every ASC line is a header keyword, a
+    comment or an event that starts with its timestamp."""
+    text = line.strip()
+    if not text or _ASC_KEYWORDS.match(text) or _NUMBER.match(text):
+        return None
+    shown = text if len(text) <= 40 else text[:37] + "..."
+    return f"unrecognised ASC line {shown!r}"
+
+
+class _LineCounter:
+    """A text file wrapper that counts the lines python-can's reader has taken."""
+
+    def __init__(self, file: IO[str], check: Callable[[str], str | None] | None) -> None:
+        self._file = file
+        self._check = check
+        self.line = 0
+        self.problem: str | None = None
+
+    def __iter__(self) -> _LineCounter:
+        return self
+
+    def __next__(self) -> str:
+        text = next(self._file)
+        self.line += 1
+        if self._check is not None and self.problem is None:
+            self.problem = self._check(text)
+            if self.problem is not None:
+                raise _GarbageLineError(self.problem)
+        return text
+
+    def readline(self) -> str:
+        try:
+            return self.__next__()
+        except StopIteration:
+            return ""
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._file, name)
+
+
+class _GarbageLineError(Exception):
+    """Raised inside the line counter to stop python-can's reader on a garbage line."""
+
+
+def _format_of(path: Path) -> tuple[str, bool]:
+    suffixes = [s.lower() for s in path.suffixes]
+    compressed = bool(suffixes) and suffixes[-1] == ".gz"
+    if compressed:
+        suffixes = suffixes[:-1]
+    fmt = suffixes[-1] if suffixes else ""
+    if fmt not in SUFFIXES:
+        raise InputFileError(
+            str(path), "", f"unsupported CAN log type '{''.join(path.suffixes) or path.name}'"
+        )
+    return fmt, compressed
+
+
+def _open_text(path: Path, compressed: bool) -> IO[str]:
+    if compressed:
+        return gzip.open(path, "rt", encoding="utf-8", errors="strict", newline=None)
+    return path.open("r", encoding="utf-8", errors="strict", newline=None)
+
+
+def _read_text(path: Path, fmt: str, compressed: bool) -> CanFrames:
+    name = str(path)
+    with _open_text(path, compressed) as raw:
+        counter = _LineCounter(raw, _check_asc_line if fmt == ".asc" else None)
+        try:
+            return frames_from_messages(_TEXT_READERS[fmt](counter))
+        except _GarbageLineError as exc:
+            raise InputFileError(name, f"line {counter.line}", str(exc)) from exc
+        except _PARSE_ERRORS as exc:
+            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+            where = f"line {counter.line}" if counter.line else ""
+            raise InputFileError(name, where, f"cannot parse ({reason})") from exc
+
+
+def _read_blf_python_can(path: Path, compressed: bool) -> CanFrames:
+    name = str(path)
+    count = 0
+
+    def counted(messages: Iterable[can.Message]) -> Iterator[can.Message]:
+        nonlocal count
+        for msg in messages:
+            yield msg
+            count += 1
+
+    with gzip.open(path, "rb") if compressed else path.open("rb") as fh:
+        try:
+            return frames_from_messages(counted(can.BLFReader(cast(BinaryIO, fh))))
+        except _PARSE_ERRORS as exc:
+            reason = str(exc) or type(exc).__name__
+            raise InputFileError(name, f"frame {count}", f"cannot parse BLF ({reason})") from exc
+
+
+def check_time_order(path: str | Path, frames: CanFrames) -> None:
+    """Raise InputFileError at the first frame whose time is before its predecessor's."""
+    ts = frames.timestamp
+    back = np.flatnonzero(ts[1:] < ts[:-1])
+    if back.shape[0]:
+        i = int(back[0]) + 1
+        raise InputFileError(
+            str(path),
+            f"frame {i}",
+            f"time goes backwards ({ts[i]:.6f} s after {ts[i - 1]:.6f} s)",
+        )
+
+
+def read_can_file(path: str | Path, *, reader: str = "fast") -> CanFrames:
+    """Read one CAN log into :class:`CanFrames`.
+
+    ``reader="fast"`` uses the vectorised BLF reader for BLF files, ``"python-can"`` uses
+    python-can's BLFReader (text formats always go through python-can). Refuses empty
+    files, files without frames, unparsable lines and time going backwards.
+    """
+    p = Path(path)
+    fmt, compressed = _format_of(p)
+    try:
+        size = p.stat().st_size
+    except OSError as exc:
+        raise InputFileError(str(p), "", f"cannot open ({exc.strerror or exc})") from exc
+    if size == 0:
+        raise InputFileError(str(p), "", "file is empty")
+    try:
+        if fmt == ".blf" and reader == "fast":
+            frames = read_blf_fast(p)
+        elif fmt == ".blf":
+            frames = _read_blf_python_can(p, compressed)
+        else:
+            frames = _read_text(p, fmt, compressed)
+    except OSError as exc:
+        raise InputFileError(str(p), "", f"cannot read ({exc})") from exc
+    if len(frames) == 0:
+        raise InputFileError(str(p), "", "no CAN frames in the file")
+    check_time_order(p, frames)
+    return frames
+
+
+def frame_counts(frames: CanFrames) -> CanFileCounts:
+    """Counts of frame kinds in ``frames``."""
+    n = len(frames)
+    return CanFileCounts(
+        frames=n,
+        data_frames=int((~frames.is_error & ~frames.is_remote).sum()),
+        error_frames=int(frames.is_error.sum()),
+        remote_frames=int(frames.is_remote.sum()),
+        fd_frames=int(frames.is_fd.sum()),
+        extended_frames=int(frames.is_extended.sum()),
+        duration_s=float(frames.timestamp[-1] - frames.timestamp[0]) if n > 1 else 0.0,
+    )
+
+
+@dataclass(frozen=True, eq=False)
+class CanFileResult:
+    """One CAN log that was read: its frames and their counts."""
+
+    path: str
+    frames: CanFrames
+    counts: CanFileCounts
+
+
+def read_can_files(
+    paths: Sequence[str | Path], *, reader: str = "fast"
+) -> tuple[list[CanFileResult], dict[str, str]]:
+    """Read many CAN logs; a file that cannot be read is listed, not fatal.
+
+    Returns (results in input order, rejected: path -> one-line reason).
+    """
+    results: list[CanFileResult] = []
+    rejected: dict[str, str] = {}
+    for path in paths:
+        try:
+            frames = read_can_file(path, reader=reader)
+        except AdtError as exc:
+            rejected[str(path)] = str(exc)
+            continue
+        results.append(CanFileResult(str(path), frames, frame_counts(frames)))
+    return results, rejected

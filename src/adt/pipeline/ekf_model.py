@@ -1,0 +1,106 @@
+"""The EKF's models: the kinematic-slip process with alpha as a state, and the sensors.
+
+State ``x = [x1, y1, psi1, phi, omega, vx, alpha]`` [m, m, rad, rad, rad/s, m/s, rad], the
+front axle in the local ENU frame. Process (continuous time, no inputs): eq. (2) of the
+paper (:func:`adt.vehicle.kinematic.slip_rhs`) for x1, y1, psi1 and phi; omega, vx and
+alpha are random walks. Discretised with one Euler step, so the discrete Jacobian is
+``F = I + A dt`` exactly.
+
+The batched functions here are the reference the EKF's scalar inner loop is tested against.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import NDArray
+
+from adt.vehicle.kinematic import slip_jacobians, slip_rhs
+from adt.vehicle.params import KinematicParams
+
+FloatArray = NDArray[np.float64]
+
+NS = 7
+X1, Y1, PSI, PHI, OMEGA, VX, ALPHA = range(NS)
+STATE_NAMES = ("x", "y", "psi", "phi", "omega", "vx", "alpha")
+
+_ZERO_U = np.zeros(2)
+
+
+def process_rhs(p: KinematicParams, x: FloatArray) -> FloatArray:
+    """dx/dt (..., 7) of the 7-state process for ``x`` (..., 7); omega, vx, alpha constant."""
+    x = np.asarray(x, dtype=float)
+    out = np.zeros(x.shape)
+    f6 = slip_rhs(p, x[..., :6], _ZERO_U, x[..., ALPHA])
+    out[..., :4] = f6[..., :4]
+    return out
+
+
+def process_jacobian(p: KinematicParams, x: FloatArray) -> FloatArray:
+    """df/dx (..., 7, 7) of :func:`process_rhs`: the analytic Jacobian, alpha included."""
+    x = np.asarray(x, dtype=float)
+    a6, _ = slip_jacobians(p, x[..., :6], x[..., ALPHA])
+    A = np.zeros((*x.shape[:-1], NS, NS))
+    A[..., :4, :6] = a6[..., :4, :]
+    # d/d alpha: x1 and y1 see alpha exactly as psi; psi1' through sin(phi + alpha)
+    A[..., 0, ALPHA] = a6[..., 0, 2]
+    A[..., 1, ALPHA] = a6[..., 1, 2]
+    den = p.l2 + p.l1 * np.cos(x[..., PHI])
+    A[..., 2, ALPHA] = np.cos(x[..., PHI] + x[..., ALPHA]) * x[..., VX] / den
+    return A
+
+
+def transition(p: KinematicParams, x: FloatArray, dt: FloatArray) -> FloatArray:
+    """Discrete Jacobian ``F = I + A(x) dt`` (..., 7, 7) for steps ``dt`` (...) [s]."""
+    A = process_jacobian(p, x)
+    return np.eye(NS) + A * np.asarray(dt, dtype=float)[..., None, None]
+
+
+def yaw_rate_model(p: KinematicParams, x: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """psi1_dot (...) [rad/s] the model predicts, and its gradient (..., 7)."""
+    x = np.asarray(x, dtype=float)
+    return process_rhs(p, x)[..., PSI], process_jacobian(p, x)[..., PSI, :]
+
+
+def gnss_position_model(
+    x: FloatArray, lever: tuple[float, float]
+) -> tuple[FloatArray, FloatArray]:
+    """Antenna east/north (..., 2) [m] and H (..., 2, 7) for lever arm (x fwd, y left) [m]."""
+    x = np.asarray(x, dtype=float)
+    lx, ly = lever
+    c, s = np.cos(x[..., PSI]), np.sin(x[..., PSI])
+    h = np.stack([x[..., X1] + c * lx - s * ly, x[..., Y1] + s * lx + c * ly], axis=-1)
+    H = np.zeros((*x.shape[:-1], 2, NS))
+    H[..., 0, X1] = 1.0
+    H[..., 1, Y1] = 1.0
+    H[..., 0, PSI] = -s * lx - c * ly
+    H[..., 1, PSI] = c * lx - s * ly
+    return h, H
+
+
+def gnss_velocity_model(
+    x: FloatArray, lever: tuple[float, float], yaw_rate: FloatArray | float
+) -> tuple[FloatArray, FloatArray]:
+    """Antenna v_east/v_north (..., 2) [m/s] and H (..., 2, 7).
+
+    The front axle moves at (vx, vx tan(alpha)) in the front-unit frame; the antenna adds
+    ``yaw_rate x lever``, with the measured yaw rate [rad/s] taken as known.
+    """
+    x = np.asarray(x, dtype=float)
+    lx, ly = lever
+    r = np.asarray(yaw_rate, dtype=float)
+    c, s = np.cos(x[..., PSI]), np.sin(x[..., PSI])
+    ta = np.tan(x[..., ALPHA])
+    vx = x[..., VX]
+    bx = vx - r * ly
+    by = vx * ta + r * lx
+    ve = c * bx - s * by
+    vn = s * bx + c * by
+    H = np.zeros((*x.shape[:-1], 2, NS))
+    H[..., 0, PSI] = -vn
+    H[..., 1, PSI] = ve
+    H[..., 0, VX] = c - s * ta
+    H[..., 1, VX] = s + c * ta
+    sec2 = 1.0 + ta * ta
+    H[..., 0, ALPHA] = -s * vx * sec2
+    H[..., 1, ALPHA] = c * vx * sec2
+    return np.stack([ve, vn], axis=-1), H

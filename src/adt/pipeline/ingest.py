@@ -1,0 +1,206 @@
+"""Ingestion: recordings to one dataset.
+
+Each file is an independent, picklable task (:func:`ingest_file` on a :class:`FileTask`)
+returning arrays and counts, so a process pool (or Ray, unchanged) can run them; the
+results are combined in input order into one dataset.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+import adt
+from adt.errors import AdtError, ConfigError, DatasetError
+from adt.pipeline.can_source import is_can_log, read_can_source
+from adt.pipeline.dataset import (
+    DatasetMetadata,
+    SourceFile,
+    dataset_id,
+    file_sha256,
+    write_dataset,
+)
+from adt.pipeline.estimate import ESTIMATES, TRUTH_COLUMNS, estimate
+from adt.pipeline.mcap_reader import read_mcap
+from adt.pipeline.quality import FileQuality, QualityReport, Rejection
+from adt.pipeline.signals import SourceSignals
+from adt.pipeline.site import SiteConfig
+from adt.vehicle.params import KinematicParams
+
+#: Dataset columns in order (truth columns only when some source had truth).
+BASE_COLUMNS = ("t", "segment", *ESTIMATES, *(f"{n}_std" for n in ESTIMATES))
+
+
+@dataclass(frozen=True)
+class FileTask:
+    """One file to ingest (picklable)."""
+
+    path: str
+    site: SiteConfig
+    dbc: str | None
+    params: KinematicParams
+
+
+@dataclass(frozen=True, eq=False)
+class FileResult:
+    """The outcome of one task: columns and quality, or a rejection reason."""
+
+    path: str
+    source: SourceFile | None
+    columns: dict[str, NDArray[Any]] | None
+    quality: FileQuality | None
+    rejection: str | None
+
+
+def read_source(path: str, site: SiteConfig, dbc: str | None) -> SourceSignals:
+    """Read one file with the adapter its suffix names."""
+    if is_can_log(path):
+        return read_can_source(path, site, dbc)
+    return read_mcap(path, site)
+
+
+def ingest_file(task: FileTask) -> FileResult:
+    """Read, clean and estimate one file; bad input becomes a rejection, not an exception."""
+    path = task.path
+    try:
+        p = Path(path)
+        source = SourceFile(path=path, name=p.name, sha256=file_sha256(p),
+                            size=p.stat().st_size, kind="can" if is_can_log(path) else "mcap")
+    except OSError as exc:
+        return FileResult(path, None, None, None, f"{path}: cannot open: {exc.strerror or exc}")
+    try:
+        src = read_source(path, task.site, task.dbc)
+        cols, rep = estimate(src, task.site, task.params)
+    except ConfigError:
+        raise
+    except AdtError as exc:
+        return FileResult(path, source, None, None, str(exc))
+    if not cols:
+        why = (f"{path}: no usable segment (gaps: {rep.gaps}, standstills: {rep.standstills},"
+               f" segments shorter than {task.site.cleaning.min_segment_s:g} s: "
+               f"{rep.segments_dropped_short})")
+        return FileResult(path, source, None, None, why)
+    quality = FileQuality(
+        path=path, kind=src.kind, read=src.counts.read, decoded=src.counts.decoded,
+        unknown=src.counts.unknown, malformed=src.counts.malformed,
+        signal_rates_hz={q: round(s.rate_hz, 3) for q, s in src.signals.items()},
+        gaps=rep.gaps, standstills=rep.standstills, segments=rep.segments,
+        segments_dropped_short=rep.segments_dropped_short, rows=rep.rows,
+        rows_dropped=rep.rows_dropped, ekf_steps=rep.ekf_steps, updates=rep.updates,
+        outliers_gated=rep.outliers, origin=rep.origin, lever_arm=rep.lever_arm,
+        has_truth="truth_alpha" in cols, warnings=list(src.counts.warnings),
+    )
+    return FileResult(path, source, cols, quality, None)
+
+
+@dataclass(frozen=True)
+class IngestResult:
+    """What :func:`ingest` made."""
+
+    dataset: Path | None
+    id: str | None
+    created: bool
+    rows: int
+    segments: int
+    files: list[str]
+    rejected: list[Rejection]
+    metadata: DatasetMetadata | None
+
+
+def _combine(results: list[FileResult]) -> tuple[dict[str, NDArray[Any]], int]:
+    """Concatenate accepted files' columns; segments renumbered across files."""
+    ok = [r for r in results if r.columns is not None]
+    with_truth = any("truth_alpha" in (r.columns or {}) for r in ok)
+    names = list(BASE_COLUMNS) + (list(TRUTH_COLUMNS) if with_truth else [])
+    parts: dict[str, list[NDArray[Any]]] = {n: [] for n in names}
+    offset = 0
+    for r in ok:
+        cols = r.columns or {}
+        n = cols["t"].size
+        for name in names:
+            if name == "segment":
+                parts[name].append(cols[name] + offset)
+            elif name in cols:
+                parts[name].append(cols[name])
+            else:
+                parts[name].append(np.full(n, np.nan))
+        offset += int(cols["segment"].max()) + 1
+    return {k: np.concatenate(v) for k, v in parts.items()}, offset
+
+
+def ingest(
+    paths: Sequence[str | Path],
+    site: SiteConfig,
+    *,
+    dbc: str | Path | None = None,
+    out: str | Path | None = None,
+    datasets_root: str | Path = Path(".adt") / "datasets",
+    jobs: int = 1,
+    params: KinematicParams | None = None,
+    strict: bool = False,
+    progress: Callable[[FileResult], None] | None = None,
+) -> IngestResult:
+    """Ingest ``paths`` into one dataset at ``out`` (default ``datasets_root/<id>``).
+
+    Files that cannot be used are listed in ``rejected``; if none is usable nothing is
+    written (``dataset`` None). ``strict``: any rejection raises :class:`DatasetError`
+    before anything is written. ``jobs`` > 1 runs files in a process pool.
+    """
+    if not paths:
+        raise ConfigError("no input files")
+    params = params or KinematicParams()
+    dbc_s = str(dbc) if dbc is not None else None
+    if dbc_s is not None and not Path(dbc_s).is_file():
+        raise ConfigError(f"{dbc_s}: DBC file not found")
+    tasks = [FileTask(str(p), site, dbc_s, params) for p in paths]
+    results: list[FileResult] = []
+    if jobs > 1 and len(tasks) > 1:
+        workers = min(jobs, len(tasks), os.cpu_count() or 1)
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            for res in pool.map(ingest_file, tasks):
+                results.append(res)
+                if progress:
+                    progress(res)
+    else:
+        for task in tasks:
+            res = ingest_file(task)
+            results.append(res)
+            if progress:
+                progress(res)
+    rejected = [Rejection(path=r.path, reason=r.rejection) for r in results if r.rejection]
+    accepted = [r for r in results if r.rejection is None]
+    if strict and rejected:
+        raise DatasetError(f"--strict: {len(rejected)} file(s) rejected; first: "
+                           f"{rejected[0].reason}")
+    if not accepted:
+        return IngestResult(None, None, False, 0, 0, [], rejected, None)
+    columns, segments = _combine(results)
+    site_doc = site.model_dump(mode="json")
+    dbc_hash = file_sha256(dbc_s) if dbc_s and any(is_can_log(r.path) for r in accepted) else None
+    sources = [r.source for r in accepted if r.source is not None]
+    ds_id = dataset_id([s.sha256 for s in sources], site_doc, adt.__version__, dbc_hash)
+    qualities = [r.quality for r in accepted if r.quality is not None]
+    report = QualityReport(
+        files=qualities, rejected=rejected, rows=int(columns["t"].size), segments=segments,
+        outliers_gated=sum(sum(q.outliers_gated.values()) for q in qualities),
+        warnings=[f"{q.path}: {w}" for q in qualities for w in q.warnings],
+    )
+    meta = DatasetMetadata(
+        id=ds_id, code_version=adt.__version__, sources=sources, dbc_sha256=dbc_hash,
+        site=site_doc, ekf=site.ekf.model_dump(mode="json"), columns=list(columns),
+        rows=report.rows, segments=segments, quality=report,
+    )
+    target = Path(out) if out is not None else Path(datasets_root) / ds_id
+    try:
+        folder, created = write_dataset(target, columns, meta)
+    except OSError as exc:
+        raise DatasetError(f"{target}: cannot write the dataset: {exc}") from exc
+    return IngestResult(folder, ds_id, created, report.rows, segments,
+                        [r.path for r in accepted], rejected, meta)

@@ -1,0 +1,54 @@
+"""The quality report of an ingestion run (part of a dataset's metadata)."""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class FileQuality(BaseModel):
+    """What reading and cleaning found in one accepted file."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    path: str
+    kind: str = Field(description="'mcap' or 'can'")
+    read: int = Field(ge=0, description="messages (MCAP) or frames (CAN) read")
+    decoded: int = Field(ge=0, description="of those, decoded for the site")
+    unknown: int = Field(ge=0, description="on channels / IDs the site or DBC does not use")
+    malformed: int = Field(ge=0, description="could not be decoded")
+    signal_rates_hz: dict[str, float]
+    gaps: int = Field(ge=0, description="gaps longer than the threshold in required signals")
+    standstills: int = Field(ge=0)
+    segments: int = Field(ge=0)
+    segments_dropped_short: int = Field(ge=0)
+    rows: int = Field(ge=0)
+    rows_dropped: int = Field(ge=0, description="grid rows trimmed at segment ends or not finite")
+    ekf_steps: int = Field(ge=0)
+    updates: dict[str, int]
+    outliers_gated: dict[str, int]
+    origin: tuple[float, float, float] | None = Field(description="ENU origin used")
+    lever_arm: tuple[float, float]
+    has_truth: bool
+    warnings: list[str]
+
+
+class Rejection(BaseModel):
+    """A file that was not used, and why (one line naming the file and where)."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    path: str
+    reason: str
+
+
+class QualityReport(BaseModel):
+    """Per-file quality, rejections and totals."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    files: list[FileQuality]
+    rejected: list[Rejection]
+    rows: int
+    segments: int
+    outliers_gated: int
+    warnings: list[str]

@@ -1,0 +1,252 @@
+"""Site configuration: which source field or DBC signal is which quantity, and how to clean.
+
+A site file is TOML, read with :mod:`tomllib` into the frozen pydantic models below. The
+built-in ``default`` site (``adt/data/sites/default.toml``) matches what ``adt simulate``
+writes, on the MCAP side and on the CAN side.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from adt.errors import ConfigError
+
+Unit = Literal["deg", "rad", "km/h", "m/s", "deg/s", "rad/s"]
+HeadingConvention = Literal["enu", "compass"]
+
+#: The quantities a site maps, in the order the EKF thinks of them.
+QUANTITIES = (
+    "articulation",
+    "wheel_speed",
+    "yaw_rate",
+    "latitude",
+    "longitude",
+    "vel_east",
+    "vel_north",
+    "heading",
+)
+Quantity = Literal[
+    "articulation",
+    "wheel_speed",
+    "yaw_rate",
+    "latitude",
+    "longitude",
+    "vel_east",
+    "vel_north",
+    "heading",
+]
+
+#: SI unit each quantity ends up in (latitude/longitude stay in degrees until ENU).
+SI_UNIT: dict[str, str] = {
+    "articulation": "rad",
+    "wheel_speed": "m/s",
+    "yaw_rate": "rad/s",
+    "latitude": "deg",
+    "longitude": "deg",
+    "vel_east": "m/s",
+    "vel_north": "m/s",
+    "heading": "rad",
+}
+
+_FROZEN = ConfigDict(frozen=True, extra="forbid")
+
+
+class McapField(BaseModel):
+    """A field of an MCAP topic (dotted path into the decoded message)."""
+
+    model_config = _FROZEN
+
+    topic: str = Field(min_length=1, description="MCAP channel topic")
+    field: str = Field(min_length=1, description="field of the message (dots for nesting)")
+    unit: Unit = Field(description="unit of the field's values")
+    convention: HeadingConvention = Field(
+        "enu", description="heading only: 'enu' (CCW from east) or 'compass' (CW from north)"
+    )
+
+    @property
+    def source(self) -> str:
+        """``topic.field``, as error messages name it."""
+        return f"{self.topic}.{self.field}"
+
+
+class CanSignal(BaseModel):
+    """A signal of a DBC message."""
+
+    model_config = _FROZEN
+
+    message: str = Field(min_length=1, description="DBC message name")
+    signal: str = Field(min_length=1, description="DBC signal name")
+    unit: Unit = Field(description="unit of the signal's physical value")
+    convention: HeadingConvention = Field("enu", description="heading only, see McapField")
+
+    @property
+    def source(self) -> str:
+        """``Message.Signal``, the name the CAN decoder takes."""
+        return f"{self.message}.{self.signal}"
+
+
+class SignalMap(BaseModel):
+    """Where one quantity comes from, per source kind."""
+
+    model_config = _FROZEN
+
+    mcap: McapField | None = None
+    can: CanSignal | None = None
+    required: bool = Field(True, description="a gap in it splits segments; absent is an error")
+
+
+class TruthMap(BaseModel):
+    """The simulator's truth channel (optional in a file)."""
+
+    model_config = _FROZEN
+
+    topic: str = "/truth/state"
+
+
+class Origin(BaseModel):
+    """A geodetic origin of the local ENU frame."""
+
+    model_config = _FROZEN
+
+    latitude: float = Field(ge=-90, le=90, description="[deg]")
+    longitude: float = Field(ge=-180, le=180, description="[deg]")
+    altitude: float = Field(0.0, description="[m]")
+
+
+class GnssSettings(BaseModel):
+    """Antenna lever arm and ENU origin."""
+
+    model_config = _FROZEN
+
+    lever_arm_x: float = Field(0.0, description="antenna ahead of the front axle [m]")
+    lever_arm_y: float = Field(0.0, description="antenna left of the front axle [m]")
+    origin: Origin | Literal["recording", "first-fix"] = Field(
+        "recording", description="fixed origin, the recording's metadata, or the first fix"
+    )
+    use_recording_metadata: bool = Field(
+        True, description="an MCAP adt.recording record overrides lever arm and origin"
+    )
+
+
+class CleaningSettings(BaseModel):
+    """Segmentation and resampling."""
+
+    model_config = _FROZEN
+
+    gap_s: float = Field(0.5, gt=0, description="longest tolerated gap in a required signal [s]")
+    standstill_speed: float = Field(0.3, ge=0, description="below this the truck stands [m/s]")
+    standstill_min_s: float = Field(2.0, ge=0, description="standstill this long splits [s]")
+    resample_hz: float = Field(10.0, gt=0, le=1000, description="output grid rate [Hz]")
+    min_segment_s: float = Field(5.0, ge=0, description="shorter segments are dropped [s]")
+    settle_s: float = Field(
+        1.0, ge=0, description="rows this close to a segment's ends are dropped [s]"
+    )
+
+
+class EkfSettings(BaseModel):
+    """Noise of the EKF: process noise spectral densities and measurement standard deviations.
+
+    State ``[x1, y1, psi1, phi, omega, vx, alpha]`` [m, m, rad, rad, rad/s, m/s, rad]. The
+    process noise is white with the given spectral densities, so ``Q = diag(q) * dt``.
+    Measurement deviations include model error where the kinematic-slip model is not the
+    plant (the yaw-rate relation ignores rear-axle slip).
+    """
+
+    model_config = _FROZEN
+
+    q_position: float = Field(1e-3, gt=0, description="x1, y1 [m^2/s]")
+    q_psi: float = Field(1e-3, gt=0, description="psi1 [rad^2/s]")
+    q_phi: float = Field(1e-6, gt=0, description="phi [rad^2/s]")
+    q_omega: float = Field(0.05, gt=0, description="omega random walk [rad^2/s^3]")
+    q_vx: float = Field(0.2, gt=0, description="vx random walk [m^2/s^3]")
+    q_alpha: float = Field(3e-4, gt=0, description="alpha random walk [rad^2/s]")
+    gnss_position_std: float = Field(0.02, gt=0, description="[m]")
+    gnss_velocity_std: float = Field(0.03, gt=0, description="[m/s]")
+    heading_std: float = Field(math.radians(0.2), gt=0, description="[rad]")
+    yaw_rate_std: float = Field(0.3, gt=0, description="sensor + model error [rad/s]")
+    articulation_std: float = Field(math.radians(0.1), gt=0, description="[rad]")
+    wheel_speed_std: float = Field(0.02, gt=0, description="[m/s]")
+    gate_probability: float = Field(
+        0.9999, gt=0.5, lt=1, description="chi-square gate: innovations beyond it are outliers"
+    )
+    max_consecutive_outliers: int = Field(
+        5, ge=0, description="after this many gated samples in a row a sensor's next sample "
+        "is used anyway, so the filter cannot lock itself out"
+    )
+    initial_std: tuple[float, float, float, float, float, float, float] = Field(
+        (1.0, 1.0, 0.1, 0.05, 0.1, 0.5, 0.1), description="initial state std (SI)"
+    )
+    backend: Literal["fast", "filterpy"] = Field(
+        "fast",
+        description="'fast': the numpy loop; 'filterpy': filterpy's ExtendedKalmanFilter "
+        "(same equations, about 5x slower)",
+    )
+
+
+class SiteConfig(BaseModel):
+    """One site: the signal map, truth channel, GNSS, cleaning and EKF settings."""
+
+    model_config = _FROZEN
+
+    name: str = "default"
+    description: str = ""
+    signals: dict[str, SignalMap] = Field(description="quantity -> where it comes from")
+    truth: TruthMap | None = TruthMap()
+    gnss: GnssSettings = GnssSettings()
+    cleaning: CleaningSettings = CleaningSettings()
+    ekf: EkfSettings = EkfSettings()
+
+    @model_validator(mode="after")
+    def _all_quantities(self) -> SiteConfig:
+        missing = [q for q in QUANTITIES if q not in self.signals]
+        extra = [q for q in self.signals if q not in QUANTITIES]
+        if extra:
+            raise ValueError(f"unknown quantities: {', '.join(extra)} "
+                             f"(known: {', '.join(QUANTITIES)})")
+        if missing:
+            raise ValueError(f"signals missing for: {', '.join(missing)}")
+        return self
+
+
+def parse_site(text: str, origin: str = "<site>") -> SiteConfig:
+    """Parse a site file's TOML text; ``origin`` names it in errors."""
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{origin}: not valid TOML: {exc}") from exc
+    try:
+        return SiteConfig.model_validate(raw)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"])
+        raise ConfigError(f"{origin}: {where}: {first['msg']}") from exc
+
+
+def load_site_file(path: str | Path) -> SiteConfig:
+    """Read a site TOML file."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{p}: cannot read site file: {exc}") from exc
+    return parse_site(text, str(p))
+
+
+def builtin_sites() -> list[str]:
+    """Names of the sites shipped in ``adt/data/sites``."""
+    root = resources.files("adt").joinpath("data", "sites")
+    return sorted(f.name[:-5] for f in root.iterdir() if f.name.endswith(".toml"))
+
+
+def load_site(name: str = "default") -> SiteConfig:
+    """A built-in site by name (``default``)."""
+    if name not in builtin_sites():
+        raise ConfigError(f"unknown site '{name}' (built in: {', '.join(builtin_sites())})")
+    res = resources.files("adt").joinpath("data", "sites", f"{name}.toml")
+    return parse_site(res.read_text(encoding="utf-8"), f"site '{name}'")

@@ -1,0 +1,119 @@
+"""The numpy sideslip runtime against the torch posterior, finite differences and bad files."""
+
+from __future__ import annotations
+
+import io
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from adt.controller.sideslip import SideslipRuntime
+from adt.errors import KernelDataError
+from adt.gp_training import GpSettings, SideslipGP
+from adt.gp_training.synthetic import synthetic_dataset
+
+
+@pytest.fixture(scope="module", params=["exact", "sparse"])
+def fitted(request: pytest.FixtureRequest) -> SideslipGP:
+    settings = GpSettings(method=request.param, max_points=300, inducing_points=64,
+                          restarts=1, restart_points=100, refine_points=150)
+    return SideslipGP(settings).fit(synthetic_dataset(3000, seed=4))
+
+
+def _points(rt: SideslipRuntime, n: int, seed: int = 0) -> np.ndarray:
+    lo, hi = rt.box
+    span = hi - lo
+    return np.random.default_rng(seed).uniform(lo - 0.2 * span, hi + 0.2 * span, (n, 3))
+
+
+def test_equals_torch_posterior(fitted: SideslipGP) -> None:
+    rt = fitted.export().runtime()
+    z = _points(rt, 200)
+    mean, std = fitted.predict_with_std(z)
+    np.testing.assert_allclose(rt.mean(z), mean, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(rt.variance(z), std**2, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(rt.mean_and_gradient(z)[0], mean, rtol=0, atol=1e-8)
+    lo, hi = rt.box
+    far = np.stack([hi + 50 * (hi - lo), lo - 3 * (hi - lo)])  # the overflow-safe branch
+    mf, sf = fitted.predict_with_std(far)
+    np.testing.assert_allclose(rt.mean(far), mf, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(rt.variance(far), sf**2, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(rt.mean_and_gradient(far)[0], mf, rtol=0, atol=1e-8)
+    assert float(rt.mean(far[0])) == pytest.approx(mf[0], abs=1e-8)
+    assert float(rt.mean_and_gradient(far[0])[0]) == pytest.approx(mf[0], abs=1e-8)
+    for zi, mi, si in zip(z[:5], mean[:5], std[:5], strict=True):  # one-point paths
+        assert float(rt.mean(zi)) == pytest.approx(mi, abs=1e-8)
+        assert float(rt.variance(zi)) == pytest.approx(si**2, abs=1e-8)
+        assert float(rt.mean_and_gradient(zi)[0]) == pytest.approx(mi, abs=1e-8)
+
+
+def test_gradient_matches_central_differences(fitted: SideslipGP) -> None:
+    rt = fitted.export().runtime()
+    z = _points(rt, 20, seed=1)
+    _, grad = rt.mean_and_gradient(z)
+    assert grad.shape == (20, 3)
+    h = np.array([1e-5, 1e-5, 1e-4])
+    fd = np.empty_like(grad)
+    for j in range(3):
+        e = np.zeros(3)
+        e[j] = h[j]
+        fd[:, j] = (rt.mean(z + e) - rt.mean(z - e)) / (2 * h[j])
+    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-8)
+    g1 = rt.mean_and_gradient(z[3])[1]
+    np.testing.assert_allclose(g1, grad[3], rtol=1e-12, atol=1e-14)
+
+
+def test_bytes_and_files_roundtrip(fitted: SideslipGP, tmp_path: object) -> None:
+    kd = fitted.export()
+    files = kd.to_bytes()
+    rt = SideslipRuntime.from_bytes(files["kernel.npz"], files["kernel.json"])
+    npz, js = kd.save(tmp_path)  # type: ignore[arg-type]
+    rt2 = SideslipRuntime.from_files(npz, js)
+    z = _points(rt, 10)
+    np.testing.assert_array_equal(rt.mean(z), rt2.mean(z))
+    assert rt.metadata["method"] == fitted.settings.method
+    assert rt.n_support == fitted.support_.shape[0]
+
+
+def test_clamp_to_training_box(fitted: SideslipGP) -> None:
+    rt = fitted.export().runtime()
+    lo, hi = rt.box
+    inside = 0.5 * (lo + hi)
+    outside = hi + 1.0
+    zc, mask = rt.clamp(np.stack([inside, outside]))
+    np.testing.assert_array_equal(zc[0], inside)
+    np.testing.assert_array_equal(zc[1], hi)
+    assert mask.tolist() == [False, True]
+    assert not bool(rt.clamp(inside)[1])
+
+
+def _npz(**arrays: np.ndarray) -> bytes:
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)  # type: ignore[arg-type]
+    return buf.getvalue()
+
+
+def test_rejects_bad_kernel_data(fitted: SideslipGP) -> None:
+    files = fitted.export().to_bytes()
+    meta = json.loads(files["kernel.json"])
+    with pytest.raises(KernelDataError, match="format"):
+        SideslipRuntime.from_bytes(files["kernel.npz"], json.dumps({**meta, "format": "x"})
+                                   .encode())
+    with pytest.raises(KernelDataError, match="npz"):
+        SideslipRuntime.from_bytes(b"not a zip", files["kernel.json"])
+    with pytest.raises(KernelDataError, match="missing"):
+        SideslipRuntime.from_bytes(_npz(support=np.zeros((2, 3))), files["kernel.json"])
+    pickled = _npz(support=np.array([object()], dtype=object))
+    with pytest.raises(KernelDataError):
+        SideslipRuntime.from_bytes(pickled, files["kernel.json"])
+    with pytest.raises(KernelDataError, match="JSON"):
+        SideslipRuntime.from_bytes(files["kernel.npz"], b"{")
+
+
+def test_runtime_does_not_import_torch() -> None:
+    code = ("import sys, adt.controller.sideslip; "
+            "sys.exit(int('torch' in sys.modules or 'adt.gp_training' in sys.modules))")
+    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

@@ -1,0 +1,77 @@
+"""Exact GP pieces: the marginal likelihood's gradient, the Cholesky policy, the noise floor."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from adt.errors import AdtError, FitError
+from adt.gp_training.exact import (
+    DTYPE,
+    Hyper,
+    _nll_and_grad,
+    _pairwise_sq,
+    cholesky,
+    exact_posterior,
+    learn_hyperparameters,
+    neg_log_marginal_likelihood,
+)
+
+
+def _toy(n: int = 80, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    x = rng.normal(size=(n, 3))
+    y = 0.05 * np.sin(x[:, 0]) + 0.01 * x[:, 1] * x[:, 2] + rng.normal(0, 0.003, n)
+    return x, y - y.mean()
+
+
+def test_analytic_gradient_matches_finite_differences() -> None:
+    x, y = _toy()
+    R, yt = _pairwise_sq(torch.as_tensor(x, dtype=DTYPE)), torch.as_tensor(y, dtype=DTYPE)
+    theta = np.array([0.1, -0.3, 0.5, math.log(0.05), math.log(0.01)])
+    _, grad = _nll_and_grad(theta, R, yt)
+    fd = np.empty_like(theta)
+    for j in range(theta.size):
+        e = np.zeros_like(theta)
+        e[j] = 1e-6
+        fd[j] = (_nll_and_grad(theta + e, R, yt)[0] - _nll_and_grad(theta - e, R, yt)[0]) / 2e-6
+    np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-7)
+
+
+def test_nll_matches_the_closed_form() -> None:
+    x, y = _toy(30)
+    h = Hyper(np.array([1.0, 2.0, 0.5]), 0.01, 1e-4)
+    d2 = (((x[:, None, :] - x[None, :, :]) / h.length_scales) ** 2).sum(-1)
+    K = h.signal_variance * np.exp(-0.5 * d2) + h.noise_variance * np.eye(30)
+    ref = 0.5 * y @ np.linalg.solve(K, y) + 0.5 * np.linalg.slogdet(K)[1]
+    ref += 15 * math.log(2 * math.pi)
+    assert neg_log_marginal_likelihood(x, y, h) == pytest.approx(ref / 30, rel=1e-10)
+
+
+def test_cholesky_adds_jitter_then_gives_advice() -> None:
+    v = torch.ones(5, 1, dtype=DTYPE)
+    L, jitter = cholesky(v @ v.T)  # rank one: needs jitter
+    assert jitter > 0 and torch.isfinite(L).all()
+    bad = -torch.eye(4, dtype=DTYPE)
+    with pytest.raises(FitError, match="noise_std_min") as err:
+        cholesky(bad)
+    assert isinstance(err.value, AdtError) and isinstance(err.value, RuntimeError)
+
+
+def test_learned_noise_respects_the_floor() -> None:
+    x, y = _toy(120)
+    floor = 0.02
+    h = learn_hyperparameters(x, y, noise_std_min=floor, restarts=2, max_iter=40)
+    assert math.sqrt(h.noise_variance) >= floor * (1 - 1e-9)
+    post = exact_posterior(x, y, h)
+    assert post.weights.shape == (120,)
+
+
+def test_learning_fits_a_smooth_function() -> None:
+    x, y = _toy(150, seed=1)
+    h = learn_hyperparameters(x, y, noise_std_min=1e-3, restarts=2, max_iter=60)
+    assert math.sqrt(h.noise_variance) < 0.01  # close to the true 0.003, far below std(y)
+    assert h.length_scales[0] < 5.0  # phi-like input is relevant

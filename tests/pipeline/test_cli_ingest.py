@@ -1,0 +1,98 @@
+"""``adt ingest`` end to end: JSON output, rejections, --strict, exit codes."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from adt.cli.main import main
+
+
+def run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    with pytest.raises(SystemExit) as done:
+        main(argv)
+        raise SystemExit(0)
+    out = capsys.readouterr()
+    return int(done.value.code or 0), out.out, out.err
+
+
+def test_ingest_default_site_no_flags(
+    sim_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    code, out, _ = run(["ingest", str(sim_files["haul.mcap"]), "--home", str(tmp_path),
+                        "--json"], capsys)
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["id"].startswith("ds-") and doc["rows"] > 400 and doc["segments"] == 1
+    assert Path(doc["dataset"]) == tmp_path / "datasets" / doc["id"]
+    assert doc["files"] == [str(sim_files["haul.mcap"])] and doc["rejected"] == []
+
+
+def test_bad_files_are_rejected_others_go_on(
+    sim_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    empty = tmp_path / "empty.mcap"
+    empty.write_bytes(b"")
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"hello world, not mcap")
+    cut = tmp_path / "cut.mcap"
+    raw = sim_files["test.mcap"].read_bytes()
+    cut.write_bytes(raw[: len(raw) * 3 // 4])
+    args = ["ingest", str(empty), str(sim_files["haul.mcap"]), str(junk), str(cut),
+            "--home", str(tmp_path), "--json", "--jobs", "2"]
+    code, out, _ = run(args, capsys)
+    assert code == 0
+    doc = json.loads(out)
+    assert doc["files"] == [str(sim_files["haul.mcap"]), str(cut)]
+    reasons = {r["path"]: r["reason"] for r in doc["rejected"]}
+    assert reasons[str(empty)] == f"{empty} (byte 0): empty file"
+    assert reasons[str(junk)].startswith(f"{junk} (byte 0): not an MCAP file")
+    meta = json.loads((Path(doc["dataset"]) / "metadata.json").read_text())
+    assert any("truncated" in w for w in meta["quality"]["warnings"])
+    assert len(meta["quality"]["rejected"]) == 2
+
+    code, out, err = run([*args, "--strict"], capsys)
+    assert code == 2 and out == ""
+    assert err.strip().startswith("error: --strict: 2 file(s) rejected; first:")
+    assert len(err.strip().splitlines()) == 1  # one line, nothing written
+
+
+def test_every_file_rejected_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 3)
+    code, out, err = run(["ingest", str(bad), "--home", str(tmp_path), "--json"], capsys)
+    assert code == 2 and out == ""
+    assert "every input file was rejected" in err
+    assert "Traceback" not in err
+
+
+def test_missing_file_and_bad_site(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = run(["ingest", str(tmp_path / "nope.mcap"), "--home", str(tmp_path)],
+                       capsys)
+    assert code == 2 and "nope.mcap" in err and "cannot open" in err
+    site = tmp_path / "s.toml"
+    site.write_text("[signals]\n")
+    code, _, err = run(["ingest", str(tmp_path / "x.mcap"), "--site-file", str(site)], capsys)
+    assert code == 2 and "signals missing" in err
+
+
+CORPUS = Path(__file__).resolve().parents[3] / "shared" / "corpus" / "python-can"
+
+
+@pytest.mark.skipif(not CORPUS.is_dir(), reason="no shared python-can corpus here")
+def test_real_can_logs_each_read_or_refused(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Logs from other tools (ASC, BLF, TRC 1.0-2.1, CAN FD, error/remote frames, gzip) in
+    one call: each is read and, lacking the site's J1939 signals, refused with its reason."""
+    files = sorted(p for p in CORPUS.iterdir() if p.is_file())
+    code, out, err = run(["ingest", *map(str, files), "--home", str(tmp_path)], capsys)
+    assert code == 2 and out == ""
+    lines = [ln for ln in err.splitlines() if ln.startswith("rejected: ")]
+    assert len(lines) == len(files)
+    for f, line in zip(files, lines, strict=True):
+        assert line.startswith(f"rejected: {f}")
+        assert "not found" in line or "(" in line
+    assert "every input file was rejected" in err
