@@ -7,10 +7,12 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
+from pydantic import BaseModel, ValidationError
 from rich.console import Console
+from rich.table import Table
 
 #: Progress bars, tables meant for people, and log lines go to stderr; stdout carries the
 #: one JSON object of ``--json`` (or the human-readable summary without it).
@@ -70,3 +72,28 @@ def resolve_datasets(refs: list[str], home: Path) -> list[Any]:
             raise DatasetError(f"{ref}: no dataset folder (nor id under {home / 'datasets'})")
         out.append(load_dataset(path))
     return out
+
+
+def print_metrics(title: str, metrics: dict[str, float]) -> None:
+    """A two-column table of metrics on stderr."""
+    table = Table(title=title)
+    table.add_column("metric")
+    table.add_column("value", justify="right")
+    for k, v in metrics.items():
+        table.add_row(k, f"{v:.3f}")
+    stderr.print(table)
+
+
+SettingsT = TypeVar("SettingsT", bound=BaseModel)
+
+
+def settings_from(cls: type[SettingsT], **values: Any) -> SettingsT:
+    """Build a settings model from CLI values; a bad value is a one-line ConfigError."""
+    from adt.errors import ConfigError
+
+    try:
+        return cls.model_validate({k: v for k, v in values.items() if v is not None})
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        where = ".".join(str(p) for p in err["loc"])
+        raise ConfigError(f"--{where.replace('_', '-')}: {err['msg']}") from None

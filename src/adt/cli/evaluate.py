@@ -9,11 +9,8 @@ from typing import Annotated, Any
 
 import typer
 
-from adt.cli._common import Workspace, emit_json, stderr
+from adt.cli._common import Workspace, emit_json, settings_from, stderr
 from adt.cli.simulate import site_vehicle_params
-from adt.controller.evaluate import CONTROLLERS, evaluate
-from adt.controller.report import summary_table, write_report
-from adt.controller.settings import ClosedLoopSettings, MpcSettings
 from adt.errors import ConfigError
 from adt.vehicle.tracks import load_track
 
@@ -39,7 +36,7 @@ def evaluate_command(
     ] = None,
     controllers: Annotated[
         str, typer.Option(help="comma-separated: kinematic,kinematic-slip,graybox")
-    ] = ",".join(CONTROLLERS),
+    ] = "kinematic,kinematic-slip,graybox",
     feedback: Annotated[str, typer.Option(help="truth | ekf")] = "truth",
     linearisation: Annotated[
         str | None, typer.Option(help="trajectory | operating-point (default: trajectory)")
@@ -56,12 +53,16 @@ def evaluate_command(
     quiet: Annotated[bool, typer.Option("--quiet", help="no table")] = False,
 ) -> None:
     """Run the kinematic, kinematic-slip and gray-box MPCs on the same truck and track."""
+    from adt.controller.evaluate import evaluate
+    from adt.controller.report import summary_table, write_report
+    from adt.controller.settings import ClosedLoopSettings, MpcSettings
+
     ws = Workspace.resolve(home, registry)
     names = [c.strip() for c in controllers.split(",") if c.strip()]
     if "graybox" in names and model is None:
         raise ConfigError("--model is needed for the graybox controller "
                           "(or leave graybox out of --controllers)")
-    params = site_vehicle_params(site)
+    params = site_vehicle_params(site, home)
     trk = load_track(track, seed=seed, length=(duration or 600.0) * 5.5 + 100.0)
     runtime = None
     version_name = None
@@ -71,9 +72,7 @@ def evaluate_command(
 
         version, runtime = load_runtime(Registry(ws.registry, create=False), model)
         version_name = version.name
-    mpc = MpcSettings.model_validate(
-        {} if linearisation is None else {"linearisation": linearisation}
-    )
+    mpc = settings_from(MpcSettings, linearisation=linearisation)
     cl = ClosedLoopSettings(laps=laps, duration=duration)
     est_factory = _estimator_factory(feedback, params)
     t0 = time.perf_counter()

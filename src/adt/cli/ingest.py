@@ -22,19 +22,19 @@ Example:
 """
 
 
-def _site(site: str | None, site_file: Path | None) -> SiteConfig:
+def _site(site: str | None, site_file: Path | None, sites_dir: Path) -> SiteConfig:
     from adt.pipeline.site import load_site, load_site_file
 
     if site is not None and site_file is not None:
         raise ConfigError("give --site or --site-file, not both")
     if site_file is not None:
         return load_site_file(site_file)
-    return load_site(site or "default")
+    return load_site(site or "default", sites_dir)
 
 
 def ingest_command(
     files: Annotated[list[Path], typer.Argument(help="MCAP files and CAN logs")],
-    site: Annotated[str | None, typer.Option(help="built-in site name (default: default)")]
+    site: Annotated[str | None, typer.Option(help="site name: <home>/sites/NAME.toml or built in")]
     = None,
     site_file: Annotated[Path | None, typer.Option(help="site TOML file")] = None,
     dbc: Annotated[Path | None, typer.Option(help="DBC for CAN logs (default: shipped)")]
@@ -51,8 +51,8 @@ def ingest_command(
     """Read recordings, estimate sideslip with an EKF + RTS smoother, write a dataset."""
     from adt.pipeline.ingest import ingest  # the command's imports, only when it runs
 
-    cfg = _site(site, site_file)
     ws = Workspace.resolve(home)
+    cfg = _site(site, site_file, ws.home / "sites")
     with Progress(
         TextColumn("ingest"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.description}"),
         console=stderr, disable=json_out, transient=True,
@@ -62,7 +62,8 @@ def ingest_command(
         def step(res: FileResult) -> None:
             bar.update(task, advance=1, description=Path(res.path).name)
 
-        result = ingest([str(f) for f in files], cfg, dbc=dbc, out=out,
+        site_dbc = Path(cfg.dbc) if cfg.dbc else None
+        result = ingest([str(f) for f in files], cfg, dbc=dbc or site_dbc, out=out,
                         datasets_root=ws.home / "datasets", jobs=jobs, strict=strict,
                         progress=step)
     for r in result.rejected:

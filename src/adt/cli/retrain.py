@@ -1,9 +1,79 @@
-"""`adt retrain`: to be built (see the issue that owns it)."""
+"""``adt retrain``: a candidate for a site, promoted only when it is better there."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated
+
 import typer
+
+from adt.cli._common import Workspace, emit_json, resolve_datasets, settings_from, stderr
+
+_EXAMPLE = """
+Example:
+
+  adt retrain --site soft-ground --data .adt/datasets/ds-5c6d... --margin 2 --json
+"""
+
+
+def retrain_command(
+    site: Annotated[str, typer.Option(help="site name (<home>/sites/NAME.toml or built in)")],
+    data: Annotated[list[str], typer.Option("--data", help="the site's dataset(s) (repeat)")],
+    from_ref: Annotated[
+        str | None, typer.Option("--from", help="incumbent (default: site-NAME, production)")
+    ] = None,
+    margin: Annotated[float, typer.Option(help="required improvement on both checks [%]")]
+    = 2.0,
+    with_parent_data: Annotated[
+        bool, typer.Option("--with-parent-data", help="also train on the incumbent's datasets")
+    ] = False,
+    track: Annotated[str, typer.Option(help="the site's track for the closed-loop check")]
+    = "haul-road",
+    laps: Annotated[float, typer.Option(help="laps of the closed-loop check", min=0.05)] = 1.0,
+    hyperparameters: Annotated[str, typer.Option(help="paper | learn")] = "learn",
+    method: Annotated[str, typer.Option(help="exact | sparse")] = "exact",
+    max_points: Annotated[int, typer.Option(help="support points of the exact GP")] = 2000,
+    labels: Annotated[str | None, typer.Option(help="truth | ekf")] = None,
+    home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
+    registry: Annotated[Path | None, typer.Option(help="registry folder")] = None,
+    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="no progress output")] = False,
+) -> None:
+    """Train a candidate on a site's data, compare it with the site's model (held-out
+    alpha error and closed-loop lateral error), register it, promote it only if better."""
+    from adt.gp_training.retrain import incumbent_for, retrain
+    from adt.gp_training.settings import GpSettings
+    from adt.pipeline.site import load_site
+    from adt.registry import Registry
+    from adt.vehicle.tracks import load_track
+
+    ws = Workspace.resolve(home, registry)
+    cfg = load_site(site, ws.home / "sites")
+    settings = settings_from(GpSettings, hyperparameters=hyperparameters, method=method,
+                             max_points=max_points, labels=labels)
+    datasets = resolve_datasets(data, ws.home)
+    reg = Registry(ws.registry)
+    parent = []
+    if with_parent_data:
+        inc = incumbent_for(reg, site, from_ref)
+        if inc is not None:
+            parent = resolve_datasets(inc.metadata.dataset_ids, ws.home)
+    status = stderr.status("retraining") if not (quiet or json_out) else None
+    if status is not None:
+        status.start()
+    try:
+        result = retrain(reg, site, datasets, params=cfg.vehicle_params(),
+                         track=load_track(track), settings=settings, from_ref=from_ref,
+                         parent_data=parent, margin_pct=margin, laps=laps)
+    finally:
+        if status is not None:
+            status.stop()
+    if json_out:
+        emit_json(result.model_dump())
+    elif not quiet:
+        stderr.print(f"{result.version} registered; {result.reason}", highlight=False)
 
 
 def register(app: typer.Typer) -> None:
-    """Add this module's command(s) to the app."""
+    """Add ``adt retrain``."""
+    app.command("retrain", help=(retrain_command.__doc__ or "") + _EXAMPLE)(retrain_command)

@@ -10,12 +10,8 @@ from typing import Annotated
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-from adt.cli._common import emit_json, stderr
-from adt.errors import ConfigError
-from adt.pipeline.mcap_writer import write_recording_mcap
+from adt.cli._common import Workspace, emit_json, stderr
 from adt.vehicle.params import VehicleParams
-from adt.vehicle.recording import simulate_drive
-from adt.vehicle.tracks import load_track
 
 _EXAMPLE = """
 Example:
@@ -40,11 +36,16 @@ def simulate(
         float, typer.Option(help="background J1939 traffic up to this many frames/s in all")
     ] = 0.0,
     site: Annotated[str, typer.Option(help="site whose ground to drive on")] = "default",
+    home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar")] = False,
 ) -> None:
     """Drive the dynamic truck on a track and write sensor + /truth channels to MCAP."""
-    params = site_vehicle_params(site)
+    from adt.pipeline.mcap_writer import write_recording_mcap
+    from adt.vehicle.recording import simulate_drive
+    from adt.vehicle.tracks import load_track
+
+    params = site_vehicle_params(site, home)
     length = duration * _TRACK_SPEED_MAX + 100.0
     trk = load_track(track, seed=seed, length=length)
     t0 = time.perf_counter()
@@ -86,15 +87,11 @@ def simulate(
         )
 
 
-def site_vehicle_params(site: str) -> VehicleParams:
-    """Vehicle and ground parameters of a named simulated site."""
-    from adt.vehicle.params import GroundParams
+def site_vehicle_params(site: str, home: Path | None = None) -> VehicleParams:
+    """Vehicle and ground parameters of a site (``<home>/sites/<site>.toml`` or built in)."""
+    from adt.pipeline.site import load_site
 
-    if site == "default":
-        return VehicleParams()
-    if site == "soft-ground":
-        return VehicleParams(ground=GroundParams.soft())
-    raise ConfigError(f"unknown site '{site}': known sites are default, soft-ground")
+    return load_site(site, Workspace.resolve(home).home / "sites").vehicle_params()
 
 
 def register(app: typer.Typer) -> None:

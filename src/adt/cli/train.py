@@ -7,13 +7,15 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.table import Table
 
-from adt.cli._common import Workspace, emit_json, resolve_datasets, stderr
-from adt.gp_training.registration import headline_metrics, register_trained
-from adt.gp_training.settings import GpSettings
-from adt.gp_training.train import train_model
-from adt.registry import Registry
+from adt.cli._common import (
+    Workspace,
+    emit_json,
+    print_metrics,
+    resolve_datasets,
+    settings_from,
+    stderr,
+)
 
 _EXAMPLE = """
 Example:
@@ -41,10 +43,15 @@ def train(
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress output")] = False,
 ) -> None:
     """Fit alpha = g(phi, omega, vx), validate on held-out segments, register a version."""
+    from adt.gp_training.registration import headline_metrics, register_trained
+    from adt.gp_training.settings import GpSettings
+    from adt.gp_training.train import train_model
+    from adt.registry import Registry
+
     ws = Workspace.resolve(home, registry)
-    settings = GpSettings.model_validate(
-        {"hyperparameters": hyperparameters, "method": method, "max_points": max_points,
-         "labels": labels}
+    settings = settings_from(
+        GpSettings, hyperparameters=hyperparameters, method=method, max_points=max_points,
+        labels=labels,
     )
     datasets = resolve_datasets(data, ws.home)
     held_out = resolve_datasets(validate_on, ws.home) if validate_on else None
@@ -69,16 +76,6 @@ def train(
         return
     if not quiet:
         print_metrics(f"{version.name} registered in {ws.registry}", metrics)
-
-
-def print_metrics(title: str, metrics: dict[str, float]) -> None:
-    """A two-column table of metrics on stderr."""
-    table = Table(title=title)
-    table.add_column("metric")
-    table.add_column("value", justify="right")
-    for k, v in metrics.items():
-        table.add_row(k, f"{v:.3f}")
-    stderr.print(table)
 
 
 def register(app: typer.Typer) -> None:

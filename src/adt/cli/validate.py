@@ -7,11 +7,7 @@ from typing import Annotated
 
 import typer
 
-from adt.cli._common import Workspace, emit_json, resolve_datasets
-from adt.cli.train import print_metrics
-from adt.gp_training.registration import headline_metrics, load_runtime
-from adt.gp_training.validation import validate_model
-from adt.registry import Registry
+from adt.cli._common import Workspace, emit_json, print_metrics, resolve_datasets
 
 _EXAMPLE = """
 Example:
@@ -31,6 +27,10 @@ def validate(
     quiet: Annotated[bool, typer.Option("--quiet", help="no table")] = False,
 ) -> None:
     """Alpha and lateral-velocity errors of a model on a dataset, beside alpha = 0."""
+    from adt.gp_training.registration import headline_metrics, load_runtime
+    from adt.gp_training.validation import validate_model
+    from adt.registry import Registry
+
     ws = Workspace.resolve(home, registry)
     datasets = resolve_datasets(data, ws.home)
     version, runtime = load_runtime(Registry(ws.registry, create=False), model)

@@ -114,8 +114,7 @@ class SideslipRuntime:
         self._cscale = a["input_scale"] * a["length_scales"]
         xu = (self.support - self._offset) / self._cscale
         c = math.log(self.signal_variance) - 0.5 * (xu**2).sum(axis=1)
-        self._xa = np.ascontiguousarray(np.column_stack([xu, c]))
-        self._xaT = np.ascontiguousarray(self._xa.T)
+        self._xaT = np.ascontiguousarray(np.vstack([xu.T, c]))  # (4, n)
         self._w = np.ascontiguousarray(a["weights"])
         self._wx = np.ascontiguousarray(self._w[:, None] * np.column_stack([xu, np.ones(len(c))]))
         self._wxT = np.ascontiguousarray(self._wx.T)  # (4, n): row-major matvecs are fastest

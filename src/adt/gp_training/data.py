@@ -129,6 +129,22 @@ class SideslipSamples:
     def __len__(self) -> int:
         return int(self.alpha.shape[0])
 
+    def mirrored(self) -> SideslipSamples:
+        """These samples plus their mirror image (phi, omega, alpha, v_y negated).
+
+        The truck is left-right symmetric, so alpha(-phi, -omega, vx) = -alpha(phi, omega,
+        vx): a route that turns mostly one way still teaches both directions.
+        """
+        flip = np.array([-1.0, -1.0, 1.0])
+        return SideslipSamples(
+            z=np.concatenate([self.z, self.z * flip]),
+            alpha=np.concatenate([self.alpha, -self.alpha]),
+            vy=None if self.vy is None else np.concatenate([self.vy, -self.vy]),
+            t=np.concatenate([self.t, self.t]),
+            group=np.concatenate([self.group, self.group]),
+            groups=self.groups, label_source=self.label_source, dataset_ids=self.dataset_ids,
+        )
+
 
 def gather(
     datasets: SideslipData | Sequence[SideslipData], labels: str | None = None

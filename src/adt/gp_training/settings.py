@@ -80,3 +80,8 @@ class GpSettings(BaseModel):
         description="k-center runs on a random subsample of at most this many rows",
     )
     seed: int = Field(0, description="seed of the random subsampling and restarts")
+    mirror: bool = Field(
+        True,
+        description="train on the data and its mirror image (the truck is left-right "
+        "symmetric: alpha(-phi, -omega, vx) = -alpha(phi, omega, vx))",
+    )

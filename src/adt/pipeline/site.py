@@ -16,6 +16,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from adt.errors import ConfigError
+from adt.vehicle.params import GroundParams, VehicleParams
 
 Unit = Literal["deg", "rad", "km/h", "m/s", "deg/s", "rad/s"]
 HeadingConvention = Literal["enu", "compass"]
@@ -189,18 +190,38 @@ class EkfSettings(BaseModel):
     )
 
 
+class VehicleOverrides(BaseModel):
+    """The site's truck where it differs from :class:`~adt.vehicle.params.VehicleParams`."""
+
+    model_config = _FROZEN
+
+    m1: float | None = Field(None, gt=0, description="front unit mass [kg]")
+    m2: float | None = Field(None, gt=0, description="rear unit mass with its load [kg]")
+    J2: float | None = Field(None, gt=0, description="rear unit yaw inertia [kg m^2]")
+
+
 class SiteConfig(BaseModel):
-    """One site: the signal map, truth channel, GNSS, cleaning and EKF settings."""
+    """One site: the signal map, truth channel, GNSS, cleaning and EKF settings, and for
+    simulation its ground and the truck's load."""
 
     model_config = _FROZEN
 
     name: str = "default"
     description: str = ""
+    extends: str | None = Field(None, description="site whose settings this one starts from")
+    dbc: str | None = Field(None, description="DBC file for CAN logs (default: the shipped one)")
     signals: dict[str, SignalMap] = Field(description="quantity -> where it comes from")
     truth: TruthMap | None = TruthMap()
     gnss: GnssSettings = GnssSettings()
     cleaning: CleaningSettings = CleaningSettings()
     ekf: EkfSettings = EkfSettings()
+    ground: GroundParams = Field(default_factory=GroundParams, description="simulated road")
+    vehicle: VehicleOverrides = Field(default_factory=VehicleOverrides)
+
+    def vehicle_params(self) -> VehicleParams:
+        """The dynamic truck on this site's ground with this site's load."""
+        over = {k: v for k, v in self.vehicle.model_dump().items() if v is not None}
+        return VehicleParams(ground=self.ground, **over)
 
     @model_validator(mode="after")
     def _all_quantities(self) -> SiteConfig:
@@ -214,12 +235,43 @@ class SiteConfig(BaseModel):
         return self
 
 
-def parse_site(text: str, origin: str = "<site>") -> SiteConfig:
-    """Parse a site file's TOML text; ``origin`` names it in errors."""
+def _merge(base: dict[str, object], over: dict[str, object]) -> dict[str, object]:
+    out = dict(base)
+    for k, v in over.items():
+        b = out.get(k)
+        out[k] = _merge(b, v) if isinstance(b, dict) and isinstance(v, dict) else v
+    return out
+
+
+def _raw(text: str, origin: str) -> dict[str, object]:
     try:
-        raw = tomllib.loads(text)
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{origin}: not valid TOML: {exc}") from exc
+
+
+def parse_site(
+    text: str, origin: str = "<site>", sites_dir: Path | None = None
+) -> SiteConfig:
+    """Parse a site file's TOML text; ``origin`` names it in errors. ``extends = "name"``
+    starts from another site (looked up in ``sites_dir``, then the built-in ones)."""
+    raw = _raw(text, origin)
+    seen = {str(raw.get("name", origin))}
+    while isinstance(raw.get("extends"), str):
+        base_name = str(raw["extends"])
+        if base_name in seen:
+            raise ConfigError(f"{origin}: 'extends' loops back to site '{base_name}'")
+        seen.add(base_name)
+        base_text, base_origin = _site_text(base_name, sites_dir)
+        base = _raw(base_text, base_origin)
+        base.pop("name", None)
+        base.pop("description", None)
+        merged = _merge(base, {k: v for k, v in raw.items() if k != "extends"})
+        if "extends" in base:
+            merged["extends"] = base["extends"]
+        else:
+            merged.pop("extends", None)
+        raw = merged
     try:
         return SiteConfig.model_validate(raw)
     except ValidationError as exc:
@@ -228,14 +280,14 @@ def parse_site(text: str, origin: str = "<site>") -> SiteConfig:
         raise ConfigError(f"{origin}: {where}: {first['msg']}") from exc
 
 
-def load_site_file(path: str | Path) -> SiteConfig:
+def load_site_file(path: str | Path, sites_dir: Path | None = None) -> SiteConfig:
     """Read a site TOML file."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise ConfigError(f"{p}: cannot read site file: {exc}") from exc
-    return parse_site(text, str(p))
+    return parse_site(text, str(p), sites_dir or p.parent)
 
 
 def builtin_sites() -> list[str]:
@@ -244,9 +296,26 @@ def builtin_sites() -> list[str]:
     return sorted(f.name[:-5] for f in root.iterdir() if f.name.endswith(".toml"))
 
 
-def load_site(name: str = "default") -> SiteConfig:
-    """A built-in site by name (``default``)."""
+def known_sites(sites_dir: Path | None = None) -> list[str]:
+    """Sites in ``sites_dir`` (a workspace's ``sites/`` folder) and the built-in ones."""
+    local = sorted(p.stem for p in sites_dir.glob("*.toml")) if sites_dir else []
+    return sorted(set(local) | set(builtin_sites()))
+
+
+def _site_text(name: str, sites_dir: Path | None) -> tuple[str, str]:
+    if sites_dir is not None and (sites_dir / f"{name}.toml").is_file():
+        path = sites_dir / f"{name}.toml"
+        try:
+            return path.read_text(encoding="utf-8"), str(path)
+        except (OSError, UnicodeDecodeError) as exc:
+            raise ConfigError(f"{path}: cannot read site file: {exc}") from exc
     if name not in builtin_sites():
-        raise ConfigError(f"unknown site '{name}' (built in: {', '.join(builtin_sites())})")
+        raise ConfigError(f"unknown site '{name}' (known: {', '.join(known_sites(sites_dir))})")
     res = resources.files("adt").joinpath("data", "sites", f"{name}.toml")
-    return parse_site(res.read_text(encoding="utf-8"), f"site '{name}'")
+    return res.read_text(encoding="utf-8"), f"site '{name}'"
+
+
+def load_site(name: str = "default", sites_dir: Path | None = None) -> SiteConfig:
+    """A site by name: ``<sites_dir>/<name>.toml`` if there, else a built-in one."""
+    text, origin = _site_text(name, sites_dir)
+    return parse_site(text, origin, sites_dir)

@@ -33,18 +33,22 @@ class KinematicParams(BaseModel):
 class GroundParams(BaseModel):
     """The road: friction and tyre stiffness, the part that differs between sites.
 
-    Cornering stiffness is given per unit vertical load [1/rad]; large earthmover tyres on
-    gravel are soft: 2.5 (front) and 4 (rear tandem, two axles lumped) per rad, the values
-    that reproduce the 5-10 deg front sideslip the paper's training data shows on 9-40 m
-    curves at 4-5 m/s. Haul-road friction 0.55 (dry compacted gravel, 0.5-0.65 in
-    Wong, "Theory of Ground Vehicles", table 1.4 for gravel/dry earth).
+    Cornering stiffness is given per unit vertical load [1/rad]. Front: 2.5 per rad, large
+    earthmover tyres on gravel, the value that reproduces the 5-10 deg front sideslip the
+    paper's training data shows on 9-40 m curves at 4-5 m/s. Rear: 10 per rad for the
+    tandem lumped into one equivalent axle: its two axles and the bogie's scrub moment make
+    it laterally much stiffer than one axle, and with it the rear slip stays small, as in the
+    paper's validated model where the front-axle sideslip is what the kinematic model misses
+    (with 4 per rad the rear slip alone puts 0.02 rad/s of yaw-rate error into eq. 2).
+    Haul-road friction 0.55 (dry compacted gravel, 0.5-0.65 in Wong, "Theory of Ground
+    Vehicles", table 1.4 for gravel / dry earth).
     """
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
     mu: float = Field(0.55, gt=0, le=1.5, description="tyre-road friction coefficient [-]")
     c_front: float = Field(2.5, gt=0, description="front cornering stiffness / Fz [1/rad]")
-    c_rear: float = Field(4.0, gt=0, description="rear cornering stiffness / Fz [1/rad]")
+    c_rear: float = Field(10.0, gt=0, description="rear cornering stiffness / Fz [1/rad]")
     rolling_resistance: float = Field(
         0.03, ge=0, lt=0.5,
         description="rolling resistance coefficient [-] (2-4 % on maintained haul roads, "
@@ -54,7 +58,7 @@ class GroundParams(BaseModel):
     @classmethod
     def soft(cls) -> GroundParams:
         """A wetter, softer site: lower friction and tyre stiffness."""
-        return cls(mu=0.5, c_front=1.9, c_rear=3.2, rolling_resistance=0.06)
+        return cls(mu=0.5, c_front=1.9, c_rear=8.0, rolling_resistance=0.06)
 
 
 class VehicleParams(KinematicParams):

@@ -19,9 +19,14 @@ from adt.errors import ConfigError
 class SensorStreamLike(Protocol):
     """A sensor stream: ``topic``, times ``t`` (n,) [s from start], ``fields`` (n,) in SI."""
 
-    topic: str
-    t: NDArray[np.float64]
-    fields: Mapping[str, NDArray[np.float64]]
+    @property
+    def topic(self) -> str: ...
+
+    @property
+    def t(self) -> NDArray[np.float64]: ...
+
+    @property
+    def fields(self) -> Mapping[str, NDArray[np.float64]]: ...
 
 
 @dataclass(frozen=True, eq=False)

@@ -1,0 +1,156 @@
+"""Retraining for a site: train a candidate, compare it with the incumbent, promote only if
+it is better there, open loop and closed loop."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict
+
+from adt.controller.sideslip import SideslipRuntime
+from adt.errors import ModelNotFoundError
+from adt.gp_training.data import SideslipData, SideslipSamples, gather
+from adt.gp_training.model import SideslipGP
+from adt.gp_training.registration import headline_metrics, load_runtime, register_trained
+from adt.gp_training.settings import GpSettings
+from adt.gp_training.train import TrainResult
+from adt.gp_training.validation import split_rows, validate_samples
+from adt.registry import ModelVersion, Registry
+from adt.vehicle.params import VehicleParams
+
+
+class ClosedLoopScore(BaseModel):
+    """The gray-box MPC's lateral error on the site's track [m]."""
+
+    model_config = ConfigDict(frozen=True)
+
+    lat_err_max_m: float
+    lat_err_mean_m: float
+    lat_err_rms_m: float
+    completed: bool
+
+
+class RetrainResult(BaseModel):
+    """What ``adt retrain`` decided, with the figures behind it."""
+
+    model_config = ConfigDict(frozen=True)
+
+    version: str
+    promoted: bool
+    reason: str
+    alias: str
+    baseline: str | None
+    metrics: dict[str, Any]
+
+
+def site_alias(site: str) -> str:
+    """The alias a site's promoted model carries: ``site-<name>``."""
+    return f"site-{site}"
+
+
+def incumbent_for(registry: Registry, site: str, ref: str | None) -> ModelVersion | None:
+    """``ref`` if given, else the site's alias, else ``production``, else None."""
+    if ref is not None:
+        return registry.resolve(ref)
+    for name in (site_alias(site), "production"):
+        try:
+            return registry.resolve(name)
+        except ModelNotFoundError:
+            continue
+    return None
+
+
+def closed_loop_score(
+    runtime: SideslipRuntime, track: Any, params: VehicleParams, laps: float
+) -> ClosedLoopScore:
+    """Run the gray-box MPC with ``runtime`` on ``track`` (truth feedback)."""
+    from adt.controller.evaluate import evaluate
+    from adt.controller.settings import ClosedLoopSettings
+
+    res = evaluate(track, ["graybox"], sideslip_model=runtime, plant_params=params,
+                   closed_loop=ClosedLoopSettings(laps=laps))
+    m = res.metrics["graybox"]
+    return ClosedLoopScore(lat_err_max_m=m.lat_err_max_m, lat_err_mean_m=m.lat_err_mean_m,
+                           lat_err_rms_m=m.lat_err_rms_m, completed=m.completed)
+
+
+def concat_samples(a: SideslipSamples, b: SideslipSamples) -> SideslipSamples:
+    """Rows of ``a`` then ``b`` (same label source), groups and dataset ids merged."""
+    vy = None if a.vy is None or b.vy is None else np.concatenate([a.vy, b.vy])
+    return SideslipSamples(
+        z=np.concatenate([a.z, b.z]), alpha=np.concatenate([a.alpha, b.alpha]), vy=vy,
+        t=np.concatenate([a.t, b.t]),
+        group=np.concatenate([a.group, b.group + len(a.groups)]),
+        groups=(*a.groups, *b.groups), label_source=a.label_source,
+        dataset_ids=(*a.dataset_ids, *b.dataset_ids),
+    )
+
+
+def _better(candidate: float, incumbent: float, margin_pct: float) -> bool:
+    return candidate <= incumbent * (1.0 - margin_pct / 100.0)
+
+
+def retrain(
+    registry: Registry,
+    site: str,
+    data: Sequence[SideslipData],
+    *,
+    params: VehicleParams,
+    track: Any,
+    settings: GpSettings | None = None,
+    from_ref: str | None = None,
+    parent_data: Sequence[SideslipData] = (),
+    margin_pct: float = 2.0,
+    laps: float = 1.0,
+) -> RetrainResult:
+    """Train on the site's ``data`` (plus ``parent_data``), compare with the incumbent on the
+    site's held-out segments (alpha MAE) and on its track (gray-box MPC lateral RMS error),
+    register the candidate in every case, and move ``site-<site>`` to it only when it beats
+    the incumbent by ``margin_pct`` percent on both."""
+    s = settings or GpSettings()
+    incumbent = incumbent_for(registry, site, from_ref)
+    site_samples = gather(list(data), s.labels)
+    split = split_rows(site_samples, 0.25, s.seed)
+    train, test = site_samples.take(split.train), site_samples.take(split.test)
+    if parent_data:
+        train = concat_samples(train, gather(list(parent_data), site_samples.label_source))
+    model = SideslipGP(s).fit_samples(train.mirrored() if s.mirror else train)
+    cand_open = validate_samples(model, test)
+    result = TrainResult(model, model.export(), validate_samples(model, train), cand_open, split)
+    cand_closed = closed_loop_score(result.kernel.runtime(), track, params, laps)
+    metrics: dict[str, Any] = {
+        "candidate": {**headline_metrics(cand_open), **cand_closed.model_dump()},
+    }
+    if incumbent is None:
+        promoted, reason = True, "no incumbent for this site: the first model is promoted"
+    else:
+        _, inc_runtime = load_runtime(registry, incumbent.name)
+        inc_open = validate_samples(inc_runtime, test)
+        inc_closed = closed_loop_score(inc_runtime, track, params, laps)
+        metrics["incumbent"] = {**headline_metrics(inc_open), **inc_closed.model_dump()}
+        c_mae, i_mae = cand_open.alpha_mae_deg, inc_open.alpha_mae_deg
+        open_ok = c_mae is not None and i_mae is not None and _better(c_mae, i_mae, margin_pct)
+        closed_ok = cand_closed.completed and _better(
+            cand_closed.lat_err_rms_m, inc_closed.lat_err_rms_m, margin_pct)
+        promoted = open_ok and closed_ok
+        why = []
+        why.append(f"alpha MAE {c_mae:.3f} vs {i_mae:.3f} deg "
+                   f"({'better' if open_ok else 'not better'} by {margin_pct:g} %)")
+        why.append(f"closed-loop RMS lateral error {cand_closed.lat_err_rms_m:.3f} vs "
+                   f"{inc_closed.lat_err_rms_m:.3f} m "
+                   f"({'better' if closed_ok else 'not better'} by {margin_pct:g} %)")
+        reason = ("promoted: " if promoted else "not promoted: ") + "; ".join(why)
+    alias = site_alias(site)
+    version = register_trained(
+        registry, result, s, [d.id for d in [*data, *parent_data]], site=site,
+        parent_version=incumbent.number if incumbent else None,
+        extra={"retrain": {"promoted": promoted, "reason": reason, "margin_pct": margin_pct,
+                           "baseline": incumbent.name if incumbent else None,
+                           "comparison": metrics}},
+    )
+    if promoted:
+        registry.set_alias(version.name, alias, who="adt retrain")
+    return RetrainResult(version=version.name, promoted=promoted, reason=reason, alias=alias,
+                         baseline=incumbent.name if incumbent else None, metrics=metrics)
