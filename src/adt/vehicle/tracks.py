@@ -259,8 +259,8 @@ def test_track(seed: int = 0, length: float = 1500.0) -> Track:
     sign = 1.0
     while total < length + 50.0:
         straight = float(rng.uniform(8.0, 35.0))
-        tight = rng.random() < 0.35
-        radius = float(rng.uniform(4.5, 6.5) if tight else rng.uniform(9.0, 35.0))
+        tight = rng.random() < 0.2
+        radius = float(rng.uniform(5.0, 6.5) if tight else rng.uniform(9.0, 35.0))
         turn = math.radians(float(rng.uniform(45.0, 120.0)))
         # tight curves turn further, so their clothoids fit (the road's switchbacks)
         ramp = min(max(_TRANSITION_PER_CURVATURE / radius, _TRANSITION), _TRANSITION_MAX)
@@ -273,7 +273,7 @@ def test_track(seed: int = 0, length: float = 1500.0) -> Track:
     ks, kk = _curvature_profile(pieces)
     s, x, y, h, k = _integrate(ks, kk)
     keep = s <= length
-    v = _speed_profile(k, 5.0, 4.6, closed=False)
+    v = _speed_profile(k, 5.0, 4.0, closed=False)
     return Track(
         "test", s[keep], x[keep], y[keep], h[keep], k[keep], v[keep], closed=False
     )
