@@ -1,0 +1,109 @@
+"""The CLI end to end on short drives: simulate, ingest, train, validate, evaluate, models,
+retrain (promoted on a new site's data, refused on a tiny dataset), and the error path."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+ADT = [sys.executable, "-c", "from adt.cli.main import main; main()"]
+
+
+def adt(*args: str, home: Path, expect: int = 0) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "ADT_HOME": str(home)}
+    env.pop("ADT_REGISTRY", None)
+    proc = subprocess.run([*ADT, *args], capture_output=True, text=True, env=env, timeout=600)
+    assert proc.returncode == expect, (args, proc.returncode, proc.stderr[-2000:])
+    return proc
+
+
+def adt_json(*args: str, home: Path) -> dict[str, Any]:
+    out = adt(*args, "--json", home=home).stdout
+    return json.loads(out)  # one JSON object on stdout, nothing else
+
+
+@pytest.fixture(scope="module")
+def workspace(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    home = tmp_path_factory.mktemp("adt-home")
+    sims = {
+        "haul": ("--track", "haul-road", "--duration", "150", "--seed", "0"),
+        "soft": ("--track", "haul-road", "--duration", "150", "--seed", "5",
+                 "--site", "soft-ground"),
+        "tiny": ("--track", "haul-road", "--duration", "20", "--seed", "6",
+                 "--site", "soft-ground"),
+    }
+    ids = {}
+    for name, args in sims.items():
+        out = home / f"{name}.mcap"
+        sim = adt_json("simulate", *args, "--out", str(out), home=home)
+        assert sim["out"] == str(out) and sim["messages"] > 0 and sim["alpha_max_deg"] > 0
+        ing = adt_json("ingest", str(out), home=home)
+        assert ing["rows"] > 0 and ing["rejected"] == [] and Path(ing["dataset"]).is_dir()
+        ids[name] = ing["id"]
+    return {"home": home, "ids": ids}
+
+
+def test_train_validate_models(workspace: dict[str, Any]) -> None:
+    home, ids = workspace["home"], workspace["ids"]
+    tr = adt_json("train", "--data", ids["haul"], "--max-points", "500", "--alias",
+                  "production", home=home)
+    assert tr["version"] == "v1"
+    assert tr["metrics"]["alpha_mae_deg"] < tr["metrics"]["zero_alpha_mae_deg"]
+    val = adt_json("validate", "--model", "production", "--data", ids["soft"], home=home)
+    for key in ("alpha_mae_deg", "alpha_max_deg", "vy_err_mean_pct", "vy_err_max_pct"):
+        assert isinstance(val[key], float)
+    listed = adt_json("models", "list", home=home)
+    assert [m["version"] for m in listed["models"]] == ["v1"]
+
+
+def test_evaluate_json_and_report(workspace: dict[str, Any]) -> None:
+    home = workspace["home"]
+    ev = adt_json("evaluate", "--model", "v1", "--track", "haul-road", "--laps", "0.3",
+                  home=home)
+    assert set(ev["controllers"]) == {"kinematic", "kinematic-slip", "graybox"}
+    for m in ev["controllers"].values():
+        for key in ("lat_err_max_m", "lat_err_mean_m", "lat_err_rms_m", "solve_ms_median",
+                    "solve_ms_p99", "infeasible_steps"):
+            assert key in m
+        assert m["completed"]
+    report = Path(ev["report"])
+    assert (report / "metrics.json").is_file() and (report / "lateral_error.png").is_file()
+
+
+def test_retrain_promotes_on_new_site_and_refuses_tiny_data(workspace: dict[str, Any]) -> None:
+    home, ids = workspace["home"], workspace["ids"]
+    if not any(m["version"] == "v1" for m in adt_json("models", "list", home=home)["models"]):
+        adt_json("train", "--data", ids["haul"], "--max-points", "500", "--alias",
+                 "production", home=home)
+    good = adt_json("retrain", "--site", "soft-ground", "--data", ids["soft"], "--max-points",
+                    "500", home=home)
+    assert good["promoted"], good["reason"]
+    assert good["baseline"] == "v1"
+    cand, inc = good["metrics"]["candidate"], good["metrics"]["incumbent"]
+    assert cand["alpha_mae_deg"] < inc["alpha_mae_deg"]
+    bad = adt_json("retrain", "--site", "soft-ground", "--data", ids["tiny"], "--max-points",
+                   "500", home=home)
+    assert not bad["promoted"] and "not promoted" in bad["reason"]
+    assert bad["baseline"] == good["version"]
+    shown = adt_json("models", "show", "site-soft-ground", home=home)
+    assert shown["model"]["version"] == good["version"]
+    hist = adt_json("models", "history", "site-soft-ground", home=home)
+    assert len(hist["history"]) == 1
+
+
+def test_errors_are_one_line_and_exit_2(workspace: dict[str, Any], tmp_path: Path) -> None:
+    home = workspace["home"]
+    p = adt("evaluate", "--model", "v99", "--track", "haul-road", home=home, expect=2)
+    assert p.stderr.strip().count("\n") == 0 and "v99" in p.stderr
+    bad = tmp_path / "bad.csv"
+    bad.write_text("x,y\n0,0\n1,nan\n2,0\n")
+    p = adt("evaluate", "--track", str(bad), "--controllers", "kinematic", home=home, expect=2)
+    assert "bad.csv" in p.stderr and "Traceback" not in p.stderr
+    p = adt("ingest", str(tmp_path / "missing.mcap"), home=home, expect=2)
+    assert "missing.mcap" in p.stderr
