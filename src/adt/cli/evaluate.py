@@ -72,7 +72,9 @@ def evaluate_command(
 
         version, runtime = load_runtime(Registry(ws.registry, create=False), model)
         version_name = version.name
-    mpc = settings_from(MpcSettings, linearisation=linearisation)
+    mpc = settings_from(
+        MpcSettings, linearisation=linearisation.replace("-", "_") if linearisation else None
+    )
     cl = ClosedLoopSettings(laps=laps, duration=duration)
     est_factory = _estimator_factory(feedback, params)
     t0 = time.perf_counter()
