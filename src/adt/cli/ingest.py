@@ -45,6 +45,7 @@ def ingest_command(
     strict: Annotated[bool, typer.Option("--strict", help="any rejected file fails the run")]
     = False,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar or summary")] = False,
     home: Annotated[Path | None, typer.Option(help="workspace (default: $ADT_HOME or .adt)")]
     = None,
 ) -> None:
@@ -55,7 +56,7 @@ def ingest_command(
     cfg = _site(site, site_file, ws.home / "sites")
     with Progress(
         TextColumn("ingest"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.description}"),
-        console=stderr, disable=json_out, transient=True,
+        console=stderr, disable=json_out or quiet, transient=True,
     ) as bar:
         task = bar.add_task("", total=len(files))
 
@@ -83,7 +84,7 @@ def ingest_command(
     }
     if json_out:
         emit_json(payload)
-    else:
+    elif not quiet:
         verb = "wrote" if result.created else "reused"
         stderr.print(f"{verb} {result.dataset}: {result.rows} rows, {result.segments} "
                      f"segment(s) from {len(result.files)} file(s), "
