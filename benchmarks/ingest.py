@@ -5,8 +5,9 @@
     python benchmarks/ingest.py --copies 4      # memory over 4 copies ingested in one run
 
 Each measurement runs in a fresh process (its own peak RSS). The whole command is timed as
-the user runs it (``adt ingest FILE --json``, start-up included), and in-process the same
-ingestion of N copies of the MCAP reports the RSS after each file: it must not grow.
+the user runs it (``adt ingest FILE --json``, start-up included) for the MCAP and the BLF
+recording, and in-process the same ingestion of N copies of each reports the RSS after each
+file: it must not grow. Prints a table, then the whole report as JSON.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 _ADT = str(Path(sys.executable).with_name("adt"))
 
@@ -32,6 +34,12 @@ def _rss_mib() -> float:
 
 
 def _peak_mib() -> float:
+    """This process's peak RSS (VmHWM: unlike ru_maxrss, not inherited from the parent
+    across fork + exec)."""
+    with open("/proc/self/status") as fh:
+        for line in fh:
+            if line.startswith("VmHWM:"):
+                return int(line.split()[1]) / 1024.0
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
 
 
@@ -115,7 +123,7 @@ def main() -> None:
         return
     files = make_recording(args.workdir, args.minutes, args.track, args.bus_load)
     duration = args.minutes * 60.0
-    report: dict[str, object] = {"recording_s": duration, "track": args.track}
+    report: dict[str, Any] = {"recording_s": duration, "track": args.track}
     with tempfile.TemporaryDirectory() as tmp:
         made: dict[str, Path] = {}
         for kind, f in files.items():
@@ -124,17 +132,42 @@ def main() -> None:
             report[f"adt_ingest_{kind}"] = res
         for kind in files:
             report[f"accuracy_{kind}"] = accuracy(made["mcap"], made[kind])
-        copies = []
-        for k in range(args.copies):
-            c = Path(tmp) / f"copy{k}.mcap"  # distinct paths, same bytes
-            shutil.copyfile(files["mcap"], c)
-            copies.append(str(c))
-        proc = subprocess.run(
-            [sys.executable, __file__, "--child", *copies, "--out-root", str(Path(tmp) / "many")],
-            check=True, capture_output=True, text=True,
-        )
-        report["copies_in_one_run"] = json.loads(proc.stdout.strip().splitlines()[-1])
+        for kind, f in files.items():
+            copies = []
+            for k in range(args.copies):
+                c = Path(tmp) / f"copy{k}{f.suffix}"  # distinct paths, same bytes
+                shutil.copyfile(f, c)
+                copies.append(str(c))
+            proc = subprocess.run(
+                [sys.executable, __file__, "--child", *copies,
+                 "--out-root", str(Path(tmp) / f"many-{kind}")],
+                check=True, capture_output=True, text=True,
+            )
+            report[f"copies_in_one_run_{kind}"] = json.loads(proc.stdout.strip().splitlines()[-1])
+            for name in copies:
+                Path(name).unlink()
+    print_table(report, list(files), args.copies)
     print(json.dumps(report, indent=2))
+
+
+def print_table(report: dict[str, Any], kinds: list[str], copies: int) -> None:
+    """The report as a plain-text table."""
+    minutes = float(report["recording_s"]) / 60.0
+    print(f"adt ingest, {minutes:g} min of {report['track']} (one file, fresh process)")
+    print(f"{'input':<6} {'seconds':>8} {'x real time':>12} {'peak RSS MiB':>13} {'rows':>8}"
+          f" {'alpha RMSE deg':>15} {'phi RMSE deg':>13} {'vx RMSE m/s':>12}")
+    for kind in kinds:
+        r, a = report[f"adt_ingest_{kind}"], report[f"accuracy_{kind}"]
+        print(f"{kind:<6} {r['seconds']:8.2f} {r['x_real_time']:12.1f} {r['peak_rss_mib']:13.1f}"
+              f" {int(r['rows']):8d} {a['alpha_rmse_deg']:15.4f} {a['phi_rmse_deg']:13.4f}"
+              f" {a['vx_rmse_m_s']:12.4f}")
+    print(f"\n{copies} copies ingested in one process (each its own dataset)")
+    print(f"{'input':<6} {'seconds':>8} {'peak RSS MiB':>13}  RSS after each file MiB")
+    for kind in kinds:
+        c = report[f"copies_in_one_run_{kind}"]
+        after = ", ".join(f"{v:.0f}" for v in c["rss_after_each_mib"])
+        print(f"{kind:<6} {c['seconds']:8.2f} {c['peak_rss_mib']:13.1f}  {after}")
+    print()
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ import json
 import os
 import sys
 import time
+from typing import Any
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -220,6 +221,47 @@ class DoMpcController:
         return u
 
 
+def _row(name: str, d: dict[str, Any]) -> str:
+    cpu = d.get("cpu") or {}
+    qp = d.get("qp") or {}
+    vals = (d.get("median_ms"), d.get("p99_ms"), cpu.get("median_ms"), cpu.get("p99_ms"),
+            qp.get("median_ms"))
+    return f"{name:38s}" + "".join(f"{float(v):9.3f}" if v is not None else f"{'-':>9s}"
+                                   for v in vals)
+
+
+def table(out: dict[str, Any]) -> str:
+    """The results side by side: step times [ms] (wall and this thread's CPU time), do-mpc
+    beside the LTV-MPC, the evaluation as a multiple of real time."""
+    lines = [f"machine load (1, 5, 15 min): {out.get('machine_load')}",
+             f"{'one MPC step [ms]':38s} wall med  wall p99   cpu med   cpu p99    qp med"]
+    steps = out.get("step", {})
+    assert isinstance(steps, dict)
+    for k, v in steps.items():
+        lines.append(_row(k, v) if isinstance(v, dict) else f"{k:38s} {v}")
+    dm = out.get("do_mpc")
+    if isinstance(dm, dict):
+        d, lt = dm["do_mpc"], dm["ltv_kinematic"]
+        lines.append(_row("do-mpc (kinematic, IPOPT)", {**d["step"], "cpu": d["cpu"]}))
+        lines.append(_row("LTV-MPC kinematic (same task)", {
+            "median_ms": lt["step_median_ms"], "p99_ms": lt["step_p99_ms"],
+            "cpu": {"median_ms": lt.get("cpu_median_ms"), "p99_ms": lt.get("cpu_p99_ms")}}))
+        lines.append(f"{'do-mpc / LTV-MPC, median wall':38s}{out['do_mpc_speedup_median']:9.1f}x"
+                     f"   lateral error max do-mpc {d['lat_err_max_m']:.3f} m, LTV-MPC "
+                     f"{lt['lat_err_max_m']:.3f} m")
+    for k, v in out.items():
+        if k.startswith("evaluate/") and isinstance(v, dict):
+            cpu = v.get("realtime_factor_cpu")
+            cpu_txt = f", {cpu:.0f}x by CPU time" if cpu is not None else ""
+            lines.append(f"{k:38s}{v['realtime_factor']:9.1f}x real time (wall {v['wall_s']:.2f} s"
+                         f" for {v['sim_s']:.0f} s simulated{cpu_txt})")
+            for name, m in v["controllers"].items():
+                lines.append(f"    {name:34s} lat max {m['lat_err_max_m']:.3f} m, mean "
+                             f"{m['lat_err_mean_m']:.4f} m, step med {m['solve_ms_median']:.3f}"
+                             f" ms wall / {m['solve_cpu_ms_median']:.3f} ms cpu")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="40 s of driving instead of a lap")
@@ -229,8 +271,10 @@ def main(argv: list[str] | None = None) -> int:
     duration = 40.0 if args.quick else None
     out: dict[str, object] = {"machine_load": os.getloadavg()}
 
-    # 1. step time of the gray-box MPC with a 2000-point stand-in
+    # 1. step time of the gray-box MPC with a 2000-point stand-in (after a short warm-up
+    # run that loads the compiled kernels, which a truck does once at start)
     gp = RbfSideslip.random(2000)
+    _closed("graybox", MpcSettings(), gp, "haul-road", 1.5)
     steps: dict[str, object] = {}
     for lin in ("trajectory", "operating_point"):
         st = MpcSettings(linearisation=lin)
@@ -307,16 +351,20 @@ def main(argv: list[str] | None = None) -> int:
     for lin in ("trajectory", "operating_point"):
         st = MpcSettings(linearisation=lin)
         t0 = time.perf_counter()
+        c0 = time.process_time()
         res = evaluate(track, sideslip_model=fitted, settings=st, plant_params=vp,
                        closed_loop=ClosedLoopSettings(duration=duration))
         wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0
         sim = sum(m.sim_s for m in res.metrics.values())
         out[f"evaluate/{lin}"] = {
-            "wall_s": wall, "sim_s": sim, "realtime_factor": sim / wall,
+            "wall_s": wall, "sim_s": sim, "realtime_factor": sim / wall, "cpu_s": cpu,
+            "realtime_factor_cpu": sim / cpu,
             "controllers": {k: {f: getattr(m, f) for f in fields}
                             for k, m in res.metrics.items()},
         }
     print(json.dumps(out, indent=1, default=float))
+    print(table(out), file=sys.stderr)
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(out, fh, indent=1, default=float)

@@ -78,10 +78,9 @@ def test_missing_file_and_bad_site(tmp_path: Path, capsys: pytest.CaptureFixture
     assert code == 2 and "signals missing" in err
 
 
-CORPUS = Path(__file__).resolve().parents[3] / "shared" / "corpus" / "python-can"
+CORPUS = Path(__file__).resolve().parents[1] / "data" / "corpus" / "python-can"
 
 
-@pytest.mark.skipif(not CORPUS.is_dir(), reason="no shared python-can corpus here")
 def test_real_can_logs_each_read_or_refused(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

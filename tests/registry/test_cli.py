@@ -98,7 +98,10 @@ def test_errors_are_adt_errors(filled: Registry, args: tuple[str, ...], error: t
 
 
 def test_missing_registry_is_not_created(tmp_path: Path) -> None:
-    result = _run(tmp_path / "none", "list")
+    result = _run(tmp_path / "none", "list", "--json")
+    assert result.exit_code == 0 and json.loads(result.stdout) == {"models": []}
+    assert not (tmp_path / "none").exists()
+    result = _run(tmp_path / "none", "show", "v1")
     assert isinstance(result.exception, RegistryNotFoundError)
     assert not (tmp_path / "none").exists()
 
@@ -119,10 +122,8 @@ def test_home_option_and_env(
 def test_main_unknown_model_exits_2_with_one_line(
     filled: Registry, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    try:
-        from adt.cli.main import main
-    except ImportError as exc:  # the CLI root needs every command module to import
-        pytest.skip(f"adt.cli.main does not import yet: {exc}")
+    from adt.cli.main import main
+
     with pytest.raises(SystemExit) as info:
         main(["models", "show", "v9", "--registry", str(filled.root)])
     assert info.value.code == 2

@@ -74,14 +74,14 @@ def resolve_datasets(refs: list[str], home: Path) -> list[Any]:
     return out
 
 
-def print_metrics(title: str, metrics: dict[str, float]) -> None:
-    """A two-column table of metrics on stderr."""
+def print_metrics(title: str, metrics: dict[str, float | None]) -> None:
+    """A two-column table of metrics on stdout."""
     table = Table(title=title)
     table.add_column("metric")
     table.add_column("value", justify="right")
     for k, v in metrics.items():
-        table.add_row(k, f"{v:.3f}")
-    stderr.print(table)
+        table.add_row(k, "-" if v is None else f"{v:.3f}")
+    stdout.print(table)
 
 
 SettingsT = TypeVar("SettingsT", bound=BaseModel)
@@ -97,3 +97,38 @@ def settings_from(cls: type[SettingsT], **values: Any) -> SettingsT:
         err = exc.errors()[0]
         where = ".".join(str(p) for p in err["loc"])
         raise ConfigError(f"--{where.replace('_', '-')}: {err['msg']}") from None
+
+
+def track_stem(track: str) -> str:
+    """A short name of a track argument for folder names."""
+    return Path(track).stem if track.lower().endswith(".csv") else track
+
+
+def check_output_dir(path: Path) -> None:
+    """Refuse, before any work, an output folder that cannot be made."""
+    from adt.errors import ConfigError
+
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{path}: exists and is not a folder")
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigError(f"{path}: {parent} is a file, not a folder")
+            break
+
+
+def check_output_file(path: Path, suffixes: tuple[str, ...] | None = None) -> None:
+    """Refuse, before any work, an output file path that cannot be written."""
+    from adt.errors import ConfigError
+
+    if path.is_dir():
+        raise ConfigError(f"{path}: is a folder; give a file name")
+    if suffixes is not None and path.suffix.lower() not in suffixes:
+        raise ConfigError(f"{path}: unsupported suffix '{path.suffix}' "
+                          f"(use {', '.join(suffixes)})")
+    check_output_dir(path.parent)
+
+
+def first_line(doc: str | None) -> str:
+    """The first sentence of a docstring, for a command's one-line help."""
+    return " ".join((doc or "").strip().split("\n\n")[0].split())

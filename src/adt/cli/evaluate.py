@@ -9,7 +9,16 @@ from typing import Annotated, Any
 
 import typer
 
-from adt.cli._common import Workspace, emit_json, settings_from, stderr
+from adt.cli._common import (
+    Workspace,
+    check_output_dir,
+    emit_json,
+    settings_from,
+    stderr,
+    stdout,
+    track_stem,
+)
+from adt.cli._common import first_line as _first_line
 from adt.cli.simulate import site_vehicle_params
 from adt.errors import ConfigError
 from adt.vehicle.tracks import load_track
@@ -58,6 +67,9 @@ def evaluate_command(
     from adt.controller.settings import ClosedLoopSettings, MpcSettings
 
     ws = Workspace.resolve(home, registry)
+    stamp = time.strftime("%Y%m%dT%H%M%S")
+    out_dir = out or ws.home / "runs" / f"evaluate-{track_stem(track)}-{stamp}"
+    check_output_dir(out_dir)
     names = [c.strip() for c in controllers.split(",") if c.strip()]
     if "graybox" in names and model is None:
         raise ConfigError("--model is needed for the graybox controller "
@@ -67,15 +79,16 @@ def evaluate_command(
     runtime = None
     version_name = None
     if model is not None:
-        from adt.gp_training.registration import load_runtime
+        from adt.controller.sideslip import SideslipRuntime
         from adt.registry import Registry
 
-        version, runtime = load_runtime(Registry(ws.registry, create=False), model)
-        version_name = version.name
+        reg = Registry(ws.registry, create=False)
+        version_name = reg.resolve(model).name
+        runtime = SideslipRuntime.from_registry(reg, version_name)
     mpc = settings_from(
         MpcSettings, linearisation=linearisation.replace("-", "_") if linearisation else None
     )
-    cl = ClosedLoopSettings(laps=laps, duration=duration)
+    cl = settings_from(ClosedLoopSettings, laps=laps, duration=duration)
     est_factory = _estimator_factory(feedback, params)
     t0 = time.perf_counter()
     with stderr.status("closed loop", spinner="dots") if not (quiet or json_out) else nullcontext():
@@ -84,7 +97,6 @@ def evaluate_command(
             feedback=est_factory, closed_loop=cl,
         )
     wall = time.perf_counter() - t0
-    out_dir = out or ws.home / "runs" / f"evaluate-{trk.name}-{time.strftime('%Y%m%dT%H%M%S')}"
     report = write_report(result, out_dir, trk)
     payload: dict[str, Any] = {
         "track": trk.name, "model": version_name, "feedback": feedback, "site": site,
@@ -96,8 +108,8 @@ def evaluate_command(
     if json_out:
         emit_json(payload)
     elif not quiet:
-        stderr.print(summary_table(result))
-        stderr.print(f"report: {report}")
+        stdout.print(summary_table(result))
+        stdout.print(f"report: {report}")
 
 
 def _estimator_factory(feedback: str, params: Any) -> Any:
@@ -112,4 +124,7 @@ def _estimator_factory(feedback: str, params: Any) -> Any:
 
 def register(app: typer.Typer) -> None:
     """Add ``adt evaluate``."""
-    app.command("evaluate", help=(evaluate_command.__doc__ or "") + _EXAMPLE)(evaluate_command)
+    app.command(
+        "evaluate", short_help=_first_line(evaluate_command.__doc__),
+        help=(evaluate_command.__doc__ or "") + _EXAMPLE,
+    )(evaluate_command)

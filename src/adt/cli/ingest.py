@@ -9,6 +9,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
 from adt.cli._common import Workspace, emit_json, stderr
+from adt.cli._common import first_line as _first_line
 from adt.errors import ConfigError, DatasetError
 
 if TYPE_CHECKING:
@@ -93,4 +94,7 @@ def ingest_command(
 
 def register(app: typer.Typer) -> None:
     """Add ``adt ingest``."""
-    app.command(name="ingest", help=(ingest_command.__doc__ or "") + _EXAMPLE)(ingest_command)
+    app.command(
+        name="ingest", short_help=_first_line(ingest_command.__doc__),
+        help=(ingest_command.__doc__ or "") + _EXAMPLE,
+    )(ingest_command)

@@ -16,7 +16,8 @@ from adt.errors import AdtError
 
 app = typer.Typer(
     name="adt",
-    help="Learn how an articulated dump truck slides, and prove the model in a gray-box MPC.",
+    help="Learn how an articulated dump truck slides, and prove the model in a gray-box MPC."
+    "\n\nEvery command takes --json; add --debug anywhere to see a traceback on errors.",
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
@@ -32,8 +33,17 @@ def main(argv: list[str] | None = None) -> None:
     if debug:
         args.remove("--debug")
     try:
-        # typer handles usage errors itself (usage line, exit 2) and --help (exit 0)
-        app(args=args, prog_name="adt")
+        code = app(args=args, prog_name="adt", standalone_mode=False)
+    except typer.TyperException as exc:  # usage errors: bad option, bad value, no command
+        if type(exc).__name__ == "NoArgsIsHelpError":
+            sys.exit(2)
+        print(f"error: {exc.format_message()} (see adt --help)", file=sys.stderr)
+        sys.exit(getattr(exc, "exit_code", 2))
+    except typer.Exit as exc:
+        sys.exit(exc.exit_code)
+    except typer.Abort:
+        print("error: aborted", file=sys.stderr)
+        sys.exit(1)
     except AdtError as exc:
         if debug:
             traceback.print_exc()
@@ -49,6 +59,7 @@ def main(argv: list[str] | None = None) -> None:
             print(f"internal error: {type(exc).__name__}: {exc} (run with --debug for the "
                   "traceback)", file=sys.stderr)
         sys.exit(1)
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":

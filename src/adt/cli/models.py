@@ -29,6 +29,9 @@ RefArgument = Annotated[str, typer.Argument(help="A version (v3 or 3) or an alia
 AliasArgument = Annotated[str, typer.Argument(help="Alias name, e.g. production or site-north.")]
 
 
+QuietOption = Annotated[bool, typer.Option("--quiet", help="Print nothing but --json.")]
+
+
 def _open(home: Path | None, registry: Path | None, *, create: bool = False) -> Registry:
     return Registry(Workspace.resolve(home, registry).registry, create=create)
 
@@ -90,11 +93,19 @@ def list_models(
     json_out: JsonOption = False,
     home: HomeOption = None,
     registry: RegistryOption = None,
+    quiet: QuietOption = False,
 ) -> None:
     """List every model version, oldest first.
 
     Example: adt models list --json
     """
+    ws = Workspace.resolve(home, registry)
+    if not (ws.registry / "index.sqlite3").exists():  # a fresh workspace: nothing yet
+        if json_out:
+            emit_json({"models": []})
+        elif not quiet:
+            stdout.print(f"no models yet in {ws.registry}")
+        return
     reg = _open(home, registry)
     versions = reg.list()
     aliases = reg.aliases()
@@ -116,7 +127,8 @@ def list_models(
             v.metadata.site or "",
             _metrics_text(v),
         )
-    stdout.print(table)
+    if not quiet:
+        stdout.print(table)
 
 
 @models_app.command("show")
@@ -125,6 +137,7 @@ def show(
     json_out: JsonOption = False,
     home: HomeOption = None,
     registry: RegistryOption = None,
+    quiet: QuietOption = False,
 ) -> None:
     """Show one version's metadata and files.
 
@@ -136,7 +149,8 @@ def show(
     if json_out:
         emit_json({"model": _model_json(version, aliases)})
         return
-    stdout.print(_show_table(version, aliases))
+    if not quiet:
+        stdout.print(_show_table(version, aliases))
 
 
 @models_app.command("alias")
@@ -149,6 +163,7 @@ def alias(
     json_out: JsonOption = False,
     home: HomeOption = None,
     registry: RegistryOption = None,
+    quiet: QuietOption = False,
 ) -> None:
     """Point alias NAME at version REF (the move is kept in its history).
 
@@ -161,7 +176,8 @@ def alias(
     if json_out:
         emit_json({"model": _model_json(version, aliases)})
         return
-    stdout.print(f"{name} -> {version.name}")
+    if not quiet:
+        stdout.print(f"{name} -> {version.name}")
 
 
 @models_app.command("history")
@@ -170,6 +186,7 @@ def history(
     json_out: JsonOption = False,
     home: HomeOption = None,
     registry: RegistryOption = None,
+    quiet: QuietOption = False,
 ) -> None:
     """Every move of alias NAME: from, to, who, when (UTC).
 
@@ -187,7 +204,8 @@ def history(
         row = _move_json(move)
         when = move.at.isoformat(timespec="seconds")
         table.add_row(when, row["from"] or "-", row["to"], move.who)
-    stdout.print(table)
+    if not quiet:
+        stdout.print(table)
 
 
 def register(app: typer.Typer) -> None:

@@ -7,7 +7,15 @@ from typing import Annotated
 
 import typer
 
-from adt.cli._common import Workspace, emit_json, resolve_datasets, settings_from, stderr
+from adt.cli._common import (
+    Workspace,
+    emit_json,
+    resolve_datasets,
+    settings_from,
+    stderr,
+    stdout,
+)
+from adt.cli._common import first_line as _first_line
 
 _EXAMPLE = """
 Example:
@@ -22,8 +30,9 @@ def retrain_command(
     from_ref: Annotated[
         str | None, typer.Option("--from", help="incumbent (default: site-NAME, production)")
     ] = None,
-    margin: Annotated[float, typer.Option(help="required improvement on both checks [%]")]
-    = 2.0,
+    margin: Annotated[
+        float, typer.Option(help="required improvement on both checks [%]", min=0.0, max=100.0)
+    ] = 2.0,
     with_parent_data: Annotated[
         bool, typer.Option("--with-parent-data", help="also train on the incumbent's datasets")
     ] = False,
@@ -41,13 +50,14 @@ def retrain_command(
 ) -> None:
     """Train a candidate on a site's data, compare it with the site's model (held-out
     alpha error and closed-loop lateral error), register it, promote it only if better."""
-    from adt.gp_training.retrain import incumbent_for, retrain
+    from adt.gp_training.retrain import incumbent_for, retrain, site_alias
     from adt.gp_training.settings import GpSettings
     from adt.pipeline.site import load_site
-    from adt.registry import Registry
+    from adt.registry import Registry, validate_alias
     from adt.vehicle.tracks import load_track
 
     ws = Workspace.resolve(home, registry)
+    validate_alias(site_alias(site))
     cfg = load_site(site, ws.home / "sites")
     settings = settings_from(GpSettings, hyperparameters=hyperparameters, method=method,
                              max_points=max_points, labels=labels)
@@ -71,9 +81,12 @@ def retrain_command(
     if json_out:
         emit_json(result.model_dump())
     elif not quiet:
-        stderr.print(f"{result.version} registered; {result.reason}", highlight=False)
+        stdout.print(f"{result.version} registered; {result.reason}", highlight=False)
 
 
 def register(app: typer.Typer) -> None:
     """Add ``adt retrain``."""
-    app.command("retrain", help=(retrain_command.__doc__ or "") + _EXAMPLE)(retrain_command)
+    app.command(
+        "retrain", short_help=_first_line(retrain_command.__doc__),
+        help=(retrain_command.__doc__ or "") + _EXAMPLE,
+    )(retrain_command)

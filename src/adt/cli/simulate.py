@@ -10,7 +10,8 @@ from typing import Annotated
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-from adt.cli._common import Workspace, emit_json, stderr
+from adt.cli._common import Workspace, check_output_file, emit_json, stderr, stdout
+from adt.cli._common import first_line as _first_line
 from adt.vehicle.params import VehicleParams
 
 _EXAMPLE = """
@@ -33,7 +34,8 @@ def simulate(
         Path | None, typer.Option(help="also write the CAN side (.blf .asc .log .trc .csv)")
     ] = None,
     bus_load: Annotated[
-        float, typer.Option(help="background J1939 traffic up to this many frames/s in all")
+        float,
+        typer.Option(help="background J1939 traffic up to this many frames/s in all", min=0.0),
     ] = 0.0,
     site: Annotated[str, typer.Option(help="site whose ground to drive on")] = "default",
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
@@ -45,6 +47,9 @@ def simulate(
     from adt.vehicle.recording import simulate_drive
     from adt.vehicle.tracks import load_track
 
+    check_output_file(out)
+    if can_log is not None:
+        check_output_file(can_log, (".blf", ".asc", ".log", ".trc", ".csv"))
     params = site_vehicle_params(site, home)
     length = duration * _TRACK_SPEED_MAX + 100.0
     trk = load_track(track, seed=seed, length=length)
@@ -80,7 +85,7 @@ def simulate(
     if json_out:
         emit_json(payload)
     elif not quiet:
-        stderr.print(
+        stdout.print(
             f"wrote {out} ({messages} messages"
             + (f"; {can_log}: {frames} frames" if can_log else "")
             + f"), {duration:g} s on {trk.name}: max |alpha| {payload['alpha_max_deg']:.2f} deg"
@@ -96,4 +101,7 @@ def site_vehicle_params(site: str, home: Path | None = None) -> VehicleParams:
 
 def register(app: typer.Typer) -> None:
     """Add ``adt simulate``."""
-    app.command(help=(simulate.__doc__ or "") + _EXAMPLE)(simulate)
+    app.command(
+        short_help=_first_line(simulate.__doc__),
+        help=(simulate.__doc__ or "") + _EXAMPLE,
+    )(simulate)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+import time
 from contextlib import nullcontext
 from pathlib import Path
 from typing import Annotated
@@ -16,6 +18,7 @@ from adt.cli._common import (
     settings_from,
     stderr,
 )
+from adt.cli._common import first_line as _first_line
 
 _EXAMPLE = """
 Example:
@@ -46,9 +49,11 @@ def train(
     from adt.gp_training.registration import headline_metrics, register_trained
     from adt.gp_training.settings import GpSettings
     from adt.gp_training.train import train_model
-    from adt.registry import Registry
+    from adt.registry import Registry, validate_alias
 
     ws = Workspace.resolve(home, registry)
+    if alias is not None:
+        validate_alias(alias)
     settings = settings_from(
         GpSettings, hyperparameters=hyperparameters, method=method, max_points=max_points,
         labels=labels,
@@ -56,7 +61,7 @@ def train(
     datasets = resolve_datasets(data, ws.home)
     held_out = resolve_datasets(validate_on, ws.home) if validate_on else None
     reg = Registry(ws.registry)
-    plots = ws.home / "runs" / "train-latest"
+    plots = ws.home / "runs" / f"train-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
     status = stderr.status("fitting the sideslip GP") if not (quiet or json_out) else nullcontext()
     with status:
         result = train_model(datasets, settings, validate_on=held_out, plot_dir=plots)
@@ -80,4 +85,7 @@ def train(
 
 def register(app: typer.Typer) -> None:
     """Add ``adt train``."""
-    app.command(help=(train.__doc__ or "") + _EXAMPLE)(train)
+    app.command(
+        short_help=_first_line(train.__doc__),
+        help=(train.__doc__ or "") + _EXAMPLE,
+    )(train)

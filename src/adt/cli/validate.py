@@ -8,6 +8,7 @@ from typing import Annotated
 import typer
 
 from adt.cli._common import Workspace, emit_json, print_metrics, resolve_datasets
+from adt.cli._common import first_line as _first_line
 
 _EXAMPLE = """
 Example:
@@ -27,13 +28,16 @@ def validate(
     quiet: Annotated[bool, typer.Option("--quiet", help="no table")] = False,
 ) -> None:
     """Alpha and lateral-velocity errors of a model on a dataset, beside alpha = 0."""
-    from adt.gp_training.registration import headline_metrics, load_runtime
+    from adt.controller.sideslip import SideslipRuntime
+    from adt.gp_training.registration import headline_metrics
     from adt.gp_training.validation import validate_model
     from adt.registry import Registry
 
     ws = Workspace.resolve(home, registry)
     datasets = resolve_datasets(data, ws.home)
-    version, runtime = load_runtime(Registry(ws.registry, create=False), model)
+    reg = Registry(ws.registry, create=False)
+    version = reg.resolve(model)
+    runtime = SideslipRuntime.from_registry(reg, version.name)
     plot_dir = out or ws.home / "runs" / f"validate-{version.name}"
     result = validate_model(runtime, datasets, labels=labels, plot_dir=plot_dir)
     metrics = headline_metrics(result)
@@ -48,4 +52,7 @@ def validate(
 
 def register(app: typer.Typer) -> None:
     """Add ``adt validate``."""
-    app.command(help=(validate.__doc__ or "") + _EXAMPLE)(validate)
+    app.command(
+        short_help=_first_line(validate.__doc__),
+        help=(validate.__doc__ or "") + _EXAMPLE,
+    )(validate)

@@ -139,6 +139,9 @@ def run_closed_loop(
     n_calls = math.ceil(duration / Ts - 1e-9)
     wall0 = time.perf_counter()
     step_count = 0
+    plant_step, est_update, log_every = plant.step, est.update, cfg.log_every
+    lat_max, head_max = cfg.diverged_lateral_error, cfg.diverged_heading_error
+    sim_end: float | None = None  # set when a run ends at a sample before plant.t
     for j in range(n_calls):
         t = j * Ts
         x_meas, alpha_meas = est.estimate()
@@ -170,35 +173,55 @@ def run_closed_loop(
         log.u.append(u)
         vd, wd = float(u[0]), float(u[1])
         stop = False
+        first = len(log.s)  # this interval's samples: their headings are looked up at once
         for _ in range(n_sub):
-            plant.step(vd, wd)
-            est.update(plant)
+            plant_step(vd, wd)
+            est_update(plant)
             step_count += 1
-            if step_count % cfg.log_every == 0:
+            if step_count % log_every == 0:
                 xs = plant.kinematic_state()
-                if not np.all(np.isfinite(xs)):
+                if not all(map(math.isfinite, xs.tolist())):
                     log.diverged = True
                     stop = True
                     break
                 s_now, e = log_ref.project(float(xs[0]), float(xs[1]))
-                h = float(track.at(np.array([s_now]))[2][0])
                 log.t.append(plant.t)
                 log.state.append(xs)
                 log.alpha.append(float(plant.alpha))
                 log.s.append(s_now)
                 log.lateral_error.append(e)
-                he = float(wrap_angle(xs[2] - h))
-                log.heading_error.append(he)
-                if abs(e) > cfg.diverged_lateral_error or abs(he) > cfg.diverged_heading_error:
+                if abs(e) > lat_max:
                     log.diverged = True
                     stop = True
                     break
                 if s_now >= end_s - 0.5:
                     stop = True
                     break
+        if len(log.s) > first and _heading_errors(log, track, first, head_max):
+            stop = True
+            sim_end = log.t[-1]
         if stop:
             break
     log.completed = not log.diverged
     log.wall_s = time.perf_counter() - wall0
-    log.sim_s = plant.t
+    log.sim_s = plant.t if sim_end is None else sim_end
     return log
+
+
+def _heading_errors(log: RunLog, track: TrackLike, first: int, head_max: float) -> bool:
+    """Append the heading errors of the samples from ``first`` on (one track query); a
+    sample beyond ``head_max`` ends the run there as diverged: the samples after it are
+    dropped and True returned (what a check after every sample would have done)."""
+    h = np.asarray(track.at(np.asarray(log.s[first:], dtype=float))[2], dtype=float)
+    psi = np.array([x[2] for x in log.state[first:]])
+    he = wrap_angle(psi - h).tolist()
+    for i, e in enumerate(he):
+        if abs(e) > head_max:
+            end = first + i + 1
+            log.heading_error.extend(he[: i + 1])
+            for series in (log.t, log.state, log.alpha, log.s, log.lateral_error):
+                del series[end:]
+            log.diverged = True
+            return True
+    log.heading_error.extend(he)
+    return False

@@ -93,7 +93,7 @@ class Sideslip:
     ``alpha`` (n,) [rad] in the velocity direction, ``alpha_yaw`` (n,) [rad] in the yaw
     equation, ``grad`` (n, 3) d alpha / d(phi, omega, vx) or None (a parameter),
     ``yaw_same``: alpha_yaw is alpha (and shares its gradient); ``out_of_domain`` (int):
-    queries clamped to the model's box.
+    queries clamped to the model's box; ``outside`` (n,) which ones (None: not recorded).
     """
 
     alpha: FloatArray
@@ -101,6 +101,7 @@ class Sideslip:
     grad: FloatArray | None
     yaw_same: bool
     out_of_domain: int = 0
+    outside: BoolArray | None = None  # (n,) which points were clamped, when known
 
     def split(self, n: int) -> tuple[Sideslip, Sideslip]:
         """The first n points and the rest (the out-of-domain count goes with the rest when
@@ -133,6 +134,7 @@ class KinematicPrediction:
     """Eq. (1): alpha = 0."""
 
     name = "kinematic"
+    depends_on_tau = False  # the sideslip is a function of the point alone
 
     def measure(self, x: FloatArray, alpha: float) -> None:
         """Nothing to record."""
@@ -140,13 +142,14 @@ class KinematicPrediction:
     def sideslip(self, x: FloatArray, tau: FloatArray) -> Sideslip:
         """Zero sideslip at every point."""
         z = np.zeros(x.shape[0])
-        return Sideslip(z, z, None, True)
+        return Sideslip(z, z, None, True, 0, np.zeros(x.shape[0], dtype=bool))
 
 
 class KinematicSlipPrediction:
     """Eq. (2) with the measured alpha held over the horizon as ``hold`` says."""
 
     name = "kinematic-slip"
+    depends_on_tau = True
 
     def __init__(self, hold: SlipHold = "velocity", decay_s: float = 1.0,
                  phi_eps: float = np.radians(3.0)) -> None:
@@ -194,6 +197,7 @@ class GrayBoxPrediction:
     """
 
     name = "graybox"
+    depends_on_tau = False
 
     def __init__(self, model: SideslipModel,
                  box: tuple[FloatArray, FloatArray] | None = None) -> None:
@@ -209,9 +213,11 @@ class GrayBoxPrediction:
         """g and its gradient at points x (n, 6)."""
         z = np.ascontiguousarray(x[:, 3:6])
         clipped: BoolArray | None = None
+        outside: BoolArray | None = None
         if self._clamp is not None:
             zc, mask = self._clamp(z)
             zc = np.asarray(zc, dtype=float)
+            outside = np.asarray(mask, dtype=bool).reshape(-1)
             if np.any(mask):
                 clipped = zc != z
             z = zc
@@ -219,16 +225,18 @@ class GrayBoxPrediction:
         elif self.box is not None:
             zc = np.clip(z, self.box[0], self.box[1])
             clipped = zc != z
-            n_out = int(np.count_nonzero(np.any(clipped, axis=1)))
+            outside = np.any(clipped, axis=1)
+            n_out = int(np.count_nonzero(outside))
             z = zc
         else:
             n_out = 0
+            outside = np.zeros(z.shape[0], dtype=bool)
         alpha, grad = self.model.mean_and_gradient(z)
         alpha = np.asarray(alpha, dtype=float).reshape(-1)
         grad = np.asarray(grad, dtype=float).reshape(-1, 3)
         if clipped is not None and n_out:
             grad = np.where(clipped, 0.0, grad)
-        return Sideslip(alpha, alpha, grad, True, n_out)
+        return Sideslip(alpha, alpha, grad, True, n_out, outside)
 
 
 def linearise(

@@ -11,18 +11,20 @@ warm-started. A QP that is not solved falls back to the previous plan, shifted.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
 from adt.controller.delay import CommandBuffer, predict_over_delay, substeps
 from adt.controller.discretise import zoh_affine
+from adt.controller.kernels import linearise_discretise, rk4_delay
 from adt.controller.models import (
     GrayBoxPrediction,
     KinematicPrediction,
     KinematicSlipPrediction,
     PredictionModel,
+    Sideslip,
     SideslipModel,
     linearise,
 )
@@ -33,6 +35,7 @@ from adt.vehicle.params import KinematicParams
 
 FloatArray = NDArray[np.float64]
 NX, NU = 6, 2
+_NO_GRAD = np.zeros((1, 3))
 
 
 @dataclass(frozen=True)
@@ -63,6 +66,12 @@ class MpcStep:
     step_cpu_s: float = 0.0
 
 
+def _repeat_first(ss: Sideslip, n: int) -> Sideslip:
+    """``ss`` (one point) repeated n times (the out-of-domain count is the caller's)."""
+    g = None if ss.grad is None else np.repeat(ss.grad, n, axis=0)
+    return Sideslip(np.repeat(ss.alpha, n), np.repeat(ss.alpha_yaw, n), g, ss.yaw_same, 0)
+
+
 def make_model(name: ControllerName, settings: MpcSettings,
                sideslip: SideslipModel | None = None) -> PredictionModel:
     """The prediction model of a controller name (``graybox`` needs ``sideslip``)."""
@@ -83,10 +92,13 @@ class LtvMpc:
     ``params``: the kinematic model's parameters (Table I); ``model``: the prediction model;
     ``settings``: :class:`MpcSettings`. Call :meth:`reset` before a run, then :meth:`step`
     every ``settings.Ts`` seconds with the reference from :meth:`horizon_times`.
+    ``compiled``: the linearisation, discretisation and dead-time prediction run as the
+    compiled kernels of :mod:`adt.controller.kernels` (default) or as the numpy reference
+    (same results to rounding).
     """
 
     def __init__(self, params: KinematicParams, model: PredictionModel,
-                 settings: MpcSettings | None = None) -> None:
+                 settings: MpcSettings | None = None, compiled: bool = True) -> None:
         self.params = params
         self.model = model
         self.settings = settings or MpcSettings()
@@ -100,6 +112,10 @@ class LtvMpc:
         self._plan_X: FloatArray | None = None
         self._plan_U: FloatArray | None = None
         self._plan_age = 0
+        self._compiled = compiled
+        # a model whose sideslip ignores tau (kinematic, graybox) is queried once for the
+        # dead-time steps, which all sit at the measured state
+        self._tau_dependent = bool(getattr(model, "depends_on_tau", True))
 
     @property
     def name(self) -> str:
@@ -126,7 +142,6 @@ class LtvMpc:
         t_start = time.perf_counter()
         c_start = time.thread_time()
         s = self.settings
-        p = self.params
         x = np.asarray(x, dtype=float)
         self.model.measure(x, alpha)
         u_last = self.buffer.last
@@ -139,30 +154,75 @@ class LtvMpc:
             # every linearisation point is known before the delay prediction: one batched
             # sideslip query for the dead-time steps and the N stages
             xbar, ubar = plan
-            ss_all = self.model.sideslip(np.vstack([x_meas, xbar]),
-                                         np.concatenate([tau_d, self._tau]))
-            ss_d, ss = ss_all.split(n_d)
-            x0 = predict_over_delay(p, x, steps, ss_d.alpha, ss_d.alpha_yaw) if n_d else x
+            ss_all = None
+            if n_d and not self._tau_dependent:
+                # the dead-time steps all query the measured state: once is enough
+                ss_all = self.model.sideslip(np.vstack([x[None, :], xbar]),
+                                             np.concatenate([tau_d[:1], self._tau]))
+                if ss_all.outside is None and ss_all.out_of_domain:
+                    ss_all = None  # which point was outside is unknown: query them all
+            if ss_all is not None:
+                ss_1, ss = ss_all.split(1)
+                # the count is the same as with n_d queries of the measured state
+                n_first = int(ss_all.outside[0]) if ss_all.outside is not None else 0
+                ss = replace(ss, out_of_domain=ss_all.out_of_domain + (n_d - 1) * n_first)
+                ss_d = _repeat_first(ss_1, n_d)
+            else:
+                ss_all = self.model.sideslip(np.vstack([x_meas, xbar]),
+                                             np.concatenate([tau_d, self._tau]))
+                ss_d, ss = ss_all.split(n_d)
+            x0 = self._predict(x, steps, ss_d) if n_d else x
         else:
             ss_d = self.model.sideslip(x_meas, tau_d)
-            x0 = predict_over_delay(p, x, steps, ss_d.alpha, ss_d.alpha_yaw) if n_d else x
+            x0 = self._predict(x, steps, ss_d) if n_d else x
             xbar, ubar = self._first_points(x0, u_last, x_ref)
             ss = self.model.sideslip(xbar, self._tau[: xbar.shape[0]])
         n_out = ss_d.out_of_domain + ss.out_of_domain
-        f, A, B = linearise(p, ss, xbar, ubar)
-        c = f - np.einsum("nij,nj->ni", A, xbar) - np.einsum("nij,nj->ni", B, ubar)
-        Ad, Bd, cd = zoh_affine(A, B, c, s.Ts)
-        if Ad.shape[0] == 1:
-            Ad = np.broadcast_to(Ad, (s.N, NX, NX))
-            Bd = np.broadcast_to(Bd, (s.N, NX, NU))
-            cd = np.broadcast_to(cd, (s.N, NX))
         # a frame at the start position keeps the QP well scaled
         origin = x0[:2].copy()
         shift = np.zeros(NX)
         shift[:2] = origin
-        cd_local = cd - shift + np.einsum("nij,j->ni", Ad, shift)
+        Ad, Bd, cd_local = self._discrete(ss, xbar, ubar, origin)
+        if Ad.shape[0] == 1:
+            Ad = np.broadcast_to(Ad, (s.N, NX, NX))
+            Bd = np.broadcast_to(Bd, (s.N, NX, NU))
+            cd_local = np.broadcast_to(cd_local, (s.N, NX))
         sol = self._qp.solve(x0 - shift, Ad, Bd, cd_local, x_ref - shift, u_last, origin)
         return self._finish(t, t_start, c_start, x0, sol, shift, n_out)
+
+    def _discrete(self, ss: Sideslip, xbar: FloatArray, ubar: FloatArray,
+                  origin: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(Ad, Bd, cd) of every stage (n, ...) in the frame at ``origin`` (2,): eq. (2)
+        linearised at (xbar, ubar) with ``ss`` and discretised with ZOH at Ts (the compiled
+        :func:`linearise_discretise`; ``compiled=False``: the numpy reference)."""
+        p = self.params
+        if not self._compiled:
+            f, A, B = linearise(p, ss, xbar, ubar)
+            c = f - np.einsum("nij,nj->ni", A, xbar) - np.einsum("nij,nj->ni", B, ubar)
+            Ad, Bd, cd = zoh_affine(A, B, c, self.settings.Ts)
+            shift = np.zeros(NX)
+            shift[:2] = origin
+            return Ad, Bd, cd - shift + np.einsum("nij,j->ni", Ad, shift)
+        grad = ss.grad
+        has_grad = grad is not None
+        return linearise_discretise(
+            np.ascontiguousarray(xbar), np.ascontiguousarray(ubar),
+            np.ascontiguousarray(ss.alpha), np.ascontiguousarray(ss.alpha_yaw),
+            np.ascontiguousarray(grad) if grad is not None else _NO_GRAD, has_grad,
+            ss.yaw_same, p.l1, p.l2, p.k_omega, p.T_omega, p.k_v, p.T_v, self.settings.Ts,
+            float(origin[0]), float(origin[1]),
+        )
+
+    def _predict(self, x: FloatArray, steps: list[tuple[float, float, float, float]],
+                 ss_d: Sideslip) -> FloatArray:
+        """The state at t + T_d (6,) after the RK4 ``steps`` with the dead-time sideslip."""
+        if not self._compiled:
+            return predict_over_delay(self.params, x, steps, ss_d.alpha, ss_d.alpha_yaw)
+        p = self.params
+        return rk4_delay(x, np.array(steps, dtype=np.float64).reshape(-1, 4),
+                         np.ascontiguousarray(ss_d.alpha, dtype=np.float64),
+                         np.ascontiguousarray(ss_d.alpha_yaw, dtype=np.float64),
+                         p.l1, p.l2, p.k_omega, p.T_omega, p.k_v, p.T_v)
 
     def _shifted_plan(self) -> tuple[FloatArray, FloatArray] | None:
         """The previous plan moved to this call: stage k's (xbar, ubar) is the previous

@@ -8,8 +8,10 @@ sparsity never changes; ``x_0`` is the delay-compensated measurement). With
     s.t. x_1 - Bd_0 u_0 = Ad_0 x_0 + cd_0,  x_{k+1} - Ad_k x_k - Bd_k u_k = cd_k,
          -phi_max - s_k <= phi_k <= phi_max + s_k,  s_k >= 0,  u_min <= u_k <= u_max
 
-in OSQP's form ``1/2 z'Pz + q'z``, ``l <= Az <= u``. Ad_k and Bd_k are stored as dense
-blocks (explicit zeros included) so that ``update(Ax=...)`` only rewrites values.
+in OSQP's form ``1/2 z'Pz + q'z``, ``l <= Az <= u``. Ad_k and Bd_k are stored with the
+pattern of eq. (2)'s ZOH model (:data:`AD_PATTERN`, :data:`BD_PATTERN`: every entry that can
+be nonzero, explicit zeros included) so that each step only rewrites values, in place, in
+the CSC data array, and hands them to the compiled solver directly.
 """
 
 from __future__ import annotations
@@ -29,6 +31,9 @@ FloatArray = NDArray[np.float64]
 NX, NU = 6, 2
 _PHI = 3  # index of the articulation in the state
 _INF = np.inf
+_ZERO2 = np.zeros(2)
+_SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+_OSQP_INF = 1e30  # osqp's OSQP_INFTY (checked at setup)
 
 
 @dataclass(frozen=True)
@@ -47,11 +52,39 @@ class QpSolution:
     wall_s: float
 
 
+def _reach(a: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """Which entries of expm(A t) can be nonzero for A's pattern ``a``: i reaches j."""
+    r = a | np.eye(a.shape[0], dtype=bool)
+    for _ in range(a.shape[0]):
+        r = r | ((r.astype(int) @ r.astype(int)) > 0)
+    return r
+
+
+# The pattern of eq. (2)'s Jacobians (adt.vehicle.kinematic.slip_jacobians, any sideslip
+# gradient): x1', y1' depend on psi, phi, omega, vx; psi1' on phi, omega, vx; phi' on omega;
+# omega' on omega, omega_d; vx' on vx, v_d. Nothing depends on x1, y1 or (directly) psi.
+_A_PATTERN = np.zeros((NX, NX), bool)
+_A_PATTERN[0, 2:] = _A_PATTERN[1, 2:] = True
+_A_PATTERN[2, 3:] = True
+_A_PATTERN[3, 4] = _A_PATTERN[4, 4] = _A_PATTERN[5, 5] = True
+_B_PATTERN = np.zeros((NX, NU), bool)
+_B_PATTERN[4, 1] = _B_PATTERN[5, 0] = True
+#: Entries of Ad = expm(A Ts) and Bd = int expm(A s) B ds that can be nonzero (18 of 36,
+#: 9 of 12); the others are exactly zero, and leaving them out of the constraint matrix
+#: makes OSQP's factorisations and iterations cheaper.
+AD_PATTERN: NDArray[np.bool_] = _reach(_A_PATTERN)
+BD_PATTERN: NDArray[np.bool_] = (_reach(_A_PATTERN).astype(int) @ _B_PATTERN.astype(int)) > 0
+
+
 class TrackingQp:
     """The fixed-structure QP of the LTV-MPC (see the module docstring)."""
 
-    def __init__(self, settings: MpcSettings) -> None:
+    def __init__(self, settings: MpcSettings, dense_blocks: bool = False) -> None:
         self.settings = settings
+        # which entries of Ad_k / Bd_k the constraint matrix holds: the structural
+        # nonzeros of eq. (2)'s ZOH model (default) or every entry (``dense_blocks``)
+        self._ad_mask = np.ones((NX, NX), bool) if dense_blocks else AD_PATTERN
+        self._bd_mask = np.ones((NX, NU), bool) if dense_blocks else BD_PATTERN
         N = settings.N
         self.N = N
         self._ix = 0
@@ -77,6 +110,20 @@ class TrackingQp:
             warm_starting=True,
             verbose=False,
         )
+        if float(self._solver.constant("OSQP_INFTY")) != _OSQP_INF:  # pragma: no cover
+            raise RuntimeError("unexpected OSQP_INFTY")
+        # the compiled solver: the per-step calls go to it directly (the Python wrapper's
+        # update and solve cost ~0.1 ms per step in argument checks and result objects;
+        # nothing here uses its derivative cache)
+        self._ext: Any = self._solver._solver
+        self._Ax = np.ascontiguousarray(self._A.data, dtype=np.float64)
+        self._A.data = self._Ax  # constraint_matrix shows the last update's values
+        self._q = q
+        Q = np.asarray(settings.q_diag) + settings.state_regularisation
+        self._m2Q = -2.0 * Q
+        self._m2R = -2.0 * np.asarray(settings.r_diag)
+        self._q[self._is :] = settings.slack_linear
+        self._zw = np.empty(self.nz)
         self._z_prev: FloatArray | None = None
         self._y_prev: FloatArray | None = None
 
@@ -114,16 +161,18 @@ class TrackingQp:
         add((NX * k[:, None] + i6).ravel(), (self._ix + NX * k[:, None] + i6).ravel(),
             np.ones(N * NX))
         n_static = N * NX
-        # -Ad_k on x_k for k >= 1, dense 6x6 blocks (stage-major, row-major inside)
+        # -Ad_k on x_k for k >= 1: the block's pattern (stage-major, row-major inside)
         kk = np.arange(1, N)
         r_ad = NX * kk[:, None, None] + i6[None, :, None] + 0 * i6[None, None, :]
         c_ad = self._ix + NX * (kk[:, None, None] - 1) + 0 * i6[None, :, None] + i6
+        r_ad, c_ad = r_ad[:, self._ad_mask], c_ad[:, self._ad_mask]
         add(r_ad, c_ad, np.full(r_ad.size, np.nan))
         self._ad_slice = slice(n_static, n_static + r_ad.size)
-        # -Bd_k on u_k for k >= 0, dense 6x2 blocks
+        # -Bd_k on u_k for k >= 0
         j2 = np.arange(NU)
         r_bd = NX * k[:, None, None] + i6[None, :, None] + 0 * j2[None, None, :]
         c_bd = self._iu + NU * k[:, None, None] + 0 * i6[None, :, None] + j2
+        r_bd, c_bd = r_bd[:, self._bd_mask], c_bd[:, self._bd_mask]
         start = self._ad_slice.stop
         add(r_bd, c_bd, np.full(r_bd.size, np.nan))
         self._bd_slice = slice(start, start + r_bd.size)
@@ -169,6 +218,19 @@ class TrackingQp:
         self._l[r : r + N] = 0.0
         self._u[r : r + N] = _INF
         self._n_dyn = NX * N
+        # where each Ad / Bd entry lands in the CSC data array (the update writes there
+        # directly; the values are those of ``coo_vals[perm]``)
+        inv = np.empty_like(self._perm)
+        inv[self._perm] = np.arange(self._perm.size)
+        self._ad_pos = inv[self._ad_slice]
+        self._bd_pos = inv[self._bd_slice]
+        # ... and where they sit in the raveled (N, 6, 6) / (N, 6, 2) stacks
+        self._ad_take = np.flatnonzero(np.broadcast_to(self._ad_mask, (N, NX, NX)))[
+            self._ad_mask.sum():]
+        self._bd_take = np.flatnonzero(np.broadcast_to(self._bd_mask, (N, NX, NU)))
+        # OSQP's Python wrapper clips the bounds to +-OSQP_INFTY on every update: done once
+        self._l = np.maximum(self._l, -_OSQP_INF)
+        self._u = np.minimum(self._u, _OSQP_INF)
 
     @property
     def constraint_matrix(self) -> sp.csc_matrix:
@@ -193,44 +255,46 @@ class TrackingQp:
         a frame whose origin is ``origin`` (2,) [m] in absolute coordinates (positions near
         zero keep the QP well scaled; the warm start is moved between frames).
         """
-        org = np.zeros(2) if origin is None else np.asarray(origin, dtype=float)
+        org = _ZERO2 if origin is None else origin
         t0 = time.perf_counter()
-        s = self.settings
         N = self.N
-        vals = self._coo_vals
-        vals[self._ad_slice] = -Ad[1:].ravel()
-        vals[self._bd_slice] = -Bd.ravel()
-        Ax = vals[self._perm]
-        beq = cd.copy()
+        nxn = NX * N
+        Ax = self._Ax
+        Ax[self._ad_pos] = -np.ravel(Ad)[self._ad_take]
+        Ax[self._bd_pos] = -np.ravel(Bd)[self._bd_take]
+        lo, up = self._l, self._u
+        beq = lo[:nxn].reshape(N, NX)
+        np.copyto(beq, cd)
         beq[0] += Ad[0] @ x0
-        beq = beq.ravel()
-        self._l[: self._n_dyn] = beq
-        self._u[: self._n_dyn] = beq
-        q = np.zeros(self.nz)
-        Q = np.asarray(s.q_diag) + s.state_regularisation
-        q[: NX * N] = (-2.0 * Q * x_ref).ravel()
-        q[self._iu : self._iu + NU] = -2.0 * np.asarray(s.r_diag) * u_prev
-        q[self._is :] = s.slack_linear
-        self._solver.update(q=q, l=self._l, u=self._u, Ax=Ax)
+        up[:nxn] = lo[:nxn]
+        q = self._q
+        np.multiply(self._m2Q, x_ref, out=q[:nxn].reshape(N, NX))
+        np.multiply(self._m2R, u_prev, out=q[self._iu : self._iu + NU])
+        ext = self._ext
+        ext.update_data_vec(q=q, l=lo, u=up)
+        ext.update_data_mat(P_x=None, P_i=None, A_x=Ax, A_i=None)
         if self._z_prev is not None:
             zw = self._shift(self._z_prev)
-            xw = zw[: NX * N].reshape(N, NX)
-            xw[:, :2] -= org
-            self._solver.warm_start(x=zw, y=self._y_prev)
-        res = self._solver.solve(raise_error=False)
+            zw[: nxn : NX] -= org[0]
+            zw[1 : nxn : NX] -= org[1]
+            ext.warm_start(zw, self._y_prev)
+        ext.solve()
         wall = time.perf_counter() - t0
-        info = res.info
-        solved = int(info.status_val) == int(osqp.SolverStatus.OSQP_SOLVED)
-        z = np.asarray(res.x, dtype=float)
-        if solved and np.all(np.isfinite(z)):
-            self._z_prev = z.copy()
-            self._z_prev[: NX * N].reshape(N, NX)[:, :2] += org
-            self._y_prev = np.asarray(res.y, dtype=float).copy()
+        info = ext.info
+        status_val = int(info.status_val)
+        solved = status_val == _SOLVED
+        z = ext.solution.x
+        if solved and np.isfinite(z).all():
+            zp = z.copy()
+            zp[: nxn : NX] += org[0]
+            zp[1 : nxn : NX] += org[1]
+            self._z_prev = zp
+            self._y_prev = ext.solution.y
         else:
             solved = False
             z = np.full(self.nz, np.nan)
         return QpSolution(
-            X=z[: NX * N].reshape(N, NX),
+            X=z[:nxn].reshape(N, NX),
             U=z[self._iu : self._is].reshape(N, NU),
             slack=z[self._is :],
             solved=solved,
@@ -241,15 +305,14 @@ class TrackingQp:
         )
 
     def _shift(self, z: FloatArray) -> FloatArray:
-        """The previous solution moved one stage ahead (the last stage repeated)."""
-        N = self.N
-        X = z[: NX * N].reshape(N, NX)
-        U = z[self._iu : self._is].reshape(N, NU)
-        S = z[self._is :]
-        return np.concatenate(
-            [
-                np.vstack([X[1:], X[-1:]]).ravel(),
-                np.vstack([U[1:], U[-1:]]).ravel(),
-                np.append(S[1:], S[-1]),
-            ]
-        )
+        """The previous solution moved one stage ahead (the last stage repeated), in a
+        buffer reused between calls."""
+        out = self._zw
+        iu, is_ = self._iu, self._is
+        out[: iu - NX] = z[NX:iu]
+        out[iu - NX : iu] = z[iu - NX : iu]
+        out[iu : is_ - NU] = z[iu + NU : is_]
+        out[is_ - NU : is_] = z[is_ - NU : is_]
+        out[is_:-1] = z[is_ + 1 :]
+        out[-1] = z[-1]
+        return out

@@ -24,6 +24,8 @@ from adt.gp_training.kernel import se_ard
 
 DTYPE = torch.float64
 SMALL = 2500  # rows up to which the hyperparameter search runs torch on one thread
+MAX_STEP = 0.3  # largest Newton step of a log-hyperparameter
+NAT_TOL = 0.05  # Newton refinement stops when the predicted gain in log p(y) is below [nat]
 JITTERS = (0.0, 1e-10, 1e-8, 1e-6, 1e-4)  # relative to the mean of the diagonal
 
 
@@ -73,32 +75,45 @@ def _pairwise_sq(x: Tensor) -> Tensor:
     return diff * diff
 
 
-def _nll_and_grad(theta: np.ndarray, R: Tensor, y: Tensor) -> tuple[float, np.ndarray]:
+def _nll_and_grad(
+    theta: np.ndarray, R: Tensor, y: Tensor, f_max: float = math.inf
+) -> tuple[float, np.ndarray]:
     """-log p(y) / n and its gradient in theta = (log l (d,), log sigma_F, log sigma_n).
 
     R (d, n, n) are the squared input differences; the gradient is analytic,
     0.5 tr((K^-1 - a a^T) dK/dtheta) / n, which costs one Cholesky and one inverse (torch's
-    autograd through the Cholesky is several times slower).
+    autograd through the Cholesky is several times slower). Where the value is not below
+    ``f_max`` the gradient is skipped (zeros): a rejected line-search point costs one
+    Cholesky only. The kernel and the length-scale
+    gradients are matrix-vector products with R viewed as (d, n^2); no (n, n, d) tensor.
     """
     d, n = R.shape[0], R.shape[1]
-    th = torch.as_tensor(theta, dtype=DTYPE)
-    inv_l2 = torch.exp(-2.0 * th[:d])
-    sf2, sn2 = torch.exp(2.0 * th[d]), torch.exp(2.0 * th[d + 1])
-    Kf = sf2 * torch.exp(-0.5 * torch.einsum("j,jab->ab", inv_l2, R))
-    K = Kf + sn2 * torch.eye(n, dtype=DTYPE)
+    inv_l2 = torch.as_tensor(np.exp(-2.0 * theta[:d]), dtype=DTYPE)
+    sf2, sn2 = math.exp(2.0 * theta[d]), math.exp(2.0 * theta[d + 1])
+    Rf = R.reshape(d, n * n)
+    Kf = ((-0.5 * inv_l2)[None, :] @ Rf).view(n, n).exp_().mul_(sf2)
+    K = Kf.clone()
+    K.diagonal().add_(sn2)
     L, info = torch.linalg.cholesky_ex(K)
     if int(info) != 0:
         return math.inf, np.zeros_like(theta)
-    a = torch.cholesky_solve(y[:, None], L)[:, 0]
-    nll = (0.5 * float(y @ a) + float(torch.log(L.diagonal()).sum())) / n
+    c = torch.linalg.solve_triangular(L, y[:, None], upper=False)
+    a = torch.linalg.solve_triangular(L.T, c, upper=True)[:, 0]
+    nll = (0.5 * float(c.square().sum()) + float(torch.log(L.diagonal()).sum())) / n
+    nll += 0.5 * math.log(2 * math.pi)
+    if nll >= f_max:
+        return nll, np.zeros_like(theta)
     M = torch.cholesky_inverse(L)
-    M.sub_(torch.outer(a, a))
-    MK = M * Kf
+    if not M.is_contiguous():
+        M = M.T  # symmetric: its transpose is the same matrix, in row-major order
+    M.addr_(a, a, alpha=-1.0)
+    trace = float(M.diagonal().sum())
+    M.mul_(Kf)
     grad = np.empty(d + 2)
-    grad[:d] = (0.5 * inv_l2 * torch.einsum("ab,jab->j", MK, R)).numpy() / n
-    grad[d] = float(MK.sum()) / n
-    grad[d + 1] = float(M.diagonal().sum() * sn2) / n
-    return nll + 0.5 * math.log(2 * math.pi), grad
+    grad[:d] = 0.5 * inv_l2.numpy() * (Rf @ M.reshape(-1)).numpy() / n
+    grad[d] = float(M.sum()) / n
+    grad[d + 1] = trace * sn2 / n
+    return nll, grad
 
 
 @contextmanager
@@ -130,6 +145,86 @@ def _minimise(
     return float(res.fun), np.asarray(res.x)
 
 
+def _fd_hessian(x: Tensor, y: Tensor, theta: np.ndarray, h: float = 1e-4) -> np.ndarray:
+    """Hessian (p, p) of the per-row -log p(y) in theta by central differences of the
+    analytic gradient, made positive definite (eigenvalues clipped); 2p evaluations."""
+    p = theta.shape[0]
+    H = np.empty((p, p))
+    with _one_thread(x.shape[0]):
+        R = _pairwise_sq(x)
+        for j in range(p):
+            e = np.zeros(p)
+            e[j] = h
+            H[:, j] = (_nll_and_grad(theta + e, R, y)[1] - _nll_and_grad(theta - e, R, y)[1]) / (2 * h)
+    H = 0.5 * (H + H.T)
+    w, V = np.linalg.eigh(H)
+    w = np.maximum(w, max(float(w.max()), 1e-12) * 1e-6)
+    return np.asarray((V * w) @ V.T)
+
+
+def _bfgs_update(H: np.ndarray, ds: np.ndarray, dg: np.ndarray, *, first: bool) -> np.ndarray:
+    """BFGS update of the Hessian approximation H with step ds and gradient change dg;
+    on the first step H is first scaled to the curvature dg . ds along ds. Skipped (H
+    returned) where the curvature is not positive."""
+    sy = float(ds @ dg)
+    Hs = H @ ds
+    sHs = float(ds @ Hs)
+    if sy <= 1e-12 or sHs <= 1e-12:
+        return H
+    if first:
+        H = H * (sy / sHs)
+        Hs, sHs = Hs * (sy / sHs), sy
+    return H - np.outer(Hs, Hs) / sHs + np.outer(dg, dg) / sy
+
+
+def _newton(
+    x: Tensor, y: Tensor, theta: np.ndarray, H: np.ndarray, bounds: list[tuple[float, float]],
+    steps: int,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Up to ``steps`` damped Newton steps on -log p(y | x) with a fixed Hessian ``H`` (from a
+    smaller nested cover), rescaled after the first step to the curvature seen along it (the
+    per-row curvature shrinks as the cover gets denser) and then BFGS-updated.
+
+    Parameters at a bound whose gradient points outwards stay there; each step halves its
+    length until the likelihood improves (at most 4 times), else the refinement stops.
+    One evaluation per accepted step: the cheap way to move from a subset's optimum to the
+    optimum on all rows, where each evaluation costs a Cholesky and an inverse.
+    """
+    lo = np.array([b[0] for b in bounds])
+    hi = np.array([b[1] for b in bounds])
+    with _one_thread(x.shape[0]):
+        R = _pairwise_sq(x)
+        f, g = _nll_and_grad(theta, R, y)
+        if not math.isfinite(f):
+            return theta, H
+        first = True
+        for _ in range(steps):
+            free = ~(((theta <= lo + 1e-9) & (g > 0)) | ((theta >= hi - 1e-9) & (g < 0)))
+            if not free.any():
+                break
+            step = np.zeros_like(theta)
+            step[free] = -np.linalg.solve(H[np.ix_(free, free)], g[free])
+            biggest = float(np.abs(step).max())
+            if biggest > MAX_STEP:  # a trust region: the Hessian is only an estimate
+                step *= MAX_STEP / biggest
+            if -float(g @ step) * x.shape[0] < 2.0 * NAT_TOL:  # predicted gain below tol
+                break
+            t = 1.0
+            for _halving in range(5):
+                cand = np.clip(theta + t * step, lo, hi)
+                fc, gc = _nll_and_grad(cand, R, y, f_max=f)
+                if fc < f:
+                    break
+                t *= 0.5
+            else:
+                break
+            ds, dg = cand - theta, gc - g
+            theta, f, g = cand, fc, gc
+            H = _bfgs_update(H, ds, dg, first=first)
+            first = False
+    return theta, H
+
+
 def learn_hyperparameters(
     x: FloatArray,
     y: FloatArray,
@@ -143,11 +238,13 @@ def learn_hyperparameters(
 ) -> Hyper:
     """Maximise the log marginal likelihood of centred labels y (n,) at inputs x (n, d).
 
-    L-BFGS-B (scipy) on the analytic gradient computed in torch. ``ladder`` are row index
-    sets of growing size (nested covers of x): the restarts run on the first (all rows when
-    empty), from length scales 1 and log-uniform draws in [0.2, 5]; the best start is then
-    refined on each following set with ``ladder_iter`` iterations (the last set is typically
-    all rows). Bounds: length scales in [0.01, 1000] (standardised units), the noise std at
+    ``ladder`` are row index sets of growing size (nested covers of x). The restarts run
+    L-BFGS-B (scipy, analytic gradient in torch) on the first set (all rows when empty), from
+    length scales 1 and log-uniform draws in [0.2, 5]. The best start is then refined on
+    each following set by up to ``ladder_iter`` damped Newton steps (:func:`_newton`) with a
+    Hessian from finite differences on the first set, rescaled and BFGS-updated on the way
+    (the last set is typically all rows): a few evaluations on the big sets instead of an
+    L-BFGS run there. Bounds: length scales in [0.01, 1000] (standardised units), the noise std at
     least ``noise_std_min`` [rad].
     """
     rng = np.random.default_rng(seed)
@@ -174,12 +271,11 @@ def learn_hyperparameters(
         raise FitError("the marginal likelihood could not be evaluated from any start; "
                        "raise noise_std_min or check the labels for outliers")
     theta = best[1]
-    for rows, iters in zip(steps[1:], ladder_iter, strict=False):
-        if iters <= 0:
-            continue
-        loss, theta_f = _minimise(xs[rows], ys[rows], theta, bounds, iters)
-        if math.isfinite(loss):
-            theta = theta_f
+    rungs = [(rows, it) for rows, it in zip(steps[1:], ladder_iter, strict=False) if it > 0]
+    if rungs:  # Newton steps on each bigger cover, the Hessian carried from rung to rung
+        H = _fd_hessian(xr, yr, theta)
+        for rows, iters in rungs:
+            theta, H = _newton(xs[rows], ys[rows], theta, H, bounds, iters)
     return Hyper(np.exp(theta[:d]), float(np.exp(2 * theta[d])), float(np.exp(2 * theta[d + 1])))
 
 

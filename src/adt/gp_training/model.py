@@ -38,6 +38,17 @@ class SelectionRecord(BaseModel):
     rows_per_segment: dict[str, int]
 
 
+def ladder_sizes(first: int, last: int, factor: float) -> list[int]:
+    """Sizes of the nested covers the hyperparameters are learned on: ``first``, then times
+    ``factor`` while that stays below ``last`` / 1.25, then ``last``."""
+    sizes = [min(first, last)]
+    while sizes[-1] * factor * 1.25 < last:
+        sizes.append(round(sizes[-1] * factor))
+    if sizes[-1] < last:
+        sizes.append(last)
+    return sizes
+
+
 def paper_hyper(settings: GpSettings, input_scale: FloatArray) -> Hyper:
     """The paper's hyperparameters, with the length scale 6 read in the configured units,
     converted to standardised units."""
@@ -98,13 +109,11 @@ class SideslipGP:
             hyper = paper_hyper(s, scale)
         else:
             sub = xs[idx]
-            # nested covers (greedy farthest-point orders are prefixes of each other)
+            # nested covers (greedy farthest-point orders are prefixes of each other),
+            # growing geometrically from restart_points to refine_points
             order = k_center(sub, min(sub.shape[0], s.refine_points))
-            last = order.shape[0]
-            sizes = {min(s.restart_points, last), last}
-            if 2 * 3 * s.restart_points <= last:  # a middle rung where the last one is big
-                sizes.add(3 * s.restart_points)
-            ladder = [order[:k] for k in sorted(sizes)]
+            ladder = [order[:k] for k in ladder_sizes(s.restart_points, order.shape[0],
+                                                      s.ladder_factor)]
             iters = [s.refine_iter] * (len(ladder) - 1)
             hyper = learn_hyperparameters(
                 sub, yc[idx], noise_std_min=s.noise_std_min, restarts=s.restarts,

@@ -15,8 +15,9 @@ KERNEL_NPZ = "kernel.npz"
 KERNEL_JSON = "kernel.json"
 
 
-def headline_metrics(result: ValidationResult) -> dict[str, float]:
-    """The flat metric dict a version records (degrees and percent as the keys say)."""
+def headline_metrics(result: ValidationResult) -> dict[str, float | None]:
+    """The flat metric dict of a validation (degrees and percent as the keys say); a metric
+    with no rows to compute it on (e.g. no |v_y| >= 0.3 m/s) is None."""
     m = result.model
     out = {
         "alpha_mae_deg": m.alpha.mean_deg,
@@ -30,7 +31,7 @@ def headline_metrics(result: ValidationResult) -> dict[str, float]:
         "zero_alpha_mae_deg": result.zero.alpha.mean_deg,
         "zero_vy_err_mean_pct": result.zero.vy.err_mean_pct,
     }
-    return {k: float(v) for k, v in out.items() if v is not None}
+    return {k: None if v is None else float(v) for k, v in out.items()}
 
 
 def register_trained(
@@ -57,7 +58,9 @@ def register_trained(
             "noise_variance": float(h.noise_variance),
         },
         labels=result.test_metrics.label_source,
-        validation_metrics=headline_metrics(result.test_metrics),
+        validation_metrics={
+            k: v for k, v in headline_metrics(result.test_metrics).items() if v is not None
+        },
         parent_version=parent_version,
         extra={"settings": settings.model_dump(), **(extra or {})},
     )

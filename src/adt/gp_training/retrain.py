@@ -10,7 +10,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from adt.controller.sideslip import SideslipRuntime
-from adt.errors import ModelNotFoundError
+from adt.errors import ConfigError, ModelNotFoundError
 from adt.gp_training.data import SideslipData, SideslipSamples, gather
 from adt.gp_training.model import SideslipGP
 from adt.gp_training.registration import headline_metrics, load_runtime, register_trained
@@ -89,7 +89,8 @@ def concat_samples(a: SideslipSamples, b: SideslipSamples) -> SideslipSamples:
 
 
 def _better(candidate: float, incumbent: float, margin_pct: float) -> bool:
-    return candidate <= incumbent * (1.0 - margin_pct / 100.0)
+    """Strictly better by at least ``margin_pct`` percent (a tie never promotes)."""
+    return candidate < incumbent * (1.0 - margin_pct / 100.0)
 
 
 def retrain(
@@ -109,7 +110,11 @@ def retrain(
     site's held-out segments (alpha MAE) and on its track (gray-box MPC lateral RMS error),
     register the candidate in every case, and move ``site-<site>`` to it only when it beats
     the incumbent by ``margin_pct`` percent on both."""
+    if not 0.0 <= margin_pct < 100.0:
+        raise ConfigError(f"margin must be in [0, 100) %, got {margin_pct}")
     s = settings or GpSettings()
+    alias = site_alias(site)
+    alias_before = registry.aliases().get(alias)
     incumbent = incumbent_for(registry, site, from_ref)
     site_samples = gather(list(data), s.labels)
     split = split_rows(site_samples, 0.25, s.seed)
@@ -142,7 +147,6 @@ def retrain(
                    f"{inc_closed.lat_err_rms_m:.3f} m "
                    f"({'better' if closed_ok else 'not better'} by {margin_pct:g} %)")
         reason = ("promoted: " if promoted else "not promoted: ") + "; ".join(why)
-    alias = site_alias(site)
     version = register_trained(
         registry, result, s, [d.id for d in [*data, *parent_data]], site=site,
         parent_version=incumbent.number if incumbent else None,
@@ -151,6 +155,6 @@ def retrain(
                            "comparison": metrics}},
     )
     if promoted:
-        registry.set_alias(version.name, alias, who="adt retrain")
+        registry.set_alias(version.name, alias, who="adt retrain", only_if_at=alias_before)
     return RetrainResult(version=version.name, promoted=promoted, reason=reason, alias=alias,
                          baseline=incumbent.name if incumbent else None, metrics=metrics)

@@ -56,19 +56,30 @@ class GpSettings(BaseModel):
         math.radians(0.2), gt=0,
         description="lower bound on the learned noise std [rad] (0.2 deg; stops overfitting)",
     )
-    restarts: int = Field(3, ge=1, le=32, description="L-BFGS starts (on a small subset)")
+    restarts: int = Field(
+        2, ge=1, le=32,
+        description="L-BFGS starts on the first (smallest) cover: length scales 1, then "
+        "log-uniform draws",
+    )
     restart_points: int = Field(
         200, ge=10,
         description="size of the k-center subset the restarts run on; the best start is then "
-        "refined on 3x as many points and finally on refine_points",
+        "refined on nested covers growing by ladder_factor up to refine_points",
     )
-    max_iter: int = Field(60, ge=1, description="L-BFGS iterations per start")
+    max_iter: int = Field(50, ge=1, description="L-BFGS iterations per start")
     refine_points: int = Field(
         2000, ge=10,
         description="size of the last k-center subset (of the support points) the "
         "hyperparameters are refined on; the posterior itself uses all support points",
     )
-    refine_iter: int = Field(8, ge=0, description="L-BFGS iterations per refinement step")
+    refine_iter: int = Field(
+        6, ge=0,
+        description="damped Newton steps per refinement cover (each costs one Cholesky and "
+        "one inverse of that size)",
+    )
+    ladder_factor: float = Field(
+        2.5, ge=1.5, le=20.0, description="size ratio of consecutive refinement covers"
+    )
     inducing_points: int = Field(
         300, ge=8, le=4000, description="sparse: number of inducing points (k-center)"
     )

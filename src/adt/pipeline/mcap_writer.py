@@ -204,6 +204,9 @@ def write_recording_mcap(recording: Recording, path: Path, site: str = "default"
                                    data=text.encode())
             count = len(entries)
             writer.finish()
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp_name, 0o666 & ~umask)
         os.replace(tmp_name, path)
     except BaseException:
         if os.path.exists(tmp_name):

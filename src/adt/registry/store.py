@@ -196,11 +196,15 @@ class Registry:
 
     # -- aliases -------------------------------------------------------------------------
 
-    def set_alias(self, ref: str, name: str, who: str | None = None) -> None:
+    def set_alias(
+        self, ref: str, name: str, who: str | None = None, *, only_if_at: int | None | str = "any"
+    ) -> None:
         """Point alias ``name`` at the version ``ref`` names, recording the move.
 
         ``who`` defaults to the login name. Pointing an alias where it already points is a
-        no-op and adds no history.
+        no-op and adds no history. ``only_if_at`` (a version number, or None for "the alias
+        does not exist yet") makes the move a compare-and-swap: if the alias points elsewhere
+        by then, :class:`RegistryError` is raised and nothing moves.
         """
         validate_alias(name)
         validate_ref(ref)
@@ -212,6 +216,11 @@ class Registry:
             found = conn.execute("SELECT version FROM aliases WHERE name = ?", (name,))
             row = found.fetchone()
             current = None if row is None else int(row[0])
+            if only_if_at != "any" and current != only_if_at:
+                now = "nothing" if current is None else f"v{current}"
+                raise RegistryError(
+                    f"alias '{name}' moved to {now} meanwhile; not moving it to v{target}"
+                )
             if current == target:
                 return
             conn.execute(

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adt.errors import ConfigError
 from adt.vehicle.driver import DriverSettings, PurePursuitDriver
 from adt.vehicle.params import VehicleParams
 from adt.vehicle.sensors import (
@@ -65,7 +66,7 @@ def simulate_drive(
     """Drive ``track`` for ``duration`` [s] with the preview driver; closed tracks are
     lapped, open ones must be long enough (``load_track('test', length=...)``)."""
     if not duration > 0:
-        raise ValueError(f"duration must be > 0 s, got {duration}")
+        raise ConfigError(f"duration must be > 0 s, got {duration}")
     params = params or VehicleParams()
     sensors = sensors or SensorSettings()
     truck = DynamicTruck(params, dt=dt)

@@ -3,14 +3,16 @@
 - :func:`write_can_log` writes sensor streams as a CAN log (cantools + python-can).
 - :func:`read_can_file` / :func:`read_can_files` read logs into :class:`CanFrames`
   (vectorised BLF reader, python-can for the text formats).
-- :func:`decode_frames` / :func:`decode_can_log` decode signals by PGN with numpy.
+- :func:`decode_frames` / :func:`decode_can_log` decode signals by PGN with numpy;
+  :func:`iter_can_file` + :class:`SignalDecoder` do it block by block (bounded memory).
 """
 
 from adt.pipeline.can.api import decode_can_log, decode_can_log_report
-from adt.pipeline.can.blf_fast import read_blf_fast
+from adt.pipeline.can.blf_fast import DEFAULT_CHUNK_BYTES, iter_blf_fast, read_blf_fast
 from adt.pipeline.can.dbc import default_dbc_path, load_dbc
 from adt.pipeline.can.decode import (
     CanDecodeResult,
+    SignalDecoder,
     SignalSeries,
     decode_all_signals,
     decode_frames,
@@ -20,11 +22,12 @@ from adt.pipeline.can.frames import CanFrames, concat_frames, frames_from_messag
 from adt.pipeline.can.matcher import MessageMatcher
 from adt.pipeline.can.pgn import pgn_of, pgns_of
 from adt.pipeline.can.quality import CanFileCounts, CanQuality
-from adt.pipeline.can.readers import CanFileResult, read_can_file, read_can_files
+from adt.pipeline.can.readers import CanFileResult, iter_can_file, read_can_file, read_can_files
 from adt.pipeline.can.streams import SensorStreamLike
 from adt.pipeline.can.writer import SIM_START_TIME, write_can_log
 
 __all__ = [
+    "DEFAULT_CHUNK_BYTES",
     "SIM_START_TIME",
     "CanDecodeResult",
     "CanFileCounts",
@@ -33,6 +36,7 @@ __all__ = [
     "CanQuality",
     "MessageMatcher",
     "SensorStreamLike",
+    "SignalDecoder",
     "SignalSeries",
     "concat_frames",
     "decode_all_signals",
@@ -42,6 +46,8 @@ __all__ = [
     "decode_frames_report",
     "default_dbc_path",
     "frames_from_messages",
+    "iter_blf_fast",
+    "iter_can_file",
     "load_dbc",
     "pgn_of",
     "pgns_of",

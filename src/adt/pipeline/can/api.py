@@ -7,16 +7,17 @@ from pathlib import Path
 from cantools.database.can import Database
 
 from adt.errors import InputFileError, SignalMissingError
+from adt.pipeline.can.blf_fast import DEFAULT_CHUNK_BYTES
 from adt.pipeline.can.dbc import load_dbc
 from adt.pipeline.can.decode import (
     CanDecodeResult,
+    SignalDecoder,
     SignalRequest,
     SignalSeries,
     _requests,
-    decode_frames_report,
 )
 from adt.pipeline.can.pgn import pgn_of
-from adt.pipeline.can.readers import read_can_file
+from adt.pipeline.can.readers import iter_can_file
 
 
 def decode_can_log_report(
@@ -25,16 +26,24 @@ def decode_can_log_report(
     signals: SignalRequest,
     *,
     reader: str = "fast",
+    chunk_bytes: int = DEFAULT_CHUNK_BYTES,
 ) -> CanDecodeResult:
     """Read ``path`` and decode ``signals`` (names, or key -> name); every one is required.
+
+    The log is read and decoded block by block (about ``chunk_bytes`` of decompressed BLF
+    data at a time): only the decoded signals and the counts are kept, never the frames of
+    the whole file.
 
     Raises :class:`SignalMissingError` for a signal with no frame in the file (its source
     is the request key), :class:`InputFileError` for unreadable files and for NaN or
     infinite decoded values (naming the frame).
     """
     db = load_dbc(dbc)
-    frames = read_can_file(path, reader=reader)
-    result = decode_frames_report(frames, db, signals)
+    decoder = SignalDecoder(db, signals)
+    for frames in iter_can_file(path, reader=reader, chunk_bytes=chunk_bytes):
+        decoder.feed(frames)
+        del frames
+    result = decoder.result()
     requests = _requests(signals)
     for key, series in result.signals.items():
         if len(series) == 0:

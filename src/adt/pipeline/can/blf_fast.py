@@ -2,10 +2,12 @@
 
 The file is a header followed by ``LOBJ`` objects; CAN traffic sits in ``LOG_CONTAINER``
 objects whose payload (usually zlib-compressed) is itself a stream of ``LOBJ`` objects.
-This reader decompresses every container, joins them (objects may span containers), finds
-the objects with numpy and parses the common object types (``CAN_MESSAGE``,
+This reader streams the file one container at a time, joins the decompressed payloads into
+blocks of about ``chunk_bytes`` (objects may span containers and blocks), finds the objects
+of each block with numpy and parses the common object types (``CAN_MESSAGE``,
 ``CAN_MESSAGE2``, ``CAN_FD_MESSAGE``, ``CAN_ERROR_EXT``) all at once through structured
-views; ``CAN_FD_MESSAGE_64`` objects are parsed one by one. The result is the same frames,
+views; ``CAN_FD_MESSAGE_64`` objects are parsed one by one. Memory is bounded by the block,
+not the file (:func:`iter_blf_fast`). The result is the same frames,
 flags and timestamps as python-can's :class:`can.BLFReader` (tested), which stays the
 reference; it follows that reader's rules where the format leaves room (object search
 within 4 bytes after the previous object, time units from the object flags).
@@ -15,7 +17,9 @@ from __future__ import annotations
 
 import struct
 import zlib
+from collections.abc import Iterator
 from pathlib import Path
+from typing import BinaryIO, cast
 
 import numpy as np
 from can.io import blf as _blf
@@ -23,7 +27,13 @@ from can.util import dlc2len
 from numpy.typing import NDArray
 
 from adt.errors import InputFileError
-from adt.pipeline.can.frames import CLASSIC_WIDTH, FD_WIDTH, CanFrames, frames_from_columns
+from adt.pipeline.can.frames import (
+    CLASSIC_WIDTH,
+    FD_WIDTH,
+    CanFrames,
+    concat_frames,
+    frames_from_columns,
+)
 
 _SIGNATURE = np.frombuffer(b"LOBJ", dtype=np.uint8)
 _BASE = _blf.OBJ_HEADER_BASE_STRUCT.size  # 16 bytes: signature, sizes, type
@@ -31,55 +41,103 @@ _SEARCH = 4  # python-can looks for the next "LOBJ" within 4 bytes after an obje
 _DLC2LEN = np.array([dlc2len(d) for d in range(256)], dtype=np.uint8)
 
 
-def read_blf_fast(path: str | Path) -> CanFrames:
+DEFAULT_CHUNK_BYTES = 8 << 20
+"""Decompressed container bytes parsed at a time (about 175k classic CAN objects)."""
+
+
+def read_blf_fast(path: str | Path, *, chunk_bytes: int = DEFAULT_CHUNK_BYTES) -> CanFrames:
     """Read every CAN frame of a BLF file (or ``.blf.gz``) into :class:`CanFrames`.
 
     Raises :class:`adt.errors.InputFileError` naming the object or byte offset when the file
     is not a BLF file or its object stream is broken.
     """
+    return concat_frames(list(iter_blf_fast(path, chunk_bytes=chunk_bytes)))
+
+
+def iter_blf_fast(
+    path: str | Path, *, chunk_bytes: int = DEFAULT_CHUNK_BYTES
+) -> Iterator[CanFrames]:
+    """Yield the CAN frames of a BLF file block by block, in file order.
+
+    The file is read one container at a time; decompressed data is parsed once about
+    ``chunk_bytes`` have gathered (an object cut by the block end waits for the next one), so
+    memory stays bounded by the block, not the file. Concatenated, the blocks are exactly
+    what python-can's reader gives. Blocks may be empty.
+    """
     name = str(path)
-    raw = _read_bytes(Path(path))
-    start_timestamp, offset = _file_header(name, raw)
-    stream = _join_containers(name, raw, offset)
-    return _parse_stream(name, stream, start_timestamp)
+    p = Path(path)
+    limit = max(int(chunk_bytes), _HEADER.itemsize)
+    with _open(p) as fh:
+        start_timestamp, first_object = _file_header(name, fh)
+        parts: list[bytes] = []
+        pending = 0
+        carry = 0  # bytes at the head of ``parts`` that an earlier parse left over
+        done = 0  # objects parsed so far (for error messages)
+        first = True
+        for data in _containers(name, fh, first_object):
+            parts.append(data)
+            pending += len(data)
+            if pending < limit or pending < 2 * carry:
+                continue
+            stream = b"".join(parts)
+            offsets, consumed = _object_offsets(name, stream, final=False, first=first, done=done)
+            yield _parse_objects(stream, offsets, start_timestamp)
+            first = False
+            done += int(offsets.shape[0])
+            rest = stream[consumed:]
+            del stream
+            parts, pending, carry = [rest], len(rest), len(rest)
+        stream = b"".join(parts)
+        del parts
+        offsets, _ = _object_offsets(name, stream, final=True, first=first, done=done)
+        yield _parse_objects(stream, offsets, start_timestamp)
 
 
-def _read_bytes(path: Path) -> bytes:
+def _open(path: Path) -> BinaryIO:
     if path.suffix.lower() == ".gz":
         import gzip
 
-        with gzip.open(path, "rb") as fh:
-            return fh.read()
-    return path.read_bytes()
+        return cast(BinaryIO, gzip.open(path, "rb"))
+    return path.open("rb")
 
 
-def _file_header(name: str, raw: bytes) -> tuple[float, int]:
+def _file_header(name: str, fh: BinaryIO) -> tuple[float, int]:
+    """Read the file header (``fh`` is left at the first object).
+
+    Returns (start time [s], byte offset of the first object).
+    """
     size = _blf.FILE_HEADER_STRUCT.size
+    raw = fh.read(size)
     if len(raw) < size:
         raise InputFileError(name, "byte 0", f"too short for a BLF header ({len(raw)} bytes)")
     header = _blf.FILE_HEADER_STRUCT.unpack_from(raw, 0)
     if header[0] != b"LOGG":
         raise InputFileError(name, "byte 0", "not a BLF file (no LOGG signature)")
     start = _blf.systemtime_to_timestamp(header[14:22])
-    return float(start), int(header[1])
+    skip = int(header[1]) - size
+    if skip > 0:
+        fh.read(skip)
+    return float(start), size + max(skip, 0)
 
 
-def _join_containers(name: str, raw: bytes, pos: int) -> bytes:
-    """Decompress the LOG_CONTAINER objects at file level and join their payloads."""
-    chunks: list[bytes] = []
+def _containers(name: str, fh: BinaryIO, pos: int) -> Iterator[bytes]:
+    """The decompressed payloads of the file's LOG_CONTAINER objects, one at a time
+    (``fh`` is at byte ``pos``, the first object)."""
     count = 0
     unpack_base = _blf.OBJ_HEADER_BASE_STRUCT.unpack_from
     unpack_container = _blf.LOG_CONTAINER_STRUCT.unpack_from
-    end = len(raw)
-    while pos < end:
-        if pos + _BASE > end:
+    while True:
+        base = fh.read(_BASE)
+        if len(base) < _BASE:
             break  # trailing bytes too short for an object header (python-can stops too)
-        signature, _, _, obj_size, obj_type = unpack_base(raw, pos)
+        signature, _, _, obj_size, obj_type = unpack_base(base, 0)
         if signature != b"LOBJ":
             raise InputFileError(name, f"object {count}", f"no LOBJ signature at byte {pos}")
         if obj_size < _BASE:
             raise InputFileError(name, f"object {count}", f"object size {obj_size} < {_BASE}")
-        body = raw[pos + _BASE : pos + obj_size]
+        body = fh.read(obj_size - _BASE)
+        if obj_size % 4:
+            fh.read(obj_size % 4)
         pos += obj_size + obj_size % 4
         if obj_type == _blf.LOG_CONTAINER:
             try:
@@ -87,17 +145,17 @@ def _join_containers(name: str, raw: bytes, pos: int) -> bytes:
             except struct.error as exc:
                 raise InputFileError(name, f"object {count}", "truncated container") from exc
             payload = body[_blf.LOG_CONTAINER_STRUCT.size :]
+            del body
             if method == _blf.ZLIB_DEFLATE:
                 try:
-                    chunks.append(zlib.decompressobj().decompress(payload))
+                    yield zlib.decompressobj().decompress(payload)
                 except zlib.error as exc:
                     raise InputFileError(
                         name, f"object {count}", f"corrupt zlib container: {exc}"
                     ) from exc
             elif method == _blf.NO_COMPRESSION:
-                chunks.append(payload)
+                yield payload
         count += 1
-    return b"".join(chunks)
 
 
 _HEADER = np.dtype(
@@ -112,15 +170,10 @@ _HEADER = np.dtype(
         ("time", "<u8"),  # ... and the timestamp here
     ]
 )
-_BASE_HEADER = np.dtype(
-    [
-        ("signature", "S4"),
-        ("header_size", "<u2"),
-        ("header_version", "<u2"),
-        ("object_size", "<u4"),
-        ("object_type", "<u4"),
-    ]
+_BASE_WORDS = np.dtype(  # the base header with the signature as a word (fast to compare)
+    [("signature", "<u4"), ("_sizes", "V4"), ("object_size", "<u4"), ("object_type", "<u4")]
 )
+_LOBJ_WORD = np.uint32(int.from_bytes(b"LOBJ", "little"))
 _CAN_MSG = np.dtype(
     [("channel", "<u2"), ("flags", "u1"), ("dlc", "u1"), ("id", "<u4"), ("data", "u1", (8,))]
 )
@@ -184,17 +237,20 @@ def _evenly_spaced(at: NDArray[np.intp], step: int) -> bool:
     )
 
 
-def _regular_offsets(stream: bytes) -> NDArray[np.intp] | None:
-    """Offsets when the stream is one object size back to back (python-can's own logs)."""
+def _regular_offsets(stream: bytes, final: bool) -> NDArray[np.intp] | None:
+    """Offsets when the stream is one object size back to back (python-can's own logs).
+
+    In a block that is not the last (``final`` False) a cut last object is left out.
+    """
     n = len(stream)
     if n < _BASE:
         return None
     size = int.from_bytes(stream[8:12], "little")
-    if stream[:4] != b"LOBJ" or size < _BASE or n % size:
+    if stream[:4] != b"LOBJ" or size < _BASE or (final and n % size):
         return None
     count = n // size
-    rec = np.ndarray(shape=(count,), dtype=_BASE_HEADER, buffer=stream, offset=0, strides=(size,))
-    if bool(np.all(rec["signature"] == b"LOBJ")) and bool(np.all(rec["object_size"] == size)):
+    rec = np.ndarray(shape=(count,), dtype=_BASE_WORDS, buffer=stream, offset=0, strides=(size,))
+    if bool(np.all(rec["signature"] == _LOBJ_WORD)) and bool(np.all(rec["object_size"] == size)):
         return np.arange(count, dtype=np.intp) * size
     return None
 
@@ -202,44 +258,70 @@ def _regular_offsets(stream: bytes) -> NDArray[np.intp] | None:
 _U32 = np.dtype("<u4")
 
 
-def _object_offsets(name: str, stream: bytes) -> NDArray[np.intp]:
-    """Offsets of the objects in the joined container stream, as python-can walks them."""
-    regular = _regular_offsets(stream)
+def _object_offsets(
+    name: str, stream: bytes, *, final: bool = True, first: bool = True, done: int = 0
+) -> tuple[NDArray[np.intp], int]:
+    """Offsets of the objects in (a block of) the joined container stream, as python-can
+    walks them, and the byte where the next block must start.
+
+    A block that is not the last (``final`` False) leaves its last object (cut, or whose
+    successor may lie past the block) to the next block, which then starts at that object;
+    ``first`` says the block starts the stream; ``done`` objects came before (messages).
+    """
+    regular = _regular_offsets(stream, final)
     if regular is not None:
-        return regular
+        return regular, int(regular[-1]) + int.from_bytes(stream[8:12], "little")
+    empty = np.zeros(0, dtype=np.intp)
     buf = np.frombuffer(stream, dtype=np.uint8)
     n = buf.shape[0]
     if n < 8:
-        return np.zeros(0, dtype=np.intp)
+        return empty, n if final else 0
     cand = np.flatnonzero(buf[: n - 3] == _SIGNATURE[0])
     for k in (1, 2, 3):
         cand = cand[buf[cand + k] == _SIGNATURE[k]]
     cand = cand[cand + _BASE <= n]
-    if cand.shape[0] == 0:
-        raise InputFileError(name, "object 0", "no LOBJ object in the log containers")
+    if cand.shape[0] == 0 or cand[0] > _SEARCH:
+        if not first:
+            raise InputFileError(
+                name, f"object {done}", "could not find the next object in a container"
+            )
+        if cand.shape[0] == 0:
+            raise InputFileError(name, "object 0", "no LOBJ object in the log containers")
+        raise InputFileError(name, "object 0", "container data does not start with an object")
     sizes = _records(stream, _U32, cand + 8).astype(np.intp)
     ends = cand + sizes
     nxt = np.searchsorted(cand, ends)
     has_next = nxt < cand.shape[0]
     gap = np.where(has_next, cand[np.minimum(nxt, cand.shape[0] - 1)] - ends, -1)
     linked = has_next & (gap >= 0) & (gap <= _SEARCH) & (sizes >= _BASE)
-    if cand[0] > _SEARCH:
-        raise InputFileError(name, "object 0", "container data does not start with an object")
     in_order = linked[:-1] & (nxt[:-1] == np.arange(1, cand.shape[0]))
     keep = np.ones(cand.shape[0], dtype=np.bool_) if bool(np.all(in_order)) else _walk(nxt, linked)
     # python-can stops at the first object that runs past the end of the data
     inside = ends <= n
-    if not bool(np.all(inside[keep])):
-        keep[int(np.flatnonzero(keep & ~inside)[0]) :] = False
+    cut = keep & ~inside
+    if bool(np.any(cut)):
+        at = int(np.flatnonzero(cut)[0])
+        keep[at:] = False
+        if not final:  # the cut object continues in the next container
+            return cand[keep], int(cand[at])
     # after the last object, either the stream ends (< 8 bytes left) or it is broken
     kept = np.flatnonzero(keep)
-    if kept.shape[0]:
-        last = int(kept[-1])
-        if inside[last] and not linked[last] and ends[last] + 8 <= n:
+    if kept.shape[0] == 0:
+        return empty, n
+    last = int(kept[-1])
+    if not linked[last]:
+        # in a block that is not the last, the successor may lie past the block's end
+        broken = ends[last] + 8 <= n if final else ends[last] + _SEARCH + _BASE <= n
+        if inside[last] and broken:
             raise InputFileError(
-                name, f"object {kept.shape[0]}", "could not find the next object in a container"
+                name,
+                f"object {done + kept.shape[0]}",
+                "could not find the next object in a container",
             )
-    return cand[keep]
+        if not final:
+            keep[last] = False
+            return cand[keep], int(cand[last])
+    return cand[keep], n
 
 
 def _walk(nxt: NDArray[np.intp], linked: NDArray[np.bool_]) -> NDArray[np.bool_]:
@@ -294,8 +376,8 @@ def _select(mask: NDArray[np.bool_]) -> NDArray[np.intp] | slice | None:
     return rows if rows.shape[0] else None
 
 
-def _parse_stream(name: str, stream: bytes, start_timestamp: float) -> CanFrames:
-    offsets = _object_offsets(name, stream)
+def _parse_objects(stream: bytes, offsets: NDArray[np.intp], start_timestamp: float) -> CanFrames:
+    """The CAN frames among the objects at byte ``offsets`` of ``stream``."""
     if offsets.shape[0] == 0:
         return CanFrames.empty()
     stream = _padded(stream, int(offsets[-1]) + _HEADER.itemsize)

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from cantools.database.can import Database, Message, Signal
@@ -106,6 +107,141 @@ def _rate(t: NDArray[np.float64]) -> float:
     return float((t.shape[0] - 1) / span) if span > 0 else 0.0
 
 
+class SignalDecoder:
+    """Decode the wanted signals from blocks of frames fed in file order.
+
+    Only the decoded signal arrays and the counts are kept between blocks, so a log can be
+    decoded block by block (:func:`adt.pipeline.can.readers.iter_can_file`) in bounded
+    memory; the result equals decoding the concatenated blocks at once (frame indices and
+    counts over the whole log).
+    """
+
+    def __init__(self, dbc: Database | str | Path | None, wanted_signals: SignalRequest) -> None:
+        db = load_dbc(dbc)
+        self._resolved = {
+            key: resolve_signal(db, name) for key, name in _requests(wanted_signals).items()
+        }
+        self._layouts = {
+            key: SignalLayout.from_signal(sig) for key, (_, _, sig) in self._resolved.items()
+        }
+        self._matcher = MessageMatcher(db)
+        self._counts = np.zeros(len(self._matcher.messages), dtype=np.int64)
+        self._unknown: dict[int, int] = {}
+        self._t: dict[str, list[NDArray[np.float64]]] = {k: [] for k in self._resolved}
+        self._values: dict[str, list[NDArray[np.float64]]] = {k: [] for k in self._resolved}
+        self._rows: dict[str, list[NDArray[np.int64]]] = {k: [] for k in self._resolved}
+        self._non_finite: dict[str, int] = {}
+        self._first_bad: dict[str, int] = {}
+        self._n = 0
+        self._decoded = 0
+        self._n_unknown = 0
+        self._malformed = 0
+        self._first_malformed: int | None = None
+        self._errors = 0
+        self._remote = 0
+        self._t_first = 0.0
+        self._t_last = 0.0
+
+    @property
+    def frames_fed(self) -> int:
+        """Frames fed so far."""
+        return self._n
+
+    def feed(self, frames: CanFrames) -> None:
+        """Decode one block (the next frames of the log)."""
+        n = len(frames)
+        if n == 0:
+            return
+        base = self._n
+        matcher = self._matcher
+        index = matcher.match(frames)
+        unknown = index == UNKNOWN
+        matched = index >= 0
+        malformed = matched & (frames.length.astype(np.int32) < matcher.message_length(index))
+        good = matched & ~malformed
+        malformed_at = np.flatnonzero(malformed)
+        if malformed_at.shape[0] and self._first_malformed is None:
+            self._first_malformed = base + int(malformed_at[0])
+        good_index = index[good]
+        self._counts += np.bincount(good_index, minlength=len(matcher.messages))
+        self._decoded += int(good_index.shape[0])
+        self._malformed += int(malformed_at.shape[0])
+        unknown_ids, unknown_counts = np.unique(frames.arbitration_id[unknown], return_counts=True)
+        self._n_unknown += int(unknown_counts.sum())
+        for i, c in zip(unknown_ids.tolist(), unknown_counts.tolist(), strict=True):
+            self._unknown[i] = self._unknown.get(i, 0) + c
+        errors = int(frames.is_error.sum())
+        self._errors += errors
+        self._remote += int((index == NOT_DATA).sum()) - errors
+        if base == 0:
+            self._t_first = float(frames.timestamp[0])
+        self._t_last = float(frames.timestamp[-1])
+
+        rows_cache: dict[int, NDArray[np.int64]] = {}
+        for key, (k, msg, sig) in self._resolved.items():
+            if k not in rows_cache:
+                rows_cache[k] = np.flatnonzero(good & (index == k)).astype(np.int64)
+            rows = rows_cache[k]
+            if rows.shape[0] == 0:
+                continue
+            layout = self._layouts[key]
+            if layout.bytes_needed > frames.data.shape[1]:
+                raise ConfigError(f"signal '{msg.name}.{sig.name}' lies beyond the frame payload")
+            values = physical_values(frames.data[rows], layout)
+            bad = np.flatnonzero(~np.isfinite(values))
+            if bad.shape[0]:
+                self._non_finite[key] = self._non_finite.get(key, 0) + int(bad.shape[0])
+                self._first_bad.setdefault(key, base + int(rows[bad[0]]))
+            self._t[key].append(frames.timestamp[rows])
+            self._values[key].append(values)
+            self._rows[key].append(rows + base)
+        self._n = base + n
+
+    def result(self) -> CanDecodeResult:
+        """The decoded signals (keyed as requested) and the counts over every block fed."""
+        signals: dict[str, SignalSeries] = {}
+        for key, (_, msg, sig) in self._resolved.items():
+            signals[key] = SignalSeries(
+                t=_joined(self._t[key], np.float64),
+                values=_joined(self._values[key], np.float64),
+                unit=sig.unit or "",
+                message=msg.name,
+                signal=sig.name,
+                frame_index=_joined(self._rows[key], np.int64),
+            )
+        ids = sorted(self._unknown)
+        counts = np.array([self._unknown[i] for i in ids], dtype=np.int64)
+        top = np.argsort(-counts, kind="stable")[:_TOP_UNKNOWN]
+        duration = self._t_last - self._t_first if self._n > 1 else 0.0
+        quality = CanQuality(
+            frames_read=self._n,
+            frames_decoded=self._decoded,
+            frames_unknown=self._n_unknown,
+            frames_malformed=self._malformed,
+            first_malformed_frame=self._first_malformed,
+            error_frames=self._errors,
+            remote_frames=self._remote,
+            unknown_ids={f"0x{ids[i]:X}": int(counts[i]) for i in top.tolist()},
+            messages={
+                m.name: int(c)
+                for m, c in zip(self._matcher.messages, self._counts, strict=True)
+                if c
+            },
+            signal_samples={key: len(s) for key, s in signals.items()},
+            signal_rates_hz={key: _rate(s.t) for key, s in signals.items()},
+            non_finite=dict(self._non_finite),
+            first_non_finite_frame=dict(self._first_bad),
+            duration_s=max(duration, 0.0),
+        )
+        return CanDecodeResult(signals=signals, quality=quality)
+
+
+def _joined(parts: list[NDArray[Any]], dtype: type[np.generic]) -> NDArray[Any]:
+    if not parts:
+        return np.zeros(0, dtype=dtype)
+    return parts[0] if len(parts) == 1 else np.concatenate(parts)
+
+
 def decode_frames_report(
     frames: CanFrames,
     dbc: Database | str | Path | None,
@@ -117,67 +253,9 @@ def decode_frames_report(
     data bytes than its DBC message is malformed: counted, never decoded. Signals whose
     message has no frames come back as empty series (the caller decides if that is fatal).
     """
-    db = load_dbc(dbc)
-    requests = _requests(wanted_signals)
-    resolved = {key: resolve_signal(db, name) for key, name in requests.items()}
-    matcher = MessageMatcher(db)
-    index = matcher.match(frames)
-    n = len(frames)
-
-    data_frame = index != NOT_DATA
-    unknown = index == UNKNOWN
-    matched = index >= 0
-    malformed = matched & (frames.length.astype(np.int32) < matcher.message_length(index))
-    good = matched & ~malformed
-    malformed_at = np.flatnonzero(malformed)
-
-    counts = np.bincount(index[good], minlength=len(matcher.messages))
-    unknown_ids, unknown_counts = np.unique(frames.arbitration_id[unknown], return_counts=True)
-    top = np.argsort(-unknown_counts, kind="stable")[:_TOP_UNKNOWN]
-
-    signals: dict[str, SignalSeries] = {}
-    rows_cache: dict[int, NDArray[np.int64]] = {}
-    non_finite: dict[str, int] = {}
-    first_bad: dict[str, int] = {}
-    for key, (k, msg, sig) in resolved.items():
-        if k not in rows_cache:
-            rows_cache[k] = np.flatnonzero(good & (index == k)).astype(np.int64)
-        rows = rows_cache[k]
-        layout = SignalLayout.from_signal(sig)
-        if layout.bytes_needed > frames.data.shape[1] and rows.shape[0]:
-            raise ConfigError(f"signal '{msg.name}.{sig.name}' lies beyond the frame payload")
-        values = physical_values(frames.data[rows], layout) if rows.shape[0] else np.zeros(0)
-        bad = np.flatnonzero(~np.isfinite(values))
-        if bad.shape[0]:
-            non_finite[key] = int(bad.shape[0])
-            first_bad[key] = int(rows[bad[0]])
-        signals[key] = SignalSeries(
-            t=frames.timestamp[rows],
-            values=values,
-            unit=sig.unit or "",
-            message=msg.name,
-            signal=sig.name,
-            frame_index=rows,
-        )
-
-    duration = float(frames.timestamp[-1] - frames.timestamp[0]) if n > 1 else 0.0
-    quality = CanQuality(
-        frames_read=n,
-        frames_decoded=int(good.sum()),
-        frames_unknown=int(unknown.sum()),
-        frames_malformed=int(malformed_at.shape[0]),
-        first_malformed_frame=int(malformed_at[0]) if malformed_at.shape[0] else None,
-        error_frames=int(frames.is_error.sum()),
-        remote_frames=int((~data_frame & ~frames.is_error).sum()),
-        unknown_ids={f"0x{int(unknown_ids[i]):X}": int(unknown_counts[i]) for i in top.tolist()},
-        messages={m.name: int(c) for m, c in zip(matcher.messages, counts, strict=True) if c},
-        signal_samples={key: len(s) for key, s in signals.items()},
-        signal_rates_hz={key: _rate(s.t) for key, s in signals.items()},
-        non_finite=non_finite,
-        first_non_finite_frame=first_bad,
-        duration_s=max(duration, 0.0),
-    )
-    return CanDecodeResult(signals=signals, quality=quality)
+    decoder = SignalDecoder(dbc, wanted_signals)
+    decoder.feed(frames)
+    return decoder.result()
 
 
 def decode_frames(

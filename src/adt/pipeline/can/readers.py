@@ -23,8 +23,8 @@ import numpy as np
 from can.io.blf import BLFParseError
 
 from adt.errors import AdtError, InputFileError
-from adt.pipeline.can.blf_fast import read_blf_fast
-from adt.pipeline.can.frames import CanFrames, frames_from_messages
+from adt.pipeline.can.blf_fast import DEFAULT_CHUNK_BYTES, iter_blf_fast
+from adt.pipeline.can.frames import CanFrames, concat_frames, frames_from_messages
 from adt.pipeline.can.quality import CanFileCounts
 
 SUFFIXES = (".blf", ".asc", ".log", ".trc", ".csv")
@@ -155,25 +155,40 @@ def _read_blf_python_can(path: Path, compressed: bool) -> CanFrames:
             raise InputFileError(name, f"frame {count}", f"cannot parse BLF ({reason})") from exc
 
 
-def check_time_order(path: str | Path, frames: CanFrames) -> None:
-    """Raise InputFileError at the first frame whose time is before its predecessor's."""
+def check_time_order(
+    path: str | Path, frames: CanFrames, *, before: float | None = None, base: int = 0
+) -> None:
+    """Raise InputFileError at the first frame whose time is before its predecessor's.
+
+    ``before`` is the time of the frame just before the block, ``base`` the block's first
+    frame index in the file (for blocks of a file read in parts).
+    """
     ts = frames.timestamp
+    if ts.shape[0] == 0:
+        return
+    if before is not None and ts[0] < before:
+        raise InputFileError(
+            str(path), f"frame {base}", f"time goes backwards ({ts[0]:.6f} s after {before:.6f} s)"
+        )
     back = np.flatnonzero(ts[1:] < ts[:-1])
     if back.shape[0]:
         i = int(back[0]) + 1
         raise InputFileError(
             str(path),
-            f"frame {i}",
+            f"frame {base + i}",
             f"time goes backwards ({ts[i]:.6f} s after {ts[i - 1]:.6f} s)",
         )
 
 
-def read_can_file(path: str | Path, *, reader: str = "fast") -> CanFrames:
-    """Read one CAN log into :class:`CanFrames`.
+def iter_can_file(
+    path: str | Path, *, reader: str = "fast", chunk_bytes: int = DEFAULT_CHUNK_BYTES
+) -> Iterator[CanFrames]:
+    """Read one CAN log block by block (file order; never an empty block).
 
-    ``reader="fast"`` uses the vectorised BLF reader for BLF files, ``"python-can"`` uses
-    python-can's BLFReader (text formats always go through python-can). Refuses empty
-    files, files without frames, unparsable lines and time going backwards.
+    BLF through the fast reader comes in blocks of about ``chunk_bytes`` decompressed bytes
+    (bounded memory); other formats and ``reader="python-can"`` come as one block.
+    Refuses, like :func:`read_can_file`, empty files, files without frames, unparsable
+    lines and time going backwards (naming the frame index in the file).
     """
     p = Path(path)
     fmt, compressed = _format_of(p)
@@ -183,19 +198,40 @@ def read_can_file(path: str | Path, *, reader: str = "fast") -> CanFrames:
         raise InputFileError(str(p), "", f"cannot open ({exc.strerror or exc})") from exc
     if size == 0:
         raise InputFileError(str(p), "", "file is empty")
-    try:
-        if fmt == ".blf" and reader == "fast":
-            frames = read_blf_fast(p)
-        elif fmt == ".blf":
-            frames = _read_blf_python_can(p, compressed)
-        else:
-            frames = _read_text(p, fmt, compressed)
-    except OSError as exc:
-        raise InputFileError(str(p), "", f"cannot read ({exc})") from exc
-    if len(frames) == 0:
+    blocks: Iterator[CanFrames]
+    if fmt == ".blf" and reader == "fast":
+        blocks = iter_blf_fast(p, chunk_bytes=chunk_bytes)
+    elif fmt == ".blf":
+        blocks = iter([_read_blf_python_can(p, compressed)])
+    else:
+        blocks = iter([_read_text(p, fmt, compressed)])
+    n = 0
+    last: float | None = None
+    while True:
+        try:
+            frames = next(blocks, None)
+        except OSError as exc:
+            raise InputFileError(str(p), "", f"cannot read ({exc})") from exc
+        if frames is None:
+            break
+        if len(frames) == 0:
+            continue
+        check_time_order(p, frames, before=last, base=n)
+        n += len(frames)
+        last = float(frames.timestamp[-1])
+        yield frames
+    if n == 0:
         raise InputFileError(str(p), "", "no CAN frames in the file")
-    check_time_order(p, frames)
-    return frames
+
+
+def read_can_file(path: str | Path, *, reader: str = "fast") -> CanFrames:
+    """Read one CAN log into :class:`CanFrames`.
+
+    ``reader="fast"`` uses the vectorised BLF reader for BLF files, ``"python-can"`` uses
+    python-can's BLFReader (text formats always go through python-can). Refuses empty
+    files, files without frames, unparsable lines and time going backwards.
+    """
+    return concat_frames(list(iter_can_file(path, reader=reader)))
 
 
 def frame_counts(frames: CanFrames) -> CanFileCounts:

@@ -1,0 +1,236 @@
+"""Compiled kernels of the MPC's hot path (numba, cached on disk like the dynamic truck's).
+
+- :func:`linearise_discretise`: eq. (2)'s right-hand side and analytic Jacobians (the
+  formulas of :func:`adt.vehicle.kinematic.slip_rhs` / :func:`slip_jacobians`, including
+  the path through the sideslip gradient), the affine term of a non-equilibrium
+  linearisation point and the exact ZOH discretisation of every stage, in one call. The
+  discretisation is the algorithm of :func:`adt.controller.discretise.zoh_affine` (same
+  column scaling, same number of squarings for the whole stack, Taylor order 9 by Horner)
+  on the structure of the augmented matrix: its last three rows are zero, so the
+  exponential's are ``[0 I]`` and only the top six rows are computed.
+- :func:`rk4_delay`: the RK4 prediction over the dead time of
+  :func:`adt.controller.delay.predict_over_delay`, same operations.
+
+The numpy implementations stay the reference; ``tests/controller/test_kernels.py`` checks
+that these agree with them to rounding.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+
+_THETA = 0.5
+_ORDER = 9
+
+
+@numba.njit(cache=True)
+def linearise_discretise(  # pragma: no cover - compiled; tested against the numpy reference
+    xbar: FloatArray, ubar: FloatArray, alpha: FloatArray, alpha_yaw: FloatArray,
+    grad: FloatArray, has_grad: bool, yaw_same: bool, l1: float, l2: float,
+    k_omega: float, T_omega: float, k_v: float, T_v: float, dt: float,
+    sx: float, sy: float,
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(Ad (n, 6, 6), Bd (n, 6, 2), cd (n, 6)) of eq. (2) linearised at (xbar (n, 6),
+    ubar (n, 2)) with sideslip ``alpha`` (n,) (gradient ``grad`` (n, 3) when ``has_grad``)
+    and ``alpha_yaw`` (n,) in the yaw row (used when not ``yaw_same``, as a parameter),
+    discretised with ZOH over ``dt``; cd is in the frame shifted by (sx, sy)."""
+    n = xbar.shape[0]
+    A = np.zeros((n, 6, 6))
+    G = np.zeros((n, 6, 3))  # [B c]
+    f = np.empty(6)
+    b41 = k_omega / T_omega
+    b50 = k_v / T_v
+    for k in range(n):
+        psi = xbar[k, 2]
+        phi = xbar[k, 3]
+        om = xbar[k, 4]
+        vx = xbar[k, 5]
+        a = alpha[k]
+        if has_grad:
+            gphi = grad[k, 0]
+            gom = grad[k, 1]
+            gv = grad[k, 2]
+        else:
+            gphi = 0.0
+            gom = 0.0
+            gv = 0.0
+        heading = psi + a
+        ch = math.cos(heading)
+        sh = math.sin(heading)
+        den = l2 + l1 * math.cos(phi)
+        ay = a if yaw_same else alpha_yaw[k]
+        cpa = math.cos(phi + ay)
+        spa = math.sin(phi + ay)
+        num = spa * vx + l2 * om
+        f[0] = vx * ch
+        f[1] = vx * sh
+        f[2] = num / den
+        f[3] = om
+        f[4] = (-om + k_omega * ubar[k, 1]) / T_omega
+        f[5] = (-vx + k_v * ubar[k, 0]) / T_v
+        Ak = A[k]
+        Ak[0, 2] = -vx * sh
+        Ak[0, 3] = -vx * sh * gphi
+        Ak[0, 4] = -vx * sh * gom
+        Ak[0, 5] = ch - vx * sh * gv
+        Ak[1, 2] = vx * ch
+        Ak[1, 3] = vx * ch * gphi
+        Ak[1, 4] = vx * ch * gom
+        Ak[1, 5] = sh + vx * ch * gv
+        if yaw_same:
+            ya, yb, yc = gphi, gom, gv
+        else:
+            ya, yb, yc = 0.0, 0.0, 0.0
+        Ak[2, 3] = cpa * (1.0 + ya) * vx / den + num * l1 * math.sin(phi) / (den * den)
+        Ak[2, 4] = (cpa * yb * vx + l2) / den
+        Ak[2, 5] = (cpa * yc * vx + spa) / den
+        Ak[3, 4] = 1.0
+        Ak[4, 4] = -1.0 / T_omega
+        Ak[5, 5] = -1.0 / T_v
+        G[k, 4, 1] = b41
+        G[k, 5, 0] = b50
+        # c = f - A xbar - B ubar
+        for i in range(6):
+            s = 0.0
+            for j in range(6):
+                s += Ak[i, j] * xbar[k, j]
+            c = f[i] - s
+            c -= G[k, i, 0] * ubar[k, 0] + G[k, i, 1] * ubar[k, 1]
+            G[k, i, 2] = c
+    # scale [B c] to unit columns, multiply by dt; one number of squarings for the stack
+    scale = np.empty((n, 3))
+    norm = 0.0
+    for k in range(n):
+        for j in range(3):
+            m = 0.0
+            for i in range(6):
+                v = abs(G[k, i, j])
+                if v > m:
+                    m = v
+            scale[k, j] = max(m, 1e-300)
+        for i in range(6):
+            r = 0.0
+            for j in range(6):
+                A[k, i, j] *= dt
+                r += abs(A[k, i, j])
+            for j in range(3):
+                G[k, i, j] = G[k, i, j] / scale[k, j] * dt
+                r += abs(G[k, i, j])
+            if r > norm:
+                norm = r
+    squarings = 0
+    if norm > _THETA:
+        squarings = max(0, math.ceil(math.log2(norm / _THETA)))
+    fac = 1.0 / 2.0**squarings
+    Ad = np.empty((n, 6, 6))
+    Bd = np.empty((n, 6, 2))
+    cd = np.empty((n, 6))
+    X = np.empty((6, 9))
+    E = np.empty((6, 9))
+    T = np.empty((6, 9))
+    for k in range(n):
+        for i in range(6):
+            for j in range(6):
+                X[i, j] = A[k, i, j] * fac
+            for j in range(3):
+                X[i, 6 + j] = G[k, i, j] * fac
+        # Horner: E = I + X (I + X/2 (I + X/3 (...))), top six rows of the 9 x 9
+        for i in range(6):
+            for j in range(9):
+                E[i, j] = X[i, j] * (1.0 / _ORDER)
+            E[i, i] += 1.0
+        for jj in range(_ORDER - 1, 0, -1):
+            inv = 1.0 / jj
+            for i in range(6):
+                for j in range(9):
+                    s = 0.0
+                    for m in range(6):
+                        s += X[i, m] * E[m, j]
+                    if j >= 6:
+                        s += X[i, j]
+                    T[i, j] = s * inv
+                T[i, i] += 1.0
+            E[:, :] = T
+        for _ in range(squarings):
+            for i in range(6):
+                for j in range(9):
+                    s = 0.0
+                    for m in range(6):
+                        s += E[i, m] * E[m, j]
+                    if j >= 6:
+                        s += E[i, j]
+                    T[i, j] = s
+            E[:, :] = T
+        for i in range(6):
+            for j in range(6):
+                Ad[k, i, j] = E[i, j]
+            Bd[k, i, 0] = E[i, 6] * scale[k, 0]
+            Bd[k, i, 1] = E[i, 7] * scale[k, 1]
+            cd[k, i] = E[i, 8] * scale[k, 2]
+        # the frame shifted by (sx, sy): cd - shift + Ad shift
+        for i in range(6):
+            v = cd[k, i]
+            if i == 0:
+                v -= sx
+            elif i == 1:
+                v -= sy
+            cd[k, i] = v + (Ad[k, i, 0] * sx + Ad[k, i, 1] * sy)
+    return Ad, Bd, cd
+
+
+@numba.njit(cache=True)
+def rk4_delay(  # pragma: no cover - compiled; tested against the numpy reference
+    x: FloatArray, steps: FloatArray, alpha: FloatArray, alpha_yaw: FloatArray,
+    l1: float, l2: float, k_omega: float, T_omega: float, k_v: float, T_v: float,
+) -> FloatArray:
+    """The state (6,) after the RK4 ``steps`` (n, 4) = (h, v_d, omega_d, tau) from x (6,),
+    sideslip ``alpha`` / ``alpha_yaw`` (n,) held over each step."""
+    s = x.copy()
+    k1 = np.empty(6)
+    k2 = np.empty(6)
+    k3 = np.empty(6)
+    k4 = np.empty(6)
+    tmp = np.empty(6)
+    for i in range(steps.shape[0]):
+        h = steps[i, 0]
+        vd = steps[i, 1]
+        wd = steps[i, 2]
+        a = alpha[i]
+        ay = alpha_yaw[i]
+        _rhs(s, vd, wd, a, ay, l1, l2, k_omega, T_omega, k_v, T_v, k1)
+        for j in range(6):
+            tmp[j] = s[j] + 0.5 * h * k1[j]
+        _rhs(tmp, vd, wd, a, ay, l1, l2, k_omega, T_omega, k_v, T_v, k2)
+        for j in range(6):
+            tmp[j] = s[j] + 0.5 * h * k2[j]
+        _rhs(tmp, vd, wd, a, ay, l1, l2, k_omega, T_omega, k_v, T_v, k3)
+        for j in range(6):
+            tmp[j] = s[j] + h * k3[j]
+        _rhs(tmp, vd, wd, a, ay, l1, l2, k_omega, T_omega, k_v, T_v, k4)
+        for j in range(6):
+            s[j] = s[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+    return s
+
+
+@numba.njit(cache=True)
+def _rhs(  # pragma: no cover - compiled
+    x: FloatArray, vd: float, wd: float, a: float, a_yaw: float, l1: float, l2: float,
+    k_omega: float, T_omega: float, k_v: float, T_v: float, out: FloatArray,
+) -> None:
+    psi = x[2]
+    phi = x[3]
+    om = x[4]
+    vx = x[5]
+    den = l2 + l1 * math.cos(phi)
+    out[0] = vx * math.cos(psi + a)
+    out[1] = vx * math.sin(psi + a)
+    out[2] = (math.sin(phi + a_yaw) * vx + l2 * om) / den
+    out[3] = om
+    out[4] = (-om + k_omega * wd) / T_omega
+    out[5] = (-vx + k_v * vd) / T_v
