@@ -5,7 +5,13 @@
 Side by side in one run, on the synthetic sideslip data (``adt.gp_training.synthetic``):
 1. exact GP with learned hyperparameters at n = 1000, 2000, 5000 support points (the same
    k-center selection for both) vs scikit-learn's GaussianProcessRegressor with
-   ConstantKernel * RBF(ARD) + WhiteKernel: fit seconds, ratio, held-out MAE [deg];
+   ConstantKernel * RBF(ARD) + WhiteKernel: fit seconds, ratio, held-out MAE [deg].
+   scikit-learn runs as it is by default (one L-BFGS-B run on all n points from its initial
+   kernel, ``n_restarts_optimizer=0``), on the same standardised inputs, with the same
+   bounds (noise at least 0.2 deg) and BLAS limited to one thread, like ours: on the 2 shared
+   cores here two threads made both several times slower. Ours: ``GpSettings()`` defaults
+   (2 L-BFGS starts on a 200-point cover, then damped Newton steps on nested covers up to
+   2000 points, the posterior on all n);
 2. the runtime's mean + gradient at 2000 support points: one query and a 20-point horizon;
 3. SGPR on one million rows (in a child process, for its peak RSS): seconds, peak memory,
    held-out MAE against the exact GP.
@@ -17,6 +23,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import resource
 import subprocess
 import sys
@@ -49,6 +56,7 @@ def _sklearn_fit(z: np.ndarray, y: np.ndarray) -> tuple[float, Any, float, np.nd
     from sklearn.exceptions import ConvergenceWarning
     from sklearn.gaussian_process import GaussianProcessRegressor
     from sklearn.gaussian_process.kernels import RBF, ConstantKernel, WhiteKernel
+    from threadpoolctl import threadpool_limits
 
     off, sc = z.mean(axis=0), z.std(axis=0)
     m = float(y.mean())
@@ -57,8 +65,8 @@ def _sklearn_fit(z: np.ndarray, y: np.ndarray) -> tuple[float, Any, float, np.nd
               + WhiteKernel(4 * NOISE_MIN**2, (NOISE_MIN**2, 1.0)))
     gpr = GaussianProcessRegressor(kernel, n_restarts_optimizer=0, random_state=0)
     t0 = time.perf_counter()
-    with warnings.catch_warnings():  # the noise at its floor is expected, as in ours
-        warnings.simplefilter("ignore", ConvergenceWarning)
+    with warnings.catch_warnings(), threadpool_limits(1):  # the noise at its floor is
+        warnings.simplefilter("ignore", ConvergenceWarning)  # expected, as in ours
         gpr.fit((z - off) / sc, y - m)
     dt = time.perf_counter() - t0
     return dt, gpr, m, off, sc
@@ -67,6 +75,7 @@ def _sklearn_fit(z: np.ndarray, y: np.ndarray) -> tuple[float, Any, float, np.nd
 def bench_exact(sizes: list[int], z: np.ndarray, y: np.ndarray, zt: np.ndarray,
                 yt: np.ndarray) -> SideslipGP:
     print("## exact GP, learned hyperparameters: ours vs scikit-learn (same points)")
+    print(f"(load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores)")
     print(f"{'n':>6} {'ours s':>8} {'sklearn s':>10} {'ratio':>7} {'ours MAE deg':>13} "
           f"{'sklearn MAE deg':>16}")
     gp2000: SideslipGP | None = None

@@ -46,20 +46,21 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         ing = adt_json("ingest", str(out), home=home)
         assert ing["rows"] > 0 and ing["rejected"] == [] and Path(ing["dataset"]).is_dir()
         ids[name] = ing["id"]
-    return {"home": home, "ids": ids}
+    tr = adt_json("train", "--data", ids["haul"], "--max-points", "500", "--alias",
+                  "production", home=home)
+    return {"home": home, "ids": ids, "train": tr}
 
 
 def test_train_validate_models(workspace: dict[str, Any]) -> None:
-    home, ids = workspace["home"], workspace["ids"]
-    tr = adt_json("train", "--data", ids["haul"], "--max-points", "500", "--alias",
-                  "production", home=home)
-    assert tr["version"] == "v1"
+    home, ids, tr = workspace["home"], workspace["ids"], workspace["train"]
+    assert tr["version"] == "v1" and tr["alias"] == "production"
     assert tr["metrics"]["alpha_mae_deg"] < tr["metrics"]["zero_alpha_mae_deg"]
     val = adt_json("validate", "--model", "production", "--data", ids["soft"], home=home)
     for key in ("alpha_mae_deg", "alpha_max_deg", "vy_err_mean_pct", "vy_err_max_pct"):
         assert isinstance(val[key], float)
     listed = adt_json("models", "list", home=home)
-    assert [m["version"] for m in listed["models"]] == ["v1"]
+    assert listed["models"][0]["version"] == "v1"
+    assert "production" in listed["models"][0]["aliases"]
 
 
 def test_evaluate_json_and_report(workspace: dict[str, Any]) -> None:
@@ -78,9 +79,6 @@ def test_evaluate_json_and_report(workspace: dict[str, Any]) -> None:
 
 def test_retrain_promotes_on_new_site_and_refuses_tiny_data(workspace: dict[str, Any]) -> None:
     home, ids = workspace["home"], workspace["ids"]
-    if not any(m["version"] == "v1" for m in adt_json("models", "list", home=home)["models"]):
-        adt_json("train", "--data", ids["haul"], "--max-points", "500", "--alias",
-                 "production", home=home)
     good = adt_json("retrain", "--site", "soft-ground", "--data", ids["soft"], "--max-points",
                     "500", home=home)
     assert good["promoted"], good["reason"]
@@ -91,6 +89,9 @@ def test_retrain_promotes_on_new_site_and_refuses_tiny_data(workspace: dict[str,
                    "500", home=home)
     assert not bad["promoted"] and "not promoted" in bad["reason"]
     assert bad["baseline"] == good["version"]
+    p = adt("retrain", "--site", "soft-ground", "--data", ids["soft"], "--margin", "-5",
+            home=home, expect=2)
+    assert "--margin" in p.stderr
     shown = adt_json("models", "show", "site-soft-ground", home=home)
     assert shown["model"]["version"] == good["version"]
     hist = adt_json("models", "history", "site-soft-ground", home=home)
@@ -107,3 +108,11 @@ def test_errors_are_one_line_and_exit_2(workspace: dict[str, Any], tmp_path: Pat
     assert "bad.csv" in p.stderr and "Traceback" not in p.stderr
     p = adt("ingest", str(tmp_path / "missing.mcap"), home=home, expect=2)
     assert "missing.mcap" in p.stderr
+    before = len(adt_json("models", "list", home=home)["models"])
+    p = adt("train", "--data", workspace["ids"]["haul"], "--alias", "bad name!", home=home,
+            expect=2)
+    assert "bad name!" in p.stderr
+    assert len(adt_json("models", "list", home=home)["models"]) == before  # none registered
+    p = adt("simulate", "--duration", "5", "--can-log", str(tmp_path / "x.xyz"), "--out",
+            str(tmp_path / "x.mcap"), home=home, expect=2)
+    assert "x.xyz" in p.stderr and not (tmp_path / "x.mcap").exists()

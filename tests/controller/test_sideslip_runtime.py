@@ -37,7 +37,7 @@ def test_equals_torch_posterior(fitted: SideslipGP) -> None:
     np.testing.assert_allclose(rt.variance(z), std**2, rtol=0, atol=1e-8)
     np.testing.assert_allclose(rt.mean_and_gradient(z)[0], mean, rtol=0, atol=1e-8)
     lo, hi = rt.box
-    far = np.stack([hi + 50 * (hi - lo), lo - 3 * (hi - lo)])  # the overflow-safe branch
+    far = np.stack([hi + 50 * (hi - lo), lo - 3 * (hi - lo)])  # no overflow far outside
     mf, sf = fitted.predict_with_std(far)
     np.testing.assert_allclose(rt.mean(far), mf, rtol=0, atol=1e-8)
     np.testing.assert_allclose(rt.variance(far), sf**2, rtol=0, atol=1e-8)
@@ -64,6 +64,29 @@ def test_gradient_matches_central_differences(fitted: SideslipGP) -> None:
     np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-8)
     g1 = rt.mean_and_gradient(z[3])[1]
     np.testing.assert_allclose(g1, grad[3], rtol=1e-12, atol=1e-14)
+
+
+def test_work_arrays_are_reused_safely(fitted: SideslipGP) -> None:
+    from adt.controller.sideslip import CACHED_ROWS
+
+    rt = fitted.export().runtime()
+    z = _points(rt, CACHED_ROWS + 10, seed=2)
+    ref_m, ref_g = fitted.export().runtime().mean_and_gradient(z)  # a fresh instance
+    for rows in (20, 5, 20, CACHED_ROWS + 10, 1):  # grow, shrink, beyond the cache
+        m, g = rt.mean_and_gradient(z[:rows])
+        np.testing.assert_allclose(m, ref_m[:rows], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(g, ref_g[:rows], rtol=0, atol=1e-12)
+    m1, g1 = rt.mean_and_gradient(z[0])
+    k1 = rt.kernel_vector(z[0])
+    g1_copy, k1_copy = g1.copy(), k1.copy()
+    rt.mean_and_gradient(z[1])  # results are new arrays, not views of the work arrays
+    rt.kernel_vector(z[1])
+    np.testing.assert_array_equal(g1, g1_copy)
+    np.testing.assert_array_equal(k1, k1_copy)
+    m5, g5 = rt.mean_and_gradient(z[:5])
+    rt.mean_and_gradient(z[5:10])
+    np.testing.assert_allclose(g5, ref_g[:5], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(m5, ref_m[:5], rtol=0, atol=1e-12)
 
 
 def test_bytes_and_files_roundtrip(fitted: SideslipGP, tmp_path: object) -> None:

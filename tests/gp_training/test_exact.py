@@ -12,6 +12,10 @@ from adt.errors import AdtError, FitError
 from adt.gp_training.exact import (
     DTYPE,
     Hyper,
+    _bfgs_update,
+    _fd_hessian,
+    _minimise,
+    _newton,
     _nll_and_grad,
     _pairwise_sq,
     cholesky,
@@ -75,3 +79,40 @@ def test_learning_fits_a_smooth_function() -> None:
     h = learn_hyperparameters(x, y, noise_std_min=1e-3, restarts=2, max_iter=60)
     assert math.sqrt(h.noise_variance) < 0.01  # close to the true 0.003, far below std(y)
     assert h.length_scales[0] < 5.0  # phi-like input is relevant
+
+
+def test_value_only_evaluation_above_f_max() -> None:
+    x, y = _toy(60)
+    R, yt = _pairwise_sq(torch.as_tensor(x, dtype=DTYPE)), torch.as_tensor(y, dtype=DTYPE)
+    theta = np.array([0.1, -0.3, 0.5, math.log(0.05), math.log(0.01)])
+    f, g = _nll_and_grad(theta, R, yt)
+    f2, g2 = _nll_and_grad(theta, R, yt, f_max=f - 1.0)  # not below f_max: no gradient
+    assert f2 == f and not g2.any() and g.any()
+
+
+def test_bfgs_update_meets_the_secant_equation() -> None:
+    H = np.diag([2.0, 1.0, 0.5])
+    ds, dg = np.array([0.1, -0.2, 0.05]), np.array([0.05, -0.1, 0.04])
+    H1 = _bfgs_update(H, ds, dg, first=True)
+    np.testing.assert_allclose(H1 @ ds, dg, rtol=1e-12)
+    assert np.all(np.linalg.eigvalsh(H1) > 0)
+    assert _bfgs_update(H, ds, -dg, first=False) is H  # negative curvature: unchanged
+
+
+def test_newton_from_a_subset_reaches_the_full_optimum() -> None:
+    x, y = _toy(300, seed=2)
+    xs, ys = torch.as_tensor(x, dtype=DTYPE), torch.as_tensor(y, dtype=DTYPE)
+    bounds = [(math.log(0.01), math.log(1000.0))] * 3 + [(math.log(1e-3), 0.0)] * 2
+    theta0 = np.array([0.0, 0.0, 0.0, math.log(0.05), math.log(0.01)])
+    _, sub = _minimise(xs[:100], ys[:100], theta0, bounds, 60)
+    f_full, full = _minimise(xs, ys, sub, bounds, 200)
+    H = _fd_hessian(xs[:100], ys[:100], sub)
+    assert np.all(np.linalg.eigvalsh(H) > 0)
+    theta, _, factor = _newton(xs, ys, sub, H, bounds, 8)
+    assert factor > 0
+    R = _pairwise_sq(xs)
+    f_sub = _nll_and_grad(sub, R, ys)[0]
+    f_newton = _nll_and_grad(theta, R, ys)[0]
+    assert f_newton <= f_sub
+    # within the stopping tolerance (0.05 nat in all) of L-BFGS run to convergence
+    assert (f_newton - f_full) * 300 < 0.1

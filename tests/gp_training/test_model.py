@@ -10,7 +10,7 @@ import pytest
 
 from adt.errors import DatasetError, FitError, KernelDataError
 from adt.gp_training import ArrayDataset, GpSettings, KernelData, SideslipGP, gather
-from adt.gp_training.model import paper_hyper
+from adt.gp_training.model import ladder_sizes, paper_hyper
 from adt.gp_training.synthetic import sideslip, synthetic_dataset
 
 FAST = {"restarts": 1, "restart_points": 100, "refine_points": 200, "max_iter": 40}
@@ -132,3 +132,10 @@ def test_reads_a_pipeline_shaped_dataset(data: ArrayDataset) -> None:
     s = gather(_PipelineLike(data))  # type: ignore[arg-type]
     assert s.dataset_ids == ("ds-7",) and s.label_source == "truth"
     assert s.groups[0] == "ds-7/0"
+
+
+def test_ladder_grows_geometrically_to_the_last_cover() -> None:
+    assert ladder_sizes(200, 2000, 2.5) == [200, 500, 1250, 2000]
+    assert ladder_sizes(200, 1000, 2.5) == [200, 500, 1000]
+    assert ladder_sizes(200, 220, 2.5) == [200, 220]
+    assert ladder_sizes(300, 150, 2.5) == [150]

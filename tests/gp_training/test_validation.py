@@ -39,7 +39,7 @@ def test_metrics_on_known_numbers() -> None:
     alpha = np.radians(np.array([1.0, 2.0, 12.0, -5.0]))
     pred = alpha + np.radians(np.array([0.5, -1.0, 2.0, 0.0]))
     vx = np.full(4, 5.0)
-    vy = vx * np.sin(alpha)  # |vy| >= 0.3 m/s for 12 and -5 deg only
+    vy = vx * np.tan(alpha)  # |vy| >= 0.3 m/s for 12 and -5 deg only
     m = compute_metrics(alpha, pred, np.full(4, math.radians(0.6)), vx, vy)
     assert m.alpha.n == 4
     assert m.alpha.mean_deg == pytest.approx(0.875)
@@ -47,6 +47,8 @@ def test_metrics_on_known_numbers() -> None:
     assert m.alpha_small.n == 3 and m.alpha_small.max_deg == pytest.approx(1.0)
     assert m.vy.n == 2
     assert m.calibration_95 == pytest.approx(0.75)  # 0.5, 1 and 0 deg inside 1.18 deg
+    exact = compute_metrics(alpha, alpha, None, vx, vy)  # alpha = atan2(v_y, v_x): tan
+    assert exact.vy.err_max_pct == pytest.approx(0.0, abs=1e-12)
     zero = compute_metrics(alpha, np.zeros(4), None, vx, vy)
     assert zero.vy.err_mean_pct == pytest.approx(100.0)
     assert zero.calibration_95 is None

@@ -27,6 +27,13 @@ FloatArray = NDArray[np.float64]
 
 _THETA = 0.5
 _ORDER = 9
+# eq. (2)'s structure (see adt.controller.qp.AD_PATTERN): row i of A is nonzero only in
+# columns _XLO[i].._XHI[i]; row i of expm(A t) only in _ELO[i].._EHI[i] (x1' and y1' do not
+# depend on x1, y1; nothing depends on them)
+_XLO = np.array([2, 2, 3, 4, 4, 5])
+_XHI = np.array([5, 5, 5, 4, 4, 5])
+_ELO = np.array([0, 1, 2, 3, 4, 5])
+_EHI = np.array([5, 5, 5, 4, 4, 5])
 
 
 @numba.njit(cache=True)
@@ -131,9 +138,9 @@ def linearise_discretise(  # pragma: no cover - compiled; tested against the num
     Ad = np.empty((n, 6, 6))
     Bd = np.empty((n, 6, 2))
     cd = np.empty((n, 6))
-    X = np.empty((6, 9))
-    E = np.empty((6, 9))
-    T = np.empty((6, 9))
+    X = np.zeros((6, 9))
+    E = np.zeros((6, 9))
+    T = np.zeros((6, 9))
     for k in range(n):
         for i in range(6):
             for j in range(6):
@@ -145,12 +152,15 @@ def linearise_discretise(  # pragma: no cover - compiled; tested against the num
             for j in range(9):
                 E[i, j] = X[i, j] * (1.0 / _ORDER)
             E[i, i] += 1.0
+        # the sums skip the terms that are zero by the model's structure (adding an exact
+        # zero changes no sum): X[i, m] = 0 outside m in [_XLO[i], _XHI[i]], E[i, m] = 0
+        # for m < _ELO[i] (and row 0's m = 1), so entries left of _ELO[i] stay zero
         for jj in range(_ORDER - 1, 0, -1):
             inv = 1.0 / jj
             for i in range(6):
-                for j in range(9):
+                for j in range(_ELO[i], 9):
                     s = 0.0
-                    for m in range(6):
+                    for m in range(_XLO[i], _XHI[i] + 1):
                         s += X[i, m] * E[m, j]
                     if j >= 6:
                         s += X[i, j]
@@ -159,9 +169,9 @@ def linearise_discretise(  # pragma: no cover - compiled; tested against the num
             E[:, :] = T
         for _ in range(squarings):
             for i in range(6):
-                for j in range(9):
+                for j in range(_ELO[i], 9):
                     s = 0.0
-                    for m in range(6):
+                    for m in range(_ELO[i], _EHI[i] + 1):
                         s += E[i, m] * E[m, j]
                     if j >= 6:
                         s += E[i, j]

@@ -3,15 +3,20 @@
 Each call: compensate the dead time (predict the state at ``t + T_d`` with the commands
 already sent), linearise the chosen model (analytic Jacobians of :mod:`adt.vehicle`) at the
 operating point or along the previous solution shifted by one sample, discretise every
-stage with ZOH at Ts (batched matrix exponential, with the affine term of a
+stage with ZOH at Ts (matrix exponential of the whole horizon, with the affine term of a
 non-equilibrium linearisation point), update the fixed-structure OSQP problem and solve it
 warm-started. A QP that is not solved falls back to the previous plan, shifted.
+
+Speed: the linearisation, discretisation and dead-time prediction run as compiled kernels
+(:mod:`adt.controller.kernels`, no Python loop over stages; the numpy implementations are
+the reference, ``LtvMpc(..., compiled=False)``); a model whose sideslip ignores tau is
+queried once for the dead-time steps; the QP writes its new values in place.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -165,7 +170,8 @@ class LtvMpc:
                 ss_1, ss = ss_all.split(1)
                 # the count is the same as with n_d queries of the measured state
                 n_first = int(ss_all.outside[0]) if ss_all.outside is not None else 0
-                ss = replace(ss, out_of_domain=ss_all.out_of_domain + (n_d - 1) * n_first)
+                ss = Sideslip(ss.alpha, ss.alpha_yaw, ss.grad, ss.yaw_same,
+                              ss_all.out_of_domain + (n_d - 1) * n_first)
                 ss_d = _repeat_first(ss_1, n_d)
             else:
                 ss_all = self.model.sideslip(np.vstack([x_meas, xbar]),
@@ -231,6 +237,9 @@ class LtvMpc:
             return None
         N = self.settings.N
         a = self._plan_age
+        if a == 1:  # the usual case: the plan's states as they are, its inputs moved by one
+            U = self._plan_U
+            return self._plan_X, np.concatenate([U[1:], U[-1:]])
         # the previous plan's x_{j} (j = 1..N) lies at its t + T_d + j Ts = now + T_d + (j - a) Ts
         Xfull = np.vstack([self._plan_X, np.repeat(self._plan_X[-1:], a, axis=0)])
         Ufull = np.vstack([self._plan_U, np.repeat(self._plan_U[-1:], a, axis=0)])

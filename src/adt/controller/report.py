@@ -13,7 +13,12 @@
 from __future__ import annotations
 
 import json
+import math
+import os
+import shutil
+import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -48,15 +53,49 @@ def summary_table(result: EvaluationResult) -> str:
     return "\n".join(rows)
 
 
+def _finite(obj: Any) -> Any:
+    """``obj`` with every NaN or infinity replaced by None (valid JSON)."""
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _finite(obj.tolist())
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
 def write_report(result: EvaluationResult, out: Path, track: TrackLike | None = None) -> Path:
-    """Write the report folder ``out`` (created if needed); returns it."""
+    """Write the report folder ``out`` atomically (built beside it, then renamed into
+    place, replacing an older report there); returns it."""
+    final = Path(out)
+    final.parent.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
+    try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(work, 0o777 & ~umask)
+        _write_report_files(result, work, track)
+        if final.exists():
+            old = final.with_name(f".{final.name}.old-{os.getpid()}")
+            os.replace(final, old)
+            os.replace(work, final)
+            shutil.rmtree(old)
+        else:
+            os.replace(work, final)
+    finally:
+        if work.exists():
+            shutil.rmtree(work)
+    return final
+
+
+def _write_report_files(result: EvaluationResult, out: Path, track: TrackLike | None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     payload = {
         "track": result.track,
         "feedback": result.feedback,
@@ -64,12 +103,12 @@ def write_report(result: EvaluationResult, out: Path, track: TrackLike | None = 
         "mpc_settings": result.settings.model_dump(),
         "closed_loop_settings": result.closed_loop.model_dump(),
     }
-    (out / "metrics.json").write_text(json.dumps(payload, indent=2, allow_nan=True) + "\n")
+    (out / "metrics.json").write_text(json.dumps(_finite(payload), indent=2) + "\n")
     series = {
         k: {"t": log.t, "s": log.s, "lateral_error": log.lateral_error}
         for k, log in result.logs.items()
     }
-    (out / "timeseries.json").write_text(json.dumps(series) + "\n")
+    (out / "timeseries.json").write_text(json.dumps(_finite(series)) + "\n")
 
     names = list(result.logs)
     fig, ax = plt.subplots(figsize=(9, 3.5))
@@ -124,4 +163,3 @@ def write_report(result: EvaluationResult, out: Path, track: TrackLike | None = 
         "",
     ]
     (out / "summary.md").write_text("\n".join(lines))
-    return out

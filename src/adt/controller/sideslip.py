@@ -44,6 +44,7 @@ KERNEL_FORMAT = "adt.sideslip-kernel"
 KERNEL_FORMAT_VERSION = 1
 NPZ_NAME = "kernel.npz"
 JSON_NAME = "kernel.json"
+CACHED_ROWS = 256  # batches up to this size reuse preallocated work arrays
 
 #: name -> number of dimensions ("n" rows must agree between support, weights, var_*).
 ARRAYS: dict[str, int] = {
@@ -86,8 +87,9 @@ def _check(arrays: Mapping[str, np.ndarray], where: str) -> None:
 class SideslipRuntime:
     """alpha = g(phi, omega, vx) from kernel data: mean, variance, gradient, domain box.
 
-    z is (3,) or (b, 3) of (phi [rad], omega [rad/s], vx [m/s]); alpha in rad. The one-point
-    methods reuse internal buffers: one instance must not be shared between threads.
+    z is (3,) or (b, 3) of (phi [rad], omega [rad/s], vx [m/s]); alpha in rad. The methods
+    work in preallocated arrays (no allocation of size n per call): one instance must not be
+    shared between threads. Returned arrays are always new.
     """
 
     def __init__(self, arrays: Mapping[str, np.ndarray], metadata: Mapping[str, Any]) -> None:
@@ -107,24 +109,31 @@ class SideslipRuntime:
         self.noise_variance = float(a["noise_variance"])
         self.box: tuple[FloatArray, FloatArray] = (a["box_min"], a["box_max"])
         # z -> u = (z - offset) / (input_scale * length_scales);
-        # k_i(z) = exp(-|u|^2 / 2) * exp(xa_i . [u, 1]) with xa_i = [xu_i, log sf^2 - |xu_i|^2/2]:
-        # one matrix product and one exp per call; the factor exp(-|u|^2/2) is applied to the
-        # reduced results only. wx_i = w_i [xu_i, 1] gives the gradient and the mean at once.
+        # k_i(z) = sf^2 exp(-|u - xu_i|^2 / 2) = exp(xa_i . [u, 1, -|u|^2 / 2]) with
+        # xa_i = [xu_i, log sf^2 - |xu_i|^2 / 2, 1]: one matrix product and one exp per call,
+        # never an overflow (the exponent is at most log sf^2). wx_i = w_i [xu_i, 1] gives
+        # the gradient and the mean at once: sum_i k_i w_i (xu_i - u) and sum_i k_i w_i.
         self._offset = a["input_offset"]
         self._cscale = a["input_scale"] * a["length_scales"]
+        self._inv_cscale = 1.0 / self._cscale
         xu = (self.support - self._offset) / self._cscale
+        n = xu.shape[0]
         c = math.log(self.signal_variance) - 0.5 * (xu**2).sum(axis=1)
-        self._xaT = np.ascontiguousarray(np.vstack([xu.T, c]))  # (4, n)
+        self._xaT = np.ascontiguousarray(np.vstack([xu.T, c, np.ones(n)]))  # (5, n)
         self._w = np.ascontiguousarray(a["weights"])
-        self._wx = np.ascontiguousarray(self._w[:, None] * np.column_stack([xu, np.ones(len(c))]))
+        self._wx = np.ascontiguousarray(self._w[:, None] * np.column_stack([xu, np.ones(n)]))
         self._wxT = np.ascontiguousarray(self._wx.T)  # (4, n): row-major matvecs are fastest
         self._var_neg = np.ascontiguousarray(a["var_neg"])
         self._var_pos = np.ascontiguousarray(a["var_pos"])
-        self._buf = np.empty(self._w.shape[0])
-        self._u1 = np.ones(4)
-        # xa . [u, 1] <= |u|^2 / 2 + log sf^2: beyond this |u|^2 exp() could overflow, so the
-        # direct form exp(xa . [u, 1] - |u|^2 / 2) is used there
-        self._u2_max = 1200.0 - 2.0 * abs(math.log(self.signal_variance))
+        # preallocated work arrays: one point, and batches of up to _rows points
+        self._buf = np.empty(n)
+        self._u1 = np.ones(5)
+        self._r = np.empty(4)
+        self._rows = 0
+        self._ubuf = np.empty((0, 5))
+        self._ebuf = np.empty((0, n))
+        self._rbuf = np.empty((0, 4))
+        self._rb = self._rbuf
 
     # ---- loading ---------------------------------------------------------------------------
     @classmethod
@@ -165,51 +174,56 @@ class SideslipRuntime:
 
     # ---- evaluation ------------------------------------------------------------------------
     def _scaled(self, z: FloatArray) -> FloatArray:
-        return (z - self._offset) / self._cscale
+        return (z - self._offset) * self._inv_cscale
 
-    def _exp_part(self, z: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """(exp(xa . [u, 1]) (b, n), u (b, 3), exp(-|u|^2/2) (b,)) for a batch z (b, 3)."""
-        u = self._scaled(z)
-        u2 = (u * u).sum(axis=1)
-        e = u @ self._xaT[:3]
-        e += self._xaT[3]
-        if np.any(u2 > self._u2_max):  # far outside the data: fold the factor in first
-            e -= 0.5 * u2[:, None]
-            return np.exp(e, out=e), u, np.ones_like(u2)
-        return np.exp(e, out=e), u, np.exp(-0.5 * u2)
+    def _exp_part(self, z: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """(k(z, support) (b, n), u (b, 3)) for a batch z (b, 3); k lies in a work array that
+        the next batch call overwrites."""
+        b = z.shape[0]
+        if b > self._rows:  # grow the work arrays (kept up to CACHED_ROWS rows)
+            ua = np.empty((b, 5))
+            ua[:, 3] = 1.0
+            ebuf, rbuf = np.empty((b, self._w.shape[0])), np.empty((b, 4))
+            if b <= CACHED_ROWS:
+                self._rows, self._ubuf, self._ebuf, self._rbuf = b, ua, ebuf, rbuf
+        else:
+            ua, ebuf, rbuf = self._ubuf[:b], self._ebuf[:b], self._rbuf[:b]
+        self._rb = rbuf
+        u = ua[:, :3]
+        np.subtract(z, self._offset, out=u)
+        np.multiply(u, self._inv_cscale, out=u)
+        np.einsum("ij,ij->i", u, u, out=ua[:, 4])
+        ua[:, 4] *= -0.5
+        e = np.matmul(ua, self._xaT, out=ebuf)
+        return np.exp(e, out=e), u
 
-    def _one(self, z: FloatArray) -> tuple[FloatArray, FloatArray, float] | None:
-        """(exp part (n,) in the buffer, u (3,), factor) for one point; None when far out."""
+    def _one(self, z: FloatArray) -> FloatArray:
+        """k(z, support) (n,) for one point z (3,), in the one-point work array; u is
+        left in ``self._u1[:3]``."""
         if z.shape != (3,):
             raise ValueError(f"z must have shape (3,) or (b, 3), got {z.shape}")
         u1 = self._u1
         u = u1[:3]
         np.subtract(z, self._offset, out=u)
-        np.divide(u, self._cscale, out=u)
-        u2 = float(u @ u)
-        if u2 > self._u2_max:
-            return None
+        np.multiply(u, self._inv_cscale, out=u)
+        u1[4] = -0.5 * float(np.dot(u, u))
         e = np.dot(u1, self._xaT, out=self._buf)
-        return np.exp(e, out=e), u, math.exp(-0.5 * u2)
+        return np.exp(e, out=e)
 
     def kernel_vector(self, z: ArrayLike) -> FloatArray:
-        """k(z, support): (n,) for z (3,), (b, n) for z (b, 3)."""
+        """k(z, support): (n,) for z (3,), (b, n) for z (b, 3) (new arrays)."""
         zz = np.asarray(z, dtype=np.float64)
-        e, _, f = self._exp_part(_batch(zz) if zz.ndim == 2 else zz[None, :])
-        e *= f[:, None]
-        return e[0] if zz.ndim == 1 else e
+        if zz.ndim == 1:
+            return self._one(zz).copy()
+        return self._exp_part(_batch(zz))[0].copy()
 
     def mean(self, z: ArrayLike) -> FloatArray:
         """Posterior mean alpha [rad]: () for z (3,), (b,) for z (b, 3)."""
         zz = np.asarray(z, dtype=np.float64)
         if zz.ndim == 1:
-            one = self._one(zz)
-            if one is not None:
-                e1, _, f1 = one
-                return np.asarray(self.prior_mean + f1 * float(e1 @ self._w))
-            return np.asarray(self.mean(zz[None, :])[0])
-        e, _, f = self._exp_part(_batch(zz))
-        return np.asarray(self.prior_mean + f * (e @ self._w))
+            return np.asarray(self.prior_mean + float(np.dot(self._one(zz), self._w)))
+        e, _ = self._exp_part(_batch(zz))
+        return self.prior_mean + e @ self._w
 
     def variance(self, z: ArrayLike) -> FloatArray:
         """Latent posterior variance [rad^2] (no noise term): () for (3,), (b,) for (b, 3)."""
@@ -228,20 +242,17 @@ class SideslipRuntime:
         """
         zz = np.asarray(z, dtype=np.float64)
         if zz.ndim == 1:
-            one = self._one(zz)
-            if one is not None:
-                e, u, f = one
-                r = self._wxT @ e  # (4,): sum_i k_i w_i xu_i, sum_i k_i w_i (without f)
-                r *= f
-                g = (r[:3] - u * r[3]) / self._cscale
-                return np.asarray(self.prior_mean + r[3]), g
-            m, g2 = self.mean_and_gradient(zz[None, :])
-            return np.asarray(m[0]), g2[0]
-        e, ub, fb = self._exp_part(_batch(zz))
-        r = e @ self._wx
-        r *= fb[:, None]
-        gb = (r[:, :3] - ub * r[:, 3:4]) / self._cscale
-        return self.prior_mean + r[:, 3], gb
+            r = np.dot(self._wxT, self._one(zz), out=self._r)  # sum k w xu, sum k w
+            g = self._u1[:3] * -r[3]
+            g += r[:3]
+            g *= self._inv_cscale
+            return np.asarray(self.prior_mean + r[3]), g
+        e, u = self._exp_part(_batch(zz))
+        rb = np.matmul(e, self._wx, out=self._rb)
+        gb = u * -rb[:, 3:4]
+        gb += rb[:, :3]
+        gb *= self._inv_cscale
+        return self.prior_mean + rb[:, 3], gb
 
     def clamp(self, z: ArrayLike) -> tuple[FloatArray, NDArray[np.bool_]]:
         """z clipped into the training box, and whether it was outside: ((3,), ()) or batched."""

@@ -23,7 +23,8 @@ from adt.gp_training.data import FloatArray
 from adt.gp_training.kernel import se_ard
 
 DTYPE = torch.float64
-SMALL = 2500  # rows up to which the hyperparameter search runs torch on one thread
+SMALL = 6000  # rows up to which torch runs on one thread (the search and the posterior)
+LBFGS_FTOL = 1e-6  # relative; the Newton steps on the bigger covers refine further
 MAX_STEP = 0.3  # largest Newton step of a log-hyperparameter
 NAT_TOL = 0.05  # Newton refinement stops when the predicted gain in log p(y) is below [nat]
 JITTERS = (0.0, 1e-10, 1e-8, 1e-6, 1e-4)  # relative to the mean of the diagonal
@@ -44,9 +45,11 @@ def cholesky(K: Tensor, what: str = "kernel matrix") -> tuple[Tensor, float]:
     Returns (L, jitter added). Raises FitError with advice when every try fails.
     """
     scale = float(K.diagonal().mean())
-    eye = torch.eye(K.shape[0], dtype=K.dtype)
     for rel in JITTERS:
-        L, info = torch.linalg.cholesky_ex(K + (rel * scale) * eye if rel else K)
+        if rel:
+            Kj = K.clone()
+            Kj.diagonal().add_(rel * scale)
+        L, info = torch.linalg.cholesky_ex(Kj if rel else K)
         if int(info) == 0:
             return L, rel * scale
     raise FitError(
@@ -140,7 +143,7 @@ def _minimise(
         R = _pairwise_sq(x)
         res = scipy.optimize.minimize(
             _nll_and_grad, theta0, args=(R, y), jac=True, method="L-BFGS-B", bounds=bounds,
-            options={"maxiter": max_iter},
+            options={"maxiter": max_iter, "ftol": LBFGS_FTOL},
         )
     return float(res.fun), np.asarray(res.x)
 
@@ -155,7 +158,8 @@ def _fd_hessian(x: Tensor, y: Tensor, theta: np.ndarray, h: float = 1e-4) -> np.
         for j in range(p):
             e = np.zeros(p)
             e[j] = h
-            H[:, j] = (_nll_and_grad(theta + e, R, y)[1] - _nll_and_grad(theta - e, R, y)[1]) / (2 * h)
+            up, down = _nll_and_grad(theta + e, R, y)[1], _nll_and_grad(theta - e, R, y)[1]
+            H[:, j] = (up - down) / (2 * h)
     H = 0.5 * (H + H.T)
     w, V = np.linalg.eigh(H)
     w = np.maximum(w, max(float(w.max()), 1e-12) * 1e-6)
@@ -180,10 +184,11 @@ def _bfgs_update(H: np.ndarray, ds: np.ndarray, dg: np.ndarray, *, first: bool) 
 def _newton(
     x: Tensor, y: Tensor, theta: np.ndarray, H: np.ndarray, bounds: list[tuple[float, float]],
     steps: int,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, float]:
     """Up to ``steps`` damped Newton steps on -log p(y | x) with a fixed Hessian ``H`` (from a
     smaller nested cover), rescaled after the first step to the curvature seen along it (the
-    per-row curvature shrinks as the cover gets denser) and then BFGS-updated.
+    per-row curvature shrinks as the cover gets denser) and then BFGS-updated. Returns
+    (theta, H, that first rescaling factor; 1 when there was no step).
 
     Parameters at a bound whose gradient points outwards stay there; each step halves its
     length until the likelihood improves (at most 4 times), else the refinement stops.
@@ -196,8 +201,9 @@ def _newton(
         R = _pairwise_sq(x)
         f, g = _nll_and_grad(theta, R, y)
         if not math.isfinite(f):
-            return theta, H
+            return theta, H, 1.0
         first = True
+        factor = 1.0
         for _ in range(steps):
             free = ~(((theta <= lo + 1e-9) & (g > 0)) | ((theta >= hi - 1e-9) & (g < 0)))
             if not free.any():
@@ -220,9 +226,11 @@ def _newton(
                 break
             ds, dg = cand - theta, gc - g
             theta, f, g = cand, fc, gc
+            if first and float(ds @ dg) > 0:
+                factor = float(ds @ dg) / float(ds @ H @ ds)
             H = _bfgs_update(H, ds, dg, first=first)
             first = False
-    return theta, H
+    return theta, H, factor
 
 
 def learn_hyperparameters(
@@ -235,6 +243,7 @@ def learn_hyperparameters(
     ladder: Sequence[np.ndarray] = (),
     ladder_iter: Sequence[int] = (),
     seed: int = 0,
+    length_scale_min: float = 0.01,
 ) -> Hyper:
     """Maximise the log marginal likelihood of centred labels y (n,) at inputs x (n, d).
 
@@ -244,15 +253,16 @@ def learn_hyperparameters(
     each following set by up to ``ladder_iter`` damped Newton steps (:func:`_newton`) with a
     Hessian from finite differences on the first set, rescaled and BFGS-updated on the way
     (the last set is typically all rows): a few evaluations on the big sets instead of an
-    L-BFGS run there. Bounds: length scales in [0.01, 1000] (standardised units), the noise std at
-    least ``noise_std_min`` [rad].
+    L-BFGS run there. Bounds: length scales in [``length_scale_min``, 1000] (standardised
+    units), the noise std at least ``noise_std_min`` [rad].
     """
     rng = np.random.default_rng(seed)
     xs = torch.as_tensor(x, dtype=DTYPE)
     ys = torch.as_tensor(y, dtype=DTYPE)
     d = x.shape[1]
     var_y = max(float(np.var(y)), noise_std_min**2 * 10)
-    bounds = [(math.log(0.01), math.log(1000.0))] * d + [
+    ls_lo = math.log(length_scale_min)
+    bounds = [(ls_lo, max(math.log(1000.0), ls_lo + 1.0))] * d + [
         (math.log(noise_std_min), math.log(100.0 * math.sqrt(var_y) + 1.0)),
         (math.log(noise_std_min), math.log(math.sqrt(var_y) + noise_std_min)),
     ]
@@ -274,8 +284,9 @@ def learn_hyperparameters(
     rungs = [(rows, it) for rows, it in zip(steps[1:], ladder_iter, strict=False) if it > 0]
     if rungs:  # Newton steps on each bigger cover, the Hessian carried from rung to rung
         H = _fd_hessian(xr, yr, theta)
-        for rows, iters in rungs:
-            theta, H = _newton(xs[rows], ys[rows], theta, H, bounds, iters)
+        factor = 1.0
+        for rows, iters in rungs:  # pre-scaled by the curvature change seen one rung before
+            theta, H, factor = _newton(xs[rows], ys[rows], theta, H * factor, bounds, iters)
     return Hyper(np.exp(theta[:d]), float(np.exp(2 * theta[d])), float(np.exp(2 * theta[d + 1])))
 
 
@@ -292,8 +303,10 @@ def exact_posterior(x: FloatArray, y: FloatArray, hyper: Hyper) -> ExactPosterio
     """Posterior of the GP at standardised inputs x (n, d) with centred labels y (n,)."""
     xs = torch.as_tensor(x, dtype=DTYPE)
     ls = torch.as_tensor(hyper.length_scales, dtype=DTYPE)
-    K = se_ard(xs, xs, ls, torch.tensor(hyper.signal_variance, dtype=DTYPE))
-    K = K + hyper.noise_variance * torch.eye(x.shape[0], dtype=DTYPE)
-    L, jitter = cholesky(K)
-    w = torch.cholesky_solve(torch.as_tensor(y, dtype=DTYPE)[:, None], L)[:, 0]
+    with _one_thread(x.shape[0]):
+        K = se_ard(xs, xs, ls, torch.tensor(hyper.signal_variance, dtype=DTYPE))
+        K.diagonal().add_(hyper.noise_variance)
+        L, jitter = cholesky(K)
+        c = torch.linalg.solve_triangular(L, torch.as_tensor(y, dtype=DTYPE)[:, None], upper=False)
+        w = torch.linalg.solve_triangular(L.T, c, upper=True)[:, 0]
     return ExactPosterior(L, w, jitter)

@@ -118,6 +118,7 @@ class SideslipGP:
             hyper = learn_hyperparameters(
                 sub, yc[idx], noise_std_min=s.noise_std_min, restarts=s.restarts,
                 max_iter=s.max_iter, ladder=ladder, ladder_iter=iters, seed=s.seed,
+                length_scale_min=s.length_scale_min,
             )
         self._chol: torch.Tensor | None = None
         if s.method == "exact":

@@ -67,12 +67,12 @@ def plot_error_boxes(path: Path, errors_deg: dict[str, FloatArray]) -> Path:
 
 
 def plot_lateral_velocity(path: Path, t: FloatArray, vy: FloatArray, vy_pred: FloatArray) -> Path:
-    """Fig. 6: v_y [m/s] of the truth vs the gray-box model vx sin(g(z))."""
+    """Fig. 6: v_y [m/s] of the truth vs the gray-box model vx tan(g(z))."""
     x0, label = _axis(t)
     fig, ax = plt.subplots(figsize=(10, 3.5))
     x, v, vp = _gapped(x0, vy, vy_pred)
     ax.plot(x, v, lw=1.0, label="measured v_y")
-    ax.plot(x, vp, lw=1.0, ls="--", label="gray-box v_x sin(alpha_GP)")
+    ax.plot(x, vp, lw=1.0, ls="--", label="gray-box v_x tan(alpha_GP)")
     ax.set_xlabel(label)
     ax.set_ylabel("lateral velocity [m/s]")
     ax.legend(loc="upper right")
@@ -113,7 +113,7 @@ def write_validation_plots(
     small = np.abs(np.degrees(alpha)) < SMALL_ALPHA_DEG
     boxes = {"train": train_err_deg if train_err_deg is not None else np.zeros(0),
              "test": err, "test |alpha|<10 deg": err[small]}
-    vy_pred = vx * np.sin(pred)
+    vy_pred = vx * np.tan(pred)
     return [
         plot_alpha_along_drive(folder / "alpha_along_drive.png", t, alpha, pred, std),
         plot_error_boxes(folder / "alpha_error_boxplot.png", boxes),

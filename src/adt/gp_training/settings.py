@@ -56,6 +56,11 @@ class GpSettings(BaseModel):
         math.radians(0.2), gt=0,
         description="lower bound on the learned noise std [rad] (0.2 deg; stops overfitting)",
     )
+    length_scale_min: float = Field(
+        0.01, gt=0, le=100.0,
+        description="'learn': lower bound on the length scales, in standardised input units "
+        "(a floor keeps the fit smooth where it must extrapolate)",
+    )
     restarts: int = Field(
         2, ge=1, le=32,
         description="L-BFGS starts on the first (smallest) cover: length scales 1, then "

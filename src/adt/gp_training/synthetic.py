@@ -72,7 +72,7 @@ def synthetic_dataset(
         cols["truth_omega"].append(omega)
         cols["truth_vx"].append(vx)
         cols["truth_alpha"].append(alpha + rng.normal(0, math.radians(label_noise_deg), n))
-        cols["truth_vy"].append(vx * np.sin(alpha))
+        cols["truth_vy"].append(vx * np.tan(alpha))  # alpha = atan2(v_y, v_x)
         t0 += n * dt + 10.0
     out: dict[str, np.ndarray] = {k: np.concatenate(v) for k, v in cols.items()}
     out["segment"] = out["segment"].astype(np.int64)

@@ -23,6 +23,16 @@ from adt.gp_training.model import SideslipGP
 
 SMALL_ALPHA_DEG = 10.0  # the paper's "alpha < 10 deg" subset
 VY_MIN = 0.3  # [m/s]: v_y error percentages only where |v_y| >= 0.3 m/s (the paper's rule)
+
+
+def lateral_velocity(vx: FloatArray, alpha: FloatArray) -> FloatArray:
+    """v_y [m/s] = vx tan(alpha) for the longitudinal velocity vx [m/s] and alpha [rad].
+
+    alpha is atan2(v_y, v_x) at the front axle (``adt.vehicle.truck``), so tan, not sin: the
+    "v_x sin(alpha)" of the paper holds for the speed |v|, and with v_x it would read a
+    perfect alpha as up to 1.8 % off in v_y at 10 deg (measured on the test drive).
+    """
+    return np.asarray(vx * np.tan(alpha), dtype=np.float64)
 Z95 = 1.959963984540054
 
 
@@ -138,24 +148,24 @@ def _error_stats(err_deg: FloatArray) -> ErrorStats:
 
 
 def lateral_velocity_truth(samples: SideslipSamples) -> FloatArray:
-    """v_y [m/s]: truth_vy when the samples carry it, else vx sin(alpha label)."""
+    """v_y [m/s]: truth_vy when the samples carry it, else vx tan(alpha label)."""
     if samples.vy is not None:
         return samples.vy
-    return np.asarray(samples.z[:, 2] * np.sin(samples.alpha))
+    return lateral_velocity(samples.z[:, 2], samples.alpha)
 
 
 def compute_metrics(
     alpha: FloatArray, pred: FloatArray, std: FloatArray | None, vx: FloatArray, vy: FloatArray
 ) -> Metrics:
     """Metrics of predictions ``pred`` (n,) [rad] with total std (n,) [rad] against labels
-    ``alpha`` (n,) [rad]; v_y,pred = vx sin(pred) against ``vy`` (n,) [m/s].
+    ``alpha`` (n,) [rad]; v_y,pred = vx tan(pred) against ``vy`` (n,) [m/s].
 
     The calibration uses the rows where ``std`` is finite.
     """
     err = np.degrees(np.abs(pred - alpha))
     small = np.abs(alpha) < math.radians(SMALL_ALPHA_DEG)
     big = np.abs(vy) >= VY_MIN
-    vy_err = 100.0 * np.abs(vx[big] * np.sin(pred[big]) - vy[big]) / np.abs(vy[big])
+    vy_err = 100.0 * np.abs(lateral_velocity(vx[big], pred[big]) - vy[big]) / np.abs(vy[big])
     vy_stats = VyStats(
         n=int(big.sum()),
         err_mean_pct=float(vy_err.mean()) if vy_err.size else None,

@@ -11,8 +11,8 @@ import pytest
 from adt.errors import InputFileError
 from adt.pipeline.can import frames_from_messages, read_blf_fast
 
-CORPUS = Path("/work/shared/corpus/python-can")
-CORPUS_BLF = sorted(CORPUS.glob("*.blf")) if CORPUS.is_dir() else []
+CORPUS = Path(__file__).resolve().parents[2] / "data" / "corpus" / "python-can"
+CORPUS_BLF = sorted(CORPUS.glob("*.blf"))
 
 
 def _reference(path: Path) -> can.Message:
@@ -20,7 +20,6 @@ def _reference(path: Path) -> can.Message:
         return frames_from_messages(reader)
 
 
-@pytest.mark.skipif(not CORPUS_BLF, reason="corpus not present")
 @pytest.mark.parametrize("path", CORPUS_BLF, ids=lambda p: p.name)
 def test_corpus_blf_equals_python_can(path: Path) -> None:
     assert read_blf_fast(path).same_as(_reference(path))

@@ -4,14 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import pytest
-
 from adt.pipeline.can import read_can_files
 
-CORPUS = Path("/work/shared/corpus/python-can")
+CORPUS = Path(__file__).resolve().parents[2] / "data" / "corpus" / "python-can"
 
 
-@pytest.mark.skipif(not CORPUS.is_dir(), reason="corpus not present")
 def test_corpus_read_or_refused(tmp_path: Path) -> None:
     paths = sorted(CORPUS.iterdir())
     empty = tmp_path / "empty.asc"

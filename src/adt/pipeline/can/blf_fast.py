@@ -7,10 +7,10 @@ blocks of about ``chunk_bytes`` (objects may span containers and blocks), finds 
 of each block with numpy and parses the common object types (``CAN_MESSAGE``,
 ``CAN_MESSAGE2``, ``CAN_FD_MESSAGE``, ``CAN_ERROR_EXT``) all at once through structured
 views; ``CAN_FD_MESSAGE_64`` objects are parsed one by one. Memory is bounded by the block,
-not the file (:func:`iter_blf_fast`). The result is the same frames,
-flags and timestamps as python-can's :class:`can.BLFReader` (tested), which stays the
-reference; it follows that reader's rules where the format leaves room (object search
-within 4 bytes after the previous object, time units from the object flags).
+not the file (:func:`iter_blf_fast`). The result is the same frames, flags and timestamps
+as python-can's :class:`can.BLFReader` (tested), which stays the reference; it follows
+that reader's rules where the format leaves room (object search within 4 bytes after the
+previous object, time units from the object flags).
 """
 
 from __future__ import annotations

@@ -7,6 +7,7 @@ the wall clock, so a subclass formats the recording start instead).
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
@@ -136,18 +137,31 @@ def write_can_log(
     stamps = (start_time + t_all[order]).tolist()
     id_list = id_all[order].tolist()
     message = can.Message
-    writer = _writer(out, start_time)
+    # written beside the target under a temporary name with the same suffix (python-can picks
+    # the format by suffix), then renamed: a crash never leaves a half-written log
+    out.parent.mkdir(parents=True, exist_ok=True)
+    # a fixed name: TRC headers carry the file name, and the output must be reproducible
+    tmp = out.with_name(f".{out.stem}.partial{out.suffix}")
     try:
-        for k, i in enumerate(order.tolist()):
-            writer.on_message_received(
-                message(
-                    timestamp=stamps[k],
-                    arbitration_id=id_list[k],
-                    is_extended_id=True,
-                    data=payloads[i],
-                    channel=0,
+        writer = _writer(tmp, start_time)
+        try:
+            for k, i in enumerate(order.tolist()):
+                writer.on_message_received(
+                    message(
+                        timestamp=stamps[k],
+                        arbitration_id=id_list[k],
+                        is_extended_id=True,
+                        data=payloads[i],
+                        channel=0,
+                    )
                 )
-            )
+        finally:
+            writer.stop()
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)
+        os.replace(tmp, out)
     finally:
-        writer.stop()
+        if tmp.exists():
+            tmp.unlink()
     return int(order.shape[0])
