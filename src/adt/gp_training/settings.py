@@ -83,7 +83,7 @@ class GpSettings(BaseModel):
         "one inverse of that size)",
     )
     ladder_factor: float = Field(
-        2.5, ge=1.5, le=20.0, description="size ratio of consecutive refinement covers"
+        3.0, ge=1.5, le=20.0, description="size ratio of consecutive refinement covers"
     )
     inducing_points: int = Field(
         300, ge=8, le=4000, description="sparse: number of inducing points (k-center)"

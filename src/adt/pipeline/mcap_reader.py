@@ -30,6 +30,14 @@ from adt.pipeline._mcap_kernel import join_json, walk_records
 from adt.pipeline.signals import ReadCounts, Series, SourceSignals, to_si
 from adt.pipeline.site import SiteConfig
 
+#: What a bad message payload raises in the decoders: json (ValueError, UnicodeDecodeError),
+#: CDR (struct.error, IndexError, ValueError, RuntimeError) and mcap (McapError). Anything
+#: else is a bug of ours and propagates.
+_DECODE_ERRORS: tuple[type[BaseException], ...] = (
+    ValueError, TypeError, KeyError, IndexError, AttributeError, RuntimeError, struct.error,
+    EOFError, McapError,
+)
+
 FloatArray = NDArray[np.float64]
 
 _MAGIC = b"\x89MCAP0\r\n"
@@ -42,6 +50,7 @@ RECORDING_METADATA = "adt.recording"
 
 
 @dataclass
+
 class _Wanted:
     """Fields wanted from one topic and the samples collected so far."""
 
@@ -159,7 +168,7 @@ class _Collector:
             return
         try:
             msgs = ch.decode(payloads)
-        except Exception:
+        except _DECODE_ERRORS:
             msgs, times = self._decode_one_by_one(ch, times, payloads)
         self.counts.decoded += len(msgs)
         if msgs:
@@ -175,7 +184,7 @@ class _Collector:
             try:
                 good.extend(ch.decode([p]))
                 kept.append(t)
-            except Exception as exc:
+            except _DECODE_ERRORS as exc:
                 self.counts.malformed += 1
                 self._warn(f"record {self.record}: message on '{ch.topic}' not decodable: "
                            f"{type(exc).__name__}")
