@@ -197,7 +197,7 @@ class Registry:
     # -- aliases -------------------------------------------------------------------------
 
     def set_alias(
-        self, ref: str, name: str, who: str | None = None, *, only_if_at: int | None | str = "any"
+        self, ref: str, name: str, who: str | None = None, *, only_if_at: int | str | None = "any"
     ) -> None:
         """Point alias ``name`` at the version ``ref`` names, recording the move.
 
