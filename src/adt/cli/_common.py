@@ -132,3 +132,13 @@ def check_output_file(path: Path, suffixes: tuple[str, ...] | None = None) -> No
 def first_line(doc: str | None) -> str:
     """The first sentence of a docstring, for a command's one-line help."""
     return " ".join((doc or "").strip().split("\n\n")[0].split())
+
+
+def load_sideslip_model(ws: Workspace, ref: str) -> tuple[str, Any]:
+    """(version name, sha256-verified numpy runtime) of a registered model; no torch."""
+    from adt.controller.sideslip import SideslipRuntime
+    from adt.registry import Registry
+
+    reg = Registry(ws.registry, create=False)
+    name = reg.resolve(ref).name
+    return name, SideslipRuntime.from_registry(reg, name)

@@ -13,6 +13,7 @@ from adt.cli._common import (
     Workspace,
     check_output_dir,
     emit_json,
+    load_sideslip_model,
     settings_from,
     stderr,
     stdout,
@@ -76,15 +77,7 @@ def evaluate_command(
                           "(or leave graybox out of --controllers)")
     params = site_vehicle_params(site, home)
     trk = load_track(track, seed=seed, length=(duration or 600.0) * 5.5 + 100.0)
-    runtime = None
-    version_name = None
-    if model is not None:
-        from adt.controller.sideslip import SideslipRuntime
-        from adt.registry import Registry
-
-        reg = Registry(ws.registry, create=False)
-        version_name = reg.resolve(model).name
-        runtime = SideslipRuntime.from_registry(reg, version_name)
+    version_name, runtime = load_sideslip_model(ws, model) if model else (None, None)
     mpc = settings_from(
         MpcSettings, linearisation=linearisation.replace("-", "_") if linearisation else None
     )

@@ -7,7 +7,13 @@ from typing import Annotated
 
 import typer
 
-from adt.cli._common import Workspace, emit_json, print_metrics, resolve_datasets
+from adt.cli._common import (
+    Workspace,
+    emit_json,
+    load_sideslip_model,
+    print_metrics,
+    resolve_datasets,
+)
 from adt.cli._common import first_line as _first_line
 
 _EXAMPLE = """
@@ -28,26 +34,22 @@ def validate(
     quiet: Annotated[bool, typer.Option("--quiet", help="no table")] = False,
 ) -> None:
     """Alpha and lateral-velocity errors of a model on a dataset, beside alpha = 0."""
-    from adt.controller.sideslip import SideslipRuntime
     from adt.gp_training.registration import headline_metrics
     from adt.gp_training.validation import validate_model
-    from adt.registry import Registry
 
     ws = Workspace.resolve(home, registry)
     datasets = resolve_datasets(data, ws.home)
-    reg = Registry(ws.registry, create=False)
-    version = reg.resolve(model)
-    runtime = SideslipRuntime.from_registry(reg, version.name)
-    plot_dir = out or ws.home / "runs" / f"validate-{version.name}"
+    version_name, runtime = load_sideslip_model(ws, model)
+    plot_dir = out or ws.home / "runs" / f"validate-{version_name}"
     result = validate_model(runtime, datasets, labels=labels, plot_dir=plot_dir)
     metrics = headline_metrics(result)
     if json_out:
-        emit_json({"model": version.name, "datasets": [d.id for d in datasets],
+        emit_json({"model": version_name, "datasets": [d.id for d in datasets],
                    "labels": result.label_source, "rows": result.n_rows, **metrics,
                    "zero_alpha": result.zero.model_dump(), "plots": result.plots})
         return
     if not quiet:
-        print_metrics(f"{version.name} on {', '.join(d.id for d in datasets)}", metrics)
+        print_metrics(f"{version_name} on {', '.join(d.id for d in datasets)}", metrics)
 
 
 def register(app: typer.Typer) -> None:
