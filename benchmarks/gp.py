@@ -10,8 +10,9 @@ Side by side in one run, on the synthetic sideslip data (``adt.gp_training.synth
    kernel, ``n_restarts_optimizer=0``), on the same standardised inputs, with the same
    bounds (noise at least 0.2 deg) and BLAS limited to one thread, like ours: on the 2 shared
    cores here two threads made both several times slower. Ours: ``GpSettings()`` defaults
-   (2 L-BFGS starts on a 200-point cover, then damped Newton steps on nested covers up to
-   2000 points, the posterior on all n);
+   (2 L-BFGS starts on a 200-point cover, then damped Newton steps on nested covers growing
+   3x up to all n points, the posterior on all n). Times are the best of 3 fits at n <= 1000 (both),
+   single fits above; the machine's load average is printed, as other jobs share it;
 2. the runtime's mean + gradient at 2000 support points: one query and a 20-point horizon;
 3. SGPR on one million rows (in a child process, for its peak RSS): seconds, peak memory,
    held-out MAE against the exact GP.
@@ -83,11 +84,17 @@ def bench_exact(sizes: list[int], z: np.ndarray, y: np.ndarray, zt: np.ndarray,
         off, sc = z.mean(axis=0), z.std(axis=0)
         idx = cover((z - off) / sc, n, np.random.default_rng(0))
         zs, ys = z[idx], y[idx]
-        t0 = time.perf_counter()
-        gp = SideslipGP(GpSettings(max_points=n)).fit_arrays(zs, ys)
-        ours = time.perf_counter() - t0
+        repeats = 3 if n <= 1000 else 1  # the best of 3 for both where a fit takes seconds
+        ours = math.inf
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            gp = SideslipGP(GpSettings(max_points=n)).fit_arrays(zs, ys)
+            ours = min(ours, time.perf_counter() - t0)
         mae = _mae_deg(gp.predict(zt), yt)
-        sk_s, gpr, m, o2, s2 = _sklearn_fit(zs, ys)
+        sk_s = math.inf
+        for _ in range(repeats):
+            dt, gpr, m, o2, s2 = _sklearn_fit(zs, ys)
+            sk_s = min(sk_s, dt)
         sk_mae = _mae_deg(gpr.predict((zt - o2) / s2) + m, yt)
         print(f"{n:>6} {ours:>8.2f} {sk_s:>10.2f} {sk_s / ours:>6.1f}x {mae:>13.4f} "
               f"{sk_mae:>16.4f}", flush=True)

@@ -76,7 +76,7 @@ def test_work_arrays_are_reused_safely(fitted: SideslipGP) -> None:
         m, g = rt.mean_and_gradient(z[:rows])
         np.testing.assert_allclose(m, ref_m[:rows], rtol=0, atol=1e-12)
         np.testing.assert_allclose(g, ref_g[:rows], rtol=0, atol=1e-12)
-    m1, g1 = rt.mean_and_gradient(z[0])
+    _, g1 = rt.mean_and_gradient(z[0])
     k1 = rt.kernel_vector(z[0])
     g1_copy, k1_copy = g1.copy(), k1.copy()
     rt.mean_and_gradient(z[1])  # results are new arrays, not views of the work arrays

@@ -105,7 +105,7 @@ def test_newton_from_a_subset_reaches_the_full_optimum() -> None:
     bounds = [(math.log(0.01), math.log(1000.0))] * 3 + [(math.log(1e-3), 0.0)] * 2
     theta0 = np.array([0.0, 0.0, 0.0, math.log(0.05), math.log(0.01)])
     _, sub = _minimise(xs[:100], ys[:100], theta0, bounds, 60)
-    f_full, full = _minimise(xs, ys, sub, bounds, 200)
+    f_full, _ = _minimise(xs, ys, sub, bounds, 200)
     H = _fd_hessian(xs[:100], ys[:100], sub)
     assert np.all(np.linalg.eigvalsh(H) > 0)
     theta, _, factor = _newton(xs, ys, sub, H, bounds, 8)

@@ -75,7 +75,7 @@ def _theta(hyper: Hyper) -> np.ndarray:
 def _pairwise_sq(x: Tensor) -> Tensor:
     """Per-dimension squared differences (d, n, n) of the rows of x (n, d)."""
     diff = x.T[:, :, None] - x.T[:, None, :]
-    return diff * diff
+    return diff.square_()
 
 
 def _nll_and_grad(

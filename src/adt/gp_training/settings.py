@@ -73,9 +73,10 @@ class GpSettings(BaseModel):
     )
     max_iter: int = Field(50, ge=1, description="L-BFGS iterations per start")
     refine_points: int = Field(
-        2000, ge=10,
+        5000, ge=10,
         description="size of the last k-center subset (of the support points) the "
-        "hyperparameters are refined on; the posterior itself uses all support points",
+        "hyperparameters are refined on (all of them up to this many); the posterior itself "
+        "uses all support points",
     )
     refine_iter: int = Field(
         6, ge=0,
