@@ -11,7 +11,6 @@ import typer
 
 from adt.cli._common import (
     Workspace,
-    check_output_dir,
     emit_json,
     load_sideslip_model,
     settings_from,
@@ -64,13 +63,13 @@ def evaluate_command(
 ) -> None:
     """Run the kinematic, kinematic-slip and gray-box MPCs on the same truck and track."""
     from adt.controller.evaluate import evaluate
-    from adt.controller.report import summary_table, write_report
+    from adt.controller.report import check_report_dir, summary_table, write_report
     from adt.controller.settings import ClosedLoopSettings, MpcSettings
 
     ws = Workspace.resolve(home, registry)
     stamp = time.strftime("%Y%m%dT%H%M%S")
     out_dir = out or ws.home / "runs" / f"evaluate-{track_stem(track)}-{stamp}"
-    check_output_dir(out_dir)
+    check_report_dir(out_dir)
     names = [c.strip() for c in controllers.split(",") if c.strip()]
     if "graybox" in names and model is None:
         raise ConfigError("--model is needed for the graybox controller "

@@ -11,7 +11,7 @@
 - :func:`rk4_delay`: the RK4 prediction over the dead time of
   :func:`adt.controller.delay.predict_over_delay`, same operations.
 
-The numpy implementations stay the reference; ``tests/controller/test_kernels.py`` checks
+The numpy implementations stay the reference; ``tests/controller/test_fast_path.py`` checks
 that these agree with them to rounding.
 """
 

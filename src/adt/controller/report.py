@@ -24,6 +24,7 @@ import numpy as np
 
 from adt.controller.evaluate import EvaluationResult
 from adt.controller.reference import TrackLike
+from adt.errors import ConfigError
 
 _COLUMNS = (
     ("lat_err_max_m", "max |e| [m]", "{:.2f}"),
@@ -66,27 +67,50 @@ def _finite(obj: Any) -> Any:
     return obj
 
 
+REPORT_MARKER = ".adt-report"
+
+
+def check_report_dir(out: Path) -> Path:
+    """``out`` resolved, if a report may be written there: a new folder, an empty one, or an
+    older adt report (which it replaces). Anything else raises :class:`ConfigError`."""
+    final = Path(out).resolve()
+    if final.exists():
+        if not final.is_dir():
+            raise ConfigError(f"{final}: exists and is not a folder")
+        if any(final.iterdir()) and not (final / REPORT_MARKER).exists():
+            raise ConfigError(f"{final}: folder is not empty and holds no adt report; "
+                              "give a new or empty folder")
+    return final
+
+
 def write_report(result: EvaluationResult, out: Path, track: TrackLike | None = None) -> Path:
-    """Write the report folder ``out`` atomically (built beside it, then renamed into
-    place, replacing an older report there); returns it."""
-    final = Path(out)
+    """Write the report folder ``out`` atomically (built beside it, then renamed into place,
+    replacing an older adt report there, never other files); returns it."""
+    final = check_report_dir(out)
     final.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
+    old: Path | None = None
     try:
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(work, 0o777 & ~umask)
         _write_report_files(result, work, track)
+        (work / REPORT_MARKER).write_text("written by adt evaluate\n")
         if final.exists():
             old = final.with_name(f".{final.name}.old-{os.getpid()}")
             os.replace(final, old)
+        try:
             os.replace(work, final)
-            shutil.rmtree(old)
-        else:
-            os.replace(work, final)
+        except OSError:
+            if old is not None:
+                os.replace(old, final)
+                old = None
+            raise
     finally:
         if work.exists():
             shutil.rmtree(work)
+        if old is not None and old.exists():
+            shutil.rmtree(old)
     return final
 
 

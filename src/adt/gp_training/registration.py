@@ -11,9 +11,6 @@ from adt.gp_training.train import TrainResult
 from adt.gp_training.validation import ValidationResult
 from adt.registry import ModelMetadata, ModelVersion, Registry
 
-KERNEL_NPZ = "kernel.npz"
-KERNEL_JSON = "kernel.json"
-
 
 def headline_metrics(result: ValidationResult) -> dict[str, float | None]:
     """The flat metric dict of a validation (degrees and percent as the keys say); a metric
@@ -70,7 +67,4 @@ def register_trained(
 def load_runtime(registry: Registry, ref: str) -> tuple[ModelVersion, SideslipRuntime]:
     """The version named by ``ref`` and its sha256-verified numpy runtime."""
     version = registry.resolve(ref)
-    runtime = SideslipRuntime.from_bytes(
-        registry.read(version, KERNEL_NPZ), registry.read(version, KERNEL_JSON)
-    )
-    return version, runtime
+    return version, SideslipRuntime.from_registry(registry, version.name)

@@ -50,7 +50,6 @@ RECORDING_METADATA = "adt.recording"
 
 
 @dataclass
-
 class _Wanted:
     """Fields wanted from one topic and the samples collected so far."""
 

@@ -147,3 +147,31 @@ def test_time_backwards_across_blocks_names_file_frame(tmp_path: Path) -> None:
     assert len(list(iter_blf_fast(path, chunk_bytes=500))) > 5
     with pytest.raises(InputFileError, match=r"back\.blf \(frame 2500\): time goes backwards"):
         decode_can_log_report(path, None, ["WheelBasedVehicleSpeed"], chunk_bytes=500)
+
+
+def test_oversized_object_mid_file_reads_like_python_can(tmp_path: Path) -> None:
+    """An object whose size field runs past its block: python-can stops reading there; the
+    streamed reader must do the same at any block size, not crash."""
+    path = tmp_path / "plain.blf"
+    writer = can.BLFWriter(path, compression_level=0)
+    for i in range(20000):
+        writer.on_message_received(can.Message(timestamp=1.0 + i * 1e-3, arbitration_id=0x100,
+                                               data=bytes(8), is_extended_id=False))
+    writer.stop()
+    raw = bytearray(path.read_bytes())
+    lobj = [i for i in range(len(raw) - 4) if raw[i:i + 4] == b"LOBJ"]
+    k = lobj[len(lobj) // 2]
+    raw[k + 8:k + 12] = (0x7FFFFFFF).to_bytes(4, "little")
+    bad = tmp_path / "bad.blf"
+    bad.write_bytes(bytes(raw))
+    ref = _reference(bad)
+    for chunk in (4096, 100_000):
+        assert read_blf_fast(bad, chunk_bytes=chunk).same_as(ref)
+
+
+def test_unreadable_text_log_is_an_input_error(tmp_path: Path) -> None:
+    folder = tmp_path / "d.asc"
+    folder.mkdir()
+    (folder / "x").write_text("x")  # a non-empty folder named like a log
+    with pytest.raises(InputFileError, match=r"d\.asc"):
+        list(iter_can_file(folder))

@@ -249,6 +249,8 @@ def _regular_offsets(stream: bytes, final: bool) -> NDArray[np.intp] | None:
     if stream[:4] != b"LOBJ" or size < _BASE or (final and n % size):
         return None
     count = n // size
+    if count == 0:  # one object bigger than the block: the general path carries it over
+        return None
     rec = np.ndarray(shape=(count,), dtype=_BASE_WORDS, buffer=stream, offset=0, strides=(size,))
     if bool(np.all(rec["signature"] == _LOBJ_WORD)) and bool(np.all(rec["object_size"] == size)):
         return np.arange(count, dtype=np.intp) * size

@@ -180,6 +180,11 @@ def check_time_order(
         )
 
 
+def _lazily(read: Callable[..., CanFrames], *args: Any) -> Iterator[CanFrames]:
+    """One block, read only when asked for (so read errors surface where they are caught)."""
+    yield read(*args)
+
+
 def iter_can_file(
     path: str | Path, *, reader: str = "fast", chunk_bytes: int = DEFAULT_CHUNK_BYTES
 ) -> Iterator[CanFrames]:
@@ -202,9 +207,9 @@ def iter_can_file(
     if fmt == ".blf" and reader == "fast":
         blocks = iter_blf_fast(p, chunk_bytes=chunk_bytes)
     elif fmt == ".blf":
-        blocks = iter([_read_blf_python_can(p, compressed)])
+        blocks = _lazily(_read_blf_python_can, p, compressed)
     else:
-        blocks = iter([_read_text(p, fmt, compressed)])
+        blocks = _lazily(_read_text, p, fmt, compressed)
     n = 0
     last: float | None = None
     while True:
