@@ -88,6 +88,10 @@ def concat_samples(a: SideslipSamples, b: SideslipSamples) -> SideslipSamples:
     )
 
 
+def _num(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.3f}"
+
+
 def _better(candidate: float, incumbent: float, margin_pct: float) -> bool:
     """Strictly better by at least ``margin_pct`` percent (a tie never promotes)."""
     return candidate < incumbent * (1.0 - margin_pct / 100.0)
@@ -140,12 +144,13 @@ def retrain(
         closed_ok = cand_closed.completed and _better(
             cand_closed.lat_err_rms_m, inc_closed.lat_err_rms_m, margin_pct)
         promoted = open_ok and closed_ok
-        why = []
-        why.append(f"alpha MAE {c_mae:.3f} vs {i_mae:.3f} deg "
-                   f"({'better' if open_ok else 'not better'} by {margin_pct:g} %)")
-        why.append(f"closed-loop RMS lateral error {cand_closed.lat_err_rms_m:.3f} vs "
-                   f"{inc_closed.lat_err_rms_m:.3f} m "
-                   f"({'better' if closed_ok else 'not better'} by {margin_pct:g} %)")
+        why = [
+            f"alpha MAE {_num(c_mae)} vs {_num(i_mae)} deg "
+            f"({'better' if open_ok else 'not better'} by {margin_pct:g} %)",
+            f"closed-loop RMS lateral error {cand_closed.lat_err_rms_m:.3f} vs "
+            f"{inc_closed.lat_err_rms_m:.3f} m "
+            f"({'better' if closed_ok else 'not better'} by {margin_pct:g} %)",
+        ]
         reason = ("promoted: " if promoted else "not promoted: ") + "; ".join(why)
     version = register_trained(
         registry, result, s, [d.id for d in [*data, *parent_data]], site=site,
