@@ -217,7 +217,6 @@ class TrackingQp:
         r += NU * N
         self._l[r : r + N] = 0.0
         self._u[r : r + N] = _INF
-        self._n_dyn = NX * N
         # where each Ad / Bd entry lands in the CSC data array (the update writes there
         # directly; the values are those of ``coo_vals[perm]``)
         inv = np.empty_like(self._perm)

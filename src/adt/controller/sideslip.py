@@ -173,9 +173,6 @@ class SideslipRuntime:
         return int(self._w.shape[0])
 
     # ---- evaluation ------------------------------------------------------------------------
-    def _scaled(self, z: FloatArray) -> FloatArray:
-        return (z - self._offset) * self._inv_cscale
-
     def _exp_part(self, z: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(k(z, support) (b, n), u (b, 3)) for a batch z (b, 3); k lies in a work array that
         the next batch call overwrites."""

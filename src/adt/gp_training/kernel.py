@@ -9,15 +9,6 @@ import torch
 from torch import Tensor
 
 
-def scaled_sqdist(a: Tensor, b: Tensor) -> Tensor:
-    """Squared distances between rows of ``a`` (n, d) and ``b`` (m, d), already divided by l.
-
-    Returns (n, m), clamped at 0 (the expanded form can go slightly negative).
-    """
-    d2 = (a * a).sum(-1)[:, None] + (b * b).sum(-1)[None, :] - 2.0 * (a @ b.T)
-    return d2.clamp_min(0.0)
-
-
 def se_ard(a: Tensor, b: Tensor, length_scales: Tensor, signal_variance: Tensor) -> Tensor:
     """Kernel matrix (n, m) between ``a`` (n, d) and ``b`` (m, d); ``length_scales`` (d,).
 
