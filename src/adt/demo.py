@@ -63,7 +63,7 @@ def run_demo(
         if res.dataset is None:
             raise RuntimeError(f"demo recording {path} was rejected: {res.rejected}")
         datasets[name] = load_dataset(res.dataset)
-    say("training the sideslip GP on haul-road (learned hyperparameters)")
+    say("training the sideslip GP on haul-road (the paper's hyperparameters)")
     settings = GpSettings()
     trained = train_model([datasets["haul-road"]], settings)
     version = register_trained(Registry(root / "registry"), trained, settings,

@@ -23,7 +23,7 @@ def data() -> ArrayDataset:
 
 @pytest.fixture(scope="module")
 def gp(data: ArrayDataset) -> SideslipGP:
-    return SideslipGP(GpSettings(max_points=400, **FAST)).fit(data)
+    return SideslipGP(GpSettings(hyperparameters="learn", max_points=400, **FAST)).fit(data)
 
 
 def test_fit_predicts_held_out_drives(gp: SideslipGP) -> None:
@@ -40,7 +40,7 @@ def test_learned_state_and_selection_record(gp: SideslipGP, data: ArrayDataset) 
     assert gp.support_.shape == (400, 3)
     assert gp.label_source_ == "truth"
     sel = gp.selection_
-    assert sel.n_rows == 4000 and sel.n_support == 400
+    assert sel.n_rows == 4000 and sel.n_support == 400 and sel.mirrored
     assert sum(sel.support_per_segment.values()) == 400
     assert set(sel.rows_per_segment) == {f"synthetic/{i}" for i in range(6)}
     assert math.sqrt(gp.noise_variance) >= math.radians(0.2) * (1 - 1e-9)
@@ -84,7 +84,7 @@ def test_sparse_with_every_point_inducing_equals_exact() -> None:
     z = np.column_stack([rng.uniform(-0.7, 0.7, 150), rng.uniform(-0.2, 0.2, 150),
                          rng.uniform(4, 5, 150)])
     y = sideslip(z[:, 0], z[:, 1], z[:, 2])
-    common = {"hyperparameters": "paper", "max_points": 150}
+    common = {"hyperparameters": "paper", "max_points": 150, "mirror": False}
     exact = SideslipGP(GpSettings(**common)).fit_arrays(z, y)
     sparse = SideslipGP(GpSettings(method="sparse", inducing_points=150, **common)
                         ).fit_arrays(z, y)
@@ -139,3 +139,19 @@ def test_ladder_grows_geometrically_to_the_last_cover() -> None:
     assert ladder_sizes(200, 1000, 2.5) == [200, 500, 1000]
     assert ladder_sizes(200, 220, 2.5) == [200, 220]
     assert ladder_sizes(300, 150, 2.5) == [150]
+
+
+def test_fit_honours_the_mirror_setting() -> None:
+    # left turns only: with the mirror image a right turn is predicted as the mirror of the
+    # left one; without it the model knows nothing about right turns
+    rng = np.random.default_rng(4)
+    z = np.column_stack([rng.uniform(0.05, 0.6, 300), rng.uniform(-0.1, 0.1, 300),
+                         rng.uniform(4, 5, 300)])
+    y = sideslip(z[:, 0], z[:, 1], z[:, 2])
+    right = z[:20] * np.array([-1.0, -1.0, 1.0])
+    for mirror in (True, False):
+        gp = SideslipGP(GpSettings(hyperparameters="paper", max_points=200, mirror=mirror)
+                        ).fit_arrays(z, y)
+        err = np.degrees(np.abs(gp.predict(right) + gp.predict(z[:20])))
+        assert (err.max() < 0.1) == mirror
+        assert gp.selection_.n_rows == 300 and gp.selection_.mirrored == mirror

@@ -39,7 +39,7 @@ def retrain_command(
     track: Annotated[str, typer.Option(help="the site's track for the closed-loop check")]
     = "haul-road",
     laps: Annotated[float, typer.Option(help="laps of the closed-loop check", min=0.05)] = 1.0,
-    hyperparameters: Annotated[str, typer.Option(help="paper | learn")] = "learn",
+    hyperparameters: Annotated[str, typer.Option(help="paper | learn")] = "paper",
     method: Annotated[str, typer.Option(help="exact | sparse")] = "exact",
     max_points: Annotated[int, typer.Option(help="support points of the exact GP")] = 2000,
     labels: Annotated[str | None, typer.Option(help="truth | ekf")] = None,

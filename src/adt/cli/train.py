@@ -23,13 +23,13 @@ from adt.cli._common import first_line as _first_line
 _EXAMPLE = """
 Example:
 
-  adt train --data .adt/datasets/ds-1a2b3c --hyperparameters learn --alias production --json
+  adt train --data .adt/datasets/ds-1a2b3c --alias production --json
 """
 
 
 def train(
     data: Annotated[list[str], typer.Option("--data", help="dataset folder or id (repeat)")],
-    hyperparameters: Annotated[str, typer.Option(help="paper | learn")] = "learn",
+    hyperparameters: Annotated[str, typer.Option(help="paper | learn")] = "paper",
     method: Annotated[str, typer.Option(help="exact | sparse")] = "exact",
     max_points: Annotated[int, typer.Option(help="support points of the exact GP")] = 2000,
     labels: Annotated[

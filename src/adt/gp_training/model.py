@@ -28,7 +28,9 @@ from adt.gp_training.sparse import sgpr_posterior
 
 class SelectionRecord(BaseModel):
     """Which rows the fit used: support (exact) or inducing (sparse) points and all rows,
-    counted per 'dataset-id/segment'."""
+    counted per 'dataset-id/segment'. With ``mirrored`` the fit also saw each row's mirror
+    image: ``n_rows`` and ``rows_per_segment`` count the rows given, the support counts
+    include mirror images (under the segment of their row)."""
 
     model_config = ConfigDict(frozen=True)
 
@@ -36,6 +38,7 @@ class SelectionRecord(BaseModel):
     n_support: int
     support_per_segment: dict[str, int]
     rows_per_segment: dict[str, int]
+    mirrored: bool = False
 
 
 def ladder_sizes(first: int, last: int, factor: float) -> list[int]:
@@ -92,12 +95,16 @@ class SideslipGP:
         ))
 
     def fit_samples(self, samples: SideslipSamples) -> SideslipGP:
-        """Fit on gathered samples (see :func:`adt.gp_training.data.gather`)."""
+        """Fit on gathered samples (see :func:`adt.gp_training.data.gather`), and on their
+        mirror image too when ``settings.mirror`` is set."""
         s = self.settings
         rng = np.random.default_rng(s.seed)
-        z, y = samples.z, samples.alpha
         if len(samples) < 3:
             raise FitError(f"need at least 3 rows to fit, got {len(samples)}")
+        given = samples
+        if s.mirror:
+            samples = samples.mirrored()
+        z, y = samples.z, samples.alpha
         offset = z.mean(axis=0)
         scale = z.std(axis=0)
         scale = np.where(scale > 1e-12, scale, 1.0)
@@ -149,9 +156,9 @@ class SideslipGP:
         self._var_neg: torch.Tensor | None = var_neg
         self._var_pos = var_pos
         self.selection_ = SelectionRecord(
-            n_rows=len(samples), n_support=int(support_idx.shape[0]),
+            n_rows=len(given), n_support=int(support_idx.shape[0]),
             support_per_segment=_counts(samples, support_idx),
-            rows_per_segment=_counts(samples, None),
+            rows_per_segment=_counts(given, None), mirrored=s.mirror,
         )
         return self
 

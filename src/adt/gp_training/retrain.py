@@ -125,7 +125,7 @@ def retrain(
     train, test = site_samples.take(split.train), site_samples.take(split.test)
     if parent_data:
         train = concat_samples(train, gather(list(parent_data), site_samples.label_source))
-    model = SideslipGP(s).fit_samples(train.mirrored() if s.mirror else train)
+    model = SideslipGP(s).fit_samples(train)
     cand_open = validate_samples(model, test)
     result = TrainResult(model, model.export(), validate_samples(model, train), cand_open, split)
     cand_closed = closed_loop_score(result.kernel.runtime(), track, params, laps)

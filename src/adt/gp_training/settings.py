@@ -33,9 +33,11 @@ class GpSettings(BaseModel):
         "inducing points on all rows",
     )
     hyperparameters: Hyperparameters = Field(
-        "learn",
-        description="'paper': sigma_F=1, noise variance 0.001, length scales 6; 'learn': "
-        "maximise the log marginal likelihood (L-BFGS, restarts, noise floor)",
+        "paper",
+        description="'paper' (the default): sigma_F=1, noise variance 0.001, length scales 6 "
+        "on standardised inputs; 'learn': maximise the log marginal likelihood (L-BFGS, "
+        "restarts, noise floor). 'paper' generalises better beyond the training drive (test "
+        "drive and closed loop, see README), 'learn' fits closer inside it",
     )
     labels: Labels | None = Field(
         None,

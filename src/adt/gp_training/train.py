@@ -47,7 +47,7 @@ def train_model(
     else:
         train = samples
         test = gather(validate_on, train.label_source if s.labels is None else s.labels)
-    model = SideslipGP(s).fit_samples(train.mirrored() if s.mirror else train)
+    model = SideslipGP(s).fit_samples(train)
     train_metrics = validate_samples(model, train, max_std_rows=2000)
     test_metrics = validate_samples(model, test, plot_dir=plot_dir, train=train)
     kernel = model.export()

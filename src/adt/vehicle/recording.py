@@ -9,7 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from adt.errors import ConfigError
-from adt.vehicle.driver import DriverSettings, PurePursuitDriver
+from adt.vehicle.driver import HUMAN_VARIATION, DriverSettings, DriverVariation, PurePursuitDriver
 from adt.vehicle.params import VehicleParams
 from adt.vehicle.sensors import (
     SensorSettings,
@@ -60,6 +60,7 @@ def simulate_drive(
     params: VehicleParams | None = None,
     sensors: SensorSettings | None = None,
     driver: DriverSettings | None = None,
+    variation: DriverVariation = HUMAN_VARIATION,
     dt: float = 0.01,
     progress: Callable[[float], None] | None = None,
 ) -> Recording:
@@ -72,7 +73,7 @@ def simulate_drive(
     truck = DynamicTruck(params, dt=dt)
     x0, y0, h0, _, v0 = (float(a) for a in track.at(np.array(0.0)))
     truck.reset(x0, y0, h0, 0.0, v0)
-    drv = PurePursuitDriver(track, params, driver)
+    drv = PurePursuitDriver(track, params, driver, variation, seed)
     n = round(duration / dt) + 1
     rec = np.empty((n, 10))
     every = max(1, round(DRIVER_PERIOD / dt))
@@ -85,7 +86,7 @@ def simulate_drive(
         rec[k] = (truck.t, st[0], st[1], st[2], st[3], st[4], st[5], vy,
                   math.atan2(vy, st[5]), st[7])
         if k % every == 0:
-            cmd = drv.command(st[0], st[1], st[2], st[3], st[5], st[7])
+            cmd = drv.command(st[0], st[1], st[2], st[3], st[5], st[7], truck.t)
         truck.step(*cmd)
         if progress is not None and k % report_every == 0:
             progress(k / n)

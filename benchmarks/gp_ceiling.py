@@ -1,0 +1,80 @@
+"""How well can any GP alpha = g(phi, omega, vx) predict the `test` drive? (the v_y ceiling)
+
+    python benchmarks/gp_ceiling.py [--test-seed 1] [--test-duration 300] [--train-duration 800]
+
+The paper's v_y targets on `test` (error mean < 2 %, max < 7 % over |v_y| >= 0.3 m/s) are a
+statement about the three inputs as much as about the training data. This script separates
+the two, on the truth at 10 Hz of simulated drives (no EKF):
+1. trained on haul-road (the paper's experiment), validated on `test`;
+2. trained on `test` itself, five contiguous blocks, each predicted by a model fitted on the
+   other four (block cross-validation: the best a model from other data of the same drive does);
+3. trained on `test` itself and evaluated on the same rows (in-sample: no generalisation at
+   all, only how far the three inputs determine alpha along that drive).
+Both hyperparameter presets, the metrics of ``adt validate``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from adt.gp_training import GpSettings, SideslipGP
+from adt.gp_training.validation import compute_metrics
+from adt.vehicle.recording import simulate_drive
+from adt.vehicle.tracks import load_track
+
+RATE_STEP = 10  # plant steps (10 ms) per sample: 10 Hz like the datasets
+
+
+def _drive(name: str, seconds: float, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    track = load_track(name, seed=seed, length=seconds * 5.5 + 100.0)
+    tr = simulate_drive(track, seconds, seed=seed).trace
+    k = slice(None, None, RATE_STEP)
+    z = np.column_stack([tr.phi[k], tr.omega[k], tr.vx[k]])
+    return z, tr.alpha[k], tr.vy[k]
+
+
+def _row(label: str, pred: np.ndarray, alpha: np.ndarray, z: np.ndarray, vy: np.ndarray) -> str:
+    m = compute_metrics(alpha, pred, None, z[:, 2], vy)
+    return (f"{label:44s} {m.alpha.mean_deg:7.3f} {m.alpha_small.mean_deg:9.3f} "
+            f"{m.alpha.max_deg:7.2f} {m.vy.err_mean_pct:8.2f} {m.vy.err_max_pct:8.1f}")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--test-seed", type=int, default=1)
+    ap.add_argument("--test-duration", type=float, default=300.0)
+    ap.add_argument("--train-duration", type=float, default=800.0)
+    ap.add_argument("--blocks", type=int, default=5)
+    a = ap.parse_args()
+    t0 = time.perf_counter()
+    z_h, a_h, _ = _drive("haul-road", a.train_duration, 0)
+    z_t, a_t, vy_t = _drive("test", a.test_duration, a.test_seed)
+    n = a_t.shape[0]
+    print(f"test drive: seed {a.test_seed}, {a.test_duration:g} s, {n} rows, "
+          f"{int((np.abs(vy_t) >= 0.3).sum())} with |v_y| >= 0.3 m/s, alpha up to "
+          f"{math.degrees(np.abs(a_t).max()):.1f} deg; haul-road: {a.train_duration:g} s, seed 0")
+    print(f"{'model':44s} {'MAE':>7} {'MAE<10':>9} {'max':>7} {'vy mean':>8} {'vy max':>8}"
+          "\n" f"{'':44s} {'[deg]':>7} {'[deg]':>9} {'[deg]':>7} {'[%]':>8} {'[%]':>8}")
+    print(_row("alpha = 0 (kinematic)", np.zeros(n), a_t, z_t, vy_t))
+    for preset in ("paper", "learn"):
+        settings = GpSettings(hyperparameters=preset)
+        on_haul = SideslipGP(settings).fit_arrays(z_h, a_h).predict(z_t)
+        print(_row(f"{preset}: trained on haul-road", on_haul, a_t, z_t, vy_t))
+        cv = np.empty(n)
+        for b in range(a.blocks):
+            held = np.zeros(n, dtype=bool)
+            held[b * n // a.blocks:(b + 1) * n // a.blocks] = True
+            cv[held] = SideslipGP(settings).fit_arrays(z_t[~held], a_t[~held]).predict(z_t[held])
+        print(_row(f"{preset}: test itself, {a.blocks}-block cross-validation", cv, a_t, z_t,
+                   vy_t))
+        own = SideslipGP(settings).fit_arrays(z_t, a_t).predict(z_t)
+        print(_row(f"{preset}: test itself, in-sample", own, a_t, z_t, vy_t), flush=True)
+    print(f"\n{time.perf_counter() - t0:.0f} s in all")
+
+
+if __name__ == "__main__":
+    main()
