@@ -9,7 +9,10 @@ the two, on the truth at 10 Hz of simulated drives (no EKF):
 2. trained on `test` itself, five contiguous blocks, each predicted by a model fitted on the
    other four (block cross-validation: the best a model from other data of the same drive does);
 3. trained on `test` itself and evaluated on the same rows (in-sample: no generalisation at
-   all, only how far the three inputs determine alpha along that drive).
+   all, only how far the three inputs determine alpha along that drive);
+4. the same in-sample fit with the inputs taken ``--lag`` seconds before each label: if that
+   fits better, alpha trails the static map (the truck's lateral and yaw dynamics), which
+   no g(phi, omega, vx) of the current state can follow.
 Both hyperparameter presets, the metrics of ``adt validate``.
 """
 
@@ -27,14 +30,18 @@ from adt.vehicle.recording import simulate_drive
 from adt.vehicle.tracks import load_track
 
 RATE_STEP = 10  # plant steps (10 ms) per sample: 10 Hz like the datasets
+MAX_LAG = 0.5  # s: the first rows skipped, so every lag compares the same rows
 
 
-def _drive(name: str, seconds: float, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _drive(name: str, seconds: float, seed: int, lag: float = 0.0
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(z (n, 3), alpha (n,), v_y (n,)) at 10 Hz; z taken ``lag`` [s] before alpha."""
     track = load_track(name, seed=seed, length=seconds * 5.5 + 100.0)
     tr = simulate_drive(track, seconds, seed=seed).trace
-    k = slice(None, None, RATE_STEP)
-    z = np.column_stack([tr.phi[k], tr.omega[k], tr.vx[k]])
-    return z, tr.alpha[k], tr.vy[k]
+    shift = round(lag / 0.01)
+    rows = np.arange(round(MAX_LAG / 0.01), tr.t.shape[0], RATE_STEP)
+    z = np.column_stack([tr.phi[rows - shift], tr.omega[rows - shift], tr.vx[rows - shift]])
+    return z, tr.alpha[rows], tr.vy[rows]
 
 
 def _row(label: str, pred: np.ndarray, alpha: np.ndarray, z: np.ndarray, vy: np.ndarray) -> str:
@@ -49,6 +56,7 @@ def main() -> None:
     ap.add_argument("--test-duration", type=float, default=300.0)
     ap.add_argument("--train-duration", type=float, default=800.0)
     ap.add_argument("--blocks", type=int, default=5)
+    ap.add_argument("--lag", type=float, default=0.25, help="input lag of row 4 [s]")
     a = ap.parse_args()
     t0 = time.perf_counter()
     z_h, a_h, _ = _drive("haul-road", a.train_duration, 0)
@@ -73,6 +81,10 @@ def main() -> None:
                    vy_t))
         own = SideslipGP(settings).fit_arrays(z_t, a_t).predict(z_t)
         print(_row(f"{preset}: test itself, in-sample", own, a_t, z_t, vy_t), flush=True)
+        z_l, _, _ = _drive("test", a.test_duration, a.test_seed, lag=min(a.lag, MAX_LAG))
+        lagged = SideslipGP(settings).fit_arrays(z_l, a_t).predict(z_l)
+        print(_row(f"{preset}: in-sample, inputs {a.lag:g} s earlier", lagged, a_t, z_t, vy_t),
+              flush=True)
     print(f"\n{time.perf_counter() - t0:.0f} s in all")
 
 

@@ -116,3 +116,9 @@ def test_errors_are_one_line_and_exit_2(workspace: dict[str, Any], tmp_path: Pat
     p = adt("simulate", "--duration", "5", "--can-log", str(tmp_path / "x.xyz"), "--out",
             str(tmp_path / "x.mcap"), home=home, expect=2)
     assert "x.xyz" in p.stderr and not (tmp_path / "x.mcap").exists()
+    p = adt("simulate", "--duration", "5", "--driver", "robot", "--out",
+            str(tmp_path / "y.mcap"), home=home, expect=2)
+    assert "robot" in p.stderr and not (tmp_path / "y.mcap").exists()
+    steady = adt_json("simulate", "--duration", "5", "--driver", "steady", "--out",
+                      str(tmp_path / "y.mcap"), home=home)
+    assert steady["driver"] == "steady" and (tmp_path / "y.mcap").exists()

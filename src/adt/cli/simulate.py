@@ -28,7 +28,9 @@ def simulate(
     track: Annotated[str, typer.Option(help="haul-road, test, or a CSV file with x,y[,v]")]
     = "haul-road",
     duration: Annotated[float, typer.Option(help="seconds of driving", min=0.1)] = 120.0,
-    seed: Annotated[int, typer.Option(help="seed for the random track and sensor noise")] = 0,
+    seed: Annotated[
+        int, typer.Option(help="seed for the random track, the driver's wander and sensor noise")
+    ] = 0,
     out: Annotated[Path, typer.Option(help="MCAP file to write")] = Path("sim.mcap"),
     can_log: Annotated[
         Path | None, typer.Option(help="also write the CAN side (.blf .asc .log .trc .csv)")
@@ -38,15 +40,24 @@ def simulate(
         typer.Option(help="background J1939 traffic up to this many frames/s in all", min=0.0),
     ] = 0.0,
     site: Annotated[str, typer.Option(help="site whose ground to drive on")] = "default",
+    driver: Annotated[
+        str, typer.Option(help="human: line, speed and briskness wander (seeded); steady: every "
+                          "lap alike")
+    ] = "human",
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar")] = False,
 ) -> None:
     """Drive the dynamic truck on a track and write sensor + /truth channels to MCAP."""
+    from adt.errors import ConfigError
     from adt.pipeline.mcap_writer import write_recording_mcap
+    from adt.vehicle.driver import HUMAN_VARIATION, DriverVariation
     from adt.vehicle.recording import simulate_drive
     from adt.vehicle.tracks import load_track
 
+    variations = {"human": HUMAN_VARIATION, "steady": DriverVariation()}
+    if driver not in variations:
+        raise ConfigError(f"--driver must be human or steady, got '{driver}'")
     check_output_file(out)
     if can_log is not None:
         check_output_file(can_log, (".blf", ".asc", ".log", ".trc", ".csv"))
@@ -60,7 +71,7 @@ def simulate(
     ) as bar:
         task = bar.add_task("drive", total=1.0)
         rec = simulate_drive(
-            trk, duration, seed=seed, params=params,
+            trk, duration, seed=seed, params=params, variation=variations[driver],
             progress=lambda f: bar.update(task, completed=f),
         )
     messages = write_recording_mcap(rec, out, site=site)
@@ -75,6 +86,7 @@ def simulate(
         "track": trk.name,
         "site": site,
         "seed": seed,
+        "driver": driver,
         "duration_s": duration,
         "messages": messages,
         "can_frames": frames,
