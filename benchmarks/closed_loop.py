@@ -29,9 +29,10 @@ ADT = [sys.executable, "-m", "adt.cli.main"]
 
 def _adt(home: Path, *args: str) -> dict[str, Any]:
     env = {**os.environ, "ADT_HOME": str(home)}
-    out = subprocess.run([*ADT, *args, "--json"], env=env, check=True, capture_output=True,
-                         text=True).stdout
-    result: dict[str, Any] = json.loads(out)
+    proc = subprocess.run([*ADT, *args, "--json"], env=env, capture_output=True, text=True)
+    if proc.returncode != 0:
+        sys.exit(f"adt {' '.join(args)} failed ({proc.returncode}): {proc.stderr.strip()}")
+    result: dict[str, Any] = json.loads(proc.stdout)
     return result
 
 

@@ -30,18 +30,22 @@ from adt.vehicle.recording import simulate_drive
 from adt.vehicle.tracks import load_track
 
 RATE_STEP = 10  # plant steps (10 ms) per sample: 10 Hz like the datasets
+PLANT_DT = 0.01  # s, the simulator's step
 MAX_LAG = 0.5  # s: the first rows skipped, so every lag compares the same rows
 
 
 def _drive(name: str, seconds: float, seed: int, lag: float = 0.0
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(z (n, 3), alpha (n,), v_y (n,)) at 10 Hz; z taken ``lag`` [s] before alpha."""
-    track = load_track(name, seed=seed, length=seconds * 5.5 + 100.0)
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(z (n, 3), alpha (n,), v_y (n,), z_lagged (n, 3)) at 10 Hz after the first MAX_LAG
+    seconds; z_lagged is z ``lag`` [s] (0 <= lag <= MAX_LAG) before each label."""
+    track = load_track(name, seed=seed, length=seconds * 5.6 + 100.0)
     tr = simulate_drive(track, seconds, seed=seed).trace
-    shift = round(lag / 0.01)
-    rows = np.arange(round(MAX_LAG / 0.01), tr.t.shape[0], RATE_STEP)
-    z = np.column_stack([tr.phi[rows - shift], tr.omega[rows - shift], tr.vx[rows - shift]])
-    return z, tr.alpha[rows], tr.vy[rows]
+    rows = np.arange(round(MAX_LAG / PLANT_DT), tr.t.shape[0], RATE_STEP)
+
+    def z_at(r: np.ndarray) -> np.ndarray:
+        return np.column_stack([tr.phi[r], tr.omega[r], tr.vx[r]])
+
+    return z_at(rows), tr.alpha[rows], tr.vy[rows], z_at(rows - round(lag / PLANT_DT))
 
 
 def _row(label: str, pred: np.ndarray, alpha: np.ndarray, z: np.ndarray, vy: np.ndarray) -> str:
@@ -58,9 +62,11 @@ def main() -> None:
     ap.add_argument("--blocks", type=int, default=5)
     ap.add_argument("--lag", type=float, default=0.25, help="input lag of row 4 [s]")
     a = ap.parse_args()
+    if not 0.0 <= a.lag <= MAX_LAG:
+        ap.error(f"--lag must be in [0, {MAX_LAG}] s, got {a.lag}")
     t0 = time.perf_counter()
-    z_h, a_h, _ = _drive("haul-road", a.train_duration, 0)
-    z_t, a_t, vy_t = _drive("test", a.test_duration, a.test_seed)
+    z_h, a_h, _, _ = _drive("haul-road", a.train_duration, 0)
+    z_t, a_t, vy_t, z_l = _drive("test", a.test_duration, a.test_seed, a.lag)
     n = a_t.shape[0]
     print(f"test drive: seed {a.test_seed}, {a.test_duration:g} s, {n} rows, "
           f"{int((np.abs(vy_t) >= 0.3).sum())} with |v_y| >= 0.3 m/s, alpha up to "
@@ -81,7 +87,6 @@ def main() -> None:
                    vy_t))
         own = SideslipGP(settings).fit_arrays(z_t, a_t).predict(z_t)
         print(_row(f"{preset}: test itself, in-sample", own, a_t, z_t, vy_t), flush=True)
-        z_l, _, _ = _drive("test", a.test_duration, a.test_seed, lag=min(a.lag, MAX_LAG))
         lagged = SideslipGP(settings).fit_arrays(z_l, a_t).predict(z_l)
         print(_row(f"{preset}: in-sample, inputs {a.lag:g} s earlier", lagged, a_t, z_t, vy_t),
               flush=True)

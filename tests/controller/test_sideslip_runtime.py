@@ -16,10 +16,12 @@ from adt.gp_training import GpSettings, SideslipGP
 from adt.gp_training.synthetic import synthetic_dataset
 
 
-@pytest.fixture(scope="module", params=["exact", "sparse"])
+@pytest.fixture(scope="module", params=[("exact", "learn"), ("sparse", "learn"),
+                                        ("exact", "paper")], ids=lambda p: "-".join(p))
 def fitted(request: pytest.FixtureRequest) -> SideslipGP:
-    settings = GpSettings(method=request.param, max_points=300, inducing_points=64,
-                          restarts=1, restart_points=100, refine_points=150)
+    method, preset = request.param
+    settings = GpSettings(method=method, hyperparameters=preset, max_points=300,
+                          inducing_points=64, restarts=1, restart_points=100, refine_points=150)
     return SideslipGP(settings).fit(synthetic_dataset(3000, seed=4))
 
 

@@ -94,7 +94,8 @@ def test_sparse_with_every_point_inducing_equals_exact() -> None:
 
 def test_sparse_trains_on_many_rows() -> None:
     data = synthetic_dataset(60_000, seed=5, segments=10)
-    gp = SideslipGP(GpSettings(method="sparse", inducing_points=128, max_points=300, **FAST)
+    gp = SideslipGP(GpSettings(method="sparse", hyperparameters="learn", inducing_points=128,
+                                max_points=300, **FAST)
                     ).fit(data)
     assert gp.support_.shape == (128, 3)
     test = gather(synthetic_dataset(2000, seed=6, segments=2))

@@ -56,7 +56,8 @@ def test_metrics_on_known_numbers() -> None:
 
 def test_validate_model_on_ekf_labels_and_plots(tmp_path: Path) -> None:
     train = synthetic_dataset(3000, seed=1, segments=4)
-    result = train_model(train, GpSettings(max_points=300, **FAST), plot_dir=tmp_path)
+    result = train_model(train, GpSettings(hyperparameters="learn", max_points=300, **FAST),
+                         plot_dir=tmp_path)
     assert result.split is not None and result.split.how == "segment"
     tm = result.test_metrics
     assert tm.alpha_mae_deg is not None and tm.alpha_mae_deg < 0.3

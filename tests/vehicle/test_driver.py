@@ -2,8 +2,13 @@
 
 from __future__ import annotations
 
-import numpy as np
+from pathlib import Path
 
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from adt.pipeline.mcap_writer import write_recording_mcap
 from adt.vehicle.driver import HUMAN_VARIATION, DriverVariation
 from adt.vehicle.recording import Recording, simulate_drive
 from adt.vehicle.tracks import Track, load_track
@@ -55,3 +60,25 @@ def test_variation_is_seeded() -> None:
     a, b, c = (simulate_drive(track, 40.0, seed=s, variation=HUMAN_VARIATION) for s in (5, 5, 6))
     np.testing.assert_array_equal(a.trace.phi, b.trace.phi)
     assert np.abs(a.trace.phi - c.trace.phi).max() > np.radians(1.0)
+
+
+def test_steady_driver_ignores_the_seed() -> None:
+    track = load_track("haul-road")
+    a, b = (simulate_drive(track, 30.0, seed=s, variation=DriverVariation()) for s in (5, 6))
+    np.testing.assert_array_equal(a.trace.phi, b.trace.phi)
+
+
+@pytest.mark.parametrize("bad", [{"speed": 1.0}, {"briskness": -0.1}, {"line": -1.0},
+                                 {"period_min": 0.0}, {"period_min": 90.0}])
+def test_impossible_variation_is_refused(bad: dict[str, float]) -> None:
+    with pytest.raises(ValueError, match="DriverVariation"):
+        DriverVariation(**bad)
+
+
+def test_the_recording_says_how_it_was_driven(tmp_path: Path) -> None:
+    rec = simulate_drive(load_track("haul-road"), 3.0, seed=1)
+    assert rec.variation == HUMAN_VARIATION
+    write_recording_mcap(rec, tmp_path / "d.mcap")
+    with open(tmp_path / "d.mcap", "rb") as f:
+        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}["adt.recording"]
+    assert meta["driver"] == "wander" and float(meta["driver_line"]) == HUMAN_VARIATION.line

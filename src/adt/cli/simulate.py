@@ -20,8 +20,9 @@ Example:
   adt simulate --track haul-road --duration 300 --seed 1 --out haul.mcap --can-log haul.blf
 """
 
-#: Longest speed the tracks ask for [m/s], to size a random track for a duration.
-_TRACK_SPEED_MAX = 5.5
+#: Fastest the driver goes on the tracks [m/s] (5 m/s plus the human wander's 12 %), to size
+#: a random track for a duration.
+_TRACK_SPEED_MAX = 5.6
 
 
 def simulate(
@@ -41,8 +42,9 @@ def simulate(
     ] = 0.0,
     site: Annotated[str, typer.Option(help="site whose ground to drive on")] = "default",
     driver: Annotated[
-        str, typer.Option(help="human: line, speed and briskness wander (seeded); steady: every "
-                          "lap alike")
+        str,
+        typer.Option(help="human (line, speed and briskness wander, seeded) | steady (every "
+                     "lap alike)"),
     ] = "human",
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
@@ -51,11 +53,11 @@ def simulate(
     """Drive the dynamic truck on a track and write sensor + /truth channels to MCAP."""
     from adt.errors import ConfigError
     from adt.pipeline.mcap_writer import write_recording_mcap
-    from adt.vehicle.driver import HUMAN_VARIATION, DriverVariation
+    from adt.vehicle.driver import HUMAN_VARIATION, STEADY
     from adt.vehicle.recording import simulate_drive
     from adt.vehicle.tracks import load_track
 
-    variations = {"human": HUMAN_VARIATION, "steady": DriverVariation()}
+    variations = {"human": HUMAN_VARIATION, "steady": STEADY}
     if driver not in variations:
         raise ConfigError(f"--driver must be human or steady, got '{driver}'")
     check_output_file(out)

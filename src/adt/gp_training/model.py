@@ -38,7 +38,9 @@ class SelectionRecord(BaseModel):
     n_support: int
     support_per_segment: dict[str, int]
     rows_per_segment: dict[str, int]
-    mirrored: bool = False
+    mirrored: bool | None = None
+    """None: not recorded (versions registered before the field existed, whose counts
+    included the mirror images)"""
 
 
 def ladder_sizes(first: int, last: int, factor: float) -> list[int]:
@@ -72,6 +74,9 @@ class SideslipGP:
     ``fit`` learns: ``input_offset_``, ``input_scale_`` (3,) (standardisation),
     ``support_`` (n, 3) raw support/inducing points, ``hyper_`` (length scales in standardised
     units), ``mean_`` [rad], ``weights_`` (n,), ``selection_`` and ``label_source_``.
+    With ``settings.mirror`` (the default) every fit also sees the rows' mirror image
+    (phi, omega, alpha negated), so the standardisation and ``box_`` are symmetric and
+    ``support_index_`` indexes the rows followed by their mirror images.
     """
 
     def __init__(self, settings: GpSettings | None = None) -> None:
@@ -79,11 +84,13 @@ class SideslipGP:
 
     # ---- fitting ---------------------------------------------------------------------------
     def fit(self, dataset: SideslipData | Sequence[SideslipData]) -> SideslipGP:
-        """Fit on one or more datasets (inputs and labels from ``settings.labels``)."""
+        """Fit on one or more datasets (inputs and labels from ``settings.labels``), plus
+        their mirror image when ``settings.mirror`` is set (the default)."""
         return self.fit_samples(gather(dataset, self.settings.labels))
 
     def fit_arrays(self, z: ArrayLike, alpha: ArrayLike) -> SideslipGP:
-        """Fit on z (n, 3) [rad, rad/s, m/s] and alpha (n,) [rad] directly (one segment)."""
+        """Fit on z (n, 3) [rad, rad/s, m/s] and alpha (n,) [rad] directly (one segment),
+        plus their mirror image when ``settings.mirror`` is set (the default)."""
         zz = np.asarray(z, dtype=np.float64)
         a = np.asarray(alpha, dtype=np.float64)
         if zz.ndim != 2 or zz.shape[1] != 3 or a.shape != (zz.shape[0],):

@@ -92,11 +92,11 @@ def _num(value: float | None) -> str:
     return "n/a" if value is None else f"{value:.3f}"
 
 
-def _change(candidate: float | None, incumbent: float | None) -> str:
-    """The candidate's change against the incumbent, as '-54 %' (or 'n/a')."""
+def change_text(candidate: float | None, incumbent: float | None) -> str:
+    """The candidate's relative change against the incumbent, as '-54.2 %' (or 'n/a')."""
     if candidate is None or incumbent is None or incumbent == 0.0:
         return "n/a"
-    return f"{100.0 * (candidate / incumbent - 1.0):+.0f} %"
+    return f"{100.0 * (candidate / incumbent - 1.0):+.1f} %"
 
 
 def _better(candidate: float, incumbent: float, margin_pct: float) -> bool:
@@ -153,12 +153,13 @@ def retrain(
         promoted = open_ok and closed_ok
         why = [
             f"alpha MAE {_num(c_mae)} vs {_num(i_mae)} deg "
-            f"({_change(c_mae, i_mae)}, {'better' if open_ok else 'not better'} than "
-            f"-{margin_pct:g} %)",
+            f"({change_text(c_mae, i_mae)}; needs better than -{margin_pct:g} %)",
             f"closed-loop RMS lateral error {cand_closed.lat_err_rms_m:.3f} vs "
             f"{inc_closed.lat_err_rms_m:.3f} m "
-            f"({_change(cand_closed.lat_err_rms_m, inc_closed.lat_err_rms_m)}, "
-            f"{'better' if closed_ok else 'not better'} than -{margin_pct:g} %)",
+            f"({change_text(cand_closed.lat_err_rms_m, inc_closed.lat_err_rms_m)}; needs "
+            f"better than -{margin_pct:g} %"
+            + ("" if cand_closed.completed else "; the candidate did not complete the lap")
+            + ")",
         ]
         reason = ("promoted: " if promoted else "not promoted: ") + "; ".join(why)
     version = register_trained(

@@ -35,9 +35,9 @@ class GpSettings(BaseModel):
     hyperparameters: Hyperparameters = Field(
         "paper",
         description="'paper' (the default): sigma_F=1, noise variance 0.001, length scales 6 "
-        "on standardised inputs; 'learn': maximise the log marginal likelihood (L-BFGS, "
-        "restarts, noise floor). 'paper' generalises better beyond the training drive (test "
-        "drive and closed loop, see README), 'learn' fits closer inside it",
+        "(in paper_length_scale_units); 'learn': maximise the log marginal likelihood "
+        "(L-BFGS, restarts, noise floor). 'paper' generalises better beyond the training "
+        "drive (the test drive and the closed loop), 'learn' fits closer inside it",
     )
     labels: Labels | None = Field(
         None,

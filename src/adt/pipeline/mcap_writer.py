@@ -186,6 +186,10 @@ def write_recording_mcap(recording: Recording, path: Path, site: str = "default"
                 "origin_altitude": repr(origin[2]), "gnss_lever_arm_x": repr(lever[0]),
                 "gnss_lever_arm_y": repr(lever[1]), "track": recording.track,
                 "seed": str(recording.seed), "site": site,
+                "driver": "steady" if recording.variation.is_steady else "wander",
+                "driver_line": repr(recording.variation.line),
+                "driver_speed": repr(recording.variation.speed),
+                "driver_briskness": repr(recording.variation.briskness),
             })
             # merge all streams in time order (ties: by topic order) for a well-formed log
             entries: list[tuple[int, int, dict[str, Any] | str]] = []

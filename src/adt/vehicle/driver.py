@@ -60,10 +60,28 @@ class DriverVariation:
     period_max: float = 80.0
     """longest period of the wander [s]"""
 
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.speed < 1.0 and 0.0 <= self.briskness < 1.0 and self.line >= 0.0):
+            raise ValueError("DriverVariation: need line >= 0 and speed, briskness in [0, 1), "
+                             f"got {self.line}, {self.speed}, {self.briskness}")
+        if not 0.0 < self.period_min <= self.period_max:
+            raise ValueError("DriverVariation: need 0 < period_min <= period_max, got "
+                             f"{self.period_min}, {self.period_max}")
+
+    @property
+    def is_steady(self) -> bool:
+        """No wander at all: every lap alike."""
+        return self.line == 0.0 and self.speed == 0.0 and self.briskness == 0.0
+
+
+STEADY = DriverVariation()
+"""No wander: every lap alike."""
 
 HUMAN_VARIATION = DriverVariation(line=0.8, speed=0.12, briskness=0.5)
-"""What `adt simulate` drives with by default: a driver who keeps within 0.8 m of the centre
-line, drives up to 12 % faster or slower than the profile and steers up to 1.5x as briskly."""
+"""What `adt simulate` and `simulate_drive` drive with by default: a driver who aims up to
+0.8 m either side of the centre line (on top of the corner cutting every preview driver
+does), drives up to 12 % faster or slower than the profile and steers between 0.5x and 1.5x
+as briskly. (`PurePursuitDriver` itself defaults to no variation.)"""
 
 
 class _Wander:
@@ -106,10 +124,10 @@ class PurePursuitDriver:
 
     def command(
         self, x: float, y: float, psi: float, phi: float, vx: float, yaw_rate: float = 0.0,
-        t: float = 0.0,
+        *, t: float,
     ) -> tuple[float, float]:
         """Commands for the current front-axle pose [m, m, rad], articulation [rad], speed
-        [m/s] and yaw rate [rad/s] at time ``t`` [s] (which only the variation uses)."""
+        [m/s] and yaw rate [rad/s] at time ``t`` [s] (which the variation wanders with)."""
         st = self.settings
         var = self.variation
         self.s, _ = self.track.project(x, y, s_hint=self.s)

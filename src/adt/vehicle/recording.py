@@ -9,7 +9,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from adt.errors import ConfigError
-from adt.vehicle.driver import HUMAN_VARIATION, DriverSettings, DriverVariation, PurePursuitDriver
+from adt.vehicle.driver import (
+    HUMAN_VARIATION,
+    STEADY,
+    DriverSettings,
+    DriverVariation,
+    PurePursuitDriver,
+)
 from adt.vehicle.params import VehicleParams
 from adt.vehicle.sensors import (
     SensorSettings,
@@ -35,6 +41,8 @@ class Recording:
     truth: SensorStream
     trace: TruthTrace
     sensors: SensorSettings
+    variation: DriverVariation = STEADY
+    """the driver's wander the drive was made with"""
 
     @property
     def alpha_max(self) -> float:
@@ -64,8 +72,10 @@ def simulate_drive(
     dt: float = 0.01,
     progress: Callable[[float], None] | None = None,
 ) -> Recording:
-    """Drive ``track`` for ``duration`` [s] with the preview driver; closed tracks are
-    lapped, open ones must be long enough (``load_track('test', length=...)``)."""
+    """Drive ``track`` for ``duration`` [s] with the preview driver, the plant stepped every
+    ``dt`` [s]; closed tracks are lapped, open ones must be long enough
+    (``load_track('test', length=...)``). ``seed`` seeds the sensor noise and the driver's
+    wander (``variation``; ``DriverVariation()`` drives every lap alike)."""
     if not duration > 0:
         raise ConfigError(f"duration must be > 0 s, got {duration}")
     params = params or VehicleParams()
@@ -86,7 +96,7 @@ def simulate_drive(
         rec[k] = (truck.t, st[0], st[1], st[2], st[3], st[4], st[5], vy,
                   math.atan2(vy, st[5]), st[7])
         if k % every == 0:
-            cmd = drv.command(st[0], st[1], st[2], st[3], st[5], st[7], truck.t)
+            cmd = drv.command(st[0], st[1], st[2], st[3], st[5], st[7], t=truck.t)
         truck.step(*cmd)
         if progress is not None and k % report_every == 0:
             progress(k / n)
@@ -99,4 +109,5 @@ def simulate_drive(
         truth=truth_stream(trace, sensors.truth_rate),
         trace=trace,
         sensors=sensors,
+        variation=variation,
     )
