@@ -1,6 +1,7 @@
 """Closed-loop spread over training drives: how much the gray-box MPC's gain depends on the data.
 
     python benchmarks/closed_loop.py [--seeds 0 1 2] [--duration 800] [--hyperparameters paper]
+                                     [--sideslip-lag S]
 
 For each seed: one `adt simulate` drive of haul-road (the seed also drives the simulated
 driver's wander), `adt ingest`, then two models with `adt train`, one on the truth alpha labels
@@ -50,6 +51,8 @@ def main() -> None:
     ap.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     ap.add_argument("--duration", type=float, default=800.0, help="training drive [s]")
     ap.add_argument("--hyperparameters", default="paper", choices=["paper", "learn"])
+    ap.add_argument("--sideslip-lag", type=float, default=None,
+                    help="adt train --sideslip-lag (default: adt train's default)")
     a = ap.parse_args()
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="adt-bench-") as tmp:
@@ -60,8 +63,9 @@ def main() -> None:
                   f"{c['kinematic']['lat_err_mean_m']:.3f} m, kinematic-slip "
                   f"{c['kinematic-slip']['lat_err_max_m']:.2f} / "
                   f"{c['kinematic-slip']['lat_err_mean_m']:.3f} m")
+        lag_text = "" if a.sideslip_lag is None else f", --sideslip-lag {a.sideslip_lag:g}"
         print(f"\ngray-box, trained on {a.duration:g} s of haul-road, "
-              f"--hyperparameters {a.hyperparameters}: max / mean |lateral error| [m] "
+              f"--hyperparameters {a.hyperparameters}{lag_text}: max / mean |lateral error| [m] "
               "(ratio of the max to the kinematic MPC's)")
         print(f"{'seed':>4}  {'labels':6}  {'truth feedback':>24}  {'--feedback ekf':>24}")
         ratios: dict[tuple[str, str], list[float]] = {}
@@ -71,8 +75,9 @@ def main() -> None:
                  "--seed", str(seed), "--out", str(mcap), "--quiet")
             ds = _adt(home, "ingest", str(mcap), "--quiet")["id"]
             for labels in ("truth", "ekf"):
+                lag = [] if a.sideslip_lag is None else ["--sideslip-lag", f"{a.sideslip_lag:g}"]
                 version = _adt(home, "train", "--data", ds, "--labels", labels, "--quiet",
-                               "--hyperparameters", a.hyperparameters)["version"]
+                               "--hyperparameters", a.hyperparameters, *lag)["version"]
                 cells = []
                 for fb in ("truth", "ekf"):
                     g = _lat(home, fb, "graybox", version)["graybox"]

@@ -10,7 +10,7 @@ Side by side in one run, on the synthetic sideslip data (``adt.gp_training.synth
    kernel, ``n_restarts_optimizer=0``), on the same standardised inputs, with the same
    bounds (noise at least 0.2 deg) and BLAS limited to one thread, like ours: on the 2 shared
    cores here two threads made both several times slower. Ours:
-   ``GpSettings(hyperparameters='learn', mirror=False)``, otherwise defaults
+   ``GpSettings(hyperparameters='learn', mirror=False, sideslip_lag_s=0)``, else defaults
    (2 L-BFGS starts on a 200-point cover, then damped Newton steps on nested covers growing
    3x up to all n points, the posterior on all n). Times are the best of 3 fits at n <= 1000 (both),
    single fits above; the machine's load average is printed, as other jobs share it;
@@ -89,7 +89,8 @@ def bench_exact(sizes: list[int], z: np.ndarray, y: np.ndarray, zt: np.ndarray,
         ours = math.inf
         for _ in range(repeats):
             t0 = time.perf_counter()
-            gp = SideslipGP(GpSettings(hyperparameters="learn", mirror=False, max_points=n)
+            gp = SideslipGP(GpSettings(hyperparameters="learn", mirror=False, sideslip_lag_s=0.0,
+                                       max_points=n)
                             ).fit_arrays(zs, ys)
             ours = min(ours, time.perf_counter() - t0)
         mae = _mae_deg(gp.predict(zt), yt)
@@ -108,7 +109,8 @@ def bench_exact(sizes: list[int], z: np.ndarray, y: np.ndarray, zt: np.ndarray,
 
 def bench_runtime(gp: SideslipGP, z: np.ndarray, y: np.ndarray) -> None:
     if gp.support_.shape[0] != 2000:  # time the runtime at 2000 support points in any case
-        gp = SideslipGP(GpSettings(hyperparameters="paper", mirror=False, max_points=2000)
+        gp = SideslipGP(GpSettings(hyperparameters="paper", mirror=False, sideslip_lag_s=0.0,
+                                   max_points=2000)
                         ).fit_arrays(z, y)
     rt = gp.export().runtime()
     rng = np.random.default_rng(3)
@@ -129,7 +131,8 @@ def sparse_child(n_rows: int) -> None:
     """Fit SGPR on ``n_rows`` rows; print one JSON line (run in a child for its peak RSS)."""
     z, y, zt, yt = _data(n_rows, 20_000)
     t0 = time.perf_counter()
-    gp = SideslipGP(GpSettings(method="sparse", hyperparameters="learn", mirror=False)
+    gp = SideslipGP(GpSettings(method="sparse", hyperparameters="learn", mirror=False,
+                               sideslip_lag_s=0.0)
                     ).fit_arrays(z, y)
     dt = time.perf_counter() - t0
     print(json.dumps({"seconds": dt, "mae_deg": _mae_deg(gp.predict(zt), yt),

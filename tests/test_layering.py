@@ -51,7 +51,8 @@ rng = np.random.default_rng(0)
 z = np.column_stack([rng.uniform(-0.7, 0.7, 300), rng.uniform(-0.2, 0.2, 300),
                      rng.uniform(3, 5, 300)])
 a = -0.01 * z[:, 2] ** 2 * np.sin(z[:, 0])
-gp = SideslipGP(GpSettings(hyperparameters="learn", max_points=200, restarts=1)).fit_arrays(z, a)
+gp = SideslipGP(GpSettings(hyperparameters="learn", max_points=200, restarts=1,
+                            sideslip_lag_s=0.0)).fit_arrays(z, a)
 gp.export().save(Path(r"{tmp_path}"))
 """
     subprocess.run([sys.executable, "-c", build], check=True, timeout=300)

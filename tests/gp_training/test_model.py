@@ -84,7 +84,8 @@ def test_sparse_with_every_point_inducing_equals_exact() -> None:
     z = np.column_stack([rng.uniform(-0.7, 0.7, 150), rng.uniform(-0.2, 0.2, 150),
                          rng.uniform(4, 5, 150)])
     y = sideslip(z[:, 0], z[:, 1], z[:, 2])
-    common = {"hyperparameters": "paper", "max_points": 150, "mirror": False}
+    common = {"hyperparameters": "paper", "max_points": 150, "mirror": False,
+              "sideslip_lag_s": 0.0}
     exact = SideslipGP(GpSettings(**common)).fit_arrays(z, y)
     sparse = SideslipGP(GpSettings(method="sparse", inducing_points=150, **common)
                         ).fit_arrays(z, y)
@@ -151,7 +152,8 @@ def test_fit_honours_the_mirror_setting() -> None:
     y = sideslip(z[:, 0], z[:, 1], z[:, 2])
     right = z[:20] * np.array([-1.0, -1.0, 1.0])
     for mirror in (True, False):
-        gp = SideslipGP(GpSettings(hyperparameters="paper", max_points=200, mirror=mirror)
+        gp = SideslipGP(GpSettings(hyperparameters="paper", max_points=200, mirror=mirror,
+                                   sideslip_lag_s=0.0)
                         ).fit_arrays(z, y)
         err = np.degrees(np.abs(gp.predict(right) + gp.predict(z[:20])))
         assert (err.max() < 0.1) == mirror

@@ -43,6 +43,11 @@ def retrain_command(
     method: Annotated[str, typer.Option(help="exact | sparse")] = "exact",
     max_points: Annotated[int, typer.Option(help="support points of the exact GP")] = 2000,
     labels: Annotated[str | None, typer.Option(help="truth | ekf")] = None,
+    sideslip_lag: Annotated[
+        float | None,
+        typer.Option(help="seconds the sideslip trails g(phi, omega, vx); 0: the paper's "
+                     "static map (default: GpSettings' default)", min=0.0, max=2.0),
+    ] = None,
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     registry: Annotated[Path | None, typer.Option(help="registry folder")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
@@ -59,8 +64,9 @@ def retrain_command(
     ws = Workspace.resolve(home, registry)
     validate_alias(site_alias(site))
     cfg = load_site(site, ws.home / "sites")
-    settings = settings_from(GpSettings, hyperparameters=hyperparameters, method=method,
-                             max_points=max_points, labels=labels)
+    settings = settings_from(
+        GpSettings, hyperparameters=hyperparameters, method=method, max_points=max_points,
+        labels=labels, **({} if sideslip_lag is None else {"sideslip_lag_s": sideslip_lag}))
     datasets = resolve_datasets(data, ws.home)
     reg = Registry(ws.registry)
     parent = []

@@ -35,6 +35,11 @@ def train(
     labels: Annotated[
         str | None, typer.Option(help="truth | ekf (default: truth where the data has it)")
     ] = None,
+    sideslip_lag: Annotated[
+        float | None,
+        typer.Option(help="seconds the sideslip trails g(phi, omega, vx); 0: the paper's "
+                     "static map (default: GpSettings' default)", min=0.0, max=2.0),
+    ] = None,
     validate_on: Annotated[
         list[str] | None, typer.Option("--validate-on", help="validate on these datasets")
     ] = None,
@@ -57,6 +62,7 @@ def train(
     settings = settings_from(
         GpSettings, hyperparameters=hyperparameters, method=method, max_points=max_points,
         labels=labels,
+        **({} if sideslip_lag is None else {"sideslip_lag_s": sideslip_lag}),
     )
     datasets = resolve_datasets(data, ws.home)
     held_out = resolve_datasets(validate_on, ws.home) if validate_on else None

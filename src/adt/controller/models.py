@@ -7,7 +7,10 @@ measurement, which sideslip [rad] enters eq. (2): ``alpha`` in the velocity dire
 
 - ``kinematic``: alpha = 0 (eq. 1).
 - ``graybox``: alpha = g(phi, omega, vx) from a sideslip model (eq. 6), its gradient in the
-  Jacobian; queries are clamped to the model's box and counted as out-of-domain.
+  Jacobian; queries are clamped to the model's box and counted as out-of-domain. A lagged
+  model (``lag_s`` > 0: alpha' = (g - alpha) / lag_s) starts from the measured alpha and
+  follows g along the points in time order; each point's gradient is g's scaled by its
+  step's gain (the earlier points' share is left out of the linearisation).
 - ``kinematic-slip``: the measured alpha as a parameter (eq. 2). How it is held matters.
 
 Why holding the measured alpha literally makes the kinematic-slip MPC spin out
@@ -61,6 +64,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from adt.controller.settings import MpcSettings, SlipHold
+from adt.controller.sideslip import follow_lag
 from adt.vehicle.kinematic import slip_jacobians, slip_rhs
 from adt.vehicle.params import KinematicParams
 
@@ -197,20 +201,30 @@ class GrayBoxPrediction:
     """
 
     name = "graybox"
-    depends_on_tau = False
 
     def __init__(self, model: SideslipModel,
-                 box: tuple[FloatArray, FloatArray] | None = None) -> None:
+                 box: tuple[FloatArray, FloatArray] | None = None,
+                 lag_s: float | None = None) -> None:
         self.model = model
         self.box = None if box is None else (np.asarray(box[0], float), np.asarray(box[1], float))
         # decided once: a runtime-checkable Protocol's isinstance costs ~50 us per call
         self._clamp = model.clamp if isinstance(model, ClampingSideslipModel) else None
+        lag = float(getattr(model, "lag_s", 0.0)) if lag_s is None else float(lag_s)
+        if not lag >= 0.0:
+            raise ValueError(f"lag_s must be >= 0 s, got {lag}")
+        self.lag_s = lag
+        """the sideslip's lag behind g [s] (default: the model's own ``lag_s``, else 0)"""
+        self.depends_on_tau = lag > 0.0  # a lagged alpha depends on the time since measuring
+        self._alpha_meas = 0.0
 
     def measure(self, x: FloatArray, alpha: float) -> None:
-        """The gray-box model predicts alpha; the measurement is not used."""
+        """A lagged model starts from the measured alpha [rad] (non-finite: from 0); the
+        static one does not use it."""
+        self._alpha_meas = float(alpha) if np.isfinite(alpha) else 0.0
 
     def sideslip(self, x: FloatArray, tau: FloatArray) -> Sideslip:
-        """g and its gradient at points x (n, 6)."""
+        """g (or the lagged alpha) and its gradient at points x (n, 6), ``tau`` (n,) [s]
+        after the measurement (nondecreasing for a lagged model)."""
         z = np.ascontiguousarray(x[:, 3:6])
         clipped: BoolArray | None = None
         outside: BoolArray | None = None
@@ -236,6 +250,10 @@ class GrayBoxPrediction:
         grad = np.asarray(grad, dtype=float).reshape(-1, 3)
         if clipped is not None and n_out:
             grad = np.where(clipped, 0.0, grad)
+        if self.depends_on_tau:
+            dt = np.diff(np.asarray(tau, dtype=float), prepend=0.0)
+            alpha, gain = follow_lag(alpha, dt, self.lag_s, self._alpha_meas)
+            grad = grad * gain[:, None]
         return Sideslip(alpha, alpha, grad, True, n_out, outside)
 
 

@@ -21,7 +21,10 @@ var_pos             (q, n)     (exact GP: var_neg = L^-1, q = 0; SGPR: Lu^-1, LB
 box_min, box_max    (3,)       the training inputs' range
 ==================  =========  ====================================================
 
-plus ``kernel.json`` with at least ``format`` and ``format_version``.
+plus ``kernel.json`` with at least ``format`` and ``format_version``, and optionally
+``sideslip_lag_s``: with a lag T > 0 [s] the model is alpha' = (g(phi, omega, vx) - alpha) / T
+(the sideslip follows the static map g with a first-order lag, see :func:`follow_lag`);
+without it (or 0) alpha = g, the paper's static map.
 """
 
 from __future__ import annotations
@@ -103,6 +106,11 @@ class SideslipRuntime:
                 f"{KERNEL_FORMAT!r} <= {KERNEL_FORMAT_VERSION}"
             )
         self.metadata: dict[str, Any] = dict(metadata)
+        lag = metadata.get("sideslip_lag_s", 0.0)
+        if not isinstance(lag, int | float) or not math.isfinite(lag) or lag < 0.0:
+            raise KernelDataError(f"kernel.json: sideslip_lag_s must be a number >= 0, got {lag!r}")
+        self.lag_s = float(lag)
+        """the sideslip's lag behind g [s] (0: alpha = g, the paper's static map)"""
         self.support: FloatArray = a["support"]
         self.prior_mean = float(a["mean"])
         self.signal_variance = float(a["signal_variance"])
@@ -256,6 +264,28 @@ class SideslipRuntime:
         zz = np.asarray(z, dtype=np.float64)
         zc = np.clip(zz, self.box[0], self.box[1])
         return zc, np.asarray(np.any(zc != zz, axis=-1))
+
+
+def follow_lag(target: ArrayLike, dt: ArrayLike, lag_s: float, start: float
+               ) -> tuple[FloatArray, FloatArray]:
+    """alpha (n,) [rad] of alpha' = (target - alpha) / lag_s, exact for a target held over each
+    step: alpha_i = alpha_{i-1} + gain_i (target_i - alpha_{i-1}), gain_i = 1 - exp(-dt_i /
+    lag_s), from alpha = ``start`` [rad] before the first step. ``dt`` (n,) [s] >= 0 are the
+    steps before each point; returns (alpha, gain) (gain: d alpha_i / d target_i). lag_s = 0:
+    alpha = target."""
+    g = np.asarray(target, dtype=np.float64).reshape(-1)
+    steps = np.asarray(dt, dtype=np.float64).reshape(-1)
+    if steps.shape != g.shape or np.any(steps < 0.0):
+        raise ValueError("dt must be (n,) >= 0 like target")
+    if lag_s <= 0.0:
+        return g.copy(), np.ones_like(g)
+    gain = -np.expm1(-steps / lag_s)
+    alpha = np.empty_like(g)
+    a = float(start)
+    for i, (gi, ki) in enumerate(zip(g.tolist(), gain.tolist(), strict=True)):
+        a += ki * (gi - a)
+        alpha[i] = a
+    return alpha, gain
 
 
 def _batch(z: FloatArray) -> FloatArray:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -16,6 +17,7 @@ from adt.gp_training.data import FloatArray, SideslipData, SideslipSamples, gath
 from adt.gp_training.exact import DTYPE, Hyper, exact_posterior, learn_hyperparameters
 from adt.gp_training.export import KernelData
 from adt.gp_training.kernel import se_ard
+from adt.gp_training.lag import lag_targets
 from adt.gp_training.selection import cover, k_center
 from adt.gp_training.settings import (
     PAPER_LENGTH_SCALE,
@@ -88,27 +90,41 @@ class SideslipGP:
         their mirror image when ``settings.mirror`` is set (the default)."""
         return self.fit_samples(gather(dataset, self.settings.labels))
 
-    def fit_arrays(self, z: ArrayLike, alpha: ArrayLike) -> SideslipGP:
-        """Fit on z (n, 3) [rad, rad/s, m/s] and alpha (n,) [rad] directly (one segment),
-        plus their mirror image when ``settings.mirror`` is set (the default)."""
+    def fit_arrays(self, z: ArrayLike, alpha: ArrayLike, t: ArrayLike | None = None
+                   ) -> SideslipGP:
+        """Fit on z (n, 3) [rad, rad/s, m/s] and alpha (n,) [rad] directly (one segment at
+        times ``t`` (n,) [s], needed with ``settings.sideslip_lag_s`` > 0), plus their
+        mirror image when ``settings.mirror`` is set (the default)."""
         zz = np.asarray(z, dtype=np.float64)
         a = np.asarray(alpha, dtype=np.float64)
         if zz.ndim != 2 or zz.shape[1] != 3 or a.shape != (zz.shape[0],):
             raise FitError(f"z must be (n, 3) and alpha (n,), got {zz.shape} and {a.shape}")
         n = a.shape[0]
+        if t is None and self.settings.sideslip_lag_s > 0.0:
+            raise FitError("a lagged sideslip model (sideslip_lag_s > 0) needs the times t")
+        tt = np.arange(n, dtype=float) if t is None else np.asarray(t, dtype=np.float64)
+        if tt.shape != (n,):
+            raise FitError(f"t must be (n,) like alpha, got {tt.shape}")
         return self.fit_samples(SideslipSamples(
-            z=zz, alpha=a, vy=None, t=np.arange(n, dtype=float), group=np.zeros(n, np.int64),
+            z=zz, alpha=a, vy=None, t=tt, group=np.zeros(n, np.int64),
             groups=("arrays/0",), label_source="arrays", dataset_ids=("arrays",),
         ))
 
     def fit_samples(self, samples: SideslipSamples) -> SideslipGP:
         """Fit on gathered samples (see :func:`adt.gp_training.data.gather`), and on their
-        mirror image too when ``settings.mirror`` is set."""
+        mirror image too when ``settings.mirror`` is set. With ``settings.sideslip_lag_s``
+        = T > 0 the fitted g is the static target alpha + T dalpha/dt (per segment)."""
         s = self.settings
         rng = np.random.default_rng(s.seed)
         if len(samples) < 3:
             raise FitError(f"need at least 3 rows to fit, got {len(samples)}")
         given = samples
+        if s.sideslip_lag_s > 0.0:
+            try:
+                target = lag_targets(samples.alpha, samples.t, samples.group, s.sideslip_lag_s)
+            except ValueError as exc:
+                raise FitError(str(exc)) from exc
+            samples = replace(samples, alpha=target)
         if s.mirror:
             samples = samples.mirrored()
         z, y = samples.z, samples.alpha
@@ -239,6 +255,7 @@ class SideslipGP:
             "dataset_ids": list(self.dataset_ids_),
             "inputs": ["phi [rad]", "omega [rad/s]", "vx [m/s]"],
             "output": "alpha [rad]",
+            "sideslip_lag_s": s.sideslip_lag_s,
             "length_scales_standardised": h.length_scales.tolist(),
             "length_scales_si": (h.length_scales * self.input_scale_).tolist(),
             "signal_std_deg": math.degrees(math.sqrt(h.signal_variance)),

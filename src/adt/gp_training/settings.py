@@ -99,6 +99,14 @@ class GpSettings(BaseModel):
         description="k-center runs on a random subsample of at most this many rows",
     )
     seed: int = Field(0, description="seed of the random subsampling and restarts")
+    sideslip_lag_s: float = Field(
+        0.3, ge=0.0, le=2.0,
+        description="T > 0 [s] (default 0.3): alpha follows g(phi, omega, vx) with a "
+        "first-order lag, alpha' = (g - alpha) / T; g is fitted to alpha + T dalpha/dt and "
+        "the controller and validation filter it. 0: alpha = g, the paper's static map. "
+        "The truck's sideslip trails the static map (its lateral and yaw dynamics): on "
+        "held-out haul-road driving 0.3 s fitted best of 0, 0.2 and 0.3 s",
+    )
     mirror: bool = Field(
         True,
         description="train on the data and its mirror image (the truck is left-right "

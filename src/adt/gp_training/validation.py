@@ -19,6 +19,7 @@ from pydantic import BaseModel, ConfigDict, computed_field
 from adt.controller.sideslip import SideslipRuntime
 from adt.errors import DatasetError
 from adt.gp_training.data import FloatArray, SideslipData, SideslipSamples, gather
+from adt.gp_training.lag import follow_lag_by_group
 from adt.gp_training.model import SideslipGP
 
 SMALL_ALPHA_DEG = 10.0  # the paper's "alpha < 10 deg" subset
@@ -179,6 +180,13 @@ def compute_metrics(
                    calibration_95=calib)
 
 
+def predicted_alpha(runtime: SideslipRuntime, samples: SideslipSamples, g: FloatArray
+                    ) -> FloatArray:
+    """The model's alpha (n,) [rad] on ``samples`` from its static map's values ``g``: g itself,
+    or for a lagged model the lag filter along each segment's rows, started at its first g."""
+    return follow_lag_by_group(g, samples.t, samples.group, runtime.lag_s)
+
+
 def predict_samples(
     model: SideslipGP | SideslipRuntime, z: FloatArray, max_std_rows: int = 20_000,
     chunk: int = 4096,
@@ -213,9 +221,13 @@ def validate_samples(
     """Metrics (and, with ``plot_dir``, the paper's Figs. 4-7 as PNG) of ``model`` on samples.
 
     ``train`` adds the training rows' errors to the box plot; the calibration uses at most
-    ``max_std_rows`` rows (see :func:`predict_samples`).
+    ``max_std_rows`` rows (see :func:`predict_samples`). A lagged model (``lag_s`` > 0) is
+    scored on its filtered prediction along each segment (:func:`predicted_alpha`); its std
+    is still the static map's.
     """
-    pred, std = predict_samples(model, samples.z, max_std_rows)
+    runtime = model.export().runtime() if isinstance(model, SideslipGP) else model
+    pred, std = predict_samples(runtime, samples.z, max_std_rows)
+    pred = predicted_alpha(runtime, samples, pred)
     vx = samples.z[:, 2]
     vy = lateral_velocity_truth(samples)
     zeros = np.zeros_like(pred)
@@ -225,8 +237,8 @@ def validate_samples(
 
         train_err = None
         if train is not None and len(train):
-            train_err = np.degrees(np.abs(
-                predict_samples(model, train.z, max_std_rows=0)[0] - train.alpha))
+            g_train = predict_samples(runtime, train.z, max_std_rows=0)[0]
+            train_err = np.degrees(np.abs(predicted_alpha(runtime, train, g_train) - train.alpha))
         plots = [str(p) for p in write_validation_plots(
             Path(plot_dir), samples.t, samples.alpha, pred, std, vx, vy, train_err)]
     return ValidationResult(

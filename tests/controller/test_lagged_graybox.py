@@ -1,0 +1,49 @@
+"""The gray-box prediction with a lagged sideslip model (alpha' = (g - alpha) / T)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from adt.controller.evaluate import evaluate
+from adt.controller.models import GrayBoxPrediction
+from adt.vehicle.tracks import Track
+
+
+def _points(n: int) -> np.ndarray:
+    x = np.zeros((n, 6))
+    x[:, 3] = np.linspace(0.1, 0.5, n)  # phi
+    x[:, 4] = 0.05
+    x[:, 5] = 4.5
+    return x
+
+
+def test_lagged_alpha_starts_at_the_measurement_and_follows_g(analytic_sideslip: object
+                                                               ) -> None:
+    x = _points(4)
+    tau = np.array([0.0, 0.1, 0.2, 8.0])
+    static = GrayBoxPrediction(analytic_sideslip)  # type: ignore[arg-type]
+    assert static.lag_s == 0.0 and not static.depends_on_tau
+    g = static.sideslip(x, tau)
+    lagged = GrayBoxPrediction(analytic_sideslip, lag_s=0.3)  # type: ignore[arg-type]
+    assert lagged.depends_on_tau
+    lagged.measure(x[0], 0.02)
+    ss = lagged.sideslip(x, tau)
+    assert ss.grad is not None and g.grad is not None
+    assert ss.alpha[0] == 0.02 and np.all(ss.grad[0] == 0.0)  # no time has passed yet
+    k = 1.0 - math.exp(-0.1 / 0.3)
+    assert math.isclose(ss.alpha[1], 0.02 + k * (g.alpha[1] - 0.02), rel_tol=1e-12)
+    np.testing.assert_allclose(ss.grad[1], k * g.grad[1], rtol=1e-12)
+    assert abs(ss.alpha[3] - g.alpha[3]) < 1e-9  # long after: the static map
+    # the static model ignores the measurement
+    static.measure(x[0], 0.02)
+    np.testing.assert_array_equal(static.sideslip(x, tau).alpha, g.alpha)
+
+
+def test_the_lag_comes_from_the_model(analytic_sideslip: object, s_track: Track) -> None:
+    analytic_sideslip.lag_s = 0.3  # type: ignore[attr-defined]
+    assert GrayBoxPrediction(analytic_sideslip).lag_s == 0.3  # type: ignore[arg-type]
+    result = evaluate(s_track, ["graybox"], sideslip_model=analytic_sideslip)  # type: ignore[arg-type]
+    m = result.metrics["graybox"]
+    assert m.completed and m.lat_err_max_m < 1.5 and m.fallback_steps == 0
