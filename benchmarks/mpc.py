@@ -304,6 +304,13 @@ def main(argv: list[str] | None = None) -> int:
         log = _closed("graybox", MpcSettings(), rt, "haul-road", duration)
         steps["graybox/trajectory/SideslipRuntime"] = {
             **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms)}
+        # the default model is lagged (alpha' = (g - alpha) / 0.3 s): the same GP, filtered
+        lagged = SideslipRuntime(arrays, {"format": KERNEL_FORMAT,
+                                          "format_version": KERNEL_FORMAT_VERSION,
+                                          "sideslip_lag_s": 0.3})
+        log = _closed("graybox", MpcSettings(), lagged, "haul-road", duration)
+        steps["graybox/trajectory/SideslipRuntime/lag"] = {
+            **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms)}
     except ImportError as exc:  # the runtime is another module's; the stand-in suffices
         steps["graybox/trajectory/SideslipRuntime"] = f"not available: {exc}"
     out["step"] = steps

@@ -8,6 +8,7 @@ import numpy as np
 
 from adt.controller.evaluate import evaluate
 from adt.controller.models import GrayBoxPrediction
+from adt.controller.sideslip import follow_lag
 from adt.vehicle.tracks import Track
 
 
@@ -47,3 +48,19 @@ def test_the_lag_comes_from_the_model(analytic_sideslip: object, s_track: Track)
     result = evaluate(s_track, ["graybox"], sideslip_model=analytic_sideslip)  # type: ignore[arg-type]
     m = result.metrics["graybox"]
     assert m.completed and m.lat_err_max_m < 1.5 and m.fallback_steps == 0
+
+
+def test_repeated_dead_time_points_give_the_same_as_one_query_each(analytic_sideslip: object
+                                                                   ) -> None:
+    x = np.vstack([np.repeat(_points(1), 4, axis=0), _points(5)])
+    x[:4, 3] = 0.9  # the measured state, outside the box (counted once per point)
+    tau = np.array([0.0, 0.1, 0.2, 0.3, 0.5, 0.8, 1.1, 1.4, 1.7])
+    lagged = GrayBoxPrediction(analytic_sideslip, lag_s=0.3)  # type: ignore[arg-type]
+    lagged.measure(x[0], -0.01)
+    ss = lagged.sideslip(x, tau)
+    static = GrayBoxPrediction(analytic_sideslip).sideslip(x, tau)  # type: ignore[arg-type]
+    assert static.grad is not None and ss.grad is not None
+    want, gain = follow_lag(static.alpha, np.diff(tau, prepend=0.0), 0.3, -0.01)
+    np.testing.assert_allclose(ss.alpha, want, rtol=1e-12)
+    np.testing.assert_allclose(ss.grad, static.grad * gain[:, None], rtol=1e-12)
+    assert ss.out_of_domain == static.out_of_domain == 4

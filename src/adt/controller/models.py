@@ -225,6 +225,24 @@ class GrayBoxPrediction:
     def sideslip(self, x: FloatArray, tau: FloatArray) -> Sideslip:
         """g (or the lagged alpha) and its gradient at points x (n, 6), ``tau`` (n,) [s]
         after the measurement (nondecreasing for a lagged model)."""
+        if not self.depends_on_tau:
+            return self._static(x)
+        # the dead-time points all repeat the measured state: query g once for them
+        z = x[:, 3:6]
+        same = int(np.argmin(np.all(z == z[0], axis=1))) or z.shape[0]
+        ss = self._static(x[same - 1:])
+        assert ss.grad is not None  # the static map always has a gradient
+        rows = np.maximum(np.arange(z.shape[0]) - (same - 1), 0)
+        g, grad = ss.alpha[rows], ss.grad[rows]
+        outside = None if ss.outside is None else ss.outside[rows]
+        n_out = ss.out_of_domain + (same - 1) * int(ss.outside[0] if ss.outside is not None
+                                                    else 0)
+        dt = np.diff(np.asarray(tau, dtype=float), prepend=0.0)
+        alpha, gain = follow_lag(g, dt, self.lag_s, self._alpha_meas)
+        return Sideslip(alpha, alpha, grad * gain[:, None], True, n_out, outside)
+
+    def _static(self, x: FloatArray) -> Sideslip:
+        """g and its gradient at points x (n, 6), clamped to the box."""
         z = np.ascontiguousarray(x[:, 3:6])
         clipped: BoolArray | None = None
         outside: BoolArray | None = None
@@ -250,10 +268,6 @@ class GrayBoxPrediction:
         grad = np.asarray(grad, dtype=float).reshape(-1, 3)
         if clipped is not None and n_out:
             grad = np.where(clipped, 0.0, grad)
-        if self.depends_on_tau:
-            dt = np.diff(np.asarray(tau, dtype=float), prepend=0.0)
-            alpha, gain = follow_lag(alpha, dt, self.lag_s, self._alpha_meas)
-            grad = grad * gain[:, None]
         return Sideslip(alpha, alpha, grad, True, n_out, outside)
 
 

@@ -48,6 +48,7 @@ KERNEL_FORMAT_VERSION = 1
 NPZ_NAME = "kernel.npz"
 JSON_NAME = "kernel.json"
 CACHED_ROWS = 256  # batches up to this size reuse preallocated work arrays
+LAG_CLOSED_FORM_ROWS = 256  # follow_lag without a loop up to this many points
 
 #: name -> number of dimensions ("n" rows must agree between support, weights, var_*).
 ARRAYS: dict[str, int] = {
@@ -280,6 +281,12 @@ def follow_lag(target: ArrayLike, dt: ArrayLike, lag_s: float, start: float
     if lag_s <= 0.0:
         return g.copy(), np.ones_like(g)
     gain = -np.expm1(-steps / lag_s)
+    s = np.cumsum(steps) / lag_s
+    if g.shape[0] <= LAG_CLOSED_FORM_ROWS and (s.size == 0 or s[-1] < 500.0):
+        # alpha_i = e^-s_i (start + sum_{j <= i} gain_j g_j e^s_j), s_i = t_i / lag_s: no
+        # Python loop for a horizon (e^500 is still far from overflowing)
+        e = np.exp(s)
+        return (float(start) + np.cumsum(gain * g * e)) / e, gain
     alpha = np.empty_like(g)
     a = float(start)
     for i, (gi, ki) in enumerate(zip(g.tolist(), gain.tolist(), strict=True)):
