@@ -63,7 +63,8 @@ def main() -> None:
                   f"{c['kinematic']['lat_err_mean_m']:.3f} m, kinematic-slip "
                   f"{c['kinematic-slip']['lat_err_max_m']:.2f} / "
                   f"{c['kinematic-slip']['lat_err_mean_m']:.3f} m")
-        lag_text = "" if a.sideslip_lag is None else f", --sideslip-lag {a.sideslip_lag:g}"
+        lag_text = (", the default --sideslip-lag" if a.sideslip_lag is None
+                    else f", --sideslip-lag {a.sideslip_lag:g}")
         print(f"\ngray-box, trained on {a.duration:g} s of haul-road, "
               f"--hyperparameters {a.hyperparameters}{lag_text}: max / mean |lateral error| [m] "
               "(ratio of the max to the kinematic MPC's)")
