@@ -104,8 +104,9 @@ class GpSettings(BaseModel):
         description="T > 0 [s] (default 0.3): alpha follows g(phi, omega, vx) with a "
         "first-order lag, alpha' = (g - alpha) / T; g is fitted to alpha + T dalpha/dt and "
         "the controller and validation filter it. 0: alpha = g, the paper's static map. "
-        "The truck's sideslip trails the static map (its lateral and yaw dynamics): on "
-        "held-out haul-road driving 0.3 s fitted best of 0, 0.2 and 0.3 s",
+        "The truck's sideslip trails the static map (its lateral and yaw dynamics): "
+        "held-out haul-road driving fits 0.3-0.4 s best, and 0.3 s gave the better closed "
+        "loop (README)",
     )
     mirror: bool = Field(
         True,
