@@ -42,6 +42,22 @@ def test_lagged_alpha_starts_at_the_measurement_and_follows_g(analytic_sideslip:
     np.testing.assert_array_equal(static.sideslip(x, tau).alpha, g.alpha)
 
 
+def test_no_points_and_no_dead_time_are_fine(analytic_sideslip: object) -> None:
+    lagged = GrayBoxPrediction(analytic_sideslip, lag_s=0.3)  # type: ignore[arg-type]
+    lagged.measure(_points(1)[0], 0.01)
+    empty = lagged.sideslip(np.zeros((0, 6)), np.zeros(0))
+    assert empty.alpha.shape == (0,) and empty.out_of_domain == 0
+    # a NaN first point does not make the others look like repeats of it
+    x = _points(3)
+    x[0, 3] = np.nan
+    tau = np.array([0.0, 0.3, 0.6])
+    ss = lagged.sideslip(x, tau)
+    static = GrayBoxPrediction(analytic_sideslip).sideslip(x, tau)  # type: ignore[arg-type]
+    assert ss.grad is not None and static.grad is not None
+    gain = follow_lag(np.zeros(3), np.diff(tau, prepend=0.0), 0.3, 0.0)[1]
+    np.testing.assert_allclose(ss.grad[1:], static.grad[1:] * gain[1:, None], rtol=1e-12)
+
+
 def test_the_lag_comes_from_the_model(analytic_sideslip: object, s_track: Track) -> None:
     analytic_sideslip.lag_s = 0.3  # type: ignore[attr-defined]
     assert GrayBoxPrediction(analytic_sideslip).lag_s == 0.3  # type: ignore[arg-type]

@@ -17,10 +17,15 @@ from adt.vehicle.tracks import load_track
 
 def test_follow_lag_is_the_exact_first_order_response() -> None:
     dt = np.full(50, 0.1)
-    alpha, gain = follow_lag(np.ones(50), dt, 0.3, start=-1.0)
     t = np.cumsum(dt)
+    alpha, gain = follow_lag(np.ones(50), dt, 0.3, start=-1.0)  # a step
     np.testing.assert_allclose(alpha, 1.0 - 2.0 * np.exp(-t / 0.3), atol=1e-12)
     np.testing.assert_allclose(gain, 1.0 - math.exp(-0.1 / 0.3))
+    # the closed form (short inputs) and the loop (long ones) agree
+    rng = np.random.default_rng(0)
+    g, d = rng.normal(size=300), rng.uniform(0.0, 0.2, 300)
+    np.testing.assert_allclose(follow_lag(g[:200], d[:200], 0.3, 0.1)[0],
+                               follow_lag(g, d, 0.3, 0.1)[0][:200], atol=1e-12)
     same, ones = follow_lag(np.arange(3.0), np.zeros(3), 0.0, start=5.0)
     np.testing.assert_array_equal(same, np.arange(3.0))
     np.testing.assert_array_equal(ones, 1.0)
@@ -72,6 +77,6 @@ def test_a_lagged_fit_needs_times_and_the_runtime_checks_the_lag() -> None:
         SideslipGP(GpSettings(sideslip_lag_s=0.3)).fit_arrays(z, -0.1 * z[:, 0])
     kd = SideslipGP(GpSettings(max_points=50, sideslip_lag_s=0.0)).fit_arrays(
         z, -0.1 * z[:, 0]).export()
-    for bad in (-0.1, "0.3", float("nan")):
+    for bad in (-0.1, "0.3", float("nan"), True):
         with pytest.raises(KernelDataError, match="sideslip_lag_s"):
             SideslipRuntime(kd.arrays, {**kd.full_metadata(), "sideslip_lag_s": bad})

@@ -194,10 +194,14 @@ class KinematicSlipPrediction:
 
 
 class GrayBoxPrediction:
-    """Eq. (6): alpha = g(phi, omega, vx) with its gradient, clamped to the model's box.
+    """Eq. (6): alpha = g(phi, omega, vx) with its gradient, clamped to the model's box; with
+    ``lag_s`` > 0 alpha' = (g - alpha) / lag_s instead, from the measured alpha.
 
     ``box`` (lo (3,), hi (3,)) is used when the model has no ``clamp`` of its own. The
-    gradient of a clamped coordinate is zero (the derivative of g(clamp(z))).
+    gradient of a clamped coordinate is zero (the derivative of g(clamp(z))). A lagged model
+    filters the points of one call in order from the measurement (tau = 0): when the MPC
+    queries the dead time and the horizon in two calls (operating-point linearisation, or the
+    first step without a plan), the horizon's filter restarts at the measurement.
     """
 
     name = "graybox"
@@ -225,11 +229,12 @@ class GrayBoxPrediction:
     def sideslip(self, x: FloatArray, tau: FloatArray) -> Sideslip:
         """g (or the lagged alpha) and its gradient at points x (n, 6), ``tau`` (n,) [s]
         after the measurement (nondecreasing for a lagged model)."""
-        if not self.depends_on_tau:
+        if not self.depends_on_tau or x.shape[0] == 0:
             return self._static(x)
         # the dead-time points all repeat the measured state: query g once for them
         z = x[:, 3:6]
-        same = int(np.argmin(np.all(z == z[0], axis=1))) or z.shape[0]
+        equal = np.all(z == z[0], axis=1)  # all False when row 0 has a NaN
+        same = z.shape[0] if equal.all() else max(int(np.argmin(equal)), 1)
         ss = self._static(x[same - 1:])
         assert ss.grad is not None  # the static map always has a gradient
         rows = np.maximum(np.arange(z.shape[0]) - (same - 1), 0)

@@ -142,7 +142,8 @@ class LtvMpc:
     # -- the call ----------------------------------------------------------------------
     def step(self, t: float, x: FloatArray, alpha: float, x_ref: FloatArray) -> MpcStep:
         """One MPC call at time ``t`` [s] for the measured state x (6,), measured sideslip
-        ``alpha`` [rad] (used by kinematic-slip only) and reference x_ref (N, 6) at
+        ``alpha`` [rad] (used by kinematic-slip and a lagged gray-box model) and reference
+        x_ref (N, 6) at
         :meth:`horizon_times`. Sends (records) and returns the command."""
         t_start = time.perf_counter()
         c_start = time.thread_time()

@@ -32,8 +32,9 @@ def lag_targets(alpha: FloatArray, t: FloatArray, group: NDArray[np.int64], lag_
         if idx.shape[0] < 2:
             continue
         tt = t[idx]
-        if np.any(np.diff(tt) <= 0.0):
-            raise ValueError("lag_targets: times must increase within a segment")
+        if not np.all(np.diff(tt) > 0.0):
+            raise ValueError("a lagged sideslip model needs finite times that increase within "
+                             "each segment (or use --sideslip-lag 0)")
         out[idx] = alpha[idx] + lag_s * np.gradient(alpha[idx], tt)
     return out
 
