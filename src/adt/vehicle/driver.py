@@ -114,7 +114,7 @@ class PurePursuitDriver:
         self.track = track
         self.params = params
         self.settings = settings or DriverSettings()
-        self.variation = variation or DriverVariation()
+        self.variation = variation or STEADY
         self.s = 0.0
         self._s_pred = 0.0
         rng = np.random.default_rng([seed, 0xD81E])
