@@ -285,7 +285,7 @@ def main(argv: list[str] | None = None) -> int:
         steps[f"kinematic/{lin}"] = {**_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms),
                                      "qp": _stats(log.qp_ms)}
     try:
-        from adt.controller.sideslip import (
+        from adt.sideslip import (
             KERNEL_FORMAT,
             KERNEL_FORMAT_VERSION,
             SideslipRuntime,

@@ -36,7 +36,7 @@ class _Block:
             raise ImportError("torch blocked")
 sys.meta_path.insert(0, _Block())
 import numpy as np
-from adt.controller.sideslip import SideslipRuntime
+from adt.sideslip import SideslipRuntime
 from adt.controller.evaluate import evaluate
 from adt.vehicle.tracks import load_track
 from adt.controller.settings import ClosedLoopSettings

@@ -7,7 +7,7 @@ import numpy as np
 from adt.controller.models import GrayBoxPrediction
 from adt.controller.mpc import LtvMpc
 from adt.controller.settings import MpcSettings
-from adt.controller.sideslip import KERNEL_FORMAT, KERNEL_FORMAT_VERSION, SideslipRuntime
+from adt.sideslip import KERNEL_FORMAT, KERNEL_FORMAT_VERSION, SideslipRuntime
 from adt.vehicle.params import KinematicParams
 
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from adt.controller.evaluate import evaluate
 from adt.controller.models import GrayBoxPrediction
-from adt.controller.sideslip import follow_lag
+from adt.sideslip import follow_lag
 from adt.vehicle.tracks import Track
 
 

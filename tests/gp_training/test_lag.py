@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from adt.controller.sideslip import SideslipRuntime, follow_lag
 from adt.errors import FitError, KernelDataError
 from adt.gp_training import GpSettings, SideslipGP
 from adt.gp_training.lag import follow_lag_by_group, lag_targets
+from adt.sideslip import SideslipRuntime, follow_lag
 from adt.vehicle.recording import simulate_drive
 from adt.vehicle.tracks import load_track
 

@@ -136,8 +136,8 @@ def first_line(doc: str | None) -> str:
 
 def load_sideslip_model(ws: Workspace, ref: str) -> tuple[str, Any]:
     """(version name, sha256-verified numpy runtime) of a registered model; no torch."""
-    from adt.controller.sideslip import SideslipRuntime
     from adt.registry import Registry
+    from adt.sideslip import SideslipRuntime
 
     reg = Registry(ws.registry, create=False)
     name = reg.resolve(ref).name

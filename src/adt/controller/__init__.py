@@ -1,11 +1,10 @@
-"""adt.controller: the sideslip runtime (numpy), the LTV-MPC with OSQP, closed-loop
-evaluation on the dynamic truck, and reports. Never imports torch."""
+"""adt.controller: prediction models, the LTV-MPC with OSQP, closed-loop evaluation on the
+dynamic truck, and reports. Never imports torch or ``adt.gp_training``."""
 
 from adt.controller.evaluate import CONTROLLERS, EvaluationResult, evaluate
 from adt.controller.mpc import LtvMpc
 from adt.controller.report import write_report
 from adt.controller.settings import ClosedLoopSettings, MpcSettings
-from adt.controller.sideslip import SideslipRuntime
 
 __all__ = [
     "CONTROLLERS",
@@ -13,7 +12,6 @@ __all__ = [
     "EvaluationResult",
     "LtvMpc",
     "MpcSettings",
-    "SideslipRuntime",
     "evaluate",
     "write_report",
 ]

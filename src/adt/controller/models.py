@@ -64,7 +64,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from adt.controller.settings import MpcSettings, SlipHold
-from adt.controller.sideslip import follow_lag
+from adt.sideslip import follow_lag
 from adt.vehicle.kinematic import slip_jacobians, slip_rhs
 from adt.vehicle.params import KinematicParams
 

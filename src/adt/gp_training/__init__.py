@@ -2,7 +2,7 @@
 
 Data selection (k-center cover), exact GP (torch, float64) and sparse SGPR, paper or learned
 hyperparameters, validation metrics and plots, kernel-data export for the numpy runtime in
-``adt.controller.sideslip``.
+``adt.sideslip``.
 """
 
 from adt.gp_training.data import ArrayDataset, SideslipData, SideslipSamples, gather

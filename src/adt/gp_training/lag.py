@@ -1,7 +1,7 @@
 """Labels for a lagged sideslip model: the static target a first-order lag follows.
 
 If alpha' = (g - alpha) / T, then g = alpha + T dalpha/dt: fitting g to that target and
-filtering its predictions (:func:`adt.controller.sideslip.follow_lag`) models a sideslip that
+filtering its predictions (:func:`adt.sideslip.follow_lag`) models a sideslip that
 trails the static map by T seconds.
 """
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from adt.controller.sideslip import follow_lag
+from adt.sideslip import follow_lag
 
 FloatArray = NDArray[np.float64]
 

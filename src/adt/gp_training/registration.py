@@ -5,11 +5,11 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from adt.controller.sideslip import SideslipRuntime
 from adt.gp_training.settings import GpSettings
 from adt.gp_training.train import TrainResult
 from adt.gp_training.validation import ValidationResult
 from adt.registry import ModelMetadata, ModelVersion, Registry
+from adt.sideslip import SideslipRuntime
 
 
 def headline_metrics(result: ValidationResult) -> dict[str, float | None]:

@@ -9,7 +9,6 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from adt.controller.sideslip import SideslipRuntime
 from adt.errors import ConfigError, ModelNotFoundError
 from adt.gp_training.data import SideslipData, SideslipSamples, gather
 from adt.gp_training.model import SideslipGP
@@ -18,6 +17,7 @@ from adt.gp_training.settings import GpSettings
 from adt.gp_training.train import TrainResult
 from adt.gp_training.validation import split_rows, validate_samples
 from adt.registry import ModelVersion, Registry
+from adt.sideslip import SideslipRuntime
 from adt.vehicle.params import VehicleParams
 
 

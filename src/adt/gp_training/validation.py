@@ -16,11 +16,11 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, computed_field
 
-from adt.controller.sideslip import SideslipRuntime
 from adt.errors import DatasetError
 from adt.gp_training.data import FloatArray, SideslipData, SideslipSamples, gather
 from adt.gp_training.lag import follow_lag_by_group
 from adt.gp_training.model import SideslipGP
+from adt.sideslip import SideslipRuntime
 
 SMALL_ALPHA_DEG = 10.0  # the paper's "alpha < 10 deg" subset
 VY_MIN = 0.3  # [m/s]: v_y error percentages only where |v_y| >= 0.3 m/s (the paper's rule)

@@ -4,16 +4,14 @@ from __future__ import annotations
 
 import io
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
 
-from adt.controller.sideslip import SideslipRuntime
 from adt.errors import KernelDataError
 from adt.gp_training import GpSettings, SideslipGP
 from adt.gp_training.synthetic import synthetic_dataset
+from adt.sideslip import SideslipRuntime
 
 
 @pytest.fixture(scope="module", params=[("exact", "learn"), ("sparse", "learn"),
@@ -69,7 +67,7 @@ def test_gradient_matches_central_differences(fitted: SideslipGP) -> None:
 
 
 def test_work_arrays_are_reused_safely(fitted: SideslipGP) -> None:
-    from adt.controller.sideslip import CACHED_ROWS
+    from adt.sideslip.runtime import CACHED_ROWS
 
     rt = fitted.export().runtime()
     z = _points(rt, CACHED_ROWS + 10, seed=2)
@@ -136,9 +134,3 @@ def test_rejects_bad_kernel_data(fitted: SideslipGP) -> None:
         SideslipRuntime.from_bytes(pickled, files["kernel.json"])
     with pytest.raises(KernelDataError, match="JSON"):
         SideslipRuntime.from_bytes(files["kernel.npz"], b"{")
-
-
-def test_runtime_does_not_import_torch() -> None:
-    code = ("import sys, adt.controller.sideslip; "
-            "sys.exit(int('torch' in sys.modules or 'adt.gp_training' in sys.modules))")
-    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0

@@ -1,36 +1,24 @@
 """The sideslip runtime: GP mean, variance and gradient from kernel data, numpy only.
 
-This module runs on the truck's computer: it imports neither torch nor ``adt.gp_training``
-and defines the kernel-data format that ``gp_training`` writes.
+This is what runs on the truck's computer. The kernel data's format is
+:mod:`adt.sideslip.kernel_format`.
 
-Kernel data: ``kernel.npz`` (loaded with ``allow_pickle=False``) with
-
-==================  =========  ====================================================
-name                shape      meaning
-==================  =========  ====================================================
-support             (n, 3)     support / inducing points (phi [rad], omega [rad/s], vx [m/s])
-weights             (n,)       alpha_w = (K + s^2 I)^-1 (y - m) (or the SGPR equivalent)
-mean                ()         constant prior mean m [rad]
-length_scales       (3,)       ARD length scales, in standardised input units
-signal_variance     ()         sigma_F^2 [rad^2]
-noise_variance      ()         s^2 [rad^2]
-input_offset        (3,)       standardisation: z_std = (z - input_offset) / input_scale
-input_scale         (3,)
-var_neg             (p, n)     latent variance = sigma_F^2 - |var_neg k|^2 + |var_pos k|^2
-var_pos             (q, n)     (exact GP: var_neg = L^-1, q = 0; SGPR: Lu^-1, LB^-1 Lu^-1)
-box_min, box_max    (3,)       the training inputs' range
-==================  =========  ====================================================
-
-plus ``kernel.json`` with at least ``format`` and ``format_version``, and optionally
-``sideslip_lag_s``: with a lag T > 0 [s] the model is alpha' = (g(phi, omega, vx) - alpha) / T
-(the sideslip follows the static map g with a first-order lag, see :func:`follow_lag`);
-without it (or 0) alpha = g, the paper's static map.
+>>> import numpy as np
+>>> from adt.sideslip import SideslipRuntime
+>>> arrays = {"support": np.zeros((1, 3)), "weights": np.array([0.05]), "mean": np.array(0.0),
+...           "length_scales": np.ones(3), "signal_variance": np.array(1.0),
+...           "noise_variance": np.array(1e-3), "input_offset": np.zeros(3),
+...           "input_scale": np.ones(3), "var_neg": np.eye(1), "var_pos": np.zeros((0, 1)),
+...           "box_min": -np.ones(3), "box_max": np.ones(3)}
+>>> rt = SideslipRuntime(arrays, {"format": "adt.sideslip-kernel", "format_version": 1})
+>>> round(float(rt.mean([0.0, 0.0, 0.0])), 3)  # alpha [rad] at phi = omega = vx = 0
+0.05
+>>> rt.mean([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]).shape
+(2,)
 """
 
 from __future__ import annotations
 
-import io
-import json
 import math
 from collections.abc import Mapping
 from pathlib import Path
@@ -40,52 +28,23 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from adt.errors import KernelDataError
+from adt.sideslip.kernel_format import (
+    ARRAYS,
+    JSON_NAME,
+    NPZ_NAME,
+    check_arrays,
+    check_metadata,
+    decode,
+)
 
 FloatArray = NDArray[np.float64]
 
-KERNEL_FORMAT = "adt.sideslip-kernel"
-KERNEL_FORMAT_VERSION = 1
-NPZ_NAME = "kernel.npz"
-JSON_NAME = "kernel.json"
 CACHED_ROWS = 256  # batches up to this size reuse preallocated work arrays
-LAG_CLOSED_FORM_ROWS = 256  # follow_lag without a loop up to this many points
-
-#: name -> number of dimensions ("n" rows must agree between support, weights, var_*).
-ARRAYS: dict[str, int] = {
-    "support": 2, "weights": 1, "mean": 0, "length_scales": 1, "signal_variance": 0,
-    "noise_variance": 0, "input_offset": 1, "input_scale": 1, "var_neg": 2, "var_pos": 2,
-    "box_min": 1, "box_max": 1,
-}
 
 
 class _Registry(Protocol):
     def resolve(self, ref: str) -> Any: ...
     def read(self, version: Any, name: str) -> bytes: ...
-
-
-def _check(arrays: Mapping[str, np.ndarray], where: str) -> None:
-    missing = sorted(set(ARRAYS) - set(arrays))
-    if missing:
-        raise KernelDataError(f"{where}: missing array(s) {', '.join(missing)}")
-    for name, ndim in ARRAYS.items():
-        a = arrays[name]
-        if a.ndim != ndim or not np.all(np.isfinite(a)):
-            raise KernelDataError(f"{where}: '{name}' must be a finite {ndim}-d array, "
-                                  f"got shape {a.shape}")
-    n = arrays["support"].shape[0]
-    shapes_ok = (
-        arrays["support"].shape[1] == 3 and arrays["weights"].shape == (n,)
-        and arrays["var_neg"].shape[1] == n and arrays["var_pos"].shape[1] == n
-        and all(arrays[k].shape == (3,) for k in
-                ("length_scales", "input_offset", "input_scale", "box_min", "box_max"))
-    )
-    if not shapes_ok:
-        raise KernelDataError(
-            f"{where}: inconsistent shapes " +
-            ", ".join(f"{k}={arrays[k].shape}" for k in ARRAYS)
-        )
-    if np.any(arrays["length_scales"] <= 0) or np.any(arrays["input_scale"] <= 0):
-        raise KernelDataError(f"{where}: length scales and input scales must be > 0")
 
 
 class SideslipRuntime:
@@ -98,21 +57,11 @@ class SideslipRuntime:
 
     def __init__(self, arrays: Mapping[str, np.ndarray], metadata: Mapping[str, Any]) -> None:
         a = {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items() if k in ARRAYS}
-        _check(a, "kernel data")
-        fmt = metadata.get("format")
-        ver = metadata.get("format_version")
-        if fmt != KERNEL_FORMAT or not isinstance(ver, int) or ver > KERNEL_FORMAT_VERSION:
-            raise KernelDataError(
-                f"kernel.json: format {fmt!r} version {ver!r} is not "
-                f"{KERNEL_FORMAT!r} <= {KERNEL_FORMAT_VERSION}"
-            )
-        self.metadata: dict[str, Any] = dict(metadata)
-        lag = metadata.get("sideslip_lag_s", 0.0)
-        if (isinstance(lag, bool) or not isinstance(lag, int | float)
-                or not math.isfinite(lag) or lag < 0.0):
-            raise KernelDataError(f"kernel.json: sideslip_lag_s must be a number >= 0, got {lag!r}")
-        self.lag_s = float(lag)
+        check_arrays(a)
+        self.lag_s = check_metadata(metadata)
         """the sideslip's lag behind g [s] (0: alpha = g, the paper's static map)"""
+        self.metadata: dict[str, Any] = dict(metadata)
+        """``kernel.json`` as loaded"""
         self.support: FloatArray = a["support"]
         self.prior_mean = float(a["mean"])
         self.signal_variance = float(a["signal_variance"])
@@ -149,17 +98,7 @@ class SideslipRuntime:
     @classmethod
     def from_bytes(cls, npz: bytes, meta: bytes) -> SideslipRuntime:
         """From the bytes of ``kernel.npz`` and ``kernel.json``."""
-        try:
-            with np.load(io.BytesIO(npz), allow_pickle=False) as f:
-                arrays = {k: f[k] for k in f.files}
-        except (ValueError, OSError, EOFError) as exc:
-            raise KernelDataError(f"{NPZ_NAME}: not a readable npz file ({exc})") from exc
-        try:
-            metadata = json.loads(meta.decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise KernelDataError(f"{JSON_NAME}: not valid JSON ({exc})") from exc
-        if not isinstance(metadata, dict):
-            raise KernelDataError(f"{JSON_NAME}: must hold a JSON object")
+        arrays, metadata = decode(npz, meta)
         return cls(arrays, metadata)
 
     @classmethod
@@ -266,40 +205,6 @@ class SideslipRuntime:
         zz = np.asarray(z, dtype=np.float64)
         zc = np.clip(zz, self.box[0], self.box[1])
         return zc, np.asarray(np.any(zc != zz, axis=-1))
-
-
-def follow_lag(target: ArrayLike, dt: ArrayLike, lag_s: float, start: float
-               ) -> tuple[FloatArray, FloatArray]:
-    """alpha (n,) [rad] of alpha' = (target - alpha) / lag_s, exact for a target held at its
-    end value over each step (zero-order hold): alpha_i = alpha_{i-1} + gain_i (target_i -
-    alpha_{i-1}), gain_i = 1 - exp(-dt_i / lag_s), from alpha = ``start`` [rad] before the
-    first step. ``dt`` (n,) [s] >= 0 are the steps before each point; returns (alpha, gain)
-    (gain: d alpha_i / d target_i). lag_s = 0: alpha = target.
-
-    The hold takes each step's end value, which leads a ramping target by dt / 2: the
-    effective lag is shorter than lag_s (0.25 s at 0.1 s steps, 0.175 s at the MPC's 0.3 s
-    for lag_s = 0.3 s). The default lag was chosen with this discretisation; the exact
-    first-order-hold version of 0.3 s closed the loop worse (haul-road, seed 0: 0.71 m
-    against 0.59 m)."""
-    g = np.asarray(target, dtype=np.float64).reshape(-1)
-    steps = np.asarray(dt, dtype=np.float64).reshape(-1)
-    if steps.shape != g.shape or not np.all(steps >= 0.0):
-        raise ValueError("dt must be (n,) finite and >= 0 like target")
-    if lag_s <= 0.0:
-        return g.copy(), np.ones_like(g)
-    gain = -np.expm1(-steps / lag_s)
-    s = np.cumsum(steps) / lag_s
-    if g.shape[0] <= LAG_CLOSED_FORM_ROWS and (s.size == 0 or s[-1] < 500.0):
-        # alpha_i = e^-s_i (start + sum_{j <= i} gain_j g_j e^s_j), s_i = t_i / lag_s: no
-        # Python loop for a horizon (e^500 is still far from overflowing)
-        e = np.exp(s)
-        return (float(start) + np.cumsum(gain * g * e)) / e, gain
-    alpha = np.empty_like(g)
-    a = float(start)
-    for i, (gi, ki) in enumerate(zip(g.tolist(), gain.tolist(), strict=True)):
-        a += ki * (gi - a)
-        alpha[i] = a
-    return alpha, gain
 
 
 def _batch(z: FloatArray) -> FloatArray:

@@ -1,0 +1,179 @@
+"""The kernel-data format: ``kernel.npz`` (plain float arrays) plus ``kernel.json``.
+
+One module for the writer (``gp_training``'s export) and the reader (the runtime). Arrays:
+
+==================  =========  ====================================================
+name                shape      meaning
+==================  =========  ====================================================
+support             (n, 3)     support / inducing points (phi [rad], omega [rad/s], vx [m/s])
+weights             (n,)       alpha_w = (K + s^2 I)^-1 (y - m) (or the SGPR equivalent)
+mean                ()         constant prior mean m [rad]
+length_scales       (3,)       ARD length scales, in standardised input units
+signal_variance     ()         sigma_F^2 [rad^2]
+noise_variance      ()         s^2 [rad^2]
+input_offset        (3,)       standardisation: z_std = (z - input_offset) / input_scale
+input_scale         (3,)
+var_neg             (p, n)     latent variance = sigma_F^2 - |var_neg k|^2 + |var_pos k|^2
+var_pos             (q, n)     (exact GP: var_neg = L^-1, q = 0; SGPR: Lu^-1, LB^-1 Lu^-1)
+box_min, box_max    (3,)       the training inputs' range
+==================  =========  ====================================================
+
+``kernel.json`` holds at least ``format`` and ``format_version``, and optionally
+``sideslip_lag_s`` [s] (see :mod:`adt.sideslip.lag`). The reader checks every declared shape
+and dtype before it decompresses anything, so a crafted file cannot make it allocate more
+than :data:`MAX_ELEMENTS` numbers; it never unpickles.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import zipfile
+from collections.abc import Mapping
+from typing import Any
+
+import numpy as np
+
+from adt.errors import KernelDataError
+
+KERNEL_FORMAT = "adt.sideslip-kernel"
+KERNEL_FORMAT_VERSION = 1
+NPZ_NAME = "kernel.npz"
+JSON_NAME = "kernel.json"
+MAX_ELEMENTS = 50_000_000
+"""The most numbers all arrays together may declare (400 MB of float64; an exact GP on
+5000 points needs 25 M)."""
+
+#: name -> number of dimensions ("n" rows must agree between support, weights, var_*).
+ARRAYS: dict[str, int] = {
+    "support": 2, "weights": 1, "mean": 0, "length_scales": 1, "signal_variance": 0,
+    "noise_variance": 0, "input_offset": 1, "input_scale": 1, "var_neg": 2, "var_pos": 2,
+    "box_min": 1, "box_max": 1,
+}
+
+
+def check_arrays(arrays: Mapping[str, np.ndarray], where: str = "kernel data") -> None:
+    """Raise :class:`KernelDataError` unless ``arrays`` are complete, finite, of consistent
+    shapes and non-degenerate hyperparameters (sigma_F^2 > 0, s^2 >= 0, scales > 0)."""
+    missing = sorted(set(ARRAYS) - set(arrays))
+    if missing:
+        raise KernelDataError(f"{where}: missing array(s) {', '.join(missing)}")
+    for name, ndim in ARRAYS.items():
+        a = arrays[name]
+        if a.ndim != ndim or not np.all(np.isfinite(a)):
+            raise KernelDataError(f"{where}: '{name}' must be a finite {ndim}-d array, "
+                                  f"got shape {a.shape}")
+    _check_shapes({k: arrays[k].shape for k in ARRAYS}, where)
+    if np.any(arrays["length_scales"] <= 0) or np.any(arrays["input_scale"] <= 0):
+        raise KernelDataError(f"{where}: length scales and input scales must be > 0")
+    if not float(arrays["signal_variance"]) > 0.0 or not float(arrays["noise_variance"]) >= 0.0:
+        raise KernelDataError(f"{where}: signal variance must be > 0 and noise variance >= 0, "
+                              f"got {float(arrays['signal_variance'])!r} and "
+                              f"{float(arrays['noise_variance'])!r}")
+
+
+def _check_shapes(shapes: Mapping[str, tuple[int, ...]], where: str) -> None:
+    for name, ndim in ARRAYS.items():
+        if len(shapes[name]) != ndim:
+            raise KernelDataError(f"{where}: '{name}' must be a {ndim}-d array, "
+                                  f"got shape {shapes[name]}")
+    n = shapes["support"][0]
+    ok = (
+        n > 0 and shapes["support"][1] == 3 and shapes["weights"] == (n,)
+        and shapes["var_neg"][1] == n and shapes["var_pos"][1] == n
+        and all(shapes[k] == (3,) for k in
+                ("length_scales", "input_offset", "input_scale", "box_min", "box_max"))
+    )
+    if not ok:
+        raise KernelDataError(f"{where}: inconsistent shapes "
+                              + ", ".join(f"{k}={shapes[k]}" for k in ARRAYS))
+
+
+def check_metadata(metadata: Mapping[str, Any]) -> float:
+    """Check ``kernel.json``'s header; returns its sideslip lag [s] (0 when absent)."""
+    fmt = metadata.get("format")
+    ver = metadata.get("format_version")
+    if (fmt != KERNEL_FORMAT or isinstance(ver, bool) or not isinstance(ver, int)
+            or ver > KERNEL_FORMAT_VERSION):
+        raise KernelDataError(f"{JSON_NAME}: format {fmt!r} version {ver!r} is not "
+                              f"{KERNEL_FORMAT!r} <= {KERNEL_FORMAT_VERSION}")
+    lag = metadata.get("sideslip_lag_s", 0.0)
+    if (isinstance(lag, bool) or not isinstance(lag, int | float)
+            or not math.isfinite(lag) or lag < 0.0):
+        raise KernelDataError(f"{JSON_NAME}: sideslip_lag_s must be a number >= 0, got {lag!r}")
+    return float(lag)
+
+
+def with_header(metadata: Mapping[str, Any]) -> dict[str, Any]:
+    """``metadata`` with the format header first (what the writer stores)."""
+    return {"format": KERNEL_FORMAT, "format_version": KERNEL_FORMAT_VERSION,
+            **{k: v for k, v in metadata.items() if k not in ("format", "format_version")}}
+
+
+def encode(arrays: Mapping[str, np.ndarray], metadata: Mapping[str, Any]) -> dict[str, bytes]:
+    """``{'kernel.npz': ..., 'kernel.json': ...}`` for checked arrays and JSON metadata."""
+    floats = {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items() if k in ARRAYS}
+    check_arrays(floats)
+    full = with_header(metadata)
+    check_metadata(full)
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **floats)  # type: ignore[arg-type]
+    meta = json.dumps(full, indent=2, allow_nan=False) + "\n"
+    return {NPZ_NAME: buf.getvalue(), JSON_NAME: meta.encode("utf-8")}
+
+
+def decode(npz: bytes, meta: bytes) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """(arrays, metadata) from the bytes of ``kernel.npz`` and ``kernel.json``, checked."""
+    try:
+        metadata = json.loads(meta.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise KernelDataError(f"{JSON_NAME}: not valid JSON ({exc})") from exc
+    if not isinstance(metadata, dict):
+        raise KernelDataError(f"{JSON_NAME}: must hold a JSON object")
+    check_metadata(metadata)
+    arrays = _read_npz(npz)
+    check_arrays(arrays)
+    return arrays, metadata
+
+
+def _read_npz(npz: bytes) -> dict[str, np.ndarray]:
+    try:
+        with zipfile.ZipFile(io.BytesIO(npz)) as zf:
+            members = {info.filename.removesuffix(".npy"): info for info in zf.infolist()
+                       if info.filename.removesuffix(".npy") in ARRAYS}
+            missing = sorted(set(ARRAYS) - set(members))
+            if missing:
+                raise KernelDataError(f"{NPZ_NAME}: missing array(s) {', '.join(missing)}")
+            shapes = {}
+            for name, info in members.items():
+                with zf.open(info) as f:
+                    shapes[name] = _npy_shape(f, name)
+            _check_shapes(shapes, NPZ_NAME)
+            total = sum(math.prod(s) for s in shapes.values())
+            if total > MAX_ELEMENTS:
+                raise KernelDataError(f"{NPZ_NAME}: declares {total} numbers, more than the "
+                                      f"{MAX_ELEMENTS} a sideslip model may hold")
+            arrays = {}
+            for name, info in members.items():
+                with zf.open(info) as f:
+                    arrays[name] = np.lib.format.read_array(f, allow_pickle=False)
+    except KernelDataError:
+        raise
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
+        raise KernelDataError(f"{NPZ_NAME}: not a readable npz file ({exc})") from exc
+    return {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items()}
+
+
+def _npy_shape(f: Any, name: str) -> tuple[int, ...]:
+    """The shape an .npy member declares; refuses anything but a plain real-number dtype."""
+    version = np.lib.format.read_magic(f)
+    if version == (1, 0):
+        shape, _, dtype = np.lib.format.read_array_header_1_0(f)
+    elif version == (2, 0):
+        shape, _, dtype = np.lib.format.read_array_header_2_0(f)
+    else:
+        raise KernelDataError(f"{NPZ_NAME}: '{name}' has .npy version {version}")
+    if dtype.kind not in "fiu" or dtype.hasobject:
+        raise KernelDataError(f"{NPZ_NAME}: '{name}' must hold real numbers, got dtype {dtype}")
+    return tuple(int(d) for d in shape)
