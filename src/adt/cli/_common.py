@@ -142,3 +142,10 @@ def load_sideslip_model(ws: Workspace, ref: str) -> tuple[str, Any]:
     reg = Registry(ws.registry, create=False)
     name = reg.resolve(ref).name
     return name, SideslipRuntime.from_registry(reg, name)
+
+
+def site_vehicle_params(site: str, ws: Workspace) -> Any:
+    """Vehicle and ground parameters of a site (``<home>/sites/<site>.toml`` or built in)."""
+    from adt.pipeline.site import load_site
+
+    return load_site(site, ws.home / "sites").vehicle_params()

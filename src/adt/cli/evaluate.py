@@ -14,12 +14,12 @@ from adt.cli._common import (
     emit_json,
     load_sideslip_model,
     settings_from,
+    site_vehicle_params,
     stderr,
     stdout,
     track_stem,
 )
 from adt.cli._common import first_line as _first_line
-from adt.cli.simulate import site_vehicle_params
 from adt.errors import ConfigError
 from adt.vehicle.tracks import load_track
 
@@ -74,7 +74,7 @@ def evaluate_command(
     if "graybox" in names and model is None:
         raise ConfigError("--model is needed for the graybox controller "
                           "(or leave graybox out of --controllers)")
-    params = site_vehicle_params(site, home)
+    params = site_vehicle_params(site, ws)
     trk = load_track(track, seed=seed, length=(duration or 600.0) * 5.5 + 100.0)
     version_name, runtime = load_sideslip_model(ws, model) if model else (None, None)
     mpc = settings_from(

@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from adt.cli import _gp_options as gp
 from adt.cli._common import (
     Workspace,
     emit_json,
@@ -39,15 +40,11 @@ def retrain_command(
     track: Annotated[str, typer.Option(help="the site's track for the closed-loop check")]
     = "haul-road",
     laps: Annotated[float, typer.Option(help="laps of the closed-loop check", min=0.05)] = 1.0,
-    hyperparameters: Annotated[str, typer.Option(help="paper | learn")] = "paper",
-    method: Annotated[str, typer.Option(help="exact | sparse")] = "exact",
-    max_points: Annotated[int, typer.Option(help="support points of the exact GP")] = 2000,
-    labels: Annotated[str | None, typer.Option(help="truth | ekf")] = None,
-    sideslip_lag: Annotated[
-        float | None,
-        typer.Option(help="seconds the sideslip trails g(phi, omega, vx); 0: the paper's "
-                     "static map (default: GpSettings' default)", min=0.0, max=2.0),
-    ] = None,
+    hyperparameters: gp.Hyperparameters = None,
+    method: gp.Method = None,
+    max_points: gp.MaxPoints = None,
+    labels: gp.Labels = None,
+    sideslip_lag: gp.SideslipLag = None,
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     registry: Annotated[Path | None, typer.Option(help="registry folder")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
@@ -55,18 +52,18 @@ def retrain_command(
 ) -> None:
     """Train a candidate on a site's data, compare it with the site's model (held-out
     alpha error and closed-loop lateral error), register it, promote it only if better."""
-    from adt.gp_training.retrain import incumbent_for, retrain, site_alias
     from adt.gp_training.settings import GpSettings
     from adt.pipeline.site import load_site
     from adt.registry import Registry, validate_alias
     from adt.vehicle.tracks import load_track
+    from adt.workflows.retrain import incumbent_for, retrain, site_alias
 
     ws = Workspace.resolve(home, registry)
     validate_alias(site_alias(site))
     cfg = load_site(site, ws.home / "sites")
     settings = settings_from(
         GpSettings, hyperparameters=hyperparameters, method=method, max_points=max_points,
-        labels=labels, **({} if sideslip_lag is None else {"sideslip_lag_s": sideslip_lag}))
+        labels=labels, sideslip_lag_s=sideslip_lag)
     datasets = resolve_datasets(data, ws.home)
     reg = Registry(ws.registry)
     parent = []

@@ -10,9 +10,15 @@ from typing import Annotated
 import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
-from adt.cli._common import Workspace, check_output_file, emit_json, stderr, stdout
+from adt.cli._common import (
+    Workspace,
+    check_output_file,
+    emit_json,
+    site_vehicle_params,
+    stderr,
+    stdout,
+)
 from adt.cli._common import first_line as _first_line
-from adt.vehicle.params import VehicleParams
 
 _EXAMPLE = """
 Example:
@@ -63,7 +69,7 @@ def simulate(
     check_output_file(out)
     if can_log is not None:
         check_output_file(can_log, (".blf", ".asc", ".log", ".trc", ".csv"))
-    params = site_vehicle_params(site, home)
+    params = site_vehicle_params(site, Workspace.resolve(home))
     length = duration * _TRACK_SPEED_MAX + 100.0
     trk = load_track(track, seed=seed, length=length)
     t0 = time.perf_counter()
@@ -104,13 +110,6 @@ def simulate(
             + (f"; {can_log}: {frames} frames" if can_log else "")
             + f"), {duration:g} s on {trk.name}: max |alpha| {payload['alpha_max_deg']:.2f} deg"
         )
-
-
-def site_vehicle_params(site: str, home: Path | None = None) -> VehicleParams:
-    """Vehicle and ground parameters of a site (``<home>/sites/<site>.toml`` or built in)."""
-    from adt.pipeline.site import load_site
-
-    return load_site(site, Workspace.resolve(home).home / "sites").vehicle_params()
 
 
 def register(app: typer.Typer) -> None:

@@ -10,6 +10,7 @@ from typing import Annotated
 
 import typer
 
+from adt.cli import _gp_options as gp
 from adt.cli._common import (
     Workspace,
     emit_json,
@@ -29,17 +30,11 @@ Example:
 
 def train(
     data: Annotated[list[str], typer.Option("--data", help="dataset folder or id (repeat)")],
-    hyperparameters: Annotated[str, typer.Option(help="paper | learn")] = "paper",
-    method: Annotated[str, typer.Option(help="exact | sparse")] = "exact",
-    max_points: Annotated[int, typer.Option(help="support points of the exact GP")] = 2000,
-    labels: Annotated[
-        str | None, typer.Option(help="truth | ekf (default: truth where the data has it)")
-    ] = None,
-    sideslip_lag: Annotated[
-        float | None,
-        typer.Option(help="seconds the sideslip trails g(phi, omega, vx); 0: the paper's "
-                     "static map (default: GpSettings' default)", min=0.0, max=2.0),
-    ] = None,
+    hyperparameters: gp.Hyperparameters = None,
+    method: gp.Method = None,
+    max_points: gp.MaxPoints = None,
+    labels: gp.Labels = None,
+    sideslip_lag: gp.SideslipLag = None,
     validate_on: Annotated[
         list[str] | None, typer.Option("--validate-on", help="validate on these datasets")
     ] = None,
@@ -51,18 +46,16 @@ def train(
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress output")] = False,
 ) -> None:
     """Fit alpha = g(phi, omega, vx), validate on held-out segments, register a version."""
-    from adt.gp_training.registration import headline_metrics, register_trained
     from adt.gp_training.settings import GpSettings
-    from adt.gp_training.train import train_model
     from adt.registry import Registry, validate_alias
+    from adt.workflows.registration import train_and_register
 
     ws = Workspace.resolve(home, registry)
     if alias is not None:
         validate_alias(alias)
     settings = settings_from(
         GpSettings, hyperparameters=hyperparameters, method=method, max_points=max_points,
-        labels=labels,
-        **({} if sideslip_lag is None else {"sideslip_lag_s": sideslip_lag}),
+        labels=labels, sideslip_lag_s=sideslip_lag,
     )
     datasets = resolve_datasets(data, ws.home)
     held_out = resolve_datasets(validate_on, ws.home) if validate_on else None
@@ -70,18 +63,12 @@ def train(
     plots = ws.home / "runs" / f"train-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
     status = stderr.status("fitting the sideslip GP") if not (quiet or json_out) else nullcontext()
     with status:
-        result = train_model(datasets, settings, validate_on=held_out, plot_dir=plots)
-    version = register_trained(
-        reg, result, settings, [d.id for d in datasets], site=site,
-        extra={"validated_on": [d.id for d in held_out] if held_out else "held-out segments",
-               "plots": result.test_metrics.plots},
-    )
-    if alias:
-        reg.set_alias(version.name, alias)
-    metrics = headline_metrics(result.test_metrics)
+        version, result = train_and_register(reg, datasets, settings, validate_on=held_out,
+                                             plot_dir=plots, alias=alias, site=site)
+    metrics = result.test_metrics.headline()
     if json_out:
         emit_json({"version": version.name, "alias": alias, "metrics": metrics,
-                   "train_metrics": headline_metrics(result.train_metrics),
+                   "train_metrics": result.train_metrics.headline(),
                    "labels": result.test_metrics.label_source,
                    "plots": result.test_metrics.plots})
         return

@@ -34,7 +34,6 @@ def validate(
     quiet: Annotated[bool, typer.Option("--quiet", help="no table")] = False,
 ) -> None:
     """Alpha and lateral-velocity errors of a model on a dataset, beside alpha = 0."""
-    from adt.gp_training.registration import headline_metrics
     from adt.gp_training.validation import validate_model
 
     ws = Workspace.resolve(home, registry)
@@ -42,7 +41,7 @@ def validate(
     version_name, runtime = load_sideslip_model(ws, model)
     plot_dir = out or ws.home / "runs" / f"validate-{version_name}"
     result = validate_model(runtime, datasets, labels=labels, plot_dir=plot_dir)
-    metrics = headline_metrics(result)
+    metrics = result.headline()
     if json_out:
         emit_json({"model": version_name, "datasets": [d.id for d in datasets],
                    "labels": result.label_source, "rows": result.n_rows, **metrics,

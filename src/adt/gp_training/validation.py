@@ -82,6 +82,24 @@ class ValidationResult(BaseModel):
     zero: Metrics
     plots: list[str] = []
 
+    def headline(self) -> dict[str, float | None]:
+        """The flat metric dict (degrees and percent as the keys say); a metric with no rows
+        to compute it on (e.g. no |v_y| >= 0.3 m/s) is None."""
+        m = self.model
+        out = {
+            "alpha_mae_deg": m.alpha.mean_deg,
+            "alpha_median_deg": m.alpha.median_deg,
+            "alpha_p95_deg": m.alpha.p95_deg,
+            "alpha_max_deg": m.alpha.max_deg,
+            "alpha_small_mae_deg": m.alpha_small.mean_deg,
+            "vy_err_mean_pct": m.vy.err_mean_pct,
+            "vy_err_max_pct": m.vy.err_max_pct,
+            "calibration_95": m.calibration_95,
+            "zero_alpha_mae_deg": self.zero.alpha.mean_deg,
+            "zero_vy_err_mean_pct": self.zero.vy.err_mean_pct,
+        }
+        return {k: None if v is None else float(v) for k, v in out.items()}
+
     @computed_field  # type: ignore[prop-decorator]
     @property
     def alpha_mae_deg(self) -> float | None:

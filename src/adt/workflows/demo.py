@@ -34,7 +34,6 @@ def run_demo(
     """Run the chain under ``root``; ``say`` gets one line per step."""
     from adt.controller.evaluate import evaluate
     from adt.controller.report import write_report
-    from adt.gp_training.registration import headline_metrics, register_trained
     from adt.gp_training.settings import GpSettings
     from adt.gp_training.train import train_model
     from adt.gp_training.validation import validate_model
@@ -45,6 +44,7 @@ def run_demo(
     from adt.registry import Registry
     from adt.vehicle.recording import simulate_drive
     from adt.vehicle.tracks import load_track
+    from adt.workflows.registration import register_trained
 
     if haul_seconds < 60.0 or test_seconds < 20.0:
         raise ConfigError("the demo needs at least 60 s of haul-road and 20 s of test driving")
@@ -84,7 +84,7 @@ def run_demo(
     }
     return DemoResult(
         version=version.name, report=report,
-        open_loop={"haul-road held-out": headline_metrics(trained.test_metrics),
-                   "test": headline_metrics(val)},
+        open_loop={"haul-road held-out": trained.test_metrics.headline(),
+                   "test": val.headline()},
         controllers=controllers,
     )

@@ -9,16 +9,18 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
+from adt.controller.evaluate import evaluate
+from adt.controller.settings import ClosedLoopSettings
 from adt.errors import ConfigError, ModelNotFoundError
 from adt.gp_training.data import SideslipData, SideslipSamples, gather
 from adt.gp_training.model import SideslipGP
-from adt.gp_training.registration import headline_metrics, load_runtime, register_trained
 from adt.gp_training.settings import GpSettings
 from adt.gp_training.train import TrainResult
 from adt.gp_training.validation import split_rows, validate_samples
 from adt.registry import ModelVersion, Registry
 from adt.sideslip import SideslipRuntime
 from adt.vehicle.params import VehicleParams
+from adt.workflows.registration import register_trained
 
 
 class ClosedLoopScore(BaseModel):
@@ -66,9 +68,6 @@ def closed_loop_score(
     runtime: SideslipRuntime, track: Any, params: VehicleParams, laps: float
 ) -> ClosedLoopScore:
     """Run the gray-box MPC with ``runtime`` on ``track`` (truth feedback)."""
-    from adt.controller.evaluate import evaluate
-    from adt.controller.settings import ClosedLoopSettings
-
     res = evaluate(track, ["graybox"], sideslip_model=runtime, plant_params=params,
                    closed_loop=ClosedLoopSettings(laps=laps))
     m = res.metrics["graybox"]
@@ -137,15 +136,15 @@ def retrain(
     result = TrainResult(model, model.export(), validate_samples(model, train), cand_open, split)
     cand_closed = closed_loop_score(result.kernel.runtime(), track, params, laps)
     metrics: dict[str, Any] = {
-        "candidate": {**headline_metrics(cand_open), **cand_closed.model_dump()},
+        "candidate": {**cand_open.headline(), **cand_closed.model_dump()},
     }
     if incumbent is None:
         promoted, reason = True, "no incumbent for this site: the first model is promoted"
     else:
-        _, inc_runtime = load_runtime(registry, incumbent.name)
+        inc_runtime = SideslipRuntime.from_registry(registry, incumbent.name)
         inc_open = validate_samples(inc_runtime, test)
         inc_closed = closed_loop_score(inc_runtime, track, params, laps)
-        metrics["incumbent"] = {**headline_metrics(inc_open), **inc_closed.model_dump()}
+        metrics["incumbent"] = {**inc_open.headline(), **inc_closed.model_dump()}
         c_mae, i_mae = cand_open.alpha_mae_deg, inc_open.alpha_mae_deg
         open_ok = c_mae is not None and i_mae is not None and _better(c_mae, i_mae, margin_pct)
         closed_ok = cand_closed.completed and _better(

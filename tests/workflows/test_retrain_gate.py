@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from adt.gp_training.retrain import _better, change_text
+from adt.workflows.retrain import _better, change_text
 
 
 def test_change_is_relative_and_signed() -> None:

@@ -1,0 +1,68 @@
+"""Put a trained sideslip model into the registry with its settings, data and metrics."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from adt.gp_training.data import SideslipData
+from adt.gp_training.settings import GpSettings
+from adt.gp_training.train import TrainResult, train_model
+from adt.registry import ModelMetadata, ModelVersion, Registry
+
+
+def register_trained(
+    registry: Registry,
+    result: TrainResult,
+    settings: GpSettings,
+    dataset_ids: Sequence[str],
+    *,
+    site: str | None = None,
+    parent_version: int | None = None,
+    extra: dict[str, Any] | None = None,
+) -> ModelVersion:
+    """Register the kernel data of ``result`` with its settings, data and metrics."""
+    files = result.kernel.to_bytes()
+    h = result.model.hyper_
+    meta = ModelMetadata(
+        dataset_ids=list(dataset_ids),
+        site=site,
+        method=settings.method,
+        hyperparameters={
+            "preset": settings.hyperparameters,
+            "length_scales_standardised": [float(a) for a in h.length_scales],
+            "signal_variance": float(h.signal_variance),
+            "noise_variance": float(h.noise_variance),
+        },
+        labels=result.test_metrics.label_source,
+        validation_metrics={
+            k: v for k, v in result.test_metrics.headline().items() if v is not None
+        },
+        parent_version=parent_version,
+        extra={"settings": settings.model_dump(), **(extra or {})},
+    )
+    return registry.register(files, meta)
+
+
+def train_and_register(
+    registry: Registry,
+    data: Sequence[SideslipData],
+    settings: GpSettings,
+    *,
+    validate_on: Sequence[SideslipData] | None = None,
+    plot_dir: Path | None = None,
+    alias: str | None = None,
+    site: str | None = None,
+) -> tuple[ModelVersion, TrainResult]:
+    """Fit and validate on ``data`` (or on ``validate_on``), register the model and point
+    ``alias`` at it: what ``adt train`` does."""
+    result = train_model(list(data), settings, validate_on=validate_on, plot_dir=plot_dir)
+    version = register_trained(
+        registry, result, settings, [d.id for d in data], site=site,
+        extra={"validated_on": [d.id for d in validate_on] if validate_on
+               else "held-out segments", "plots": result.test_metrics.plots},
+    )
+    if alias:
+        registry.set_alias(version.name, alias)
+    return version, result
