@@ -25,6 +25,7 @@ import osqp
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from adt.controller.osqp_native import native_solver
 from adt.controller.settings import MpcSettings
 
 FloatArray = NDArray[np.float64]
@@ -112,10 +113,7 @@ class TrackingQp:
         )
         if float(self._solver.constant("OSQP_INFTY")) != _OSQP_INF:  # pragma: no cover
             raise RuntimeError("unexpected OSQP_INFTY")
-        # the compiled solver: the per-step calls go to it directly (the Python wrapper's
-        # update and solve cost ~0.1 ms per step in argument checks and result objects;
-        # nothing here uses its derivative cache)
-        self._ext: Any = self._solver._solver
+        self._ext = native_solver(self._solver)  # per-step calls skip the wrapper
         self._Ax = np.ascontiguousarray(self._A.data, dtype=np.float64)
         self._A.data = self._Ax  # constraint_matrix shows the last update's values
         self._q = q

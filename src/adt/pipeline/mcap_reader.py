@@ -1,6 +1,6 @@
 """MCAP adapter: the site's topics and fields as SI time series.
 
-Reads sequentially with mcap's non-seeking :class:`~mcap.stream_reader.StreamReader` (chunks
+Reads sequentially with mcap's non-seeking reader (:mod:`adt.pipeline.mcap_stream`; chunks
 emitted whole and parsed here, so only wanted channels are decoded), so a truncated file
 yields what it holds up to the cut plus a warning. JSON channels are decoded a chunk at a
 time with one ``json.loads``; ROS 2 CDR channels through mcap-ros2-support's decoder factory.
@@ -12,7 +12,7 @@ import json
 import math
 import struct
 import zlib
-from collections.abc import Callable, Iterable
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
@@ -22,11 +22,11 @@ import numpy as np
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, Message, Metadata, Schema
-from mcap.stream_reader import StreamReader
 from numpy.typing import NDArray
 
 from adt.errors import InputFileError, SignalMissingError
 from adt.pipeline._mcap_kernel import join_json, walk_records
+from adt.pipeline.mcap_stream import mcap_records
 from adt.pipeline.signals import ReadCounts, Series, SourceSignals, to_si
 from adt.pipeline.site import SiteConfig
 
@@ -42,9 +42,6 @@ FloatArray = NDArray[np.float64]
 
 _MAGIC = b"\x89MCAP0\r\n"
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x03, 0x04, 0x05
-_MSG_HEAD = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
-_LEN = struct.Struct("<Q")
-_OP_MESSAGE_INDEX = 0x07
 _TRUTH_FIELDS = ("x1", "y1", "psi1", "phi", "omega", "vx", "vy", "alpha", "yaw_rate")
 RECORDING_METADATA = "adt.recording"
 
@@ -260,9 +257,6 @@ class _Collector:
         for name in w.fields:
             w.values.setdefault(name, []).append(_extract(msgs, name))
 
-    def _wanted_ids(self) -> set[int]:
-        return {cid for cid, ch in self.channels.items() if ch.wanted is not None}
-
     def unwanted(self, cid: int, n: int) -> None:
         """``n`` messages of a channel nobody asked for (or not declared yet)."""
         self.counts.read += n
@@ -319,21 +313,6 @@ def _topics_for(site: SiteConfig) -> dict[str, list[str]]:
     return topics
 
 
-class _Reader(StreamReader):
-    """mcap's non-seeking reader, skipping message-index records unparsed (we never seek,
-    and parsing their entries in Python costs as much as the messages)."""
-
-    def _read_record(self, opcode: int, length: int) -> Any:
-        if opcode == _OP_MESSAGE_INDEX:
-            self._stream.read(length)
-            return None
-        return super()._read_record(opcode, length)
-
-
-def _records(stream: Any) -> Iterable[Any]:
-    return _Reader(stream, emit_chunks=True, validate_crcs=False).records
-
-
 def read_mcap(path: str | Path, site: SiteConfig) -> SourceSignals:
     """Read the site's MCAP quantities from ``path``.
 
@@ -361,7 +340,7 @@ def read_mcap(path: str | Path, site: SiteConfig) -> SourceSignals:
 
 
 def _pump(col: _Collector, fh: Any, p: str) -> None:
-    it = iter(_records(fh))
+    it = iter(mcap_records(fh))
     while True:
         try:
             rec = next(it)
