@@ -3,8 +3,8 @@
 Readers are adapters at the edge (:mod:`~adt.pipeline.mcap_reader`,
 :mod:`~adt.pipeline.can_source` over :mod:`adt.pipeline.can`); the site map
 (:mod:`~adt.pipeline.site`) says which field is which quantity; cleaning
-(:mod:`~adt.pipeline.segments`, :mod:`~adt.pipeline.ekf`, :mod:`~adt.pipeline.smoother`,
-:mod:`~adt.pipeline.estimate`) never sees a file; :mod:`~adt.pipeline.dataset` writes and
+(:mod:`~adt.pipeline.segments`, :mod:`~adt.pipeline.estimate`, with the EKF and RTS
+smoother of :mod:`adt.estimation`) never sees a file; :mod:`~adt.pipeline.dataset` writes and
 loads the result; :func:`~adt.pipeline.ingest.ingest` runs it all.
 
 Public names are loaded on first use, so importing one submodule stays cheap.
@@ -20,15 +20,12 @@ _EXPORTS = {
     "DatasetMetadata": "adt.pipeline.dataset",
     "load_dataset": "adt.pipeline.dataset",
     "write_dataset": "adt.pipeline.dataset",
-    "EkfSettings": "adt.pipeline.site",
     "SiteConfig": "adt.pipeline.site",
     "load_site": "adt.pipeline.site",
     "load_site_file": "adt.pipeline.site",
     "read_mcap": "adt.pipeline.mcap_reader",
     "read_can_source": "adt.pipeline.can_source",
     "estimate": "adt.pipeline.estimate",
-    "run_ekf": "adt.pipeline.ekf",
-    "rts_smooth": "adt.pipeline.smoother",
     "ingest": "adt.pipeline.ingest",
     "ingest_file": "adt.pipeline.ingest",
     "FileTask": "adt.pipeline.ingest",

@@ -11,13 +11,13 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from adt.pipeline.ekf import SENSORS, Measurements, run_ekf
-from adt.pipeline.ekf_model import PSI, STATE_NAMES
+from adt.estimation.filter import Measurements, run_ekf
+from adt.estimation.models import PSI, SENSORS, STATE_NAMES
+from adt.estimation.smoother import rts_smooth
 from adt.pipeline.geodetic import to_local_en
 from adt.pipeline.segments import find_segments
 from adt.pipeline.signals import Series, SourceSignals
 from adt.pipeline.site import Origin, SiteConfig
-from adt.pipeline.smoother import rts_smooth
 from adt.vehicle.params import KinematicParams
 
 FloatArray = NDArray[np.float64]

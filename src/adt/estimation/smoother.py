@@ -8,7 +8,7 @@ k-1, as the filter used it) the backward pass is::
     Ps[k] = P_post[k] + C_k (Ps[k+1] - P_prior[k+1]) C_k^T
 
 The gains are computed batched (``np.linalg.solve`` over blocks of steps, never ``inv``);
-the recursion itself is compiled (:func:`adt.pipeline._ekf_kernel.rts_recursion`).
+the recursion itself is compiled (:func:`adt.estimation.kernel.rts_recursion`).
 """
 
 from __future__ import annotations
@@ -18,9 +18,9 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
-from adt.pipeline._ekf_kernel import rts_model, rts_recursion
-from adt.pipeline.ekf import EkfTrace
-from adt.pipeline.ekf_model import NS, transition
+from adt.estimation.filter import EkfTrace
+from adt.estimation.kernel import rts_model, rts_recursion
+from adt.estimation.models import NS, transition
 from adt.vehicle.params import KinematicParams
 
 FloatArray = NDArray[np.float64]
@@ -66,7 +66,6 @@ def rts_backward(
 
 def rts_smooth(p: KinematicParams, tr: EkfTrace) -> tuple[FloatArray, FloatArray]:
     """Smoothed states (n, 7) and standard deviations (n, 7) of an EKF trace, SI."""
-
     if tr.P_prior is None:  # the fast backend: priors recomputed in the compiled pass
         n = tr.t.shape[0]
         xs = np.empty((n, NS))

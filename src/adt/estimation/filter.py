@@ -1,13 +1,13 @@
 """Extended Kalman filter over one segment: asynchronous updates, chi-square gating.
 
 Every distinct measurement time is one filter step: predict from the previous step (one
-Euler step of :mod:`adt.pipeline.ekf_model`, ``F = I + A dt``, ``Q = diag(q) dt``), record
+Euler step of :mod:`adt.estimation.models`, ``F = I + A dt``, ``Q = diag(q) dt``), record
 the prior, apply each measurement taken at that time (sensors at their own rates), record
-the posterior. The stored steps are what :func:`adt.pipeline.smoother.rts_smooth` needs.
+the posterior. The stored steps are what :func:`adt.estimation.smoother.rts_smooth` needs.
 
-Two backends compute the same equations:
+Three backends compute the same equations:
 
-* ``fast`` (default): the loop compiled with numba (:mod:`adt.pipeline._ekf_kernel`),
+* ``fast`` (default): the loop compiled with numba (:mod:`adt.estimation.kernel`),
   sensor-specific updates (unit H rows, 2x2 innovations inverted in closed form). This is
   the hot path of ``adt ingest``: filterpy's per-call overhead (tens of microseconds per
   predict/update, ``deepcopy(z)`` on every update) alone would exceed the time budget.
@@ -15,6 +15,8 @@ Two backends compute the same equations:
   column ``z`` (m, 1) and ``R`` (m, m), ``predict``/``update`` called separately (never its
   ``predict_update``, whose recorded prior is wrong), priors recorded here. About 5x slower
   (per-call overhead, Joseph form); the tests check that both agree.
+* ``numpy``: the online filter (:class:`adt.estimation.online.OnlineEkf`, the python
+  reference of the kernel's equations) stepped over the events; slowest, for tests.
 """
 
 from __future__ import annotations
@@ -26,27 +28,33 @@ from dataclasses import dataclass, field
 import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 from numpy.typing import NDArray
-from scipy.stats import chi2
 
-from adt.pipeline._ekf_kernel import ekf_loop
-from adt.pipeline.ekf_model import (
+from adt.estimation.equations import gates
+from adt.estimation.kernel import ekf_loop
+from adt.estimation.models import (
+    DIRECT_STATE,
+    GNSS_POSITION,
+    GNSS_VELOCITY,
+    HEADING,
     NS,
-    PHI,
     PSI,
-    VX,
+    SENSOR_DIM,
+    SENSORS,
+    YAW_RATE,
     gnss_position_model,
     gnss_velocity_model,
+    initial_covariance,
+    measurement_variances,
     process_jacobian,
+    process_noise,
     process_rhs,
 )
-from adt.pipeline.site import EkfSettings
+from adt.estimation.online import OnlineEkf
+from adt.estimation.settings import EkfSettings
 from adt.vehicle.params import KinematicParams
 
 FloatArray = NDArray[np.float64]
 
-SENSORS = ("yaw_rate", "articulation", "wheel_speed", "heading", "gnss_position",
-           "gnss_velocity")
-_YAW, _ART, _WHEEL, _HDG, _POS, _VEL = range(6)
 _TWO_PI = 2.0 * math.pi
 
 
@@ -119,18 +127,12 @@ def initial_state(m: Measurements) -> FloatArray:
                      float(m.articulation[1][0]), 0.0, float(m.wheel_speed[1][0]), 0.0])
 
 
-def _noise(st: EkfSettings) -> tuple[FloatArray, FloatArray]:
-    q = np.array([st.q_position, st.q_position, st.q_psi, st.q_phi, st.q_omega, st.q_vx,
-                  st.q_alpha])
-    r = np.array([st.yaw_rate_std, st.articulation_std, st.wheel_speed_std, st.heading_std,
-                  st.gnss_position_std, st.gnss_velocity_std]) ** 2
-    return q, r
-
-
 def run_ekf(p: KinematicParams, m: Measurements, settings: EkfSettings) -> EkfTrace:
-    """Filter one segment with the backend ``settings.backend`` names."""
+    """Filter one segment (SI, times relative to ``m.t0``) with ``settings.backend``."""
     if settings.backend == "filterpy":
         return _run_filterpy(p, m, settings)
+    if settings.backend == "numpy":
+        return _run_numpy(p, m, settings)
     return _run_fast(p, m, settings)
 
 
@@ -143,19 +145,47 @@ def _run_fast(p: KinematicParams, m: Measurements, st: EkfSettings) -> EkfTrace:
     xs_prior = np.empty((n_steps, NS))
     xs_post = np.empty((n_steps, NS))
     ps_post = np.empty((n_steps, NS, NS))
-    q, r = _noise(st)
+    q, r = process_noise(st), measurement_variances(st)
     updates = np.zeros(6, dtype=np.int64)
     outliers = np.zeros(6, dtype=np.int64)
     if n_steps:
         ekf_loop(
-            t_ev, c_ev, v_ev, initial_state(m), np.diag(np.asarray(st.initial_std) ** 2), q, r,
-            float(chi2.ppf(st.gate_probability, 1)), float(chi2.ppf(st.gate_probability, 2)),
-            p.l1, p.l2, m.lever_arm[0], m.lever_arm[1], st.max_consecutive_outliers,
+            t_ev, c_ev, v_ev, initial_state(m), initial_covariance(st), q, r, *gates(st), p.l1,
+            p.l2, m.lever_arm[0], m.lever_arm[1], st.max_consecutive_outliers,
             xs_prior, xs_post, ps_post, updates, outliers,
         )
     return EkfTrace(m.t0, t_steps, xs_prior, None, xs_post, ps_post, q,
                     dict(zip(SENSORS, updates.tolist(), strict=True)),
                     dict(zip(SENSORS, outliers.tolist(), strict=True)))
+
+
+def _run_numpy(p: KinematicParams, m: Measurements, st: EkfSettings) -> EkfTrace:
+    t_ev, c_ev, v_ev = _events(m)
+    ekf = OnlineEkf(p, st, m.lever_arm, initial_state(m))
+    out_t: list[float] = []
+    xp: list[FloatArray] = []
+    pp: list[FloatArray] = []
+    xq: list[FloatArray] = []
+    pq: list[FloatArray] = []
+    for j in range(t_ev.shape[0]):
+        t, code = float(t_ev[j]), int(c_ev[j])
+        if not out_t or t > out_t[-1]:
+            if out_t:
+                xq.append(ekf.x.copy())
+                pq.append(ekf.P.copy())
+                ekf.predict(t - out_t[-1])
+            out_t.append(t)
+            xp.append(ekf.x.copy())
+            pp.append(ekf.P.copy())
+        ekf.fuse_code(code, v_ev[j, :SENSOR_DIM[code]])
+    if out_t:
+        xq.append(ekf.x.copy())
+        pq.append(ekf.P.copy())
+    return EkfTrace(
+        m.t0, np.array(out_t), np.array(xp).reshape(-1, NS), np.array(pp).reshape(-1, NS, NS),
+        np.array(xq).reshape(-1, NS), np.array(pq).reshape(-1, NS, NS), process_noise(st),
+        dict(ekf.updates), dict(ekf.outliers),
+    )
 
 
 MeasFn = Callable[[FloatArray], FloatArray]
@@ -171,21 +201,21 @@ def _filterpy_model(
     p: KinematicParams, code: int, lever: tuple[float, float], yaw_rate: float
 ) -> tuple[MeasFn, MeasFn, Callable[[FloatArray, FloatArray], FloatArray]]:
     """(Hx, HJacobian, residual) for sensor ``code``; state and results are columns."""
-    if code == _POS:
+    if code == GNSS_POSITION:
         return (lambda xc: gnss_position_model(xc[:, 0], lever)[0][:, None],
                 lambda xc: gnss_position_model(xc[:, 0], lever)[1], np.subtract)
-    if code == _VEL:
+    if code == GNSS_VELOCITY:
         r = np.float64(yaw_rate)
         return (lambda xc: gnss_velocity_model(xc[:, 0], lever, r)[0][:, None],
                 lambda xc: gnss_velocity_model(xc[:, 0], lever, r)[1], np.subtract)
-    if code == _YAW:
+    if code == YAW_RATE:
         return (lambda xc: process_rhs(p, xc[:, 0])[PSI:PSI + 1, None],
                 lambda xc: process_jacobian(p, xc[:, 0])[PSI:PSI + 1, :], np.subtract)
-    i = {_ART: PHI, _WHEEL: VX, _HDG: PSI}[code]
+    i = DIRECT_STATE[code]
     hrow = np.zeros((1, NS))
     hrow[0, i] = 1.0
     return (lambda xc: xc[i:i + 1, :], lambda xc: hrow,
-            _wrap_residual if code == _HDG else np.subtract)
+            _wrap_residual if code == HEADING else np.subtract)
 
 
 class _FilterpyEkf(ExtendedKalmanFilter):
@@ -205,11 +235,12 @@ class _FilterpyEkf(ExtendedKalmanFilter):
 
 def _run_filterpy(p: KinematicParams, m: Measurements, st: EkfSettings) -> EkfTrace:
     t_ev, c_ev, v_ev = _events(m)
-    q, r = _noise(st)
-    gates = {1: float(chi2.ppf(st.gate_probability, 1)), 2: float(chi2.ppf(st.gate_probability, 2))}
+    q, r = process_noise(st), measurement_variances(st)
+    g1, g2 = gates(st)
+    gate = {1: g1, 2: g2}
     ekf = _FilterpyEkf(p)
     ekf.x = initial_state(m)[:, None]
-    ekf.P = np.diag(np.asarray(st.initial_std) ** 2)
+    ekf.P = initial_covariance(st)
     out_t: list[float] = []
     xp: list[FloatArray] = []
     pp: list[FloatArray] = []
@@ -232,9 +263,9 @@ def _run_filterpy(p: KinematicParams, m: Measurements, st: EkfSettings) -> EkfTr
             out_t.append(t)
             xp.append(ekf.x[:, 0].copy())  # the prior, recorded here (not by filterpy)
             pp.append(ekf.P.copy())
-        if code == _YAW:
+        if code == YAW_RATE:
             last_r = float(v_ev[j, 0])
-        dim = 2 if code in (_POS, _VEL) else 1
+        dim = SENSOR_DIM[code]
         zc = v_ev[j, :dim].reshape(dim, 1)  # always a column: a 1-D z broadcasts silently
         R = np.eye(dim) * r[code]
         hx, hj, resid = _filterpy_model(p, code, m.lever_arm, last_r)
@@ -242,7 +273,7 @@ def _run_filterpy(p: KinematicParams, m: Measurements, st: EkfSettings) -> EkfTr
         y = resid(zc, hx(ekf.x))
         S = H @ ekf.P @ H.T + R
         d2 = float((y.T @ np.linalg.solve(S, y))[0, 0])
-        if d2 > gates[dim] and streak[code] < st.max_consecutive_outliers:
+        if d2 > gate[dim] and streak[code] < st.max_consecutive_outliers:
             outliers[code] += 1
             streak[code] += 1
             continue

@@ -1,9 +1,12 @@
-"""The compiled inner loop of the ``fast`` EKF backend (numba), and of the RTS recursion.
+"""The compiled twins (numba): the ``fast`` EKF backend's loop, and the RTS recursion.
 
-Same equations as the filterpy backend in :mod:`adt.pipeline.ekf` (tested to agree): one
-Euler step per distinct measurement time (``F = I + A dt``, ``Q = diag(q) dt``), then each
-measurement at that time as its own update, chi-square gated. Sensor codes: 0 yaw rate,
-1 articulation, 2 wheel speed, 3 heading, 4 GNSS position (2-D), 5 GNSS velocity (2-D).
+Same equations as :mod:`adt.estimation.equations` (:func:`predict_into` and
+:func:`update1` / :func:`update2` are tested equal to ``predict`` and ``gated_update``) and
+as the filterpy backend of :mod:`adt.estimation.filter`: one Euler step per distinct
+measurement time (``F = I + A dt``, ``Q = diag(q) dt``), then each measurement at that time
+as its own update, chi-square gated. Sensor codes as :data:`adt.estimation.models.SENSORS`:
+0 yaw rate, 1 articulation, 2 wheel speed, 3 heading, 4 GNSS position (2-D), 5 GNSS
+velocity (2-D).
 """
 
 from __future__ import annotations
@@ -28,10 +31,10 @@ def _symmetrize(P: FloatArray) -> None:  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True)
-def _transition_into(
+def transition_into(
     x: FloatArray, dt: float, l1: float, l2: float, F: FloatArray
 ) -> None:  # pragma: no cover - compiled
-    """F = I + A(x) dt of the 7-state process (see :func:`adt.pipeline.ekf_model.transition`)."""
+    """F = I + A(x) dt of the 7-state process (see :func:`adt.estimation.models.transition`)."""
     psi, phi, om, vx, al = x[2], x[3], x[4], x[5], x[6]
     den = l2 + l1 * math.cos(phi)
     ch, sh = math.cos(psi + al), math.sin(psi + al)
@@ -73,6 +76,23 @@ def _predict_cov(
     _symmetrize(out)
     for i in range(_NS):
         out[i, i] += q[i] * dt
+
+
+@numba.njit(cache=True)
+def predict_into(
+    x: FloatArray, P: FloatArray, q: FloatArray, dt: float, l1: float, l2: float,
+    F: FloatArray, tmp: FloatArray,
+) -> None:  # pragma: no cover - compiled; tested against equations.predict
+    """One Euler step of ``dt`` [s] of x (7,) and P (7, 7) in place; F, tmp (7, 7) scratch."""
+    transition_into(x, dt, l1, l2, F)
+    psi, phi, om, vx, al = x[2], x[3], x[4], x[5], x[6]
+    den = l2 + l1 * math.cos(phi)
+    spa = math.sin(phi + al)
+    x[0] += vx * math.cos(psi + al) * dt
+    x[1] += vx * math.sin(psi + al) * dt
+    x[2] += (spa * vx + l2 * om) / den * dt
+    x[3] += om * dt
+    _predict_cov(F, P, q, dt, tmp, P)
 
 
 @numba.njit(cache=True)
@@ -126,7 +146,7 @@ def rts_model(
     for k in range(n - 2, -1, -1):
         dt = t[k + 1] - t[k]
         Pk = P_post[k]
-        _transition_into(x_post[k], dt, l1, l2, F)
+        transition_into(x_post[k], dt, l1, l2, F)
         _predict_cov(F, Pk, q, dt, tmp, Pp)
         for a in range(_NS):
             for b in range(_NS):
@@ -163,11 +183,12 @@ def rts_model(
 
 
 @numba.njit(cache=True)
-def _update1(
+def update1(
     x: FloatArray, P: FloatArray, h: FloatArray, y: float, r: float, gate: float,
     force: bool,
-) -> bool:  # pragma: no cover - compiled
-    """Scalar update with row ``h`` (7,), innovation ``y``; False if gated out."""
+) -> bool:  # pragma: no cover - compiled; tested against equations.gated_update
+    """Scalar update in place with row ``h`` (7,), innovation ``y``, variance ``r`` (SI);
+    False if gated out."""
     ph = np.empty(_NS)
     for i in range(_NS):
         acc = 0.0
@@ -188,11 +209,12 @@ def _update1(
 
 
 @numba.njit(cache=True)
-def _update2(
+def update2(
     x: FloatArray, P: FloatArray, H: FloatArray, y0: float, y1: float, r: float,
     gate: float, force: bool,
-) -> bool:  # pragma: no cover - compiled
-    """Two-row update with ``H`` (2, 7), noise ``r`` on each row; False if gated out."""
+) -> bool:  # pragma: no cover - compiled; tested against equations.gated_update
+    """Two-row update in place with ``H`` (2, 7), variance ``r`` on each row (SI); False
+    if gated out."""
     pht = np.empty((_NS, 2))
     for i in range(_NS):
         a0 = 0.0
@@ -251,16 +273,7 @@ def ekf_loop(
             if k >= 0:
                 xs_post[k] = x
                 ps_post[k] = P
-                dt = t - t_cur
-                _transition_into(x, dt, l1, l2, F)
-                psi, phi, om, vx, al = x[2], x[3], x[4], x[5], x[6]
-                den = l2 + l1 * math.cos(phi)
-                spa = math.sin(phi + al)
-                x[0] += vx * math.cos(psi + al) * dt
-                x[1] += vx * math.sin(psi + al) * dt
-                x[2] += (spa * vx + l2 * om) / den * dt
-                x[3] += om * dt
-                _predict_cov(F, P, q, dt, tmp, P)
+                predict_into(x, P, q, t - t_cur, l1, l2, F, tmp)
             k += 1
             t_cur = t
             xs_prior[k] = x
@@ -279,7 +292,7 @@ def ekf_loop(
             h[4] = l2 / den
             h[5] = spa / den
             h[6] = cpa * vx / den
-            ok = _update1(x, P, h, z0 - num / den, r[0], g1, force)
+            ok = update1(x, P, h, z0 - num / den, r[0], g1, force)
         elif code <= 3:
             i = 3 if code == 1 else (5 if code == 2 else 2)
             y = z0 - x[i]
@@ -287,7 +300,7 @@ def ekf_loop(
                 y = (y + math.pi) % two_pi - math.pi
             h[:] = 0.0
             h[i] = 1.0
-            ok = _update1(x, P, h, y, r[code], g1, force)
+            ok = update1(x, P, h, y, r[code], g1, force)
         else:
             psi = x[2]
             c, sn = math.cos(psi), math.sin(psi)
@@ -310,7 +323,7 @@ def ekf_loop(
                 H[0, 2], H[1, 2] = -vn, ve
                 H[0, 5], H[1, 5] = c - sn * ta, sn + c * ta
                 H[0, 6], H[1, 6] = -sn * vx * sec2, c * vx * sec2
-            ok = _update2(x, P, H, y0, y1, r[code], g2, force)
+            ok = update2(x, P, H, y0, y1, r[code], g2, force)
         if ok:
             updates[code] += 1
             streak[code] = 0

@@ -1,4 +1,4 @@
-"""The EKF and the RTS smoother: a hand-checked linear case, Jacobians, both backends."""
+"""The EKF and the RTS smoother: a hand-checked linear case, Jacobians, all backends."""
 
 from __future__ import annotations
 
@@ -6,17 +6,17 @@ import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter
 
-from adt.pipeline.ekf import Measurements, run_ekf
-from adt.pipeline.ekf_model import (
+from adt.estimation.filter import Measurements, run_ekf
+from adt.estimation.models import (
     gnss_position_model,
     gnss_velocity_model,
     process_jacobian,
     process_rhs,
     transition,
 )
+from adt.estimation.settings import EkfSettings
+from adt.estimation.smoother import rts_backward, rts_smooth
 from adt.pipeline.geodetic import to_local_en
-from adt.pipeline.site import EkfSettings
-from adt.pipeline.smoother import rts_backward, rts_smooth
 from adt.vehicle.params import KinematicParams
 from adt.vehicle.recording import Recording
 
@@ -143,13 +143,35 @@ def test_fast_backend_equals_filterpy(test_recording: Recording) -> None:
     assert fast.outliers == ref.outliers
 
 
-def test_gating_counts_an_outlier_and_smoother_ignores_it(haul_recording: Recording) -> None:
+@pytest.mark.parametrize("rec", ["test_recording", "haul_recording"])
+def test_fast_backend_equals_the_numpy_reference(rec: str, request: pytest.FixtureRequest) -> None:
+    """The compiled loop and the online filter's python update over the same events."""
+    m = measurements(request.getfixturevalue(rec), 8.0)
+    fast = run_ekf(P, m, EkfSettings(backend="fast"))
+    ref = run_ekf(P, m, EkfSettings(backend="numpy"))
+    np.testing.assert_allclose(fast.t, ref.t)
+    np.testing.assert_allclose(fast.x_prior, ref.x_prior, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.x_post, ref.x_post, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.P_post, ref.P_post, rtol=1e-7, atol=1e-13)
+    np.testing.assert_array_equal(fast.q, ref.q)
+    assert fast.updates == ref.updates
+    assert fast.outliers == ref.outliers
+    xs_f, sd_f = rts_smooth(P, fast)
+    xs_r, sd_r = rts_smooth(P, ref)
+    np.testing.assert_allclose(xs_f, xs_r, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(sd_f, sd_r, rtol=1e-5, atol=1e-10)
+
+
+@pytest.mark.parametrize("backend", ["fast", "numpy"])
+def test_gating_counts_an_outlier_and_smoother_ignores_it(
+    haul_recording: Recording, backend: str
+) -> None:
     m = measurements(haul_recording, 10.0)
     t, phi = m.articulation
     bad = phi.copy()
     bad[200] += 0.2  # an 11 deg spike
     spiked = Measurements(**{**m.__dict__, "articulation": (t, bad)})
-    tr = run_ekf(P, spiked, EkfSettings())
+    tr = run_ekf(P, spiked, EkfSettings(backend=backend))  # type: ignore[arg-type]
     assert tr.outliers["articulation"] == 1
     xs, _ = rts_smooth(P, tr)
     k = int(np.searchsorted(tr.t, t[200]))

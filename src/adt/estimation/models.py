@@ -1,4 +1,4 @@
-"""The EKF's models: the kinematic-slip process with alpha as a state, and the sensors.
+"""The EKF's models: the kinematic-slip process with alpha as a state, the sensors, the noise.
 
 State ``x = [x1, y1, psi1, phi, omega, vx, alpha]`` [m, m, rad, rad, rad/s, m/s, rad], the
 front axle in the local ENU frame. Process (continuous time, no inputs): eq. (2) of the
@@ -6,7 +6,8 @@ paper (:func:`adt.vehicle.kinematic.slip_rhs`) for x1, y1, psi1 and phi; omega, 
 alpha are random walks. Discretised with one Euler step, so the discrete Jacobian is
 ``F = I + A dt`` exactly.
 
-The batched functions here are the reference the EKF's scalar inner loop is tested against.
+The batched functions here are the reference the compiled kernel
+(:mod:`adt.estimation.kernel`) is tested against.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from adt.estimation.settings import EkfSettings
 from adt.vehicle.kinematic import slip_jacobians, slip_rhs
 from adt.vehicle.params import KinematicParams
 
@@ -23,7 +25,33 @@ NS = 7
 X1, Y1, PSI, PHI, OMEGA, VX, ALPHA = range(NS)
 STATE_NAMES = ("x", "y", "psi", "phi", "omega", "vx", "alpha")
 
+#: The sensors, in the order (their code) in which samples taken at one time are fused.
+SENSORS = ("yaw_rate", "articulation", "wheel_speed", "heading", "gnss_position",
+           "gnss_velocity")
+YAW_RATE, ARTICULATION, WHEEL_SPEED, HEADING, GNSS_POSITION, GNSS_VELOCITY = range(6)
+#: Measurement dimension of each sensor code.
+SENSOR_DIM = (1, 1, 1, 1, 2, 2)
+#: The state each direct sensor (articulation, wheel speed, heading) reads.
+DIRECT_STATE = {ARTICULATION: PHI, WHEEL_SPEED: VX, HEADING: PSI}
+
 _ZERO_U = np.zeros(2)
+
+
+def process_noise(st: EkfSettings) -> FloatArray:
+    """Spectral densities q (7,) of the process noise, ``Q = diag(q) dt`` (SI per second)."""
+    return np.array([st.q_position, st.q_position, st.q_psi, st.q_phi, st.q_omega, st.q_vx,
+                     st.q_alpha])
+
+
+def measurement_variances(st: EkfSettings) -> FloatArray:
+    """Noise variance (6,) of each sensor code (SI squared), the same on both GNSS axes."""
+    return np.array([st.yaw_rate_std, st.articulation_std, st.wheel_speed_std,
+                     st.heading_std, st.gnss_position_std, st.gnss_velocity_std]) ** 2
+
+
+def initial_covariance(st: EkfSettings) -> FloatArray:
+    """The initial covariance (7, 7), diagonal from ``initial_std`` (SI squared)."""
+    return np.diag(np.asarray(st.initial_std, dtype=float) ** 2)
 
 
 def process_rhs(p: KinematicParams, x: FloatArray) -> FloatArray:
@@ -49,7 +77,7 @@ def process_jacobian(p: KinematicParams, x: FloatArray) -> FloatArray:
     return A
 
 
-def transition(p: KinematicParams, x: FloatArray, dt: FloatArray) -> FloatArray:
+def transition(p: KinematicParams, x: FloatArray, dt: FloatArray | float) -> FloatArray:
     """Discrete Jacobian ``F = I + A(x) dt`` (..., 7, 7) for steps ``dt`` (...) [s]."""
     A = process_jacobian(p, x)
     return np.eye(NS) + A * np.asarray(dt, dtype=float)[..., None, None]
@@ -104,3 +132,34 @@ def gnss_velocity_model(
     H[..., 0, ALPHA] = -s * vx * sec2
     H[..., 1, ALPHA] = c * vx * sec2
     return np.stack([ve, vn], axis=-1), H
+
+
+def wrap_angle(a: FloatArray | float) -> FloatArray:
+    """``a`` [rad] wrapped into [-pi, pi)."""
+    return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def innovation(
+    p: KinematicParams, code: int, x: FloatArray, z: FloatArray,
+    lever: tuple[float, float], yaw_rate: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Innovation y (m,) and H (m, 7) of sensor ``code`` for one sample ``z`` (m,) (SI).
+
+    ``lever`` is the GNSS antenna's lever arm [m]; ``yaw_rate`` [rad/s] the last measured
+    yaw rate (the GNSS velocity model takes it as known). Heading innovations are wrapped.
+    """
+    z = np.asarray(z, dtype=float)
+    if code == GNSS_POSITION:
+        h, H = gnss_position_model(x, lever)
+        return z[:2] - h, H
+    if code == GNSS_VELOCITY:
+        h, H = gnss_velocity_model(x, lever, yaw_rate)
+        return z[:2] - h, H
+    if code == YAW_RATE:
+        hy, Hy = yaw_rate_model(p, x)
+        return z[:1] - hy, Hy[None, :]
+    i = DIRECT_STATE[code]
+    H1 = np.zeros((1, NS))
+    H1[0, i] = 1.0
+    y = z[:1] - x[i]
+    return (wrap_angle(y) if code == HEADING else y), H1

@@ -1,0 +1,25 @@
+"""Short simulated drives (the sensors of a recording) for the EKF tests."""
+
+from __future__ import annotations
+
+import pytest
+
+from adt.vehicle.recording import Recording, simulate_drive
+from adt.vehicle.tracks import load_track
+
+SIM_SECONDS = 50.0
+
+
+def _drive(track: str, seed: int) -> Recording:
+    return simulate_drive(load_track(track, seed=seed, length=SIM_SECONDS * 5.5 + 100.0),
+                          SIM_SECONDS, seed=seed)
+
+
+@pytest.fixture(scope="session")
+def haul_recording() -> Recording:
+    return _drive("haul-road", 1)
+
+
+@pytest.fixture(scope="session")
+def test_recording() -> Recording:
+    return _drive("test", 2)
