@@ -1,12 +1,74 @@
-"""The package boundaries of DESIGN.md, checked in fresh interpreters."""
+"""The layers of docs/architecture.md: every import in src/adt (lazy ones included) against the
+table, and what importing each package loads, in fresh interpreters."""
 
 from __future__ import annotations
 
+import ast
+import pkgutil
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+SRC = ROOT / "src" / "adt"
+
+
+def _layers() -> dict[str, tuple[set[str], set[str]]]:
+    """package -> (adt packages it may import, third-party packages it must never load)."""
+    text = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    section = text.split("## Layers", 1)[1].split("\n## ", 1)[0]
+    out = {}
+    for line in section.splitlines():
+        m = re.match(r"\| `(\w+)` \|[^|]*\|([^|]*)\|([^|]*)\|$", line.strip())
+        if m:
+            def names(cell: str) -> set[str]:
+                return {n.strip() for n in cell.split(",") if n.strip() not in ("", "-")}
+            out[m.group(1)] = (names(m.group(2)), names(m.group(3)))
+    return out
+
+
+LAYERS = _layers()
+
+
+def _package_of(path: Path) -> str:
+    return path.relative_to(SRC).parts[0].removesuffix(".py")
+
+
+def _adt_imports(path: Path) -> set[tuple[str, int]]:
+    found = set()
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+        if isinstance(node, ast.Import):
+            mods = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            mods = [node.module]
+        else:
+            continue
+        found |= {(m.split(".")[1], node.lineno) for m in mods if m.startswith("adt.")}
+    return found
+
+
+def test_the_table_names_every_package() -> None:
+    packages = {p.name for p in SRC.iterdir() if p.is_dir() and (p / "__init__.py").exists()}
+    packages |= {p.stem for p in SRC.glob("*.py") if p.stem != "__init__"}
+    assert packages == set(LAYERS)
+    for pkg, (may, _) in LAYERS.items():
+        assert may <= set(LAYERS), pkg
+
+
+def test_every_import_follows_the_table() -> None:
+    wrong = []
+    for path in sorted(SRC.rglob("*.py")):
+        if path == SRC / "__init__.py":
+            assert not _adt_imports(path)
+            continue
+        pkg = _package_of(path)
+        for target, line in sorted(_adt_imports(path)):
+            if target != pkg and target not in LAYERS[pkg][0]:
+                wrong.append(f"{path.relative_to(ROOT)}:{line}: {pkg} imports {target}")
+    assert wrong == []
 
 
 def _modules_after(code: str) -> set[str]:
@@ -17,13 +79,19 @@ def _modules_after(code: str) -> set[str]:
     return set(out.split())
 
 
-@pytest.mark.parametrize(
-    "module",
-    ["adt.controller", "adt.controller.evaluate", "adt.controller.closed_loop",
-     "adt.controller.ekf_feedback", "adt.controller.report", "adt.registry"],
-)
-def test_runtime_side_never_imports_torch(module: str) -> None:
-    assert "torch" not in _modules_after(f"import {module}")
+def _all_modules(pkg: str) -> list[str]:
+    path = SRC / pkg
+    if not path.is_dir():
+        return [f"adt.{pkg}"]
+    return [f"adt.{pkg}", *(m.name for m in pkgutil.walk_packages([str(path)], f"adt.{pkg}.")
+                            if not m.name.endswith("__main__"))]
+
+
+@pytest.mark.parametrize("pkg", [p for p, (_, never) in LAYERS.items() if never])
+def test_importing_a_package_never_loads_what_the_table_forbids(pkg: str) -> None:
+    never = LAYERS[pkg][1]
+    loaded = _modules_after("\n".join(f"import {m}" for m in _all_modules(pkg)))
+    assert sorted(m for m in loaded if m.split(".")[0] in never) == []
 
 
 def test_closed_loop_with_a_trained_model_runs_without_torch(tmp_path: Path) -> None:
@@ -68,9 +136,3 @@ print("ok")
                          timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.strip().endswith("ok")
-
-
-def test_pipeline_does_not_know_the_controller() -> None:
-    mods = _modules_after("import adt.pipeline.ingest, adt.pipeline.dataset, adt.pipeline.site")
-    assert not any(m.startswith("adt.controller") for m in mods)
-    assert not any(m.startswith("adt.gp_training") for m in mods)

@@ -1,7 +1,7 @@
 """The ``adt`` application: command registration and the error-to-exit-code path.
 
-Exit codes (DESIGN.md): 0 success, 2 bad input or usage (one line, no traceback), 1 internal
-error. ``--debug`` shows the traceback.
+Exit codes (docs/architecture.md): 0 success, 2 bad input or usage (one line, no traceback),
+1 internal error. ``--debug`` shows the traceback.
 """
 
 from __future__ import annotations

@@ -53,6 +53,14 @@ def evaluate(
     ``sideslip_model``). The MPC's model uses ``plant_params.kinematic()`` (Table I). The
     plant is ``adt.vehicle.truck.DynamicTruck`` unless ``plant_factory(params, dt)`` says
     otherwise; ``feedback`` is ``"truth"`` or a factory of a :class:`StateEstimator`.
+
+    >>> from adt.controller.evaluate import evaluate
+    >>> from adt.controller.settings import ClosedLoopSettings
+    >>> from adt.vehicle.tracks import load_track
+    >>> res = evaluate(load_track("haul-road"), ["kinematic"],
+    ...                closed_loop=ClosedLoopSettings(duration=6.0))
+    >>> res.metrics["kinematic"].lat_err_max_m < 1.0  # m, on the straight start
+    True
     """
     mpc_settings = settings or MpcSettings()
     cl = closed_loop or ClosedLoopSettings()

@@ -37,6 +37,13 @@ def train_model(
     Without ``validate_on`` the rows are split by segment (time block for a single segment,
     see :func:`split_rows`); with it the model is fitted on all of ``data``. The split and the
     label source are recorded in the kernel data's metadata.
+
+    >>> from adt.gp_training import GpSettings, train_model
+    >>> from adt.gp_training.synthetic import synthetic_dataset
+    >>> result = train_model(synthetic_dataset(800, seed=0), GpSettings(max_points=200))
+    >>> result.test_metrics.alpha_mae_deg < result.test_metrics.zero.alpha.mean_deg
+    True
+    >>> runtime = result.kernel.runtime()  # the numpy runtime the truck runs
     """
     s = settings if settings is not None else GpSettings()
     samples = gather(data, s.labels)

@@ -119,7 +119,23 @@ def _read_metadata(folder: Path) -> DatasetMetadata:
 
 
 def load_dataset(path: str | Path) -> Dataset:
-    """Open a dataset folder."""
+    """Open a dataset folder (``data.parquet`` + ``metadata.json``, as ``adt ingest`` writes).
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from adt.pipeline.ingest import ingest
+    >>> from adt.pipeline.mcap_writer import write_recording_mcap
+    >>> from adt.pipeline.site import load_site
+    >>> from adt.vehicle.recording import simulate_drive
+    >>> from adt.vehicle.tracks import load_track
+    >>> tmp = Path(tempfile.mkdtemp())
+    >>> messages = write_recording_mcap(simulate_drive(load_track("haul-road"), 20.0),
+    ...                                 tmp / "drive.mcap")
+    >>> result = ingest([tmp / "drive.mcap"], load_site("default"), out=tmp / "ds")
+    >>> ds = load_dataset(tmp / "ds")
+    >>> ds.id.startswith("ds-"), len(ds) > 100, float(ds.column("vx").max()) > 3.0  # m/s
+    (True, True, True)
+    """
     folder = Path(path)
     if not folder.is_dir():
         raise DatasetError(f"{folder}: no dataset folder there")

@@ -85,6 +85,15 @@ class Registry:
     ----------
     root : the registry folder (created with its index unless ``create`` is False).
     create : False to refuse a folder without an index (:class:`RegistryNotFoundError`).
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from adt.registry import ModelMetadata, Registry
+    >>> reg = Registry(Path(tempfile.mkdtemp()) / "registry")
+    >>> v = reg.register({"notes.txt": b"hello"}, ModelMetadata(method="exact", labels="truth"))
+    >>> move = reg.set_alias(v.name, "production")
+    >>> reg.resolve("production").name, reg.read(v, "notes.txt")
+    ('v1', b'hello')
     """
 
     def __init__(self, root: Path, *, create: bool = True) -> None:
