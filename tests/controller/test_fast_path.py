@@ -1,8 +1,10 @@
 """The fast path of the MPC step agrees with the numpy reference it replaces.
 
-Compiled linearisation + discretisation + dead-time prediction (adt.controller.kernels), the
-QP's structural pattern of Ad/Bd, the once-only sideslip query of the dead-time steps and
-the closed loop's batched heading lookup: each gives the reference's numbers to rounding.
+Compiled eq. (2) and its Jacobians (adt.vehicle.kinematic_kernels, the twin of
+adt.vehicle.kinematic), compiled linearisation + discretisation + dead-time prediction
+(adt.controller.kernels), the QP's structural pattern of Ad/Bd, the once-only sideslip query
+of the dead-time steps and the closed loop's batched heading lookup: each gives the
+reference's numbers to rounding.
 """
 
 from __future__ import annotations
@@ -13,13 +15,14 @@ import pytest
 from adt.controller.closed_loop import run_closed_loop
 from adt.controller.delay import predict_over_delay
 from adt.controller.discretise import zoh_affine
-from adt.controller.kernels import linearise_discretise, rk4_delay
+from adt.controller.kernels import linearise_discretise
 from adt.controller.metrics import compute_metrics
 from adt.controller.models import GrayBoxPrediction, Sideslip, linearise
 from adt.controller.mpc import LtvMpc, make_model
 from adt.controller.qp import AD_PATTERN, BD_PATTERN, TrackingQp
 from adt.controller.settings import ClosedLoopSettings, MpcSettings
-from adt.vehicle.kinematic import slip_jacobians
+from adt.vehicle.kinematic import slip_jacobians, slip_rhs
+from adt.vehicle.kinematic_kernels import slip_linearise_batch, slip_rhs_batch
 from adt.vehicle.params import KinematicParams, VehicleParams
 from adt.vehicle.tracks import Track
 from adt.vehicle.truck import DynamicTruck
@@ -46,18 +49,45 @@ def _reference(ss: Sideslip, x: np.ndarray, u: np.ndarray, dt: float,
     return Ad, Bd, cd - shift + np.einsum("nij,j->ni", Ad, shift)
 
 
-@pytest.mark.parametrize("case", ["gradient", "parameter", "yaw-differs", "one-point"])
-def test_compiled_linearise_discretise_matches_numpy(case: str) -> None:
-    n = 1 if case == "one-point" else 20
-    x, u = _points(n)
+def _sideslip(case: str, n: int) -> Sideslip:
     r = np.random.default_rng(1)
     a = r.normal(0, 0.08, n)
     if case in ("gradient", "one-point"):
-        ss = Sideslip(a, a, r.normal(0, 0.2, (n, 3)), True)
-    elif case == "parameter":
-        ss = Sideslip(a, a, None, True)
-    else:
-        ss = Sideslip(a, np.zeros(n), None, False)
+        return Sideslip(a, a, r.normal(0, 0.2, (n, 3)), True)
+    if case == "parameter":
+        return Sideslip(a, a, None, True)
+    return Sideslip(a, r.normal(0, 0.08, n), None, False)  # yaw-differs
+
+
+CASES = ["gradient", "parameter", "yaw-differs", "one-point"]
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_compiled_eq2_matches_the_numpy_reference(case: str) -> None:
+    """The compiled twin of eq. (2): rhs and both Jacobians against slip_rhs/slip_jacobians."""
+    n = 1 if case == "one-point" else 50
+    x, u = _points(n, seed=2)
+    ss = _sideslip(case, n)
+    a_yaw = None if ss.yaw_same else ss.alpha_yaw
+    f_ref = slip_rhs(P, x, u, ss.alpha, a_yaw)
+    A_ref, B_ref = slip_jacobians(P, x, ss.alpha, ss.grad, a_yaw)
+    pars = (P.l1, P.l2, P.k_omega, P.T_omega, P.k_v, P.T_v)
+    yaw = ss.alpha if ss.yaw_same else ss.alpha_yaw
+    np.testing.assert_allclose(slip_rhs_batch(x, u, ss.alpha, yaw, *pars), f_ref,
+                               rtol=1e-14, atol=1e-14)
+    grad = ss.grad if ss.grad is not None else np.zeros((1, 3))
+    f, A, B = slip_linearise_batch(x, u, ss.alpha, ss.alpha_yaw, grad, ss.grad is not None,
+                                   ss.yaw_same, *pars)
+    np.testing.assert_allclose(f, f_ref, rtol=1e-14, atol=1e-14)
+    np.testing.assert_allclose(A, A_ref, rtol=1e-14, atol=1e-14)
+    np.testing.assert_array_equal(B, B_ref)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_compiled_linearise_discretise_matches_numpy(case: str) -> None:
+    n = 1 if case == "one-point" else 20
+    x, u = _points(n)
+    ss = _sideslip(case, n)
     origin = x[0, :2].copy()
     ref = _reference(ss, x, u, 0.3, origin)
     grad = ss.grad if ss.grad is not None else np.zeros((1, 3))
@@ -68,15 +98,16 @@ def test_compiled_linearise_discretise_matches_numpy(case: str) -> None:
         np.testing.assert_allclose(have, want, rtol=1e-13, atol=1e-12)
 
 
-def test_compiled_delay_prediction_matches_python() -> None:
+def test_compiled_delay_prediction_matches_numpy() -> None:
     x, _ = _points(1, seed=3)
     steps = [(0.25, 4.0, 0.05, 0.0), (0.25, 4.3, -0.02, 0.25), (0.1, 4.1, 0.1, 0.5)]
     r = np.random.default_rng(4)
     a, ay = r.normal(0, 0.05, 3), r.normal(0, 0.05, 3)
-    want = predict_over_delay(P, x[0], steps, a, ay)
-    got = rk4_delay(x[0], np.array(steps), a, ay, P.l1, P.l2, P.k_omega, P.T_omega, P.k_v,
-                    P.T_v)
-    np.testing.assert_array_equal(got, want)
+    want = predict_over_delay(P, x[0], steps, a, ay, compiled=False)
+    got = predict_over_delay(P, x[0], steps, a, ay)
+    np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-12)
+    assert not np.array_equal(got, x[0])
+    np.testing.assert_array_equal(predict_over_delay(P, x[0], [], a[:0], ay[:0]), x[0])
 
 
 def test_ad_bd_pattern_holds_every_nonzero() -> None:

@@ -6,6 +6,7 @@ import numpy as np
 
 from adt.controller.closed_loop import run_closed_loop
 from adt.controller.metrics import compute_metrics
+from adt.controller.models import KinematicSlipPrediction
 from adt.controller.mpc import LtvMpc, make_model
 from adt.controller.plant import KinematicPlant
 from adt.controller.settings import ClosedLoopSettings, MpcSettings
@@ -60,3 +61,16 @@ def test_step_reports_the_plan_and_records_the_command(circle_track: Track) -> N
     np.testing.assert_allclose(mpc.buffer.last, res.u)
     # with delay compensation the first predicted state is 0.5 s + Ts ahead
     np.testing.assert_allclose(mpc.horizon_times()[0], 0.5 + st.Ts)
+
+
+def test_kinematic_slip_defaults_are_the_settings() -> None:
+    """One source of truth: the model's defaults are MpcSettings' (what ``adt evaluate``
+    uses through make_model)."""
+    st = MpcSettings()
+    plain = KinematicSlipPrediction()
+    made = make_model("kinematic-slip", st)
+    assert isinstance(made, KinematicSlipPrediction)
+    for m in (plain, made):
+        assert (m.hold, m.decay_s, m.phi_eps) == (st.slip_hold, st.slip_decay_s,
+                                                  st.slip_ratio_phi_eps)
+    assert st.slip_hold == "decay" and st.slip_decay_s == 0.5

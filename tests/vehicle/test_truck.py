@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from adt.vehicle import GroundParams, KinematicModel, VehicleParams, turning_radius
+from adt.vehicle import GroundParams, VehicleParams, slip_rhs, turning_radius
 from adt.vehicle.truck import DynamicTruck
 
 
@@ -33,7 +33,7 @@ def test_slow_turn_matches_kinematic_model() -> None:
     truck = DynamicTruck(p)
     truck.reset(0.0, 0.0, 0.0, phi=phi, vx=v)
     x = truck.kinematic_state()
-    kin = KinematicModel(p.kinematic())
+    kp = p.kinematic()
     u = np.array([v, 0.0])
     worst_alpha = 0.0
     dyn, ref = [], []
@@ -41,10 +41,10 @@ def test_slow_turn_matches_kinematic_model() -> None:
         truck.step(v, 0.0)
         # RK4 on the kinematic model with the same step
         h = truck.dt
-        k1 = kin.rhs(x, u)
-        k2 = kin.rhs(x + 0.5 * h * k1, u)
-        k3 = kin.rhs(x + 0.5 * h * k2, u)
-        k4 = kin.rhs(x + h * k3, u)
+        k1 = slip_rhs(kp, x, u, 0.0)
+        k2 = slip_rhs(kp, x + 0.5 * h * k1, u, 0.0)
+        k3 = slip_rhs(kp, x + 0.5 * h * k2, u, 0.0)
+        k4 = slip_rhs(kp, x + h * k3, u, 0.0)
         x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         worst_alpha = max(worst_alpha, abs(truck.alpha))
         dyn.append(truck.state[:2].copy())

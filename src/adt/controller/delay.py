@@ -15,7 +15,9 @@ from collections import deque
 import numpy as np
 from numpy.typing import NDArray
 
+from adt.controller.kernels import rk4_delay
 from adt.controller.models import PredictionModel
+from adt.vehicle.kinematic import slip_rhs
 from adt.vehicle.params import KinematicParams
 
 FloatArray = NDArray[np.float64]
@@ -67,21 +69,6 @@ class CommandBuffer:
         return out
 
 
-def _rhs(p: KinematicParams, x: list[float], vd: float, wd: float, a: float,
-         a_yaw: float) -> list[float]:
-    """Eq. (2) for one state (pure Python: this runs a few times per call)."""
-    psi, phi, om, vx = x[2], x[3], x[4], x[5]
-    den = p.l2 + p.l1 * math.cos(phi)
-    return [
-        vx * math.cos(psi + a),
-        vx * math.sin(psi + a),
-        (math.sin(phi + a_yaw) * vx + p.l2 * om) / den,
-        om,
-        (-om + p.k_omega * wd) / p.T_omega,
-        (-vx + p.k_v * vd) / p.T_v,
-    ]
-
-
 def substeps(
     segments: list[tuple[float, float, float]], substep: float = 0.25
 ) -> list[tuple[float, float, float, float]]:
@@ -103,24 +90,31 @@ def predict_over_delay(
     steps: list[tuple[float, float, float, float]],
     alpha: FloatArray,
     alpha_yaw: FloatArray,
+    compiled: bool = True,
 ) -> FloatArray:
     """The state (6,) after the RK4 ``steps`` (from :func:`substeps`) from x (6,).
 
     ``alpha``, ``alpha_yaw`` (n_steps,) [rad]: the sideslip in the velocity direction and in
     the yaw equation, held over each step (the model's values at the step's start time,
-    queried by the caller in one batch with the horizon's points).
+    queried by the caller in one batch with the horizon's points). ``compiled``: eq. (2) by
+    the compiled :func:`adt.controller.kernels.rk4_delay` (default), else by the numpy
+    reference :func:`adt.vehicle.kinematic.slip_rhs` (same result to rounding).
     """
-    s = [float(a) for a in x]
+    if compiled:
+        return rk4_delay(np.asarray(x, dtype=np.float64),
+                         np.array(steps, dtype=np.float64).reshape(-1, 4),
+                         np.ascontiguousarray(alpha, dtype=np.float64),
+                         np.ascontiguousarray(alpha_yaw, dtype=np.float64),
+                         p.l1, p.l2, p.k_omega, p.T_omega, p.k_v, p.T_v)
+    s = np.array(x, dtype=float)
     for (h, vd, wd, _), a, ay in zip(steps, alpha.tolist(), alpha_yaw.tolist(), strict=True):
-        k1 = _rhs(p, s, vd, wd, a, ay)
-        k2 = _rhs(p, [si + 0.5 * h * ki for si, ki in zip(s, k1, strict=True)], vd, wd, a, ay)
-        k3 = _rhs(p, [si + 0.5 * h * ki for si, ki in zip(s, k2, strict=True)], vd, wd, a, ay)
-        k4 = _rhs(p, [si + h * ki for si, ki in zip(s, k3, strict=True)], vd, wd, a, ay)
-        s = [
-            si + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-            for si, a1, a2, a3, a4 in zip(s, k1, k2, k3, k4, strict=True)
-        ]
-    return np.array(s)
+        u = np.array([vd, wd])
+        k1 = slip_rhs(p, s, u, a, ay)
+        k2 = slip_rhs(p, s + 0.5 * h * k1, u, a, ay)
+        k3 = slip_rhs(p, s + 0.5 * h * k2, u, a, ay)
+        k4 = slip_rhs(p, s + h * k3, u, a, ay)
+        s = s + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return s
 
 
 def predict_with_model(

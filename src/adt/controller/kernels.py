@@ -1,15 +1,15 @@
 """Compiled kernels of the MPC's hot path (numba, cached on disk like the dynamic truck's).
 
-- :func:`linearise_discretise`: eq. (2)'s right-hand side and analytic Jacobians (the
-  formulas of :func:`adt.vehicle.kinematic.slip_rhs` / :func:`slip_jacobians`, including
-  the path through the sideslip gradient), the affine term of a non-equilibrium
-  linearisation point and the exact ZOH discretisation of every stage, in one call. The
-  discretisation is the algorithm of :func:`adt.controller.discretise.zoh_affine` (same
+- :func:`linearise_discretise`: eq. (2) and its analytic Jacobians at every stage (the
+  compiled twin :func:`adt.vehicle.kinematic_kernels.slip_linearise_into`), the affine term
+  of a non-equilibrium linearisation point and the exact ZOH discretisation, in one call.
+  The discretisation is the algorithm of :func:`adt.controller.discretise.zoh_affine` (same
   column scaling, same number of squarings for the whole stack, Taylor order 9 by Horner)
   on the structure of the augmented matrix: its last three rows are zero, so the
   exponential's are ``[0 I]`` and only the top six rows are computed.
-- :func:`rk4_delay`: the RK4 prediction over the dead time of
-  :func:`adt.controller.delay.predict_over_delay`, same operations.
+- :func:`rk4_delay`: the RK4 prediction over the dead time (eq. 2 by
+  :func:`adt.vehicle.kinematic_kernels.slip_rhs_into`), the compiled path of
+  :func:`adt.controller.delay.predict_over_delay`.
 
 The numpy implementations stay the reference; ``tests/controller/test_fast_path.py`` checks
 that these agree with them to rounding.
@@ -22,6 +22,8 @@ import math
 import numba
 import numpy as np
 from numpy.typing import NDArray
+
+from adt.vehicle.kinematic_kernels import slip_linearise_into, slip_rhs_into
 
 FloatArray = NDArray[np.float64]
 
@@ -54,11 +56,6 @@ def linearise_discretise(  # pragma: no cover - compiled; tested against the num
     b41 = k_omega / T_omega
     b50 = k_v / T_v
     for k in range(n):
-        psi = xbar[k, 2]
-        phi = xbar[k, 3]
-        om = xbar[k, 4]
-        vx = xbar[k, 5]
-        a = alpha[k]
         if has_grad:
             gphi = grad[k, 0]
             gom = grad[k, 1]
@@ -67,39 +64,9 @@ def linearise_discretise(  # pragma: no cover - compiled; tested against the num
             gphi = 0.0
             gom = 0.0
             gv = 0.0
-        heading = psi + a
-        ch = math.cos(heading)
-        sh = math.sin(heading)
-        den = l2 + l1 * math.cos(phi)
-        ay = a if yaw_same else alpha_yaw[k]
-        cpa = math.cos(phi + ay)
-        spa = math.sin(phi + ay)
-        num = spa * vx + l2 * om
-        f[0] = vx * ch
-        f[1] = vx * sh
-        f[2] = num / den
-        f[3] = om
-        f[4] = (-om + k_omega * ubar[k, 1]) / T_omega
-        f[5] = (-vx + k_v * ubar[k, 0]) / T_v
         Ak = A[k]
-        Ak[0, 2] = -vx * sh
-        Ak[0, 3] = -vx * sh * gphi
-        Ak[0, 4] = -vx * sh * gom
-        Ak[0, 5] = ch - vx * sh * gv
-        Ak[1, 2] = vx * ch
-        Ak[1, 3] = vx * ch * gphi
-        Ak[1, 4] = vx * ch * gom
-        Ak[1, 5] = sh + vx * ch * gv
-        if yaw_same:
-            ya, yb, yc = gphi, gom, gv
-        else:
-            ya, yb, yc = 0.0, 0.0, 0.0
-        Ak[2, 3] = cpa * (1.0 + ya) * vx / den + num * l1 * math.sin(phi) / (den * den)
-        Ak[2, 4] = (cpa * yb * vx + l2) / den
-        Ak[2, 5] = (cpa * yc * vx + spa) / den
-        Ak[3, 4] = 1.0
-        Ak[4, 4] = -1.0 / T_omega
-        Ak[5, 5] = -1.0 / T_v
+        slip_linearise_into(xbar[k], ubar[k], alpha[k], alpha_yaw[k], gphi, gom, gv,
+                            yaw_same, l1, l2, k_omega, T_omega, k_v, T_v, f, Ak)
         G[k, 4, 1] = b41
         G[k, 5, 0] = b50
         # c = f - A xbar - B ubar
@@ -199,8 +166,8 @@ def rk4_delay(  # pragma: no cover - compiled; tested against the numpy referenc
     x: FloatArray, steps: FloatArray, alpha: FloatArray, alpha_yaw: FloatArray,
     l1: float, l2: float, k_omega: float, T_omega: float, k_v: float, T_v: float,
 ) -> FloatArray:
-    """The state (6,) after the RK4 ``steps`` (n, 4) = (h, v_d, omega_d, tau) from x (6,),
-    sideslip ``alpha`` / ``alpha_yaw`` (n,) held over each step."""
+    """The state (6,) after the RK4 ``steps`` (n, 4) = (h [s], v_d [m/s], omega_d [rad/s],
+    tau [s]) from x (6,), sideslip ``alpha`` / ``alpha_yaw`` (n,) [rad] held over each step."""
     s = x.copy()
     k1 = np.empty(6)
     k2 = np.empty(6)
@@ -213,34 +180,16 @@ def rk4_delay(  # pragma: no cover - compiled; tested against the numpy referenc
         wd = steps[i, 2]
         a = alpha[i]
         ay = alpha_yaw[i]
-        _rhs(s, vd, wd, a, ay, l1, l2, k_omega, T_omega, k_v, T_v, k1)
+        slip_rhs_into(s, vd, wd, a, ay, l1, l2, k_omega, T_omega, k_v, T_v, k1)
         for j in range(6):
             tmp[j] = s[j] + 0.5 * h * k1[j]
-        _rhs(tmp, vd, wd, a, ay, l1, l2, k_omega, T_omega, k_v, T_v, k2)
+        slip_rhs_into(tmp, vd, wd, a, ay, l1, l2, k_omega, T_omega, k_v, T_v, k2)
         for j in range(6):
             tmp[j] = s[j] + 0.5 * h * k2[j]
-        _rhs(tmp, vd, wd, a, ay, l1, l2, k_omega, T_omega, k_v, T_v, k3)
+        slip_rhs_into(tmp, vd, wd, a, ay, l1, l2, k_omega, T_omega, k_v, T_v, k3)
         for j in range(6):
             tmp[j] = s[j] + h * k3[j]
-        _rhs(tmp, vd, wd, a, ay, l1, l2, k_omega, T_omega, k_v, T_v, k4)
+        slip_rhs_into(tmp, vd, wd, a, ay, l1, l2, k_omega, T_omega, k_v, T_v, k4)
         for j in range(6):
             s[j] = s[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
     return s
-
-
-@numba.njit(cache=True)
-def _rhs(  # pragma: no cover - compiled
-    x: FloatArray, vd: float, wd: float, a: float, a_yaw: float, l1: float, l2: float,
-    k_omega: float, T_omega: float, k_v: float, T_v: float, out: FloatArray,
-) -> None:
-    psi = x[2]
-    phi = x[3]
-    om = x[4]
-    vx = x[5]
-    den = l2 + l1 * math.cos(phi)
-    out[0] = vx * math.cos(psi + a)
-    out[1] = vx * math.sin(psi + a)
-    out[2] = (math.sin(phi + a_yaw) * vx + l2 * om) / den
-    out[3] = om
-    out[4] = (-om + k_omega * wd) / T_omega
-    out[5] = (-vx + k_v * vd) / T_v

@@ -1,58 +1,17 @@
-"""The MPC's three prediction models behind one interface.
+"""The MPC's prediction models behind one interface, :class:`PredictionModel`.
 
-Each model answers, for linearisation points ``x`` (n, 6) at ``tau`` (n,) seconds after the
-measurement, which sideslip [rad] enters eq. (2): ``alpha`` in the velocity direction
-(x1', y1'), ``alpha_yaw`` in the yaw equation (psi1' = (sin(phi + alpha_yaw) vx + l2 omega) /
-(l2 + l1 cos phi)) and their gradient w.r.t. (phi, omega, vx) for the linearisation.
+Each model answers, for linearisation points ``x`` (n, 6) at ``tau`` (n,) [s] after the
+measurement, which sideslip [rad] enters eq. (2) (:mod:`adt.vehicle.kinematic`): ``alpha``
+in the velocity direction (x1', y1'), ``alpha_yaw`` in the yaw equation and their gradient
+w.r.t. (phi, omega, vx) for the linearisation (:class:`Sideslip`).
 
-- ``kinematic``: alpha = 0 (eq. 1).
-- ``graybox``: alpha = g(phi, omega, vx) from a sideslip model (eq. 6), its gradient in the
-  Jacobian; queries are clamped to the model's box and counted as out-of-domain. A lagged
-  model (``lag_s`` > 0: alpha' = (g - alpha) / lag_s) starts from the measured alpha and
-  follows g along the points in time order; each point's gradient is g's scaled by its
-  step's gain (the earlier points' share is left out of the linearisation).
-- ``kinematic-slip``: the measured alpha as a parameter (eq. 2). How it is held matters.
-
-Why holding the measured alpha literally makes the kinematic-slip MPC spin out
-------------------------------------------------------------------------------
-On the dynamic truck alpha is not a parameter but a consequence of the articulation the MPC
-itself commands: on ``haul-road`` corr(alpha, phi) = -0.96 and alpha ~ -0.01 vx^2 sin(phi)
-(the front axle slides outward, more with speed). Held constant over the 6 s horizon:
-
-1. *Which alpha.* It is measured at t, the horizon starts at the delay-compensated state at
-   t + T_d and ends 6.5 s later; the plan changes phi over that time, the held alpha does
-   not follow (staleness itself is small: alpha's autocorrelation over 0.5 s is 0.95).
-2. *Where it enters eq. (2).* In the velocity direction a held alpha = -5 deg at 4.5 m/s
-   predicts a sideways drift of vx sin(alpha) T = 2.4 m over the horizon; in the yaw
-   equation sin(phi + alpha) it acts as an articulation offset, a phantom yaw rate
-   vx sin(alpha) / (l1 + l2) = 0.08 rad/s once phi -> 0, i.e. another vx r T^2 / 2 = 6 m.
-   Only positions are weighted, so the MPC counter-articulates hard against 8 m of
-   predicted error that will not happen.
-3. *How it feeds back.* The counter-articulation changes the true alpha (alpha follows phi
-   with gain ~0.01 vx^2, 0.15-0.25 at 4-5 m/s); the next call measures the new alpha and
-   holds it for another 6 s. The MPC's gain from the held alpha to its articulation command
-   grows with the horizon (T and T^2 above); the plant's gain back grows with vx^2; with the
-   phase lag of T_d + T_omega + the sideslip lag the loop oscillates at 4-5 m/s and spins
-   out (measured: alpha -> 180 deg on ``haul-road`` after 80 s). A filtered alpha only adds
-   lag. Treating an endogenous alpha as an exogenous constant is the error.
-
-The fix (default ``slip_hold='decay'``, ``slip_decay_s = 0.5 s = T_omega``): the measured
-alpha is held as what it is, the sideslip of the articulation the truck has now, and that
-articulation is replaced by the MPC's own commands within the steering's response time. So
-alpha enters eq. (2) fully at the measurement and fades as exp(-tau / 0.5 s) over the dead
-time and the horizon (tau counted from the measurement): the first 0.5-1 s, where the
-articulation is already fixed by the commands sent, see the measured sideslip; the far
-horizon, which the plan shapes, sees the kinematic model. The predicted drift from a held
-alpha is then bounded by vx alpha tau (0.2 m instead of 8 m), which breaks the loop. On
-``haul-road`` (dynamic truck, truth feedback, trajectory linearisation) the variants give
-max lateral error: constant spins out; velocity-only (alpha in x1', y1' but not in the yaw
-equation) 2.55 m; ratio (alpha = rho phi with rho re-fitted from the measurement each call,
-an online linear sideslip model) 3.4 m with a sustained oscillation (mean 1.1 m); decay
-1.0 s 2.8 m, 2.0 s 3.8 m; decay 0.5 s 2.5 m (mean 0.46 m), the best and the only one that
-beats the kinematic MPC (2.8 m) on both max and mean. Holding the full alpha through the
-dead time and decaying only over the horizon was worse (3.0 m): even 0.5 s of a held
-endogenous alpha feeds back. All variants stay available (``constant`` is the paper's
-literal reading).
+- :class:`KinematicPrediction` (``kinematic``): alpha = 0 (eq. 1).
+- :class:`KinematicSlipPrediction` (``kinematic-slip``): the measured alpha held as a
+  parameter (eq. 2), as ``MpcSettings.slip_hold`` says; the default (``decay``, 0.5 s) and
+  why the literal ``constant`` hold spins out: docs/decisions/0001-prediction-models.md.
+- :class:`GrayBoxPrediction` (``graybox``): alpha = g(phi, omega, vx) from a sideslip model
+  (eq. 6), its gradient in the Jacobian, queries clamped to the model's box and counted as
+  out-of-domain; optionally lagged behind g.
 """
 
 from __future__ import annotations
@@ -121,9 +80,14 @@ class Sideslip:
 
 
 class PredictionModel(Protocol):
-    """What the MPC asks of a model; ``measure`` is called once per MPC call."""
+    """What the MPC asks of a model; ``measure`` is called once per MPC call.
+
+    ``depends_on_tau``: the sideslip depends on tau, not only on the point (when False the
+    MPC queries the dead-time steps, which all sit at the measured state, once).
+    """
 
     name: str
+    depends_on_tau: bool
 
     def measure(self, x: FloatArray, alpha: float) -> None:
         """Record the measured state x (6,) and sideslip alpha [rad] of this call."""
@@ -149,14 +113,22 @@ class KinematicPrediction:
         return Sideslip(z, z, None, True, 0, np.zeros(x.shape[0], dtype=bool))
 
 
+_DEFAULTS = MpcSettings()  # the one source of the kinematic-slip defaults
+
+
 class KinematicSlipPrediction:
-    """Eq. (2) with the measured alpha held over the horizon as ``hold`` says."""
+    """Eq. (2) with the measured alpha held over the horizon as ``hold`` says.
+
+    ``hold``, ``decay_s`` [s] and ``phi_eps`` [rad] are ``MpcSettings.slip_hold``,
+    ``slip_decay_s`` and ``slip_ratio_phi_eps`` (defaults: theirs).
+    """
 
     name = "kinematic-slip"
     depends_on_tau = True
 
-    def __init__(self, hold: SlipHold = "velocity", decay_s: float = 1.0,
-                 phi_eps: float = np.radians(3.0)) -> None:
+    def __init__(self, hold: SlipHold = _DEFAULTS.slip_hold,
+                 decay_s: float = _DEFAULTS.slip_decay_s,
+                 phi_eps: float = _DEFAULTS.slip_ratio_phi_eps) -> None:
         self.hold = hold
         self.decay_s = decay_s
         self.phi_eps = phi_eps
@@ -201,7 +173,9 @@ class GrayBoxPrediction:
     gradient of a clamped coordinate is zero (the derivative of g(clamp(z))). A lagged model
     filters the points of one call in order from the measurement (tau = 0): when the MPC
     queries the dead time and the horizon in two calls (operating-point linearisation, or the
-    first step without a plan), the horizon's filter restarts at the measurement.
+    first step without a plan), the horizon's filter restarts at the measurement. Each
+    point's gradient is g's scaled by its step's gain (the earlier points' share is left out
+    of the linearisation).
     """
 
     name = "graybox"
@@ -279,16 +253,9 @@ class GrayBoxPrediction:
 def linearise(
     p: KinematicParams, ss: Sideslip, x: FloatArray, u: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """f(x, u) (n, 6), A = df/dx (n, 6, 6), B = df/du (n, 6, 2) of eq. (2) with ``ss``.
-
-    Uses the analytic Jacobians of :mod:`adt.vehicle.kinematic`; when the yaw equation uses
-    another alpha than the velocity direction its row comes from a second evaluation.
-    """
-    f = slip_rhs(p, x, u, ss.alpha)
-    A, B = slip_jacobians(p, x, ss.alpha, ss.grad)
-    if not ss.yaw_same:
-        f_yaw = slip_rhs(p, x, u, ss.alpha_yaw)
-        A_yaw, _ = slip_jacobians(p, x, ss.alpha_yaw, None)
-        f[:, 2] = f_yaw[:, 2]
-        A[:, 2, :] = A_yaw[:, 2, :]
+    """f(x, u) (n, 6), A = df/dx (n, 6, 6), B = df/du (n, 6, 2) of eq. (2) with ``ss`` at
+    x (n, 6), u (n, 2): the numpy reference (:mod:`adt.vehicle.kinematic`)."""
+    a_yaw = None if ss.yaw_same else ss.alpha_yaw
+    f = slip_rhs(p, x, u, ss.alpha, a_yaw)
+    A, B = slip_jacobians(p, x, ss.alpha, ss.grad, a_yaw)
     return f, A, B

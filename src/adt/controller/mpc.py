@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 
 from adt.controller.delay import CommandBuffer, predict_over_delay, substeps
 from adt.controller.discretise import zoh_affine
-from adt.controller.kernels import linearise_discretise, rk4_delay
+from adt.controller.kernels import linearise_discretise
 from adt.controller.models import (
     GrayBoxPrediction,
     KinematicPrediction,
@@ -120,7 +120,7 @@ class LtvMpc:
         self._compiled = compiled
         # a model whose sideslip ignores tau (kinematic, graybox) is queried once for the
         # dead-time steps, which all sit at the measured state
-        self._tau_dependent = bool(getattr(model, "depends_on_tau", True))
+        self._tau_dependent = bool(model.depends_on_tau)
 
     @property
     def name(self) -> str:
@@ -223,13 +223,8 @@ class LtvMpc:
     def _predict(self, x: FloatArray, steps: list[tuple[float, float, float, float]],
                  ss_d: Sideslip) -> FloatArray:
         """The state at t + T_d (6,) after the RK4 ``steps`` with the dead-time sideslip."""
-        if not self._compiled:
-            return predict_over_delay(self.params, x, steps, ss_d.alpha, ss_d.alpha_yaw)
-        p = self.params
-        return rk4_delay(x, np.array(steps, dtype=np.float64).reshape(-1, 4),
-                         np.ascontiguousarray(ss_d.alpha, dtype=np.float64),
-                         np.ascontiguousarray(ss_d.alpha_yaw, dtype=np.float64),
-                         p.l1, p.l2, p.k_omega, p.T_omega, p.k_v, p.T_v)
+        return predict_over_delay(self.params, x, steps, ss_d.alpha, ss_d.alpha_yaw,
+                                  compiled=self._compiled)
 
     def _shifted_plan(self) -> tuple[FloatArray, FloatArray] | None:
         """The previous plan moved to this call: stage k's (xbar, ubar) is the previous

@@ -17,10 +17,11 @@ whole horizon, as the paper does, or stage by stage along the previous solution'
 shifted by one sample."""
 
 SlipHold = Literal["constant", "velocity", "decay", "ratio"]
-"""How the kinematic-slip MPC holds the measured sideslip over its horizon (see
-:mod:`adt.controller.models`): ``constant`` in eq. (2) as written (the paper's literal
-reading; oscillates at 4-5 m/s), ``velocity`` in the velocity direction only, ``decay``
-fading to zero with ``slip_decay_s``, ``ratio`` as a fraction of the articulation."""
+"""How the kinematic-slip MPC holds the measured sideslip over its horizon
+(:class:`adt.controller.models.KinematicSlipPrediction`): ``constant`` in eq. (2) as written
+(the paper's literal reading), ``velocity`` in the velocity direction only, ``decay`` fading
+to zero with ``slip_decay_s``, ``ratio`` as a fraction of the articulation. Why ``decay``
+is the default: docs/decisions/0001-prediction-models.md."""
 
 ControllerName = Literal["kinematic", "kinematic-slip", "graybox"]
 
