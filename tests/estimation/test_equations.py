@@ -34,17 +34,48 @@ def _case(seed: int) -> tuple[np.ndarray, np.ndarray]:
     return x, a @ a.T + 0.05 * np.eye(NS)
 
 
+def _kernel_run(x: np.ndarray, cov: np.ndarray, t_ev: np.ndarray, c_ev: np.ndarray,
+                v_ev: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ekf_loop over the events, every sample forced in: (x_prior, x_post, P_post)."""
+    n = np.unique(t_ev).size
+    q, r = process_noise(ST), measurement_variances(ST)
+    xs_prior, xs_post, ps_post = np.empty((n, NS)), np.empty((n, NS)), np.empty((n, NS, NS))
+    upd, out = np.zeros(6, dtype=np.int64), np.zeros(6, dtype=np.int64)
+    kernel.ekf_loop(t_ev, c_ev, v_ev, x, cov, q, r, *gates(ST), P.l1, P.l2, *LEVER, 0,
+                    xs_prior, xs_post, ps_post, upd, out)
+    return xs_prior, xs_post, ps_post
+
+
 @pytest.mark.parametrize("seed", range(4))
 def test_predict_matches_kernel(seed: int) -> None:
+    """The kernel's predict step: two wheel-speed samples dt apart, the second forced in."""
     x, cov = _case(seed)
-    q, dt = process_noise(ST), 0.013
-    xn, Pn = predict(P, x, cov, q, dt)
-    xk, Pk = x.copy(), cov.copy()
-    F = np.zeros((NS, NS))
-    kernel.predict_into(xk, Pk, q, dt, P.l1, P.l2, F, np.zeros((NS, NS)))
-    np.testing.assert_allclose(F, transition(P, x, dt), rtol=0, atol=1e-15)
-    np.testing.assert_allclose(xk, xn, rtol=0, atol=1e-14)
-    np.testing.assert_allclose(Pk, Pn, rtol=1e-13, atol=1e-15)
+    dt = 0.013
+    xs_prior, xs_post, ps_post = _kernel_run(
+        x, cov, np.array([0.0, dt]), np.array([2, 2], dtype=np.int64),
+        np.array([[4.6, 0.0], [4.4, 0.0]]))
+    r = float(measurement_variances(ST)[2])
+    y, H = innovation(P, 2, x, np.array([4.6]), LEVER, 0.0)
+    x0, P0, _ = gated_update(x, cov, y, H, r, 0.0, True)
+    np.testing.assert_allclose(xs_post[0], x0, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(transition(P, x0, dt)[:4, :], _fd_transition(x0, dt), atol=1e-7)
+    xp, Pp = predict(P, x0, P0, process_noise(ST), dt)
+    np.testing.assert_allclose(xs_prior[1], xp, rtol=0, atol=1e-14)
+    y, H = innovation(P, 2, xp, np.array([4.4]), LEVER, 0.0)
+    x1, P1, _ = gated_update(xp, Pp, y, H, r, 0.0, True)
+    np.testing.assert_allclose(xs_post[1], x1, rtol=0, atol=1e-13)
+    np.testing.assert_allclose(ps_post[1], P1, rtol=1e-12, atol=1e-15)
+
+
+def _fd_transition(x: np.ndarray, dt: float) -> np.ndarray:
+    """Rows x1..phi of d(x + f(x) dt)/dx by central differences."""
+    cols = []
+    for i in range(NS):
+        d = np.zeros(NS)
+        d[i] = 1e-6
+        cols.append((predict(P, x + d, np.eye(NS), np.zeros(NS), dt)[0]
+                     - predict(P, x - d, np.eye(NS), np.zeros(NS), dt)[0]) / 2e-6)
+    return np.stack(cols, axis=-1)[:4, :]
 
 
 @pytest.mark.parametrize("code", range(len(SENSORS)))

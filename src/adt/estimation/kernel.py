@@ -1,12 +1,12 @@
 """The compiled twins (numba): the ``fast`` EKF backend's loop, and the RTS recursion.
 
-Same equations as :mod:`adt.estimation.equations` (:func:`predict_into` and
-:func:`update1` / :func:`update2` are tested equal to ``predict`` and ``gated_update``) and
-as the filterpy backend of :mod:`adt.estimation.filter`: one Euler step per distinct
-measurement time (``F = I + A dt``, ``Q = diag(q) dt``), then each measurement at that time
-as its own update, chi-square gated. Sensor codes as :data:`adt.estimation.models.SENSORS`:
-0 yaw rate, 1 articulation, 2 wheel speed, 3 heading, 4 GNSS position (2-D), 5 GNSS
-velocity (2-D).
+Same equations as :mod:`adt.estimation.equations` (the predict step of :func:`ekf_loop`
+and :func:`update1` / :func:`update2` are tested equal to ``predict`` and
+``gated_update``) and as the filterpy backend of :mod:`adt.estimation.filter`: one Euler
+step per distinct measurement time (``F = I + A dt``, ``Q = diag(q) dt``), then each
+measurement at that time as its own update, chi-square gated. Sensor codes as
+:data:`adt.estimation.models.SENSORS`: 0 yaw rate, 1 articulation, 2 wheel speed,
+3 heading, 4 GNSS position (2-D), 5 GNSS velocity (2-D).
 """
 
 from __future__ import annotations
@@ -76,23 +76,6 @@ def _predict_cov(
     _symmetrize(out)
     for i in range(_NS):
         out[i, i] += q[i] * dt
-
-
-@numba.njit(cache=True)
-def predict_into(
-    x: FloatArray, P: FloatArray, q: FloatArray, dt: float, l1: float, l2: float,
-    F: FloatArray, tmp: FloatArray,
-) -> None:  # pragma: no cover - compiled; tested against equations.predict
-    """One Euler step of ``dt`` [s] of x (7,) and P (7, 7) in place; F, tmp (7, 7) scratch."""
-    transition_into(x, dt, l1, l2, F)
-    psi, phi, om, vx, al = x[2], x[3], x[4], x[5], x[6]
-    den = l2 + l1 * math.cos(phi)
-    spa = math.sin(phi + al)
-    x[0] += vx * math.cos(psi + al) * dt
-    x[1] += vx * math.sin(psi + al) * dt
-    x[2] += (spa * vx + l2 * om) / den * dt
-    x[3] += om * dt
-    _predict_cov(F, P, q, dt, tmp, P)
 
 
 @numba.njit(cache=True)
@@ -273,7 +256,16 @@ def ekf_loop(
             if k >= 0:
                 xs_post[k] = x
                 ps_post[k] = P
-                predict_into(x, P, q, t - t_cur, l1, l2, F, tmp)
+                dt = t - t_cur  # predict: equations.predict, inline (a call costs 10 %)
+                transition_into(x, dt, l1, l2, F)
+                psi, phi, om, vx, al = x[2], x[3], x[4], x[5], x[6]
+                den = l2 + l1 * math.cos(phi)
+                spa = math.sin(phi + al)
+                x[0] += vx * math.cos(psi + al) * dt
+                x[1] += vx * math.sin(psi + al) * dt
+                x[2] += (spa * vx + l2 * om) / den * dt
+                x[3] += om * dt
+                _predict_cov(F, P, q, dt, tmp, P)
             k += 1
             t_cur = t
             xs_prior[k] = x
