@@ -149,3 +149,18 @@ def site_vehicle_params(site: str, ws: Workspace) -> Any:
     from adt.pipeline.site import load_site
 
     return load_site(site, ws.home / "sites").vehicle_params()
+
+
+def report_verification(what: str, checked: int, problems: list[str], *, json_out: bool,
+                        quiet: bool) -> None:
+    """Print what ``adt datasets|models verify`` found; exit code 2 when anything failed."""
+    from adt.errors import AdtError
+
+    if json_out:
+        emit_json({"ok": not problems, "checked": checked, "problems": problems})
+    elif not quiet:
+        for line in problems:
+            stderr.print(f"problem: {line}", highlight=False, markup=False)
+        stdout.print(f"{checked} {what} checked, {len(problems)} problem(s)", highlight=False)
+    if problems:
+        raise AdtError(f"{len(problems)} problem(s) in {checked} {what}; the first: {problems[0]}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import time
 from contextlib import nullcontext
 from pathlib import Path
@@ -71,6 +72,11 @@ def evaluate_command(
     out_dir = out or ws.home / "runs" / f"evaluate-{track_stem(track)}-{stamp}"
     check_report_dir(out_dir)
     names = [c.strip() for c in controllers.split(",") if c.strip()]
+    if not names:
+        raise ConfigError("--controllers names none: give kinematic, kinematic-slip, graybox "
+                          "(comma-separated)")
+    if duration is not None and not math.isfinite(duration):
+        raise ConfigError(f"--duration must be a finite number of seconds, got {duration}")
     if "graybox" in names and model is None:
         raise ConfigError("--model is needed for the graybox controller "
                           "(or leave graybox out of --controllers)")

@@ -8,7 +8,7 @@ from typing import Annotated, Any
 import typer
 from rich.table import Table
 
-from adt.cli._common import Workspace, emit_json, stdout
+from adt.cli._common import Workspace, emit_json, report_verification, stdout
 from adt.registry import AliasMove, ModelVersion, Registry
 
 models_app = typer.Typer(
@@ -206,6 +206,23 @@ def history(
         table.add_row(when, row["from"] or "-", row["to"], move.who)
     if not quiet:
         stdout.print(table)
+
+
+@models_app.command("verify")
+def verify(
+    json_out: JsonOption = False,
+    home: HomeOption = None,
+    registry: RegistryOption = None,
+    quiet: QuietOption = False,
+) -> None:
+    """Check every artifact of every version against its sha256 (exit 2 on a problem).
+
+    Example: adt models verify --json
+    """
+    reg = _open(home, registry)
+    problems = reg.verify()
+    n = len(reg.list())
+    report_verification("models", n, problems, json_out=json_out, quiet=quiet)
 
 
 def register(app: typer.Typer) -> None:

@@ -40,6 +40,9 @@ def retrain_command(
     track: Annotated[str, typer.Option(help="the site's track for the closed-loop check")]
     = "haul-road",
     laps: Annotated[float, typer.Option(help="laps of the closed-loop check", min=0.05)] = 1.0,
+    accept_quality_warnings: Annotated[bool, typer.Option(
+        "--accept-quality-warnings",
+        help="train on datasets whose quality checks failed (recorded in the model)")] = False,
     hyperparameters: gp.Hyperparameters = None,
     method: gp.Method = None,
     max_points: gp.MaxPoints = None,
@@ -77,7 +80,8 @@ def retrain_command(
     try:
         result = retrain(reg, site, datasets, params=cfg.vehicle_params(),
                          track=load_track(track), settings=settings, from_ref=from_ref,
-                         parent_data=parent, margin_pct=margin, laps=laps)
+                         parent_data=parent, margin_pct=margin, laps=laps,
+                         accept_quality_warnings=accept_quality_warnings)
     finally:
         if status is not None:
             status.stop()

@@ -31,10 +31,14 @@ Example:
 _TRACK_SPEED_MAX = 5.6
 
 
+_MAX_DURATION_S = 86_400.0  # a day of driving; longer runs are a loop of calls
+
+
 def simulate(
     track: Annotated[str, typer.Option(help="haul-road, test, or a CSV file with x,y[,v]")]
     = "haul-road",
-    duration: Annotated[float, typer.Option(help="seconds of driving", min=0.1)] = 120.0,
+    duration: Annotated[
+        float, typer.Option(help="seconds of driving", min=0.1, max=_MAX_DURATION_S)] = 120.0,
     seed: Annotated[
         int, typer.Option(help="seed for the random track, the driver's wander and sensor noise")
     ] = 0,

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import os
+import shutil
 import time
-from contextlib import nullcontext
+from collections.abc import Iterator
+from contextlib import contextmanager, nullcontext
 from pathlib import Path
 from typing import Annotated
 
@@ -40,6 +42,9 @@ def train(
     ] = None,
     alias: Annotated[str | None, typer.Option(help="point this alias at the new version")] = None,
     site: Annotated[str | None, typer.Option(help="site the model is for")] = None,
+    accept_quality_warnings: Annotated[bool, typer.Option(
+        "--accept-quality-warnings",
+        help="train on datasets whose quality checks failed (recorded in the model)")] = False,
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     registry: Annotated[Path | None, typer.Option(help="registry folder")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
@@ -62,9 +67,10 @@ def train(
     reg = Registry(ws.registry)
     plots = ws.home / "runs" / f"train-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
     status = stderr.status("fitting the sideslip GP") if not (quiet or json_out) else nullcontext()
-    with status:
+    with status, _removed_on_failure(plots):
         version, result = train_and_register(reg, datasets, settings, validate_on=held_out,
-                                             plot_dir=plots, alias=alias, site=site)
+                                             plot_dir=plots, alias=alias, site=site,
+                                             accept_quality_warnings=accept_quality_warnings)
     metrics = result.test_metrics.headline()
     if json_out:
         emit_json({"version": version.name, "alias": alias, "metrics": metrics,
@@ -74,6 +80,16 @@ def train(
         return
     if not quiet:
         print_metrics(f"{version.name} registered in {ws.registry}", metrics)
+
+
+@contextmanager
+def _removed_on_failure(folder: Path) -> Iterator[None]:
+    """Remove this run's plot folder if training fails or is interrupted."""
+    try:
+        yield
+    except BaseException:
+        shutil.rmtree(folder, ignore_errors=True)
+        raise
 
 
 def register(app: typer.Typer) -> None:

@@ -46,4 +46,4 @@ def native_solver(solver: osqp.OSQP) -> NativeSolver:
             f"osqp {osqp.__version__}: its compiled solver lacks {', '.join(missing) or 'all'}; "
             f"adt's MPC is known to work with osqp "
             + ", ".join(f"{a}.{b}" for a, b in KNOWN_VERSIONS))
-    return ext  # type: ignore[no-any-return]
+    return ext

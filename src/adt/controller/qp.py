@@ -34,6 +34,7 @@ _PHI = 3  # index of the articulation in the state
 _INF = np.inf
 _ZERO2 = np.zeros(2)
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
+_INTERRUPTED = int(osqp.SolverStatus.OSQP_SIGINT)  # OSQP caught Ctrl-C during a solve
 _OSQP_INF = 1e30  # osqp's OSQP_INFTY (checked at setup)
 
 
@@ -279,6 +280,8 @@ class TrackingQp:
         wall = time.perf_counter() - t0
         info = ext.info
         status_val = int(info.status_val)
+        if status_val == _INTERRUPTED:
+            raise KeyboardInterrupt
         solved = status_val == _SOLVED
         z = ext.solution.x
         if solved and np.isfinite(z).all():

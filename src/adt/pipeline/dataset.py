@@ -1,7 +1,11 @@
 """Datasets on disk: a folder with ``data.parquet`` and ``metadata.json``.
 
-Written atomically (a temporary folder in the same parent, then ``os.rename``); a folder
-that already holds the same id is reused, one holding another id is never overwritten.
+Written atomically (a temporary folder in the same parent, then ``os.rename``). The metadata
+records the sha256 of ``data.parquet``, and the id is a hash of what went in, so a loader
+verifies both: a changed, cut or missing file or an edited id is refused. A folder that
+already holds the same id is reused once it verifies, rebuilt if it does not; one holding
+another id is never overwritten. Temporary folders of killed writers are removed by the next
+write into the same parent.
 """
 
 from __future__ import annotations
@@ -11,7 +15,9 @@ import json
 import os
 import re
 import shutil
+import socket
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -58,6 +64,9 @@ class DatasetMetadata(BaseModel):
     rows: int
     segments: int
     quality: QualityReport
+    data_sha256: str | None = Field(
+        None, pattern=r"^[0-9a-f]{64}$",
+        description="sha256 of data.parquet (set by write_dataset; required to load)")
 
 
 def file_sha256(path: str | Path) -> str:
@@ -118,6 +127,42 @@ def _read_metadata(folder: Path) -> DatasetMetadata:
                            f"{exc.errors()[0]['msg']}") from exc
 
 
+def verify_dataset(path: str | Path) -> list[str]:
+    """The problems of a dataset folder, one line each naming the file (empty: it verifies).
+
+    Checks that ``metadata.json`` parses, that its id matches the hash of its sources, site,
+    DBC and code version, and that ``data.parquet`` has the recorded sha256 and row count.
+    """
+    folder = Path(path)
+    try:
+        meta = _read_metadata(folder)
+    except DatasetError as exc:
+        return [str(exc)]
+    return _problems(folder, meta)
+
+
+def _problems(folder: Path, meta: DatasetMetadata) -> list[str]:
+    out = []
+    expected = dataset_id([s.sha256 for s in meta.sources], meta.site, meta.code_version,
+                          meta.dbc_sha256)
+    if meta.id != expected:
+        out.append(f"{folder / METADATA_FILE}: id {meta.id} does not match its content "
+                   f"({expected}): the metadata was edited")
+    data = folder / DATA_FILE
+    if meta.data_sha256 is None:
+        out.append(f"{folder / METADATA_FILE}: no data_sha256 (written by an older adt): "
+                   "ingest the recordings again")
+    elif not data.is_file():
+        out.append(f"{data}: missing")
+    else:
+        actual = file_sha256(data)
+        if actual != meta.data_sha256:
+            out.append(f"{data}: sha256 {actual[:12]}... is not the recorded "
+                       f"{meta.data_sha256[:12]}... ({data.stat().st_size} bytes): the file "
+                       "was changed or cut")
+    return out
+
+
 def load_dataset(path: str | Path) -> Dataset:
     """Open a dataset folder (``data.parquet`` + ``metadata.json``, as ``adt ingest`` writes).
 
@@ -140,6 +185,9 @@ def load_dataset(path: str | Path) -> Dataset:
     if not folder.is_dir():
         raise DatasetError(f"{folder}: no dataset folder there")
     meta = _read_metadata(folder)
+    problems = _problems(folder, meta)
+    if problems:
+        raise DatasetError(problems[0])
     try:
         table = pq.read_table(folder / DATA_FILE)
     except (OSError, pa.ArrowException) as exc:
@@ -160,33 +208,93 @@ def write_dataset(
     target = Path(folder)
     if not _ID.match(metadata.id):
         raise DatasetError(f"unsafe dataset id '{metadata.id}'")
-    if target.exists():
-        return _reuse(target, metadata), False
+    broken = target.exists() and not _reusable(target, metadata)
+    if target.exists() and not broken:
+        return target, False
     target.parent.mkdir(parents=True, exist_ok=True)
+    remove_stale_temp_folders(target.parent)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
     try:
+        (tmp / _OWNER_FILE).write_text(_owner(), encoding="utf-8")
         table = pa.table({k: pa.array(np.asarray(v)) for k, v in columns.items()})
         pq.write_table(table, tmp / DATA_FILE, compression="zstd")
-        (tmp / METADATA_FILE).write_text(metadata.model_dump_json(indent=2) + "\n",
+        meta = metadata.model_copy(update={"data_sha256": file_sha256(tmp / DATA_FILE)})
+        (tmp / METADATA_FILE).write_text(meta.model_dump_json(indent=2) + "\n",
                                          encoding="utf-8")
+        if broken:  # move the broken folder aside, then put the new one in its place
+            aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.broken-", dir=target.parent))
+            os.rename(target, aside / target.name)
         try:
             os.rename(tmp, target)
         except OSError:
-            if target.exists():  # another process won the race
+            if target.exists() and _reusable(target, metadata):  # another process won
                 shutil.rmtree(tmp, ignore_errors=True)
-                return _reuse(target, metadata), False
+                return target, False
             raise
+        (target / _OWNER_FILE).unlink()
+        if broken:
+            shutil.rmtree(aside, ignore_errors=True)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return target, True
 
 
-def _reuse(target: Path, metadata: DatasetMetadata) -> Path:
-    if not (target / METADATA_FILE).exists():
+def _reusable(target: Path, metadata: DatasetMetadata) -> bool:
+    """True for a folder that verifies and holds ``metadata.id``; False for a broken dataset
+    of that id (to be rebuilt); raises for anything else, which is never overwritten."""
+    if not target.is_dir() or not (target / METADATA_FILE).exists():
         raise DatasetError(f"{target}: exists and is not a dataset; not overwriting it")
-    old = _read_metadata(target)
+    try:
+        old = _read_metadata(target)
+    except DatasetError:
+        return False
     if old.id != metadata.id:
         raise DatasetError(f"{target}: holds dataset {old.id}, not {metadata.id}; "
                            "not overwriting it")
-    return target
+    return not _problems(target, old)
+
+
+_OWNER_FILE = ".owner"
+
+
+def _owner() -> str:
+    return f"{socket.gethostname()} {os.getpid()}\n"
+
+
+def remove_stale_temp_folders(parent: Path) -> list[Path]:
+    """Remove the temporary folders in ``parent`` that a killed writer on this host left
+    (its process is gone); returns what was removed."""
+    removed = []
+    for tmp in sorted(parent.glob(".*.tmp-*")) + sorted(parent.glob(".*.broken-*")):
+        owner = tmp / _OWNER_FILE
+        try:
+            host, pid = owner.read_text(encoding="utf-8").split()
+        except (OSError, ValueError):  # no owner yet (just made) or a folder set aside
+            host, pid = "", ""
+            if _age_s(tmp) < 60.0:
+                continue
+        if host == socket.gethostname() and pid.isdigit() and _alive(int(pid)):
+            continue
+        if host and host != socket.gethostname():
+            continue
+        shutil.rmtree(tmp, ignore_errors=True)
+        removed.append(tmp)
+    return removed
+
+
+def _age_s(path: Path) -> float:
+    try:
+        return time.time() - path.stat().st_mtime
+    except OSError:
+        return 0.0
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True

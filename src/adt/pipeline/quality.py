@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 from pydantic import BaseModel, ConfigDict, Field
+
+from adt.pipeline.plausibility import Check
 
 
 class FileQuality(BaseModel):
@@ -30,6 +34,8 @@ class FileQuality(BaseModel):
     lever_arm: tuple[float, float]
     has_truth: bool
     warnings: list[str]
+    checks: list[Check] = Field(
+        default_factory=list, description="plausibility and cross-sensor consistency")
 
 
 class Rejection(BaseModel):
@@ -52,3 +58,6 @@ class QualityReport(BaseModel):
     segments: int
     outliers_gated: int
     warnings: list[str]
+    status: Literal["ok", "fail"] = Field(
+        "ok", description="'fail' when a plausibility check failed: training refuses it")
+    reasons: list[str] = Field(default_factory=list, description="why it failed, one line each")

@@ -10,6 +10,7 @@ from adt.gp_training.data import SideslipData
 from adt.gp_training.settings import GpSettings
 from adt.gp_training.train import TrainResult, train_model
 from adt.registry import ModelMetadata, ModelVersion, Registry
+from adt.workflows.trust import quality_failures, require_sane_validation
 
 
 def register_trained(
@@ -22,7 +23,9 @@ def register_trained(
     parent_version: int | None = None,
     extra: dict[str, Any] | None = None,
 ) -> ModelVersion:
-    """Register the kernel data of ``result`` with its settings, data and metrics."""
+    """Register the kernel data of ``result`` with its settings, data and metrics; a model
+    whose held-out validation is absurd (see :func:`require_sane_validation`) is refused."""
+    require_sane_validation(result.test_metrics, "the trained model")
     files = result.kernel.to_bytes()
     h = result.model.hyper_
     meta = ModelMetadata(
@@ -54,14 +57,18 @@ def train_and_register(
     plot_dir: Path | None = None,
     alias: str | None = None,
     site: str | None = None,
+    accept_quality_warnings: bool = False,
 ) -> tuple[ModelVersion, TrainResult]:
     """Fit and validate on ``data`` (or on ``validate_on``), register the model and point
-    ``alias`` at it: what ``adt train`` does."""
+    ``alias`` at it: what ``adt train`` does. Datasets whose quality failed are refused
+    unless ``accept_quality_warnings`` (then recorded in the version's metadata)."""
+    accepted = quality_failures([*data, *(validate_on or [])], accept=accept_quality_warnings)
     result = train_model(list(data), settings, validate_on=validate_on, plot_dir=plot_dir)
     version = register_trained(
         registry, result, settings, [d.id for d in data], site=site,
         extra={"validated_on": [d.id for d in validate_on] if validate_on
-               else "held-out segments", "plots": result.test_metrics.plots},
+               else "held-out segments", "plots": result.test_metrics.plots,
+               **({"accepted_quality_warnings": accepted} if accepted else {})},
     )
     if alias:
         registry.set_alias(version.name, alias)

@@ -21,6 +21,7 @@ from adt.registry import ModelVersion, Registry
 from adt.sideslip import SideslipRuntime
 from adt.vehicle.params import VehicleParams
 from adt.workflows.registration import register_trained
+from adt.workflows.trust import quality_failures
 
 
 class ClosedLoopScore(BaseModel):
@@ -115,13 +116,16 @@ def retrain(
     parent_data: Sequence[SideslipData] = (),
     margin_pct: float = 2.0,
     laps: float = 1.0,
+    accept_quality_warnings: bool = False,
 ) -> RetrainResult:
     """Train on the site's ``data`` (plus ``parent_data``), compare with the incumbent on the
     site's held-out segments (alpha MAE) and on its track (gray-box MPC lateral RMS error),
     register the candidate in every case, and move ``site-<site>`` to it only when it beats
-    the incumbent by ``margin_pct`` percent on both."""
+    the incumbent by ``margin_pct`` percent on both. Datasets whose quality failed are refused
+    unless ``accept_quality_warnings``."""
     if not 0.0 <= margin_pct < 100.0:
         raise ConfigError(f"margin must be in [0, 100) %, got {margin_pct}")
+    accepted = quality_failures([*data, *parent_data], accept=accept_quality_warnings)
     s = settings or GpSettings()
     alias = site_alias(site)
     alias_before = registry.aliases().get(alias)
@@ -166,7 +170,8 @@ def retrain(
         parent_version=incumbent.number if incumbent else None,
         extra={"retrain": {"promoted": promoted, "reason": reason, "margin_pct": margin_pct,
                            "baseline": incumbent.name if incumbent else None,
-                           "comparison": metrics}},
+                           "comparison": metrics},
+               **({"accepted_quality_warnings": accepted} if accepted else {})},
     )
     if promoted:
         registry.set_alias(version.name, alias, who="adt retrain", only_if_at=alias_before)

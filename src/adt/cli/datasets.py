@@ -1,0 +1,42 @@
+"""``adt datasets``: the datasets of a workspace."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from adt.cli._common import Workspace, report_verification
+
+datasets_app = typer.Typer(
+    name="datasets", help="The datasets of a workspace.\n\nExample: adt datasets verify",
+    no_args_is_help=True,
+)
+
+
+@datasets_app.command("verify")
+def verify(
+    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", help="print nothing but --json")] = False,
+) -> None:
+    """Check every dataset under <home>/datasets: metadata, id and the data file's sha256
+    (exit 2 on a problem). Stale temporary folders of killed runs are removed.
+
+    Example: adt datasets verify --json
+    """
+    from adt.pipeline.dataset import remove_stale_temp_folders, verify_dataset
+
+    root = Workspace.resolve(home).home / "datasets"
+    folders = sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")
+                     ) if root.is_dir() else []
+    if root.is_dir():
+        remove_stale_temp_folders(root)
+    problems = [line for folder in folders for line in verify_dataset(folder)]
+    report_verification("datasets", len(folders), problems, json_out=json_out, quiet=quiet)
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``datasets`` command group to the app."""
+    app.add_typer(datasets_app, name="datasets")

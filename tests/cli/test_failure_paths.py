@@ -1,0 +1,105 @@
+"""Failure paths of the CLI: exit 2 with one line naming the place, exit 130 with
+`error: interrupted` on Ctrl-C, nothing half-written or registered."""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ADT = [sys.executable, "-c", "from adt.cli.main import main; main()"]
+
+
+def run(*args: str, home: Path, **kw: object) -> subprocess.CompletedProcess[str]:
+    env = {**os.environ, "ADT_HOME": str(home)}
+    env.pop("ADT_REGISTRY", None)
+    return subprocess.run([*ADT, *args], capture_output=True, text=True, env=env, timeout=300,
+                          **kw)  # type: ignore[call-overload, no-any-return]
+
+
+def one_line_error(proc: subprocess.CompletedProcess[str]) -> str:
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-1500:])
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
+    return lines[0]
+
+
+@pytest.mark.parametrize(("args", "expect"), [
+    (("simulate", "--duration", "inf", "--out", "x.mcap"), "--duration"),
+    (("simulate", "--duration", "nan", "--out", "x.mcap"), "--duration"),
+    (("evaluate", "--controllers", ",", "--duration", "5"), "--controllers names none"),
+    (("evaluate", "--controllers", "kinematic", "--duration", "inf"), "finite"),
+])
+def test_bad_values_are_one_line(tmp_path: Path, args: tuple[str, ...], expect: str) -> None:
+    assert expect in one_line_error(run(*args, home=tmp_path, cwd=tmp_path))
+
+
+def test_too_long_an_output_name_is_one_line(tmp_path: Path) -> None:
+    out = tmp_path / ("a" * 300 + ".mcap")
+    line = one_line_error(run("simulate", "--duration", "5", "--out", str(out), home=tmp_path))
+    assert "File name too long" in line
+
+
+def test_a_full_disk_is_one_line_and_leaves_no_file(tmp_path: Path) -> None:
+    def limit() -> None:  # files may not grow beyond 100 kB: what a full disk does
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (100_000, 100_000))
+
+    out = tmp_path / "out"
+    proc = run("simulate", "--duration", "60", "--out", str(out / "x.mcap"), home=tmp_path,
+               preexec_fn=limit)
+    assert "File too large" in one_line_error(proc)
+    assert list(out.iterdir()) == []
+
+
+def test_closed_stdout_fails_before_any_work(tmp_path: Path) -> None:
+    proc = subprocess.run([*ADT, "models", "list"], stdout=subprocess.DEVNULL,
+                          stderr=subprocess.PIPE, text=True, timeout=120,
+                          env={**os.environ, "ADT_HOME": str(tmp_path)},
+                          preexec_fn=lambda: os.close(1))
+    assert proc.returncode == 2
+    assert "stdout is closed" in proc.stderr
+    assert not (tmp_path / "registry").exists()
+
+
+def test_ctrl_c_prints_interrupted_exits_130_and_leaves_no_output(tmp_path: Path) -> None:
+    out = tmp_path / "long.mcap"
+    env = {**os.environ, "ADT_HOME": str(tmp_path)}
+    proc = subprocess.Popen([*ADT, "simulate", "--duration", "20000", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    time.sleep(8.0)  # imports and numba's cache load, then the simulation runs
+    assert proc.poll() is None
+    sent = time.monotonic()
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=30)
+    assert time.monotonic() - sent < 1.0
+    assert proc.returncode == 130
+    assert err.strip().splitlines()[-1] == "error: interrupted"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_datasets_verify_reports_a_changed_file(tmp_path: Path) -> None:
+    rec = tmp_path / "d.mcap"
+    assert run("simulate", "--duration", "60", "--out", str(rec), "--quiet",
+               home=tmp_path).returncode == 0
+    ing = json.loads(run("ingest", str(rec), "--json", home=tmp_path).stdout)
+    ok = json.loads(run("datasets", "verify", "--json", home=tmp_path).stdout)
+    assert ok == {"ok": True, "checked": 1, "problems": []}
+    data = Path(ing["dataset"]) / "data.parquet"
+    raw = bytearray(data.read_bytes())
+    raw[100:300] = bytes(200)
+    data.write_bytes(bytes(raw))
+    proc = run("datasets", "verify", "--json", home=tmp_path)
+    assert proc.returncode == 2
+    report = json.loads(proc.stdout)
+    assert not report["ok"] and "data.parquet" in report["problems"][0]
+    train = run("train", "--data", ing["id"], home=tmp_path)
+    assert "was changed or cut" in one_line_error(train)
