@@ -46,7 +46,7 @@ def test_flipped_bytes_are_refused(dataset: Path) -> None:
     mid = len(data) // 2
     data[mid:mid + 200] = bytes(b ^ 0xFF for b in data[mid:mid + 200])
     (dataset / DATA_FILE).write_bytes(bytes(data))
-    with pytest.raises(DatasetError, match="sha256 .* was changed or cut"):
+    with pytest.raises(DatasetError, match=r"sha256 .* was changed or cut"):
         load_dataset(dataset)
 
 
