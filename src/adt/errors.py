@@ -9,7 +9,17 @@ from __future__ import annotations
 
 
 class AdtError(Exception):
-    """Root of every error caused by bad input or usage (CLI exit code 2)."""
+    """Root of every error caused by bad input or usage (CLI exit code 2).
+
+    ``details`` is extra JSON-serialisable context (for example the rejected files) that
+    ``--json`` prints beside the message.
+    """
+
+    details: dict[str, object]
+
+    def __init__(self, *args: object, details: dict[str, object] | None = None) -> None:
+        super().__init__(*args)
+        self.details = dict(details or {})
 
 
 class ConfigError(AdtError, ValueError):

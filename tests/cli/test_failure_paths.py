@@ -103,3 +103,25 @@ def test_datasets_verify_reports_a_changed_file(tmp_path: Path) -> None:
     assert not report["ok"] and "data.parquet" in report["problems"][0]
     train = run("train", "--data", ing["id"], home=tmp_path)
     assert "was changed or cut" in one_line_error(train)
+
+
+def test_json_errors_are_one_json_object_on_stdout(tmp_path: Path) -> None:
+    proc = run("train", "--data", "nowhere", "--json", home=tmp_path)
+    assert proc.returncode == 2
+    assert json.loads(proc.stdout) == {
+        "error": f"nowhere: no dataset folder (nor id under {tmp_path / 'datasets'})",
+        "exit_code": 2}
+    usage = run("simulate", "--bogus", "--json", home=tmp_path)
+    assert usage.returncode == 2 and "No such option" in json.loads(usage.stdout)["error"]
+
+
+def test_data_takes_several_values_after_one_flag(tmp_path: Path) -> None:
+    proc = run("train", "--data", "first", "second", "--json", home=tmp_path)
+    assert "first: no dataset folder" in json.loads(proc.stdout)["error"]  # not "extra args"
+
+
+def test_version() -> None:
+    import adt
+
+    proc = subprocess.run([*ADT, "--version"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and proc.stdout.strip() == f"adt {adt.__version__}"

@@ -38,3 +38,29 @@ def test_report_refuses_a_folder_with_other_files(result, tmp_path: Path) -> Non
     with pytest.raises(ConfigError, match="not empty"):
         write_report(result, out)
     assert (out / "notes.txt").read_text() == "keep me"
+
+
+def test_summary_renders_as_one_table_with_units(result, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    from markdown_it import MarkdownIt
+
+    from adt.controller.report import SUMMARY_COLUMNS
+
+    write_report(result, tmp_path / "r")
+    html = MarkdownIt("commonmark").enable("table").render(
+        (tmp_path / "r" / "summary.md").read_text())
+    assert html.count("<table>") == 1
+    head = html.split("<thead>")[1].split("</thead>")[0]
+    assert head.count("<th>") == len(SUMMARY_COLUMNS) + 1
+    assert "max |e| [m]" in head and "step median [ms]" in head
+    assert "positive left" in html  # the sign convention of e is stated
+
+
+def test_terminal_table_keeps_units(result) -> None:  # type: ignore[no-untyped-def]
+    from rich.console import Console
+
+    from adt.cli.evaluate import _terminal_table
+
+    console = Console(width=250, record=True)
+    console.print(_terminal_table(result))
+    text = console.export_text()
+    assert "max |e| [m]" in text and "max heading err [deg]" in text and "[ms]" in text

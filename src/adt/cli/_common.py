@@ -153,14 +153,19 @@ def site_vehicle_params(site: str, ws: Workspace) -> Any:
 
 def report_verification(what: str, checked: int, problems: list[str], *, json_out: bool,
                         quiet: bool) -> None:
-    """Print what ``adt datasets|models verify`` found; exit code 2 when anything failed."""
+    """Print what ``adt datasets|models verify`` found; exit code 2 when anything failed
+    (under ``--json`` the error object then carries ``ok``, ``checked`` and ``problems``)."""
     from adt.errors import AdtError
 
-    if json_out:
-        emit_json({"ok": not problems, "checked": checked, "problems": problems})
-    elif not quiet:
+    report = {"ok": not problems, "checked": checked, "problems": problems}
+    if not problems:
+        if json_out:
+            emit_json(report)
+        elif not quiet:
+            stdout.print(f"{checked} {what} checked, no problems", highlight=False)
+        return
+    if not json_out and not quiet:
         for line in problems:
             stderr.print(f"problem: {line}", highlight=False, markup=False)
-        stdout.print(f"{checked} {what} checked, {len(problems)} problem(s)", highlight=False)
-    if problems:
-        raise AdtError(f"{len(problems)} problem(s) in {checked} {what}; the first: {problems[0]}")
+    raise AdtError(f"{len(problems)} problem(s) in {checked} {what}; the first: {problems[0]}",
+                   details=report)

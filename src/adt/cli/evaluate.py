@@ -9,6 +9,8 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from rich.table import Table
+from rich.text import Text
 
 from adt.cli._common import (
     Workspace,
@@ -64,7 +66,7 @@ def evaluate_command(
 ) -> None:
     """Run the kinematic, kinematic-slip and gray-box MPCs on the same truck and track."""
     from adt.controller.evaluate import evaluate
-    from adt.controller.report import check_report_dir, summary_table, write_report
+    from adt.controller.report import LEGEND, check_report_dir, write_report
     from adt.controller.settings import ClosedLoopSettings, MpcSettings
 
     ws = Workspace.resolve(home, registry)
@@ -106,8 +108,22 @@ def evaluate_command(
     if json_out:
         emit_json(payload)
     elif not quiet:
-        stdout.print(summary_table(result))
-        stdout.print(f"report: {report}")
+        stdout.print(_terminal_table(result), soft_wrap=False)
+        stdout.print(LEGEND, highlight=False, markup=False)
+        stdout.print(f"report: {report}", highlight=False, markup=False)
+
+
+def _terminal_table(result: Any) -> Table:
+    """The summary as a rich table, units in the headers (printed as text, not markup)."""
+    from adt.controller.report import SUMMARY_COLUMNS, summary_rows
+
+    table = Table(title=f"closed loop on {result.track} ({result.feedback} feedback)")
+    table.add_column("controller")
+    for _, header, _ in SUMMARY_COLUMNS:
+        table.add_column(Text(header), justify="right")
+    for name, cells in summary_rows(result):
+        table.add_row(name, *(Text(c) for c in cells))
+    return table
 
 
 def _estimator_factory(feedback: str, params: Any) -> Any:

@@ -6,13 +6,17 @@ Exit codes (docs/architecture.md): 0 success, 2 bad input or usage (one line, no
 
 from __future__ import annotations
 
+import contextlib
 import errno
+import json
 import os
 import sys
 import traceback
+from typing import Annotated, NoReturn
 
 import typer
 
+import adt
 from adt.cli import (
     datasets,
     demo,
@@ -34,6 +38,22 @@ app = typer.Typer(
     add_completion=False,
     pretty_exceptions_enable=False,
 )
+
+
+def _version(value: bool) -> None:
+    if value:
+        print(f"adt {adt.__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: Annotated[bool, typer.Option("--version", callback=_version, is_eager=True,
+                                          help="print the version and exit")] = False,
+) -> None:
+    """Learn how an articulated dump truck slides, and prove the model in a gray-box MPC."""
+
+
 for _command in (simulate, ingest, train, validate, models, datasets, evaluate, retrain, demo):
     _command.register(app)
 
@@ -54,42 +74,75 @@ def _check_stdout() -> None:
         raise AdtError("stdout is closed; give the command somewhere to write")
 
 
+_REPEATED = {"--data", "--validate-on"}  # list options that also take "--data A B"
+
+
+def _expand_repeated(args: list[str]) -> list[str]:
+    """``--data A B`` as ``--data A --data B`` (typer wants the flag before each value)."""
+    out: list[str] = []
+    flag: str | None = None
+    for arg in args:
+        if arg in _REPEATED:
+            flag = arg
+            continue
+        if flag is not None and not arg.startswith("-"):
+            out += [flag, arg]
+            continue
+        if flag is not None and out[-2:-1] != [flag]:
+            out.append(flag)  # a flag with no value: let typer say so
+        flag = None
+        out.append(arg)
+    if flag is not None and out[-2:-1] != [flag]:
+        out.append(flag)
+    return out
+
+
+def _fail(message: str, code: int, json_mode: bool, details: dict[str, object] | None = None
+          ) -> NoReturn:
+    """``error: message`` on stderr; under ``--json`` also a JSON error object on stdout."""
+    print(f"error: {message}", file=sys.stderr)
+    if json_mode:
+        with contextlib.suppress(OSError):  # stdout went away: the stderr line stands
+            print(json.dumps({"error": message, "exit_code": code, **(details or {})},
+                             default=str))
+    sys.exit(code)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``adt`` console script."""
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
     if debug:
         args.remove("--debug")
+    json_mode = "--json" in args
+    args = _expand_repeated(args)
     try:
         _check_stdout()
         code = app(args=args, prog_name="adt", standalone_mode=False)
     except typer.TyperException as exc:  # usage errors: bad option, bad value, no command
         if type(exc).__name__ == "NoArgsIsHelpError":
             sys.exit(2)
-        print(f"error: {exc.format_message()} (see adt --help)", file=sys.stderr)
-        sys.exit(getattr(exc, "exit_code", 2))
+        _fail(f"{exc.format_message()} (see adt --help)", getattr(exc, "exit_code", 2),
+              json_mode)
     except typer.Exit as exc:
         sys.exit(exc.exit_code)
     except typer.Abort as exc:  # click turns Ctrl-C into Abort
         interrupted = isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt)
-        print("error: interrupted" if interrupted else "error: aborted", file=sys.stderr)
-        sys.exit(_INTERRUPTED if interrupted else 1)
+        _fail("interrupted" if interrupted else "aborted", _INTERRUPTED if interrupted else 1,
+              json_mode)
     except AdtError as exc:
         if debug:
             traceback.print_exc()
-        print(f"error: {exc}", file=sys.stderr)
-        sys.exit(2)
+        _fail(str(exc), 2, json_mode, exc.details)
     except OSError as exc:
         if debug or (exc.filename is None and exc.errno not in _FILE_SYSTEM_REFUSALS):
             raise  # not about a file: a bug of ours
         # the file system refused (disk full, name too long, no permission): not a bug
         where = ("writing the output" if exc.filename is None else exc.filename
                  if exc.filename2 is None else f"{exc.filename} -> {exc.filename2}")
-        print(f"error: {where}: {exc.strerror or exc}", file=sys.stderr)
-        sys.exit(2)
+        _fail(f"{where}: {exc.strerror or exc}", 2, json_mode)
     except KeyboardInterrupt:
-        print("error: interrupted", file=sys.stderr)
-        sys.exit(_INTERRUPTED)
+        _fail("interrupted", _INTERRUPTED, json_mode)
     except Exception as exc:
         if debug:
             traceback.print_exc()
@@ -98,7 +151,7 @@ def main(argv: list[str] | None = None) -> None:
                   "traceback)", file=sys.stderr)
         sys.exit(1)
     if code == _INTERRUPTED:  # typer returns Ctrl-C as exit code 130
-        print("error: interrupted", file=sys.stderr)
+        _fail("interrupted", _INTERRUPTED, json_mode)
     sys.exit(code if isinstance(code, int) else 0)
 
 

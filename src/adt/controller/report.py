@@ -26,7 +26,7 @@ from adt.controller.evaluate import EvaluationResult
 from adt.controller.reference import TrackLike
 from adt.errors import ConfigError
 
-_COLUMNS = (
+SUMMARY_COLUMNS = (
     ("lat_err_max_m", "max |e| [m]", "{:.2f}"),
     ("lat_err_mean_m", "mean |e| [m]", "{:.2f}"),
     ("lat_err_rms_m", "RMS e [m]", "{:.2f}"),
@@ -40,17 +40,33 @@ _COLUMNS = (
     ("constraint_violations", "violations", "{}"),
     ("completed", "completed", "{}"),
 )
+"""(metric key, column header with its unit, format) of the summary table."""
+
+LEGEND = (
+    "e: signed lateral distance of the front axle from the reference path, positive left "
+    "of it. infeasible: MPC calls whose QP was not solved (the shifted previous plan was "
+    "used); fallback: those plus calls with non-finite feedback (a safe command was sent); "
+    "out of domain: gray-box calls with a sideslip query outside the model's training box "
+    "(clamped to its edge); violations: plant samples with |phi| above the bound (0.5 deg "
+    "tolerance) plus commands outside the input bounds."
+)
+
+
+def summary_rows(result: EvaluationResult) -> list[tuple[str, list[str]]]:
+    """(controller, formatted cells) per controller, in :data:`SUMMARY_COLUMNS` order."""
+    rows = []
+    for name, m in result.metrics.items():
+        d = m.model_dump()
+        rows.append((name, [fmt.format(d[k]) for k, _, fmt in SUMMARY_COLUMNS]))
+    return rows
 
 
 def summary_table(result: EvaluationResult) -> str:
-    """The metrics as a Markdown table (one row per controller)."""
-    head = "| controller | " + " | ".join(c[1] for c in _COLUMNS) + " |"
-    sep = "| --- " * (len(_COLUMNS) + 1) + "|"
-    rows = [head, sep]
-    for name, m in result.metrics.items():
-        d = m.model_dump()
-        rows.append(f"| {name} | " + " | ".join(fmt.format(d[k]) for k, _, fmt in _COLUMNS)
-                    + " |")
+    """The metrics as a Markdown table (one row per controller; ``|`` in headers escaped)."""
+    head = "| controller | " + " | ".join(c[1].replace("|", "\\|") for c in SUMMARY_COLUMNS)
+    sep = "| --- " * (len(SUMMARY_COLUMNS) + 1) + "|"
+    rows = [head + " |", sep]
+    rows += [f"| {name} | " + " | ".join(cells) + " |" for name, cells in summary_rows(result)]
     return "\n".join(rows)
 
 
@@ -182,6 +198,8 @@ def _write_report_files(result: EvaluationResult, out: Path, track: TrackLike | 
         f"N = {result.settings.N}.",
         "",
         summary_table(result),
+        "",
+        LEGEND,
         "",
         "Figures: `lateral_error.png` (Fig. 8), `lateral_error_box.png` (Fig. 9), `paths.png`.",
         "",
