@@ -13,6 +13,7 @@ from adt.cli._common import (
     load_sideslip_model,
     print_metrics,
     resolve_datasets,
+    stderr,
 )
 from adt.cli._common import first_line as _first_line
 
@@ -39,11 +40,18 @@ def validate(
     ws = Workspace.resolve(home, registry)
     datasets = resolve_datasets(data, ws.home)
     version_name, runtime = load_sideslip_model(ws, model)
-    plot_dir = out or ws.home / "runs" / f"validate-{version_name}"
+    ids = [d.id for d in datasets]
+    plot_dir = out or ws.home / "runs" / f"validate-{version_name}-{'+'.join(ids)}"
+    trained_on = set(runtime.metadata.get("dataset_ids") or [])
+    in_sample = sorted(trained_on & set(ids))
+    if in_sample and not quiet:
+        stderr.print(f"warning: {version_name} was trained on {', '.join(in_sample)}: these "
+                     "figures are in-sample (adt train's own held-out figures are not)",
+                     highlight=False, markup=False)
     result = validate_model(runtime, datasets, labels=labels, plot_dir=plot_dir)
     metrics = result.headline()
     if json_out:
-        emit_json({"model": version_name, "datasets": [d.id for d in datasets],
+        emit_json({"model": version_name, "datasets": ids, "in_sample": in_sample,
                    "labels": result.label_source, "rows": result.n_rows, **metrics,
                    "zero_alpha": result.zero.model_dump(), "plots": result.plots})
         return

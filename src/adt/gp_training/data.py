@@ -151,7 +151,9 @@ def gather(
 ) -> SideslipSamples:
     """Read inputs and labels from the same source (truth or EKF) of every dataset.
 
-    Rows with a non-finite input or label are dropped.
+    Rows with a non-finite input or label are dropped. With ``labels`` None (truth where the
+    data has it), a dataset whose rows only partly have truth (recordings with and without
+    ``/truth`` ingested together) is refused rather than silently cut to its truth rows.
     """
     seq: list[SideslipData]
     if hasattr(datasets, "column"):
@@ -184,6 +186,15 @@ def gather(
         if source == "truth" and _has(ds, "truth_vy"):
             vy = np.asarray(ds.column("truth_vy"), dtype=np.float64)
         ok = np.isfinite(z).all(axis=1) & np.isfinite(a)
+        untrue = 0
+        if labels is None and source == "truth" and _has(ds, SOURCES["ekf"][3]):
+            estimated = np.isfinite(np.asarray(ds.column(SOURCES["ekf"][3]), np.float64))
+            untrue = int(np.count_nonzero(estimated & ~ok))
+        if untrue:
+            raise DatasetError(
+                f"dataset {dataset_id(ds)}: {untrue} of {n} rows have no truth (recordings "
+                "without /truth ingested with ones that have it); pass --labels ekf to train "
+                "on every row, or --labels truth to use only the rows with truth")
         uniq, inv = np.unique(seg[ok], return_inverse=True)
         grp.append(inv.astype(np.int64) + len(groups))
         groups.extend(f"{dataset_id(ds)}/{u}" for u in uniq.tolist())
