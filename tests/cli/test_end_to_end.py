@@ -58,6 +58,11 @@ def test_train_validate_models(workspace: dict[str, Any]) -> None:
     val = adt_json("validate", "--model", "production", "--data", ids["soft"], home=home)
     for key in ("alpha_mae_deg", "alpha_max_deg", "vy_err_mean_pct", "vy_err_max_pct"):
         assert isinstance(val[key], float)
+    assert val["in_sample"] == []
+    own = adt("validate", "--model", "v1", "--data", ids["haul"], "--json", home=home)
+    assert json.loads(own.stdout)["in_sample"] == [ids["haul"]]
+    assert "in-sample" in own.stderr
+    assert Path(val["plots"][0]).parent != Path(json.loads(own.stdout)["plots"][0]).parent
     listed = adt_json("models", "list", home=home)
     assert listed["models"][0]["version"] == "v1"
     assert "production" in listed["models"][0]["aliases"]
