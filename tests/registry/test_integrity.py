@@ -8,15 +8,17 @@ from collections.abc import Callable
 import pytest
 
 from adt.errors import IntegrityError
-from adt.registry import ModelMetadata, Registry
+from adt.registry import LocalRegistry, ModelMetadata, Registry
 
 Make = Callable[..., ModelMetadata]
 FILES = {"kernel.npz": b"the weights", "kernel.json": b'{"n": 3}'}
 
 
-def test_tampered_artifact_is_refused(registry: Registry, make_metadata: Make) -> None:
+def test_tampered_artifact_is_refused(
+    registry: Registry, backing: LocalRegistry, make_metadata: Make
+) -> None:
     version = registry.register(FILES, make_metadata())
-    path = registry.objects.path(version.files["kernel.npz"])
+    path = backing.objects.path(version.files["kernel.npz"])
     assert not os.access(path, os.W_OK) or os.geteuid() == 0  # stored read-only
     path.chmod(0o644)
     path.write_bytes(b"the weightZ")
@@ -26,20 +28,25 @@ def test_tampered_artifact_is_refused(registry: Registry, make_metadata: Make) -
     assert "\n" not in message
     assert "'kernel.npz'" in message and "v1" in message and "sha256 mismatch" in message
     assert registry.read(version, "kernel.json") == FILES["kernel.json"]
-    assert registry.verify() == [message]
+    assert registry.verify() == backing.verify()
+    assert [p.split(" (")[0] for p in registry.verify()] == [message.split(" (")[0]]
 
 
-def test_missing_artifact_is_refused(registry: Registry, make_metadata: Make) -> None:
+def test_missing_artifact_is_refused(
+    registry: Registry, backing: LocalRegistry, make_metadata: Make
+) -> None:
     version = registry.register(FILES, make_metadata())
-    registry.objects.path(version.files["kernel.json"]).unlink()
+    backing.objects.path(version.files["kernel.json"]).unlink()
     with pytest.raises(IntegrityError, match=r"'kernel\.json' of v1 is missing"):
         registry.read(version, "kernel.json")
     assert len(registry.verify()) == 1
 
 
-def test_reregistering_repairs_a_damaged_object(registry: Registry, make_metadata: Make) -> None:
+def test_reregistering_repairs_a_damaged_object(
+    registry: Registry, backing: LocalRegistry, make_metadata: Make
+) -> None:
     version = registry.register(FILES, make_metadata())
-    path = registry.objects.path(version.files["kernel.npz"])
+    path = backing.objects.path(version.files["kernel.npz"])
     path.chmod(0o644)
     path.write_bytes(b"garbage")
     registry.register(FILES, make_metadata())
@@ -53,7 +60,10 @@ def test_verify_is_empty_when_all_is_well(registry: Registry, make_metadata: Mak
     assert registry.verify() == []
 
 
-def test_gc_removes_only_unreferenced_old_files(registry: Registry, make_metadata: Make) -> None:
+def test_gc_removes_only_unreferenced_old_files(
+    backing: LocalRegistry, make_metadata: Make
+) -> None:
+    registry = backing
     version = registry.register(FILES, make_metadata())
     orphan = registry.objects.put(b"written by a registration that never committed")
     tmp = registry.objects.path(orphan).parent / ".tmp-interrupted"

@@ -18,7 +18,7 @@ from adt.errors import (
     RegistryError,
     RegistryNotFoundError,
 )
-from adt.registry import ModelMetadata, ModelVersion, Registry
+from adt.registry import LocalRegistry, ModelMetadata, ModelVersion, Registry
 
 Make = Callable[..., ModelMetadata]
 FILES = {"kernel.npz": b"\x93NUMPY fake npz bytes", "kernel.json": b'{"n": 3}'}
@@ -30,7 +30,7 @@ def test_round_trip(registry: Registry, make_metadata: Make) -> None:
     assert version.number == 1
     assert version.name == "v1"
     assert version.sizes == {name: len(data) for name, data in FILES.items()}
-    again = Registry(registry.root).resolve("v1")
+    again = Registry(registry.location).resolve("v1")
     assert again == version
     assert again.metadata == metadata
     for name, data in FILES.items():
@@ -74,7 +74,7 @@ def test_unknown_ref_lists_what_exists(registry: Registry, make_metadata: Make) 
     with pytest.raises(ModelNotFoundError) as info:
         registry.resolve("v9")
     assert str(info.value) == (
-        f"no model 'v9' in {registry.root} (have v1..v3; aliases: production)"
+        f"no model 'v9' in {registry.location} (have v1..v3; aliases: production)"
     )
     assert isinstance(info.value, LookupError)
     with pytest.raises(ModelNotFoundError, match="'staging'"):
@@ -98,17 +98,21 @@ def test_unknown_file_of_a_version(registry: Registry, make_metadata: Make) -> N
         registry.read(version, "weights.bin")
 
 
-def test_identical_content_is_stored_once(registry: Registry, make_metadata: Make) -> None:
+def test_identical_content_is_stored_once(
+    registry: Registry, backing: LocalRegistry, make_metadata: Make
+) -> None:
     a = registry.register(FILES, make_metadata())
     b = registry.register(FILES, make_metadata())
     assert (a.number, b.number) == (1, 2)
     assert a.files == b.files
-    assert len(list(registry.objects.digests())) == len(FILES)
+    assert len(list(backing.objects.digests())) == len(FILES)
 
 
-def test_versions_are_immutable_in_the_index(registry: Registry, make_metadata: Make) -> None:
+def test_versions_are_immutable_in_the_index(
+    registry: Registry, backing: LocalRegistry, make_metadata: Make
+) -> None:
     registry.register(FILES, make_metadata())
-    conn = sqlite3.connect(registry.index_path)
+    conn = sqlite3.connect(backing.index_path)
     try:
         for statement in (
             "UPDATE versions SET metadata = '{}'",
@@ -123,8 +127,8 @@ def test_versions_are_immutable_in_the_index(registry: Registry, make_metadata: 
     assert registry.resolve("1").files == registry.list()[0].files
 
 
-def test_index_is_wal(registry: Registry) -> None:
-    conn = sqlite3.connect(registry.index_path)
+def test_index_is_wal(backing: LocalRegistry) -> None:
+    conn = sqlite3.connect(backing.index_path)
     try:
         assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
     finally:

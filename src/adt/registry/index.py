@@ -16,7 +16,7 @@ from pathlib import Path
 from adt.errors import RegistryError
 
 #: Bumped when the schema changes; stored in ``PRAGMA user_version``.
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 #: How long a writer waits for the lock before giving up [s].
 BUSY_TIMEOUT_S = 30.0
 
@@ -50,10 +50,20 @@ CREATE TABLE IF NOT EXISTS alias_moves (
     from_version INTEGER REFERENCES versions(number),
     to_version   INTEGER NOT NULL REFERENCES versions(number),
     who          TEXT NOT NULL,
-    at_us        INTEGER NOT NULL
+    at_us        INTEGER NOT NULL,
+    token        TEXT
 )
 """,
     "CREATE INDEX IF NOT EXISTS alias_moves_by_name ON alias_moves(name, at_us)",
+    """
+CREATE TABLE IF NOT EXISTS registrations (
+    version    INTEGER PRIMARY KEY REFERENCES versions(number),
+    request_id TEXT UNIQUE,
+    who        TEXT NOT NULL,
+    token      TEXT,
+    at_us      INTEGER NOT NULL
+)
+""",
     """
 CREATE TRIGGER IF NOT EXISTS versions_immutable_update BEFORE UPDATE ON versions
     BEGIN SELECT RAISE(ABORT, 'registry versions are immutable'); END
@@ -78,7 +88,19 @@ CREATE TRIGGER IF NOT EXISTS alias_moves_append_only_update BEFORE UPDATE ON ali
 CREATE TRIGGER IF NOT EXISTS alias_moves_append_only_delete BEFORE DELETE ON alias_moves
     BEGIN SELECT RAISE(ABORT, 'alias history is append-only'); END
 """,
+    """
+CREATE TRIGGER IF NOT EXISTS registrations_append_only_update BEFORE UPDATE ON registrations
+    BEGIN SELECT RAISE(ABORT, 'registrations are append-only'); END
+""",
+    """
+CREATE TRIGGER IF NOT EXISTS registrations_append_only_delete BEFORE DELETE ON registrations
+    BEGIN SELECT RAISE(ABORT, 'registrations are append-only'); END
+""",
 )
+#: Schema 1 -> 2: the token (server-side identity) of each alias move; new tables above.
+_MIGRATIONS: dict[int, tuple[str, ...]] = {
+    1: ("ALTER TABLE alias_moves ADD COLUMN token TEXT",),
+}
 
 
 def connect(path: Path) -> sqlite3.Connection:
@@ -150,6 +172,16 @@ def _initialise_once(conn: sqlite3.Connection) -> None:
             f"({SCHEMA_VERSION}); upgrade adt"
         )
     with transaction(conn, write=True):
+        (current,) = conn.execute("PRAGMA user_version").fetchone()  # under the write lock
+        if current == SCHEMA_VERSION:
+            return
+        fresh = conn.execute(
+            "SELECT COUNT(*) FROM sqlite_master WHERE name = 'versions'"
+        ).fetchone()[0] == 0
+        if not fresh:
+            for step in range(int(current), SCHEMA_VERSION):
+                for statement in _MIGRATIONS.get(step, ()):
+                    conn.execute(statement)
         for statement in _SCHEMA:
             conn.execute(statement)
         conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")

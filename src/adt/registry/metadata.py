@@ -126,7 +126,11 @@ class ModelVersion(BaseModel):
 
 
 class AliasMove(BaseModel):
-    """One move of an alias: from which version to which, by whom, when (UTC)."""
+    """One move of an alias: from which version to which, by whom, when (UTC).
+
+    ``who`` is the actor the mover named (default: the login name, or the token's name);
+    ``token`` is the name of the server token that authorised it (None for a local move).
+    """
 
     model_config = ConfigDict(frozen=True)
 
@@ -135,3 +139,4 @@ class AliasMove(BaseModel):
     to_version: int
     who: str
     at: datetime
+    token: str | None = None

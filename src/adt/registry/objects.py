@@ -76,6 +76,23 @@ class ObjectStore:
         _fsync_dir(target.parent)
         return digest
 
+    def touch(self, digest: str) -> None:
+        """Refresh an object's age (gc's grace period), where this user may."""
+        with contextlib.suppress(PermissionError, FileNotFoundError):
+            os.utime(self.path(digest))
+
+    def begin(self, digest: str) -> PendingObject:
+        """A crash-safe writer of the object ``digest``: feed it chunks, then
+        :meth:`PendingObject.commit` (checks the sha256) or :meth:`PendingObject.abort`."""
+        target = self.path(digest)
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(prefix=TEMP_PREFIX, dir=target.parent)
+        return PendingObject(digest, target, Path(tmp_name), fd)
+
+    def intact(self, digest: str) -> bool:
+        """True if the object is present and its bytes match its sha256."""
+        return self._intact(self.path(digest), digest)
+
     def get(self, digest: str) -> bytes:
         """The stored bytes (unverified; raises FileNotFoundError if absent)."""
         return self.path(digest).read_bytes()
@@ -111,3 +128,44 @@ class ObjectStore:
     def mtime(self, digest: str) -> float:
         """Last modification time of an object file (seconds since the epoch)."""
         return self.path(digest).stat().st_mtime
+
+
+class PendingObject:
+    """An object being written from a stream; it exists under its name only once whole and
+    verified (the bytes sit in a temporary file until then)."""
+
+    def __init__(self, digest: str, target: Path, tmp: Path, fd: int) -> None:
+        self.digest, self.target, self.tmp = digest, target, tmp
+        self.size = 0
+        self._hash = hashlib.sha256()
+        self._handle = os.fdopen(fd, "wb")
+
+    def write(self, chunk: bytes) -> None:
+        """Append ``chunk``."""
+        self._handle.write(chunk)
+        self._hash.update(chunk)
+        self.size += len(chunk)
+
+    def commit(self) -> bool:
+        """Move the bytes into place if their sha256 is the one announced (True), else drop
+        them (False)."""
+        try:
+            self._handle.flush()
+            os.fsync(self._handle.fileno())
+            self._handle.close()
+            if self._hash.hexdigest() != self.digest:
+                self.tmp.unlink(missing_ok=True)
+                return False
+            self.tmp.chmod(stat.S_IRUSR | stat.S_IRGRP | stat.S_IROTH)
+            os.replace(self.tmp, self.target)
+        except BaseException:
+            self.abort()
+            raise
+        _fsync_dir(self.target.parent)
+        return True
+
+    def abort(self) -> None:
+        """Drop what was written."""
+        with contextlib.suppress(OSError):
+            self._handle.close()
+        self.tmp.unlink(missing_ok=True)

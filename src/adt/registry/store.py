@@ -33,6 +33,7 @@ from adt.errors import (
     RegistryError,
     RegistryNotFoundError,
 )
+from adt.registry.base import Registry
 from adt.registry.index import initialise, opened, transaction
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion, as_utc, utc_now
 from adt.registry.names import (
@@ -78,13 +79,14 @@ def _test_pause_s() -> float:
         raise RegistryError(f"{PAUSE_ENV}={raw!r} is not a number of seconds") from None
 
 
-class Registry:
-    """An embedded model registry under ``root``.
+class LocalRegistry(Registry):
+    """An embedded model registry under ``root`` (what ``Registry(folder)`` opens).
 
     Parameters
     ----------
     root : the registry folder (created with its index unless ``create`` is False).
     create : False to refuse a folder without an index (:class:`RegistryNotFoundError`).
+    token : ignored (the HTTP backend's bearer token); accepted so both open alike.
 
     >>> import tempfile
     >>> from pathlib import Path
@@ -96,8 +98,13 @@ class Registry:
     ('v1', b'hello')
     """
 
-    def __init__(self, root: Path, *, create: bool = True) -> None:
+    def __init__(
+        self, root: str | Path, *, create: bool = True, token: str | None = None
+    ) -> None:
         self.root = Path(root)
+        self.location = str(self.root)
+        #: How messages name this registry (the server names it by its URL instead).
+        self.display_name = str(self.root)
         self.index_path = self.root / INDEX_FILE
         self.objects = ObjectStore(self.root / OBJECTS_DIR)
         if not self.index_path.is_file():
@@ -111,14 +118,28 @@ class Registry:
     def __repr__(self) -> str:
         return f"Registry({str(self.root)!r})"
 
+    def exists(self) -> bool:
+        """True (the index exists once the registry is open)."""
+        return self.index_path.is_file()
+
     # -- versions ------------------------------------------------------------------------
 
-    def register(self, files: dict[str, bytes], metadata: ModelMetadata) -> ModelVersion:
+    def register(
+        self,
+        files: dict[str, bytes],
+        metadata: ModelMetadata,
+        *,
+        request_id: str | None = None,
+        who: str | None = None,
+        token: str | None = None,
+    ) -> ModelVersion:
         """Store ``files`` as the next version (v1, v2, ...) and return it.
 
         The number is assigned inside the write transaction, so concurrent registrations get
-        distinct consecutive numbers. Raises :class:`InvalidNameError` for an unsafe file
-        name and :class:`ModelNotFoundError` for an unknown ``parent_version``.
+        distinct consecutive numbers. A ``request_id`` seen before returns the version it
+        made (a retried request registers once). ``who``/``token`` are recorded with it.
+        Raises :class:`InvalidNameError` for an unsafe file name and
+        :class:`ModelNotFoundError` for an unknown ``parent_version``.
         """
         if not isinstance(metadata, ModelMetadata):
             raise TypeError(f"metadata must be a ModelMetadata, not {type(metadata).__name__}")
@@ -130,10 +151,64 @@ class Registry:
                 raise TypeError(f"artifact {name!r} must be bytes, not {type(data).__name__}")
         digests = {name: self.objects.put(data) for name, data in sorted(files.items())}
         sizes = {name: len(data) for name, data in sorted(files.items())}
+        return self._commit(digests, sizes, metadata, request_id, who, token)
+
+    def register_objects(
+        self,
+        files: dict[str, str],
+        metadata: ModelMetadata,
+        *,
+        request_id: str | None = None,
+        who: str | None = None,
+        token: str | None = None,
+    ) -> ModelVersion:
+        """Register a version of objects already stored (file name -> sha256), as the server
+        does after the uploads: every object is re-hashed first; a missing or changed one is
+        an :class:`IntegrityError` and nothing is registered."""
+        if not isinstance(metadata, ModelMetadata):
+            raise TypeError(f"metadata must be a ModelMetadata, not {type(metadata).__name__}")
+        if not files:
+            raise RegistryError("a model version needs at least one artifact file")
+        sizes: dict[str, int] = {}
+        for name, digest in sorted(files.items()):
+            validate_file_name(name)
+            try:
+                data = self.objects.get(digest)
+            except FileNotFoundError:
+                raise IntegrityError(f"artifact {name!r}: object {digest} was not uploaded") from None
+            except ValueError as exc:
+                raise InvalidNameError(f"artifact {name!r}: {exc}") from None
+            if sha256_hex(data) != digest:
+                raise IntegrityError(f"artifact {name!r}: object {digest} does not match its sha256")
+            self.objects.touch(digest)
+            sizes[name] = len(data)
+        return self._commit(dict(sorted(files.items())), sizes, metadata, request_id, who, token)
+
+    def _commit(
+        self,
+        digests: dict[str, str],
+        sizes: dict[str, int],
+        metadata: ModelMetadata,
+        request_id: str | None,
+        who: str | None,
+        token: str | None,
+    ) -> ModelVersion:
+        actor = who if who is not None else _current_user()
         metadata_json = metadata.model_dump_json()
         pause_s = _test_pause_s()
         try:
             with opened(self.index_path) as conn, transaction(conn, write=True):
+                if request_id is not None:
+                    row = conn.execute(
+                        "SELECT version FROM registrations WHERE request_id = ?", (request_id,)
+                    ).fetchone()
+                    if row is not None:
+                        done = self._load(conn, int(row[0]))
+                        if done is None or done.files != digests:
+                            raise RegistryError(
+                                f"request id {request_id!r} was used for another registration"
+                            )
+                        return done
                 (number,) = conn.execute(
                     "SELECT COALESCE(MAX(number), 0) + 1 FROM versions"
                 ).fetchone()
@@ -148,11 +223,24 @@ class Registry:
                     "INSERT INTO artifacts (version, name, sha256, size) VALUES (?, ?, ?, ?)",
                     [(number, name, digests[name], sizes[name]) for name in digests],
                 )
+                conn.execute(
+                    "INSERT INTO registrations (version, request_id, who, token, at_us) "
+                    "VALUES (?, ?, ?, ?, ?)",
+                    (number, request_id, actor, token, _to_us(utc_now())),
+                )
                 if pause_s > 0:
                     time.sleep(pause_s)
         except sqlite3.Error as exc:
-            raise RegistryError(f"cannot register in {self.root}: {exc}") from exc
+            raise RegistryError(f"cannot register in {self.display_name}: {exc}") from exc
         return ModelVersion(number=number, metadata=metadata, files=digests, sizes=sizes)
+
+    def registered_by(self, version: ModelVersion) -> tuple[str, str | None] | None:
+        """(who, token name) that registered ``version``; None for versions of schema 1."""
+        with opened(self.index_path) as conn:
+            row = conn.execute(
+                "SELECT who, token FROM registrations WHERE version = ?", (version.number,)
+            ).fetchone()
+        return None if row is None else (str(row[0]), row[1])
 
     def resolve(self, ref: str) -> ModelVersion:
         """The version that ``ref`` names: ``"v3"``, ``"3"`` or an alias.
@@ -206,14 +294,21 @@ class Registry:
     # -- aliases -------------------------------------------------------------------------
 
     def set_alias(
-        self, ref: str, name: str, who: str | None = None, *, only_if_at: int | str | None = "any"
+        self,
+        ref: str,
+        name: str,
+        who: str | None = None,
+        *,
+        only_if_at: int | str | None = "any",
+        token: str | None = None,
     ) -> None:
         """Point alias ``name`` at the version ``ref`` names, recording the move.
 
         ``who`` defaults to the login name. Pointing an alias where it already points is a
         no-op and adds no history. ``only_if_at`` (a version number, or None for "the alias
         does not exist yet") makes the move a compare-and-swap: if the alias points elsewhere
-        by then, :class:`RegistryError` is raised and nothing moves.
+        by then, :class:`RegistryError` is raised and nothing moves. ``token``: the name of
+        the server token that authorised the move, kept in the history.
         """
         validate_alias(name)
         validate_ref(ref)
@@ -238,9 +333,9 @@ class Registry:
                 (name, target),
             )
             conn.execute(
-                "INSERT INTO alias_moves (name, from_version, to_version, who, at_us) "
-                "VALUES (?, ?, ?, ?, ?)",
-                (name, current, target, actor, _to_us(utc_now())),
+                "INSERT INTO alias_moves (name, from_version, to_version, who, at_us, token) "
+                "VALUES (?, ?, ?, ?, ?, ?)",
+                (name, current, target, actor, _to_us(utc_now()), token),
             )
 
     def alias_history(self, name: str) -> builtins.list[AliasMove]:
@@ -248,30 +343,16 @@ class Registry:
         validate_alias(name)
         with opened(self.index_path) as conn, transaction(conn, write=False):
             rows = conn.execute(
-                "SELECT from_version, to_version, who, at_us FROM alias_moves "
+                "SELECT from_version, to_version, who, at_us, token FROM alias_moves "
                 "WHERE name = ? ORDER BY at_us, id",
                 (name,),
             ).fetchall()
             if not rows:
                 raise self._not_found(conn, name, what="alias")
         return [
-            AliasMove(alias=name, from_version=f, to_version=t, who=w, at=_from_us(at))
-            for f, t, w, at in rows
+            AliasMove(alias=name, from_version=f, to_version=t, who=w, at=_from_us(at), token=k)
+            for f, t, w, at, k in rows
         ]
-
-    def alias_at(self, name: str, when: datetime) -> ModelVersion | None:
-        """The version alias ``name`` pointed at, at time ``when`` (naive = UTC).
-
-        None if the alias did not exist yet then; :class:`ModelNotFoundError` if it never did.
-        """
-        history = self.alias_history(name)
-        at = as_utc(when)
-        current: int | None = None
-        for move in history:
-            if move.at > at:
-                break
-            current = move.to_version
-        return None if current is None else self.resolve(str(current))
 
     def aliases_of(self, version: ModelVersion) -> builtins.list[str]:
         """The aliases that point at ``version`` now, sorted."""
@@ -355,7 +436,7 @@ class Registry:
         except ValueError as exc:
             first = str(exc).splitlines()[0]
             raise RegistryError(
-                f"v{number} in {self.root} has unreadable metadata: {first}"
+                f"v{number} in {self.display_name} has unreadable metadata: {first}"
             ) from exc
         return ModelVersion(
             number=number,
@@ -378,5 +459,7 @@ class Registry:
         else:
             have = f"have v{low}..v{high}"
         alias_part = f"; aliases: {', '.join(names)}" if names else ""
-        return ModelNotFoundError(f"no {what} {ref!r} in {self.root} ({have}{alias_part})")
+        return ModelNotFoundError(
+            f"no {what} {ref!r} in {self.display_name} ({have}{alias_part})"
+        )
 

@@ -1,0 +1,393 @@
+"""``adt serve``: the registry as an HTTP API (FastAPI on uvicorn), over the local store.
+
+Every write goes through :class:`~adt.registry.store.LocalRegistry`, so the server keeps its
+guarantees: consecutive numbers under concurrent writers, no half version after a crash.
+
+API (JSON unless said; OpenAPI at ``/openapi.json``, docs at ``/docs``):
+
+======  ===============================  =====  ==========================================
+method  path                             role   does
+======  ===============================  =====  ==========================================
+GET     /v1/health                       -      ``{"status": "ok", "read_only": ...}``
+GET     /v1/models                       read   every version, oldest first
+GET     /v1/models/{ref}                 read   one version (``v3``, ``3`` or an alias)
+GET     /v1/aliases                      read   alias -> version number
+GET     /v1/aliases/{name}/history       read   every move of an alias (who, token, when)
+GET     /v1/verify                       read   re-hash every artifact: the problems
+GET     /v1/objects/{sha256}             read   artifact bytes: ETag = sha256, immutable,
+                                                range requests
+PUT     /v1/objects/{sha256}             write  upload bytes; kept only if they hash to it
+POST    /v1/models                       write  register uploaded objects as the next version
+PUT     /v1/aliases/{name}               write  move an alias (``production``: admin)
+======  ===============================  =====  ==========================================
+
+Without tokens the server is read-only and open; with tokens every call but health needs a
+bearer token of a sufficient role (401: none or unknown; 403: the role does not allow it).
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+from collections.abc import Awaitable, Callable
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import anyio
+from fastapi import Depends, FastAPI, Request
+from fastapi.responses import FileResponse, JSONResponse, Response
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from adt.errors import (
+    AdtError,
+    ArtifactNotFoundError,
+    IntegrityError,
+    InvalidNameError,
+    ModelNotFoundError,
+    RegistryError,
+)
+from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion
+from adt.registry.names import SHA256_PATTERN, validate_alias, validate_ref
+from adt.registry.objects import sha256_hex
+from adt.registry.store import LocalRegistry
+from adt.registry.tokens import PROTECTED_ALIASES, Role, TokenEntry, TokenStore
+
+ModelT = TypeVar("ModelT", bound=BaseModel)
+
+#: Largest JSON request body [bytes] (metadata, alias moves).
+MAX_JSON_BYTES = 1 << 20
+#: Default largest artifact upload [bytes].
+MAX_OBJECT_BYTES = 1 << 30
+#: How the server names its registry in messages (the client puts its URL there).
+SERVED_NAME = "<served registry>"
+#: Cache lifetime of artifact downloads [s] (they never change: named by their hash).
+IMMUTABLE_MAX_AGE_S = 31_536_000
+
+
+class RegisterRequest(BaseModel):
+    """Body of ``POST /v1/models``: uploaded objects by file name, the metadata, and an
+    optional request id (a retry with the same id returns the version made the first time)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    files: dict[str, str]
+    metadata: ModelMetadata
+    request_id: str | None = Field(default=None, pattern=r"^[A-Za-z0-9\-_]{8,64}$")
+    who: str | None = Field(default=None, max_length=200)
+
+
+class AliasRequest(BaseModel):
+    """Body of ``PUT /v1/aliases/{name}``: where to point it, who, and an optional
+    compare-and-swap (``only_if_at``: a version number, null for "not set yet", or "any")."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    ref: str = Field(max_length=80)
+    who: str | None = Field(default=None, max_length=200)
+    only_if_at: int | None | str = "any"
+
+
+class ModelList(BaseModel):
+    """Body of ``GET /v1/models``."""
+
+    models: list[ModelVersion]
+
+
+class VerifyReport(BaseModel):
+    """Body of ``GET /v1/verify``."""
+
+    problems: list[str]
+
+
+class ObjectReceipt(BaseModel):
+    """Body of ``PUT /v1/objects/{sha256}``."""
+
+    sha256: str
+    size: int
+
+
+class HttpError(Exception):
+    """An error answered with ``status`` and one line."""
+
+    def __init__(self, status: int, message: str, headers: dict[str, str] | None = None) -> None:
+        super().__init__(message)
+        self.status = status
+        self.headers = headers or {}
+
+
+_STATUS: tuple[tuple[type[AdtError], int], ...] = (
+    (ModelNotFoundError, 404),
+    (ArtifactNotFoundError, 404),
+    (InvalidNameError, 422),
+    (IntegrityError, 409),
+    (RegistryError, 409),
+    (AdtError, 400),
+)
+
+
+def _error(status: int, message: str, kind: str, headers: dict[str, str] | None = None) -> Any:
+    return JSONResponse({"error": message, "type": kind}, status_code=status, headers=headers)
+
+
+class _VerifiedObjects:
+    """Objects hashed once per (size, mtime, inode): a served artifact is checked before it
+    goes out without re-hashing it for every download."""
+
+    def __init__(self, registry: LocalRegistry) -> None:
+        self._registry = registry
+        self._ok: dict[str, tuple[int, int, int]] = {}
+        self._lock = threading.Lock()
+
+    def path(self, digest: str) -> tuple[Path, os.stat_result]:
+        path = self._registry.objects.path(digest)
+        try:
+            st = path.stat()
+        except FileNotFoundError:
+            raise HttpError(404, f"no object {digest}") from None
+        key = (st.st_size, st.st_mtime_ns, st.st_ino)
+        with self._lock:
+            if self._ok.get(digest) == key:
+                return path, st
+        if sha256_hex(path.read_bytes()) != digest:
+            raise IntegrityError(f"object {digest} was changed on the server: sha256 mismatch")
+        with self._lock:
+            self._ok[digest] = key
+        return path, st
+
+
+def create_app(
+    registry: LocalRegistry,
+    tokens: TokenStore | None = None,
+    *,
+    max_object_bytes: int = MAX_OBJECT_BYTES,
+) -> FastAPI:
+    """The ASGI app serving ``registry``; ``tokens`` None: read-only and open."""
+    registry.display_name = SERVED_NAME
+    verified = _VerifiedObjects(registry)
+    app = FastAPI(
+        title="adt model registry",
+        version="1",
+        description="Immutable model versions, audited aliases, content-addressed artifacts.",
+    )
+    app.state.tokens = tokens
+
+    @app.exception_handler(HttpError)
+    async def _http_error(request: Request, exc: HttpError) -> Response:
+        result: Response = _error(exc.status, str(exc), "HttpError", exc.headers)
+        return result
+
+    @app.exception_handler(AdtError)
+    async def _adt_error(request: Request, exc: AdtError) -> Response:
+        status = next(code for cls, code in _STATUS if isinstance(exc, cls))
+        result: Response = _error(status, str(exc).splitlines()[0], type(exc).__name__)
+        return result
+
+    @app.get("/v1/health")
+    def health() -> dict[str, Any]:
+        """Liveness, and whether writes are possible at all."""
+        return {"status": "ok", "read_only": tokens is None}
+
+    @app.get("/v1/models", response_model=ModelList)
+    def list_models(_: Reader) -> ModelList:
+        """Every version, oldest first."""
+        return ModelList(models=registry.list())
+
+    @app.get("/v1/models/{ref}", response_model=ModelVersion)
+    def show(ref: str, _: Reader, response: Response) -> ModelVersion:
+        """The version ``ref`` names (``v3``, ``3`` or an alias)."""
+        validate_ref(ref)
+        response.headers["Cache-Control"] = "no-store"
+        return registry.resolve(ref)
+
+    @app.get("/v1/aliases")
+    def aliases(_: Reader) -> dict[str, int]:
+        """Every alias and the version number it points at."""
+        return registry.aliases()
+
+    @app.get("/v1/aliases/{name}/history", response_model=list[AliasMove])
+    def history(name: str, _: Reader) -> list[AliasMove]:
+        """Every move of alias ``name``, oldest first."""
+        return registry.alias_history(validate_alias(name))
+
+    @app.get("/v1/verify", response_model=VerifyReport)
+    def verify(_: Reader) -> VerifyReport:
+        """Re-hash every artifact of every version."""
+        return VerifyReport(problems=registry.verify())
+
+    @app.api_route("/v1/objects/{digest}", methods=["GET", "HEAD"], response_model=None)
+    def download(digest: str, request: Request, _: Reader) -> Response:
+        """The bytes of one artifact; ETag is its sha256, cacheable forever, ranges served."""
+        _check_digest(digest)
+        path, st = verified.path(digest)
+        etag = f'"{digest}"'
+        headers = {"ETag": etag, "Cache-Control": f"public, max-age={IMMUTABLE_MAX_AGE_S}, "
+                   "immutable"}
+        if etag in request.headers.get("if-none-match", ""):
+            return Response(status_code=304, headers=headers)
+        return FileResponse(path, stat_result=st, headers=headers,
+                            media_type="application/octet-stream")
+
+    @app.put("/v1/objects/{digest}", status_code=201, response_model=ObjectReceipt)
+    async def upload(digest: str, request: Request, _: Writer) -> ObjectReceipt:
+        """Store uploaded bytes as object ``digest`` if they hash to it (else 422)."""
+        _check_digest(digest)
+        declared = request.headers.get("content-length")
+        if declared is not None and (not declared.isdigit() or int(declared) > max_object_bytes):
+            raise HttpError(413, f"an artifact may have at most {max_object_bytes} bytes")
+        if await anyio.to_thread.run_sync(registry.objects.intact, digest):
+            async for _chunk in request.stream():  # drain: keeps the connection usable
+                pass
+            return ObjectReceipt(sha256=digest, size=registry.objects.path(digest).stat().st_size)
+        pending = await anyio.to_thread.run_sync(registry.objects.begin, digest)
+        try:
+            async for chunk in request.stream():
+                if pending.size + len(chunk) > max_object_bytes:
+                    raise HttpError(413, f"an artifact may have at most {max_object_bytes} bytes")
+                pending.write(chunk)
+        except BaseException:
+            pending.abort()
+            raise
+        if not await anyio.to_thread.run_sync(pending.commit):
+            raise HttpError(422, f"the uploaded bytes do not hash to {digest}")
+        return ObjectReceipt(sha256=digest, size=pending.size)
+
+    @app.post("/v1/models", status_code=201, response_model=ModelVersion)
+    async def register(request: Request, entry: Writer) -> ModelVersion:
+        """Register uploaded objects as the next version (every sha256 recomputed)."""
+        body = _parse(RegisterRequest, await _read_limited(request, MAX_JSON_BYTES))
+        name = None if entry is None else entry.name
+        who = body.who or name
+        return await anyio.to_thread.run_sync(
+            lambda: registry.register_objects(body.files, body.metadata,
+                                              request_id=body.request_id, who=who, token=name))
+
+    @app.put("/v1/aliases/{name}", response_model=ModelVersion)
+    async def move_alias(name: str, request: Request, entry: Writer) -> ModelVersion:
+        """Point alias ``name`` at a version (``production`` needs an admin token)."""
+        validate_alias(name)
+        body = _parse(AliasRequest, await _read_limited(request, MAX_JSON_BYTES))
+        if name in PROTECTED_ALIASES and entry is not None and not entry.may("admin"):
+            raise HttpError(403, f"token '{entry.name}' ({entry.role}) may not move '{name}' "
+                            "(admin only)")
+        if isinstance(body.only_if_at, str) and body.only_if_at != "any":
+            raise HttpError(422, "only_if_at must be a version number, null or \"any\"")
+        token = None if entry is None else entry.name
+        who = body.who or token
+
+        def move() -> ModelVersion:
+            registry.set_alias(body.ref, name, who=who, only_if_at=body.only_if_at, token=token)
+            return registry.resolve(name)
+
+        return await anyio.to_thread.run_sync(move)
+
+    return app
+
+
+def _require(role: Role) -> Callable[[Request], Awaitable[TokenEntry | None]]:
+    """A dependency: the token entry of the request if its role allows ``role``."""
+
+    async def check(request: Request) -> TokenEntry | None:
+        tokens: TokenStore | None = request.app.state.tokens
+        scheme, _, presented = request.headers.get("authorization", "").partition(" ")
+        if tokens is None:
+            if role != "read":
+                raise HttpError(403, "this server is read-only (started without --tokens)")
+            return None
+        if scheme.lower() != "bearer" or not presented.strip():
+            raise HttpError(401, "a bearer token is needed (Authorization: Bearer ...)",
+                            {"WWW-Authenticate": "Bearer"})
+        entry = tokens.authenticate(presented.strip())
+        if entry is None:
+            raise HttpError(401, "unknown token", {"WWW-Authenticate": "Bearer"})
+        if not entry.may(role):
+            raise HttpError(403, f"token '{entry.name}' ({entry.role}) may not {role}")
+        return entry
+
+    return check
+
+
+Reader = Annotated[TokenEntry | None, Depends(_require("read"))]
+Writer = Annotated[TokenEntry | None, Depends(_require("write"))]
+
+
+def _check_digest(digest: str) -> None:
+    if SHA256_PATTERN.fullmatch(digest) is None:
+        raise HttpError(422, "an object is named by its sha256: 64 lower-case hex digits")
+
+
+async def _read_limited(request: Request, limit: int) -> bytes:
+    declared = request.headers.get("content-length")
+    if declared is not None and (not declared.isdigit() or int(declared) > limit):
+        raise HttpError(413, f"a request body may have at most {limit} bytes")
+    parts: list[bytes] = []
+    size = 0
+    async for chunk in request.stream():
+        size += len(chunk)
+        if size > limit:
+            raise HttpError(413, f"a request body may have at most {limit} bytes")
+        parts.append(chunk)
+    return b"".join(parts)
+
+
+def _parse(cls: type[ModelT], raw: bytes) -> ModelT:
+    try:
+        return cls.model_validate_json(raw)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        where = ".".join(str(p) for p in err["loc"]) or "body"
+        raise HttpError(422, f"bad request body at {where}: {err['msg']}") from None
+
+
+def bind_socket(host: str, port: int) -> Any:
+    """A listening TCP socket on ``host:port`` (port 0: a free one), address reusable."""
+    import socket
+
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    try:
+        sock.bind((host, port))
+    except OSError as exc:
+        sock.close()
+        raise RegistryError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+    sock.listen(2048)
+    sock.set_inheritable(True)
+    return sock
+
+
+def uvicorn_server(app: FastAPI, **options: Any) -> Any:
+    """A ``uvicorn.Server`` of ``app`` (quiet, no access log unless ``options`` say)."""
+    import uvicorn
+
+    settings: dict[str, Any] = {"log_level": "warning", "access_log": False,
+                                "timeout_keep_alive": 30, "backlog": 2048}
+    settings.update(options)
+    return uvicorn.Server(uvicorn.Config(app, **settings))
+
+
+class BackgroundServer:
+    """``adt serve`` in a thread of this process, on 127.0.0.1 and a free port (tests,
+    benchmarks). ``url`` once started; :meth:`stop` ends it."""
+
+    def __init__(self, registry: LocalRegistry, tokens: TokenStore | None = None,
+                 host: str = "127.0.0.1", **app_options: Any) -> None:
+        self._sock = bind_socket(host, 0)
+        port = self._sock.getsockname()[1]
+        self.url = f"http://{host}:{port}"
+        self._server = uvicorn_server(create_app(registry, tokens, **app_options))
+        self._thread = threading.Thread(target=self._server.run,
+                                        kwargs={"sockets": [self._sock]}, daemon=True)
+        self._thread.start()
+        import time
+
+        deadline = time.monotonic() + 10.0
+        while not self._server.started:
+            if not self._thread.is_alive() or time.monotonic() > deadline:
+                raise RegistryError("the background registry server did not start")
+            time.sleep(0.005)
+
+    def stop(self) -> None:
+        """Stop serving and wait for the thread."""
+        self._server.should_exit = True
+        self._thread.join(10.0)
+        self._sock.close()
