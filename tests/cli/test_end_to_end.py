@@ -63,6 +63,8 @@ def test_train_validate_models(workspace: dict[str, Any]) -> None:
     assert json.loads(own.stdout)["in_sample"] == [ids["haul"]]
     assert "in-sample" in own.stderr
     assert Path(val["plots"][0]).parent != Path(json.loads(own.stdout)["plots"][0]).parent
+    again = adt_json("train", "--data", ids["haul"], "--max-points", "500", home=home)
+    assert again["version"] == "v1"  # the same data and settings: the same version
     listed = adt_json("models", "list", home=home)
     assert listed["models"][0]["version"] == "v1"
     assert "production" in listed["models"][0]["aliases"]

@@ -2,15 +2,28 @@
 
 from __future__ import annotations
 
+import hashlib
+import json
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+import adt
 from adt.gp_training.data import SideslipData
 from adt.gp_training.settings import GpSettings
 from adt.gp_training.train import TrainResult, train_model
 from adt.registry import ModelMetadata, ModelVersion, Registry
 from adt.workflows.trust import quality_failures, require_sane_validation
+
+
+def training_key(dataset_ids: Sequence[str], settings: GpSettings, *, site: str | None,
+                 validated_on: Any) -> str:
+    """sha256 (hex) of what determines a trained model: data, settings, site, validation
+    data and the adt version (not its lineage: a parent adds data only through its ids)."""
+    doc = json.dumps({"datasets": list(dataset_ids), "settings": settings.model_dump(),
+                      "site": site, "validated_on": validated_on,
+                      "code": adt.__version__}, sort_keys=True, default=str)
+    return hashlib.sha256(doc.encode("utf-8")).hexdigest()
 
 
 def register_trained(
@@ -24,8 +37,18 @@ def register_trained(
     extra: dict[str, Any] | None = None,
 ) -> ModelVersion:
     """Register the kernel data of ``result`` with its settings, data and metrics; a model
-    whose held-out validation is absurd (see :func:`require_sane_validation`) is refused."""
+    whose held-out validation is absurd (see :func:`require_sane_validation`) is refused.
+
+    The same datasets, settings, site, validation data and adt version give back the version
+    already registered for them (its ``extra.training_key``), so re-running a command never stores
+    an identical model twice.
+    """
     require_sane_validation(result.test_metrics, "the trained model")
+    key = training_key(dataset_ids, settings, site=site,
+                       validated_on=(extra or {}).get("validated_on"))
+    for existing in registry.list():
+        if existing.metadata.extra.get("training_key") == key:
+            return existing
     files = result.kernel.to_bytes()
     h = result.model.hyper_
     meta = ModelMetadata(
@@ -43,7 +66,7 @@ def register_trained(
             k: v for k, v in result.test_metrics.headline().items() if v is not None
         },
         parent_version=parent_version,
-        extra={"settings": settings.model_dump(), **(extra or {})},
+        extra={"settings": settings.model_dump(), "training_key": key, **(extra or {})},
     )
     return registry.register(files, meta)
 

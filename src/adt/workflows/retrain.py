@@ -173,6 +173,10 @@ def retrain(
                            "comparison": metrics},
                **({"accepted_quality_warnings": accepted} if accepted else {})},
     )
+    if incumbent is not None and version.number == incumbent.number:
+        promoted = False
+        reason = (f"not promoted: the same data and settings gave {version.name}, which is "
+                  f"already the incumbent")
     if promoted:
         registry.set_alias(version.name, alias, who="adt retrain", only_if_at=alias_before)
     return RetrainResult(version=version.name, promoted=promoted, reason=reason, alias=alias,
