@@ -13,13 +13,15 @@ from pathlib import Path
 
 import pytest
 
-from adt.registry import PAUSE_ENV, ModelMetadata, Registry
+from adt.registry import PAUSE_ENV, LocalRegistry, ModelMetadata, Registry
 
 WORKER = str(Path(__file__).with_name("_worker.py"))
 SPAWN = multiprocessing.get_context("spawn")
 
 
-def _worker(root: Path, index: int, start: object = None) -> multiprocessing.process.BaseProcess:
+def _worker(
+    root: Path | str, index: int, start: object = None
+) -> multiprocessing.process.BaseProcess:
     return SPAWN.Process(
         target=runpy.run_path,
         args=(WORKER,),
@@ -45,11 +47,13 @@ def _write_locked(index_path: Path) -> bool:
         conn.close()
 
 
-def test_eight_processes_get_consecutive_versions(tmp_path: Path) -> None:
-    root = tmp_path / "registry"
-    Registry(root)
+def test_eight_processes_get_consecutive_versions(
+    registry: Registry, backing: LocalRegistry
+) -> None:
+    """Eight writers at once, on the folder or through the server: v1..v8, no duplicates."""
+    root = backing.root
     start = SPAWN.Event()
-    workers = [_worker(root, i, start) for i in range(8)]
+    workers = [_worker(registry.location, i, start) for i in range(8)]
     for worker in workers:
         worker.start()
     start.set()
@@ -57,7 +61,8 @@ def test_eight_processes_get_consecutive_versions(tmp_path: Path) -> None:
         worker.join(60)
     assert [w.exitcode for w in workers] == [0] * 8
 
-    registry = Registry(root)
+    assert [v.number for v in registry.list()] == list(range(1, 9))
+    registry = LocalRegistry(root)
     versions = registry.list()
     assert [v.number for v in versions] == list(range(1, 9))
     assert sorted(v.metadata.extra["worker"] for v in versions) == list(range(8))

@@ -22,18 +22,32 @@ stdout = Console()
 
 @dataclass(frozen=True)
 class Workspace:
-    """Where datasets, registry and runs live."""
+    """Where datasets, registry and runs live; the registry is a folder or an http(s) URL."""
 
     home: Path
-    registry: Path
+    registry: Path | str
 
     @classmethod
-    def resolve(cls, home: Path | None = None, registry: Path | None = None) -> Workspace:
-        """``--home``/``ADT_HOME`` (default ``./.adt``), ``--registry``/``ADT_REGISTRY``."""
+    def resolve(
+        cls, home: Path | None = None, registry: str | Path | None = None
+    ) -> Workspace:
+        """``--home``/``ADT_HOME`` (default ``./.adt``), ``--registry``/``ADT_REGISTRY``
+        (a folder, default ``<home>/registry``, or ``http(s)://...`` of an ``adt serve``)."""
         h = home or Path(os.environ.get("ADT_HOME", ".adt"))
-        env_reg = os.environ.get("ADT_REGISTRY")
-        r = registry or (Path(env_reg) if env_reg else h / "registry")
-        return cls(home=h, registry=r)
+        r = registry or os.environ.get("ADT_REGISTRY") or h / "registry"
+        url = isinstance(r, str) and r.lower().startswith(("http://", "https://"))
+        return cls(home=h, registry=r if url else Path(r))
+
+    @property
+    def registry_is_url(self) -> bool:
+        """True if the registry is a server (``http(s)://``), not a folder."""
+        return isinstance(self.registry, str)
+
+    def open_registry(self, *, create: bool = True) -> Any:
+        """The workspace's :class:`adt.registry.Registry` (token: ``$ADT_REGISTRY_TOKEN``)."""
+        from adt.registry import open_registry
+
+        return open_registry(self.registry, create=create)
 
 
 def _jsonable(obj: Any) -> Any:
@@ -136,10 +150,9 @@ def first_line(doc: str | None) -> str:
 
 def load_sideslip_model(ws: Workspace, ref: str) -> tuple[str, Any]:
     """(version name, sha256-verified numpy runtime) of a registered model; no torch."""
-    from adt.registry import Registry
     from adt.sideslip import SideslipRuntime
 
-    reg = Registry(ws.registry, create=False)
+    reg = ws.open_registry(create=False)
     name = reg.resolve(ref).name
     return name, SideslipRuntime.from_registry(reg, name)
 

@@ -22,8 +22,9 @@ HomeOption = Annotated[
     Path | None, typer.Option("--home", help="Workspace folder (default $ADT_HOME or ./.adt).")
 ]
 RegistryOption = Annotated[
-    Path | None,
-    typer.Option("--registry", help="Registry folder (default $ADT_REGISTRY or <home>/registry)."),
+    str | None,
+    typer.Option("--registry", help="Registry folder or http(s):// URL of an `adt serve` "
+                 "(default $ADT_REGISTRY or <home>/registry; token: $ADT_REGISTRY_TOKEN)."),
 ]
 RefArgument = Annotated[str, typer.Argument(help="A version (v3 or 3) or an alias.")]
 AliasArgument = Annotated[str, typer.Argument(help="Alias name, e.g. production or site-north.")]
@@ -32,8 +33,9 @@ AliasArgument = Annotated[str, typer.Argument(help="Alias name, e.g. production 
 QuietOption = Annotated[bool, typer.Option("--quiet", help="Print nothing but --json.")]
 
 
-def _open(home: Path | None, registry: Path | None, *, create: bool = False) -> Registry:
-    return Registry(Workspace.resolve(home, registry).registry, create=create)
+def _open(home: Path | None, registry: str | None, *, create: bool = False) -> Registry:
+    registry_: Registry = Workspace.resolve(home, registry).open_registry(create=create)
+    return registry_
 
 
 def _model_json(version: ModelVersion, aliases: list[str]) -> dict[str, Any]:
@@ -54,6 +56,7 @@ def _move_json(move: AliasMove) -> dict[str, Any]:
         "from": None if move.from_version is None else f"v{move.from_version}",
         "to": f"v{move.to_version}",
         "who": move.who,
+        "token": move.token,
         "at": move.model_dump(mode="json")["at"],
     }
 
@@ -100,7 +103,8 @@ def list_models(
     Example: adt models list --json
     """
     ws = Workspace.resolve(home, registry)
-    if not (ws.registry / "index.sqlite3").exists():  # a fresh workspace: nothing yet
+    if isinstance(ws.registry, Path) and not (ws.registry / "index.sqlite3").exists():
+        # a fresh workspace: nothing yet
         if json_out:
             emit_json({"models": []})
         elif not quiet:
@@ -115,7 +119,7 @@ def list_models(
     if json_out:
         emit_json({"models": [_model_json(v, by_version.get(v.number, [])) for v in versions]})
         return
-    table = Table(title=f"models in {reg.root}")
+    table = Table(title=f"models in {reg.location}")
     for column in ("version", "aliases", "created (UTC)", "method", "site", "metrics"):
         table.add_column(column)
     for v in versions:

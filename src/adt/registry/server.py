@@ -84,7 +84,7 @@ class AliasRequest(BaseModel):
 
     ref: str = Field(max_length=80)
     who: str | None = Field(default=None, max_length=200)
-    only_if_at: int | None | str = "any"
+    only_if_at: int | str | None = "any"
 
 
 class ModelList(BaseModel):
@@ -214,7 +214,8 @@ def create_app(
         """Re-hash every artifact of every version."""
         return VerifyReport(problems=registry.verify())
 
-    @app.api_route("/v1/objects/{digest}", methods=["GET", "HEAD"], response_model=None)
+    @app.get("/v1/objects/{digest}", response_model=None, operation_id="download_object")
+    @app.head("/v1/objects/{digest}", response_model=None, operation_id="head_object")
     def download(digest: str, request: Request, _: Reader) -> Response:
         """The bytes of one artifact; ETag is its sha256, cacheable forever, ranges served."""
         _check_digest(digest)

@@ -175,11 +175,15 @@ class LocalRegistry(Registry):
             try:
                 data = self.objects.get(digest)
             except FileNotFoundError:
-                raise IntegrityError(f"artifact {name!r}: object {digest} was not uploaded") from None
+                raise IntegrityError(
+                    f"artifact {name!r}: object {digest} was not uploaded"
+                ) from None
             except ValueError as exc:
                 raise InvalidNameError(f"artifact {name!r}: {exc}") from None
             if sha256_hex(data) != digest:
-                raise IntegrityError(f"artifact {name!r}: object {digest} does not match its sha256")
+                raise IntegrityError(
+                    f"artifact {name!r}: object {digest} does not match its sha256"
+                )
             self.objects.touch(digest)
             sizes[name] = len(data)
         return self._commit(dict(sorted(files.items())), sizes, metadata, request_id, who, token)

@@ -1,0 +1,130 @@
+"""`adt serve`: the registry over HTTP; `adt tokens`: the named tokens it accepts."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from adt.cli._common import emit_json, first_line, stderr, stdout
+from adt.errors import ConfigError
+
+_SERVE_EXAMPLE = """
+
+Example: adt serve --registry /srv/adt/registry --tokens /srv/adt/tokens.json --port 8765
+"""
+
+tokens_app = typer.Typer(
+    name="tokens",
+    help="Named bearer tokens of `adt serve` (read: trucks, write: training, admin: moves "
+    "production), stored hashed.\n\nExample: adt tokens add truck-17 --role read --tokens "
+    "tokens.json",
+    no_args_is_help=True,
+)
+
+TokensOption = Annotated[Path, typer.Option("--tokens", help="The tokens file (JSON).")]
+JsonOption = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
+
+
+def serve(
+    registry: Annotated[Path | None, typer.Option(
+        help="registry folder to serve (default $ADT_REGISTRY or <home>/registry)")] = None,
+    home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
+    host: Annotated[str, typer.Option(help="address to bind (127.0.0.1: this machine only)")]
+    = "127.0.0.1",
+    port: Annotated[int, typer.Option(help="TCP port (0: any free one)", min=0, max=65535)]
+    = 8765,
+    tokens: Annotated[Path | None, typer.Option(
+        help="tokens file (adt tokens add); without it the server is read-only and open")]
+    = None,
+    ssl_certfile: Annotated[Path | None, typer.Option(help="TLS certificate (PEM)")] = None,
+    ssl_keyfile: Annotated[Path | None, typer.Option(help="TLS private key (PEM)")] = None,
+    max_upload_mb: Annotated[float, typer.Option(help="largest artifact upload [MiB]", min=0.001)]
+    = 1024.0,
+    json_out: JsonOption = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="no start-up line")] = False,
+) -> None:
+    """Serve a registry folder over HTTP: list, show, resolve, history, download; with
+    --tokens also register and move aliases (OpenAPI at /docs)."""
+    import os
+
+    from adt.cli._common import Workspace
+    from adt.registry import LocalRegistry
+    from adt.registry.server import bind_socket, create_app, uvicorn_server
+    from adt.registry.tokens import load_tokens
+
+    if registry is None and os.environ.get("ADT_REGISTRY", "").lower().startswith("http"):
+        raise ConfigError("adt serve serves a folder: give --registry DIR")
+    ws = Workspace.resolve(home, registry)
+    if not isinstance(ws.registry, Path):
+        raise ConfigError("adt serve serves a folder: give --registry DIR")
+    if (ssl_certfile is None) != (ssl_keyfile is None):
+        raise ConfigError("give both --ssl-certfile and --ssl-keyfile, or neither")
+    for tls_file in (ssl_certfile, ssl_keyfile):
+        if tls_file is not None and not tls_file.is_file():
+            raise ConfigError(f"{tls_file}: no such file")
+    store = load_tokens(tokens) if tokens is not None else None
+    reg = LocalRegistry(ws.registry)
+    app = create_app(reg, store, max_object_bytes=int(max_upload_mb * (1 << 20)))
+    sock = bind_socket(host, port)
+    bound = sock.getsockname()[1]
+    scheme = "https" if ssl_certfile else "http"
+    shown_host = f"[{host}]" if ":" in host else host
+    url = f"{scheme}://{shown_host}:{bound}"
+    options: dict[str, object] = {}
+    if ssl_certfile is not None:
+        options = {"ssl_certfile": str(ssl_certfile), "ssl_keyfile": str(ssl_keyfile)}
+    server = uvicorn_server(app, **options)
+    mode = "read-only, open" if store is None else f"{len(store.entries)} token(s)"
+    if json_out:
+        emit_json({"url": url, "registry": str(reg.root), "read_only": store is None})
+    elif not quiet:
+        stderr.print(f"serving {reg.root} at {url} ({mode}); Ctrl-C stops", highlight=False,
+                     markup=False)
+    server.run(sockets=[sock])
+
+
+@tokens_app.command("add")
+def add(
+    name: Annotated[str, typer.Argument(help="token name, e.g. truck-17 or training")],
+    role: Annotated[str, typer.Option(help="read | write | admin")] = "read",
+    tokens: TokensOption = Path("tokens.json"),
+    json_out: JsonOption = False,
+) -> None:
+    """Make a token: its hash goes into the tokens file, the token is printed once.
+
+    Example: adt tokens add truck-17 --role read --tokens tokens.json
+    """
+    from adt.registry.tokens import add_token
+
+    token = add_token(tokens, name, role)  # type: ignore[arg-type]  # checked inside
+    if json_out:
+        emit_json({"name": name, "role": role, "token": token, "tokens": str(tokens)})
+    else:
+        stderr.print(f"token '{name}' ({role}) added to {tokens}; it is shown only now:",
+                     highlight=False, markup=False)
+        stdout.print(token, highlight=False, markup=False)
+
+
+@tokens_app.command("list")
+def list_tokens(tokens: TokensOption = Path("tokens.json"), json_out: JsonOption = False) -> None:
+    """The names and roles in a tokens file (never the tokens).
+
+    Example: adt tokens list --tokens tokens.json
+    """
+    from adt.registry.tokens import read_token_file
+
+    entries = read_token_file(tokens).tokens
+    if json_out:
+        emit_json({"tokens": [{"name": t.name, "role": t.role} for t in entries]})
+        return
+    for t in entries:
+        stdout.print(f"{t.name}\t{t.role}", highlight=False, markup=False)
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``adt serve`` and ``adt tokens``."""
+    app.command("serve", short_help=first_line(serve.__doc__),
+                help=(serve.__doc__ or "") + _SERVE_EXAMPLE)(serve)
+    app.add_typer(tokens_app, name="tokens")
