@@ -90,7 +90,7 @@ def test_missing_or_wrong_token_is_401(secured: tuple[BackgroundServer, LocalReg
     server, local = secured
     with pytest.raises(RegistryAccessError):
         HttpRegistry(server.url, token=token).list()
-    status, body, headers = _raw(server.url, "PUT", "/v1/aliases/production",
+    status, _, headers = _raw(server.url, "PUT", "/v1/aliases/production",
                                  json.dumps({"ref": "v1"}).encode(),
                                  {} if token is None else {"Authorization": f"Bearer {token}"})
     assert status == 401 and headers["www-authenticate"] == "Bearer"

@@ -24,6 +24,7 @@ from adt.cli import (
     ingest,
     models,
     retrain,
+    serve,
     simulate,
     train,
     validate,
@@ -54,7 +55,8 @@ def _options(
     """Learn how an articulated dump truck slides, and prove the model in a gray-box MPC."""
 
 
-for _command in (simulate, ingest, train, validate, models, datasets, evaluate, retrain, demo):
+for _command in (simulate, ingest, train, validate, models, datasets, evaluate, retrain, demo,
+                 serve):
     _command.register(app)
 
 

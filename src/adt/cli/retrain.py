@@ -49,7 +49,7 @@ def retrain_command(
     labels: gp.Labels = None,
     sideslip_lag: gp.SideslipLag = None,
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
-    registry: Annotated[Path | None, typer.Option(help="registry folder")] = None,
+    registry: Annotated[str | None, typer.Option(help="registry folder or http(s) URL")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress output")] = False,
 ) -> None:

@@ -46,7 +46,7 @@ def train(
         "--accept-quality-warnings",
         help="train on datasets whose quality checks failed (recorded in the model)")] = False,
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
-    registry: Annotated[Path | None, typer.Option(help="registry folder")] = None,
+    registry: Annotated[str | None, typer.Option(help="registry folder or http(s) URL")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress output")] = False,
 ) -> None:

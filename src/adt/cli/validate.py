@@ -30,7 +30,7 @@ def validate(
     labels: Annotated[str | None, typer.Option(help="truth | ekf")] = None,
     out: Annotated[Path | None, typer.Option(help="folder for the plots")] = None,
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
-    registry: Annotated[Path | None, typer.Option(help="registry folder")] = None,
+    registry: Annotated[str | None, typer.Option(help="registry folder or http(s) URL")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no table")] = False,
 ) -> None:
