@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from adt.errors import KernelDataError
+from adt.sideslip.fetch import fetch_kernel
 from adt.sideslip.kernel_format import (
     ARRAYS,
     JSON_NAME,
@@ -62,6 +63,14 @@ class SideslipRuntime:
         """the sideslip's lag behind g [s] (0: alpha = g, the paper's static map)"""
         self.metadata: dict[str, Any] = dict(metadata)
         """``kernel.json`` as loaded"""
+        self.version: str | None = None
+        """the registry version it was loaded from (``v3``), if any"""
+        self.source: str | None = None
+        """the registry (folder or URL) it was loaded from, if any"""
+        self.offline = False
+        """True if the registry was unreachable and a verified cached version is used"""
+        self.offline_reason: str | None = None
+        """why it runs offline (the warning's text), or None"""
         self.support: FloatArray = a["support"]
         self.prior_mean = float(a["mean"])
         self.signal_variance = float(a["signal_variance"])
@@ -111,10 +120,37 @@ class SideslipRuntime:
         return cls.from_bytes(npz, meta)
 
     @classmethod
-    def from_registry(cls, registry: _Registry, ref: str) -> SideslipRuntime:
-        """From a registry version (``v3``, ``3`` or an alias)."""
-        version = registry.resolve(ref)
-        return cls.from_bytes(registry.read(version, NPZ_NAME), registry.read(version, JSON_NAME))
+    def from_registry(
+        cls,
+        registry: _Registry | str | Path,
+        ref: str,
+        *,
+        cache: str | Path | None = None,
+        token: str | None = None,
+        timeout_s: float = 10.0,
+    ) -> SideslipRuntime:
+        """From a registry version (``v3``, ``3`` or an alias).
+
+        ``registry`` is a registry object, a registry folder, or the ``http(s)://`` URL of an
+        ``adt serve`` (token: ``token`` or ``$ADT_REGISTRY_TOKEN``). With ``cache`` (a
+        folder) the artifacts are kept there by sha256, verified before every use; when the
+        server cannot be reached, the newest verified cached version of ``ref`` is used, with
+        an :class:`~adt.sideslip.fetch.OfflineModelWarning`, and :attr:`offline` is True.
+        Without a usable version: :class:`~adt.errors.RegistryError`.
+        """
+        if not isinstance(registry, str | Path):
+            version = registry.resolve(ref)
+            rt = cls.from_bytes(registry.read(version, NPZ_NAME),
+                                registry.read(version, JSON_NAME))
+            rt.version = str(version.name)
+            rt.source = str(getattr(registry, "location", registry))
+            return rt
+        fetched = fetch_kernel(registry, ref, (NPZ_NAME, JSON_NAME), cache=cache, token=token,
+                               timeout_s=timeout_s)
+        rt = cls.from_bytes(fetched.data[NPZ_NAME], fetched.data[JSON_NAME])
+        rt.version, rt.source = fetched.version, fetched.source
+        rt.offline, rt.offline_reason = fetched.offline, fetched.offline_reason
+        return rt
 
     @property
     def n_support(self) -> int:
