@@ -54,7 +54,7 @@ def test_bad_files_are_rejected_others_go_on(
     assert len(meta["quality"]["rejected"]) == 2
 
     code, out, err = run([*args, "--strict"], capsys)
-    assert code == 2 and out == ""
+    assert code == 2 and json.loads(out)["exit_code"] == 2  # --json: the error on stdout
     assert err.strip().startswith("error: --strict: 2 file(s) rejected; first:")
     assert len(err.strip().splitlines()) == 1  # one line, nothing written
 
@@ -63,7 +63,7 @@ def test_every_file_rejected_exits_2(tmp_path: Path, capsys: pytest.CaptureFixtu
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"\x89MCAP0\r\n" + b"\x00" * 3)
     code, out, err = run(["ingest", str(bad), "--home", str(tmp_path), "--json"], capsys)
-    assert code == 2 and out == ""
+    assert code == 2 and json.loads(out)["exit_code"] == 2
     assert "every input file was rejected" in err
     assert "Traceback" not in err
 

@@ -50,7 +50,11 @@ def ingest_command(
     home: Annotated[Path | None, typer.Option(help="workspace (default: $ADT_HOME or .adt)")]
     = None,
 ) -> None:
-    """Read recordings, estimate sideslip with an EKF + RTS smoother, write a dataset."""
+    """Read recordings, estimate sideslip with an EKF + RTS smoother, write a dataset.
+
+    Each file's warnings (a truncated file, a duplicate input) and rejections are printed
+    on stderr, one line each.
+    """
     from adt.pipeline.ingest import ingest  # the command's imports, only when it runs
 
     ws = Workspace.resolve(home)
@@ -68,6 +72,8 @@ def ingest_command(
         result = ingest([str(f) for f in files], cfg, dbc=dbc or site_dbc, out=out,
                         datasets_root=ws.home / "datasets", jobs=jobs, strict=strict,
                         progress=step)
+    for w in result.warnings:
+        stderr.print(f"warning: {w}", highlight=False, markup=False, soft_wrap=True)
     for r in result.rejected:
         stderr.print(f"rejected: {r.reason}", highlight=False, markup=False, soft_wrap=True)
     if result.dataset is None:
@@ -81,6 +87,7 @@ def ingest_command(
         "segments": result.segments,
         "files": result.files,
         "rejected": [r.model_dump() for r in result.rejected],
+        "warnings": result.warnings,
         "outliers_gated": result.metadata.quality.outliers_gated if result.metadata else 0,
     }
     if json_out:

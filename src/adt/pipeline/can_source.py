@@ -41,6 +41,7 @@ def read_can_source(path: str | Path, site: SiteConfig, dbc: str | Path | None) 
     q = result.quality
     counts = ReadCounts(read=q.frames_read, decoded=q.frames_decoded, unknown=q.frames_unknown,
                         malformed=q.frames_malformed)
+    counts.warnings.extend(q.warnings)
     if q.frames_malformed:
         counts.warnings.append(f"{q.frames_malformed} frame(s) shorter than the DBC says "
                                f"(first: frame {q.first_malformed_frame}); skipped")

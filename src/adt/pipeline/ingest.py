@@ -2,7 +2,9 @@
 
 Each file is an independent, picklable task (:func:`ingest_file` on a :class:`FileTask`)
 returning arrays and counts, so a process pool (or Ray, unchanged) can run them; the
-results are combined in input order into one dataset.
+results are combined in input order into one dataset. One bad file never takes the others
+down: whatever reading it raises becomes its rejection. Inputs with the same content (sha256)
+are ingested once, with a warning.
 """
 
 from __future__ import annotations
@@ -10,7 +12,7 @@ from __future__ import annotations
 import os
 from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +48,7 @@ class FileTask:
     site: SiteConfig
     dbc: str | None
     params: KinematicParams
+    sha256: str | None = None  # computed by the caller already, or None
 
 
 @dataclass(frozen=True, eq=False)
@@ -71,7 +74,7 @@ def ingest_file(task: FileTask) -> FileResult:
     path = task.path
     try:
         p = Path(path)
-        source = SourceFile(path=path, name=p.name, sha256=file_sha256(p),
+        source = SourceFile(path=path, name=p.name, sha256=task.sha256 or file_sha256(p),
                             size=p.stat().st_size, kind="can" if is_can_log(path) else "mcap")
     except OSError as exc:
         return FileResult(path, None, None, None, f"{path}: cannot open: {exc.strerror or exc}")
@@ -82,6 +85,9 @@ def ingest_file(task: FileTask) -> FileResult:
         raise
     except AdtError as exc:
         return FileResult(path, source, None, None, str(exc))
+    except Exception as exc:  # hostile content (RecursionError, MemoryError, OverflowError)
+        # or a reader's bug: this file's rejection, named with its type, never the others' loss
+        return FileResult(path, source, None, None, _unexpected(path, exc))
     if not cols:
         why = (f"{path}: no usable segment (gaps: {rep.gaps}, standstills: {rep.standstills},"
                f" segments shorter than {task.site.cleaning.min_segment_s:g} s: "
@@ -100,6 +106,13 @@ def ingest_file(task: FileTask) -> FileResult:
     return FileResult(path, source, cols, quality, None)
 
 
+def _unexpected(path: str, exc: BaseException) -> str:
+    """One-line rejection reason for an exception that is not an AdtError."""
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    text = text if len(text) <= 200 else text[:197] + "..."
+    return f"{path}: cannot read ({type(exc).__name__}{': ' + text if text else ''})"
+
+
 @dataclass(frozen=True)
 class IngestResult:
     """What :func:`ingest` made."""
@@ -112,6 +125,8 @@ class IngestResult:
     files: list[str]
     rejected: list[Rejection]
     metadata: DatasetMetadata | None
+    warnings: list[str] = field(default_factory=list)
+    """Every warning of the run (duplicates, then each accepted file's), one line each."""
 
 
 def _combine(results: list[FileResult]) -> tuple[dict[str, NDArray[Any]], int]:
@@ -159,7 +174,7 @@ def ingest(
     dbc_s = str(dbc) if dbc is not None else None
     if dbc_s is not None and not Path(dbc_s).is_file():
         raise ConfigError(f"{dbc_s}: DBC file not found")
-    tasks = [FileTask(str(p), site, dbc_s, params) for p in paths]
+    tasks, notes = _unique_tasks(paths, site, dbc_s, params)
     results: list[FileResult] = []
     if jobs > 1 and len(tasks) > 1:
         workers = min(jobs, len(tasks), os.cpu_count() or 1)
@@ -180,7 +195,7 @@ def ingest(
         raise DatasetError(f"--strict: {len(rejected)} file(s) rejected; first: "
                            f"{rejected[0].reason}")
     if not accepted:
-        return IngestResult(None, None, False, 0, 0, [], rejected, None)
+        return IngestResult(None, None, False, 0, 0, [], rejected, None, notes)
     columns, segments = _combine(results)
     site_doc = site.model_dump(mode="json")
     dbc_hash = file_sha256(dbc_s) if dbc_s and any(is_can_log(r.path) for r in accepted) else None
@@ -190,7 +205,7 @@ def ingest(
     report = QualityReport(
         files=qualities, rejected=rejected, rows=int(columns["t"].size), segments=segments,
         outliers_gated=sum(sum(q.outliers_gated.values()) for q in qualities),
-        warnings=[f"{q.path}: {w}" for q in qualities for w in q.warnings],
+        warnings=notes + [f"{q.path}: {w}" for q in qualities for w in q.warnings],
     )
     meta = DatasetMetadata(
         id=ds_id, code_version=adt.__version__, sources=sources, dbc_sha256=dbc_hash,
@@ -203,4 +218,29 @@ def ingest(
     except OSError as exc:
         raise DatasetError(f"{target}: cannot write the dataset: {exc}") from exc
     return IngestResult(folder, ds_id, created, report.rows, segments,
-                        [r.path for r in accepted], rejected, meta)
+                        [r.path for r in accepted], rejected, meta, list(report.warnings))
+
+
+def _unique_tasks(
+    paths: Sequence[str | Path], site: SiteConfig, dbc: str | None, params: KinematicParams
+) -> tuple[list[FileTask], list[str]]:
+    """One task per distinct content (sha256), in input order, and a warning per duplicate.
+
+    A file that cannot be hashed gets its task anyway: :func:`ingest_file` reports why.
+    """
+    tasks: list[FileTask] = []
+    notes: list[str] = []
+    first: dict[str, str] = {}
+    for p in paths:
+        path = str(p)
+        try:
+            digest: str | None = file_sha256(path)
+        except OSError:
+            digest = None  # ingest_file rejects it with the reason
+        if digest is not None and digest in first:
+            notes.append(f"{path}: same content (sha256) as {first[digest]}; ingested once")
+            continue
+        if digest is not None:
+            first[digest] = path
+        tasks.append(FileTask(path, site, dbc, params, digest))
+    return tasks, notes

@@ -4,6 +4,8 @@ Reads sequentially with mcap's non-seeking reader (:mod:`adt.pipeline.mcap_strea
 emitted whole and parsed here, so only wanted channels are decoded), so a truncated file
 yields what it holds up to the cut plus a warning. JSON channels are decoded a chunk at a
 time with one ``json.loads``; ROS 2 CDR channels through mcap-ros2-support's decoder factory.
+JSON is bounded before Python parses it (:data:`JSON_MAX_DEPTH`, :data:`JSON_MAX_DIGITS`): a
+message past the bounds is malformed (counted, warned about), never a RecursionError.
 """
 
 from __future__ import annotations
@@ -25,7 +27,14 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from numpy.typing import NDArray
 
 from adt.errors import InputFileError, SignalMissingError
-from adt.pipeline._mcap_kernel import join_json, walk_records
+from adt.pipeline._mcap_kernel import (
+    JSON_OK,
+    JSON_TOO_DEEP,
+    JSON_TOO_MANY_DIGITS,
+    join_json,
+    json_bounds,
+    walk_records,
+)
 from adt.pipeline.mcap_stream import mcap_records
 from adt.pipeline.signals import ReadCounts, Series, SourceSignals, to_si
 from adt.pipeline.site import SiteConfig
@@ -35,8 +44,20 @@ from adt.pipeline.site import SiteConfig
 #: else is a bug of ours and propagates.
 _DECODE_ERRORS: tuple[type[BaseException], ...] = (
     ValueError, TypeError, KeyError, IndexError, AttributeError, RuntimeError, struct.error,
-    EOFError, McapError,
+    EOFError, McapError, OverflowError,
 )
+#: What mcap's record parsers raise on a malformed record (lengths past the data, bad UTF-8).
+_RECORD_ERRORS: tuple[type[BaseException], ...] = (
+    McapError, EOFError, struct.error, ValueError, IndexError, KeyError, OverflowError,
+    MemoryError,
+)
+
+JSON_MAX_DEPTH = 64
+"""Deepest nesting of arrays and objects accepted in a JSON message."""
+JSON_MAX_DIGITS = 300
+"""Most digits accepted in one JSON number (mantissa and exponent)."""
+JSON_MAX_EXPONENT = 308
+"""JSON numbers of magnitude 10**308 or more are refused (a float64 would overflow)."""
 
 FloatArray = NDArray[np.float64]
 
@@ -65,8 +86,27 @@ class _Channel:
     first_record: int
 
 
+class JsonBoundsError(ValueError):
+    """A JSON message is nested too deep or holds a number too large for a float."""
+
+
+def _check_json(text: bytes | NDArray[np.uint8], depth: int = JSON_MAX_DEPTH) -> None:
+    """Raise :class:`JsonBoundsError` when ``text`` is past the decoder's bounds."""
+    buf = np.frombuffer(text, dtype=np.uint8) if isinstance(text, bytes) else text
+    at, why = json_bounds(buf, depth, JSON_MAX_DIGITS, JSON_MAX_EXPONENT)
+    if why == JSON_OK:
+        return
+    if why == JSON_TOO_DEEP:
+        raise JsonBoundsError(f"nested deeper than {JSON_MAX_DEPTH} (byte {at})")
+    if why == JSON_TOO_MANY_DIGITS:
+        raise JsonBoundsError(f"number with more than {JSON_MAX_DIGITS} digits (byte {at})")
+    raise JsonBoundsError(f"number out of float range (byte {at})")
+
+
 def _json_batch(payloads: list[bytes]) -> list[Any]:
-    out = json.loads(b"[" + b",".join(payloads) + b"]")
+    text = b"[" + b",".join(payloads) + b"]"
+    _check_json(text, JSON_MAX_DEPTH + 1)
+    out = json.loads(text)
     if not isinstance(out, list) or len(out) != len(payloads):  # a payload held a ','-list
         raise ValueError("payloads are not one JSON value each")
     return out
@@ -82,15 +122,17 @@ def _extract(msgs: list[Any], name: str) -> FloatArray:
     """Field ``name`` of every message as float64 (NaN where absent or not a number)."""
     if "." not in name and msgs and isinstance(msgs[0], dict):
         try:
-            return np.array([m[name] for m in msgs], dtype=np.float64)
-        except (KeyError, TypeError, ValueError):
-            pass
+            out = np.array([m[name] for m in msgs], dtype=np.float64)
+            if out.shape == (len(msgs),):  # not lists of numbers
+                return out
+        except (KeyError, TypeError, ValueError, OverflowError):
+            pass  # some message lacks the field or holds no number: one by one below
     out = np.empty(len(msgs))
     for k, m in enumerate(msgs):
         try:
             out[k] = float(_get(m, name))
-        except (KeyError, AttributeError, TypeError, ValueError):
-            out[k] = np.nan
+        except (KeyError, AttributeError, TypeError, ValueError, OverflowError):
+            out[k] = np.nan  # absent or not a number: _check_values refuses it if wanted
     return out
 
 
@@ -182,8 +224,9 @@ class _Collector:
                 kept.append(t)
             except _DECODE_ERRORS as exc:
                 self.counts.malformed += 1
+                why = str(exc).splitlines()[0][:120] if str(exc) else ""
                 self._warn(f"record {self.record}: message on '{ch.topic}' not decodable: "
-                           f"{type(exc).__name__}")
+                           f"{type(exc).__name__}" + (f": {why}" if why else ""))
         return good, kept
 
     def _warn(self, text: str) -> None:
@@ -205,10 +248,19 @@ class _Collector:
         ops, body, length, cid, t = ops[:n], body[:n], length[:n], cid[:n], t[:n]
         for k in np.flatnonzero(ops != _OP_MESSAGE).tolist():
             rec = data[body[k]:body[k] + length[k]]
-            if ops[k] == _OP_SCHEMA:
-                self.schema(Schema.read(ReadDataStream(BytesIO(rec))))
-            elif ops[k] == _OP_CHANNEL:
-                self.channel(Channel.read(ReadDataStream(BytesIO(rec))))
+            if ops[k] not in (_OP_SCHEMA, _OP_CHANNEL):
+                continue
+            try:
+                parsed = (Schema if ops[k] == _OP_SCHEMA else Channel).read(
+                    ReadDataStream(BytesIO(rec)))
+            except _RECORD_ERRORS as exc:
+                kind = "schema" if ops[k] == _OP_SCHEMA else "channel"
+                raise InputFileError(self.path, f"record {self.record} (chunk)",
+                                     f"malformed {kind} record: {type(exc).__name__}") from exc
+            if isinstance(parsed, Schema):
+                self.schema(parsed)
+            else:
+                self.channel(parsed)
         is_msg = ops == _OP_MESSAGE
         short = is_msg & (cid < 0)
         if short.any():
@@ -236,10 +288,12 @@ class _Collector:
         self, ch: _Channel, cid: int, buf: NDArray[np.uint8], data: bytes,
         times: NDArray[np.int64], body: NDArray[np.int64], length: NDArray[np.int64],
     ) -> None:
+        joined = join_json(buf, body, length)
         try:
-            msgs = json.loads(join_json(buf, body, length).tobytes())
+            _check_json(joined, JSON_MAX_DEPTH + 1)
+            msgs = json.loads(joined.tobytes())
             ok = isinstance(msgs, list) and len(msgs) == times.size
-        except ValueError:
+        except ValueError:  # JsonBoundsError and JSONDecodeError included
             ok = False
         if not ok:  # find the bad message(s) one by one
             self.messages(cid, times.tolist(),
@@ -346,9 +400,10 @@ def _pump(col: _Collector, fh: Any, p: str) -> None:
             rec = next(it)
         except StopIteration:
             return
-        except (McapError, EOFError, struct.error, ValueError, MemoryError) as exc:
-            col._warn(f"file truncated or unreadable after record {col.record}: "
-                      f"{type(exc).__name__}: {exc}; kept what came before")
+        except _RECORD_ERRORS as exc:
+            why = type(exc).__name__ + (f": {str(exc).splitlines()[0][:120]}" if str(exc) else "")
+            col._warn(f"file truncated or unreadable after record {col.record} ({why}); "
+                      "kept what came before")
             return
         if isinstance(rec, Chunk):
             col.chunk(rec)

@@ -203,11 +203,35 @@ def _merge(base: dict[str, object], over: dict[str, object]) -> dict[str, object
     return out
 
 
+MAX_NESTING = 16
+"""Deepest nesting of tables and arrays a site file may use (the models need 4)."""
+
+
 def _raw(text: str, origin: str) -> dict[str, object]:
     try:
-        return tomllib.loads(text)
+        raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{origin}: not valid TOML: {exc}") from exc
+    except RecursionError as exc:  # tomllib recurses on nested inline arrays and tables
+        raise ConfigError(f"{origin}: not valid TOML: nested deeper than Python can "
+                          "parse") from exc
+    _check_depth(raw, origin)
+    return raw
+
+
+def _check_depth(raw: dict[str, object], origin: str) -> None:
+    """Refuse nesting deeper than :data:`MAX_NESTING` (walked without recursion), so that
+    merging and validation never recurse without bound."""
+    todo: list[tuple[object, int, str]] = [(raw, 0, "")]
+    while todo:
+        value, depth, where = todo.pop()
+        if depth > MAX_NESTING:
+            raise ConfigError(f"{origin}: {where.lstrip('.')}: nested deeper than "
+                              f"{MAX_NESTING} levels")
+        if isinstance(value, dict):
+            todo.extend((v, depth + 1, f"{where}.{k}") for k, v in value.items())
+        elif isinstance(value, list):
+            todo.extend((v, depth + 1, f"{where}[{i}]") for i, v in enumerate(value))
 
 
 def parse_site(

@@ -279,10 +279,18 @@ def test_track(seed: int = 0, length: float = 1500.0) -> Track:
     )
 
 
+MAX_COORDINATE = 1e7
+"""Largest |x|, |y| of a CSV track point [m] (beyond it the path is surely not metres)."""
+MAX_TRACK_LENGTH = 1e6
+"""Longest CSV track [m] (4 M samples at ``SPACING``)."""
+MIN_TRACK_LENGTH = 1.0
+"""Shortest CSV track [m]."""
+
+
 def track_from_csv(path: Path, default_speed: float = 4.5) -> Track:
     """A user track from a CSV with header ``x,y`` and optional ``v`` [m, m, m/s]."""
     try:
-        with path.open(newline="") as fh:
+        with path.open(newline="", encoding="utf-8") as fh:
             reader = csv.DictReader(fh)
             header = [h.strip() for h in (reader.fieldnames or [])]
             if "x" not in header or "y" not in header:
@@ -298,6 +306,9 @@ def track_from_csv(path: Path, default_speed: float = 4.5) -> Track:
                     raise TrackError(f"{path} (line {line_no}): not a number: {row}") from None
                 if not all(math.isfinite(a) for a in vals):
                     raise TrackError(f"{path} (line {line_no}): NaN or infinite value")
+                if max(abs(vals[0]), abs(vals[1])) > MAX_COORDINATE:
+                    raise TrackError(f"{path} (line {line_no}): coordinate beyond "
+                                     f"{MAX_COORDINATE:g} m")
                 if vals[2] <= 0:
                     raise TrackError(f"{path} (line {line_no}): speed must be > 0 m/s")
                 rows.append(vals)
@@ -305,6 +316,8 @@ def track_from_csv(path: Path, default_speed: float = 4.5) -> Track:
         raise TrackError(f"{path}: cannot read track file: {exc.strerror}") from exc
     except UnicodeDecodeError:
         raise TrackError(f"{path}: not a text CSV file") from None
+    except csv.Error as exc:  # a NUL byte, a field past the csv module's size limit
+        raise TrackError(f"{path}: not a readable CSV file: {exc}") from None
     if len(rows) < 3:
         raise TrackError(f"{path}: a track needs at least 3 points, got {len(rows)}")
     pts = np.array(rows)
@@ -320,6 +333,9 @@ def track_from_csv(path: Path, default_speed: float = 4.5) -> Track:
             dup = sorted(set(range(len(pts))) - set(first.tolist()))[0]
             raise TrackError(f"{path} (line {dup + 2}): point repeats an earlier point")
     s_raw = np.concatenate([[0.0], np.cumsum(seg)])
+    if not MIN_TRACK_LENGTH <= s_raw[-1] <= MAX_TRACK_LENGTH:
+        raise TrackError(f"{path}: the track is {s_raw[-1]:.6g} m long; a track is "
+                         f"{MIN_TRACK_LENGTH:g} to {MAX_TRACK_LENGTH:g} m")
     s = np.arange(0.0, s_raw[-1], SPACING)
     s = np.append(s, s_raw[-1]) if s_raw[-1] - s[-1] > 1e-9 else s
     x = np.interp(s, s_raw, pts[:, 0])

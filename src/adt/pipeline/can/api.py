@@ -34,16 +34,23 @@ def decode_can_log_report(
     data at a time): only the decoded signals and the counts are kept, never the frames of
     the whole file.
 
+    A cut file is decoded up to the cut; the cut is in ``quality.warnings``.
+
     Raises :class:`SignalMissingError` for a signal with no frame in the file (its source
     is the request key), :class:`InputFileError` for unreadable files and for NaN or
     infinite decoded values (naming the frame).
     """
     db = load_dbc(dbc)
     decoder = SignalDecoder(db, signals)
-    for frames in iter_can_file(path, reader=reader, chunk_bytes=chunk_bytes):
+    warnings: list[str] = []
+    for frames in iter_can_file(path, reader=reader, chunk_bytes=chunk_bytes,
+                                warnings=warnings):
         decoder.feed(frames)
         del frames
     result = decoder.result()
+    if warnings:
+        result = CanDecodeResult(
+            result.signals, result.quality.model_copy(update={"warnings": warnings}))
     requests = _requests(signals)
     for key, series in result.signals.items():
         if len(series) == 0:

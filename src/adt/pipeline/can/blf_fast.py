@@ -10,14 +10,17 @@ views; ``CAN_FD_MESSAGE_64`` objects are parsed one by one. Memory is bounded by
 not the file (:func:`iter_blf_fast`). The result is the same frames, flags and timestamps
 as python-can's :class:`can.BLFReader` (tested), which stays the reference; it follows
 that reader's rules where the format leaves room (object search within 4 bytes after the
-previous object, time units from the object flags).
+previous object, time units from the object flags). Like python-can, a cut file yields the
+frames before the cut; unlike it, the cut is reported (the ``warnings`` list of
+:func:`iter_blf_fast`).
 """
 
 from __future__ import annotations
 
+import gzip
 import struct
 import zlib
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import BinaryIO, cast
 
@@ -45,36 +48,50 @@ DEFAULT_CHUNK_BYTES = 8 << 20
 """Decompressed container bytes parsed at a time (about 175k classic CAN objects)."""
 
 
-def read_blf_fast(path: str | Path, *, chunk_bytes: int = DEFAULT_CHUNK_BYTES) -> CanFrames:
+def read_blf_fast(
+    path: str | Path, *, chunk_bytes: int = DEFAULT_CHUNK_BYTES,
+    warnings: list[str] | None = None,
+) -> CanFrames:
     """Read every CAN frame of a BLF file (or ``.blf.gz``) into :class:`CanFrames`.
 
     Raises :class:`adt.errors.InputFileError` naming the object or byte offset when the file
-    is not a BLF file or its object stream is broken.
+    is not a BLF file or its object stream is broken; a cut file's frames before the cut
+    are returned and the cut is appended to ``warnings``.
     """
-    return concat_frames(list(iter_blf_fast(path, chunk_bytes=chunk_bytes)))
+    return concat_frames(list(iter_blf_fast(path, chunk_bytes=chunk_bytes, warnings=warnings)))
 
 
 def iter_blf_fast(
-    path: str | Path, *, chunk_bytes: int = DEFAULT_CHUNK_BYTES
+    path: str | Path, *, chunk_bytes: int = DEFAULT_CHUNK_BYTES,
+    warnings: list[str] | None = None,
 ) -> Iterator[CanFrames]:
     """Yield the CAN frames of a BLF file block by block, in file order.
 
     The file is read one container at a time; decompressed data is parsed once about
     ``chunk_bytes`` have gathered (an object cut by the block end waits for the next one), so
     memory stays bounded by the block, not the file. Concatenated, the blocks are exactly
-    what python-can's reader gives. Blocks may be empty.
+    what python-can's reader gives. Blocks may be empty. A cut file (shorter than its header
+    says, an object or the compressed stream ending early) is one line in ``warnings``.
     """
     name = str(path)
     p = Path(path)
     limit = max(int(chunk_bytes), _HEADER.itemsize)
+    notes: list[str] = []
+
+    def warn(text: str) -> None:
+        if not notes:  # the first sign of a cut says it all
+            notes.append(text)
+            if warnings is not None:
+                warnings.append(text)
+
     with _open(p) as fh:
-        start_timestamp, first_object = _file_header(name, fh)
+        start_timestamp, first_object, file_size = _file_header(name, fh)
         parts: list[bytes] = []
         pending = 0
         carry = 0  # bytes at the head of ``parts`` that an earlier parse left over
         done = 0  # objects parsed so far (for error messages)
         first = True
-        for data in _containers(name, fh, first_object):
+        for data in _containers(name, fh, first_object, file_size, warn):
             parts.append(data)
             pending += len(data)
             if pending < limit or pending < 2 * carry:
@@ -90,24 +107,39 @@ def iter_blf_fast(
         stream = b"".join(parts)
         del parts
         offsets, _ = _object_offsets(name, stream, final=True, first=first, done=done)
+        if _cut_tail(stream, offsets):
+            warn(f"the last object (object {done + int(offsets.shape[0])} of the log "
+                 "containers) is cut: file truncated; frames before it kept")
         yield _parse_objects(stream, offsets, start_timestamp)
+
+
+def _cut_tail(stream: bytes, offsets: NDArray[np.intp]) -> bool:
+    """Whether more than padding follows the last object found at ``offsets`` (a cut
+    object python-can and this reader both drop)."""
+    end = 0
+    if offsets.shape[0]:
+        last = int(offsets[-1])
+        end = last + int.from_bytes(stream[last + 8:last + 12], "little")
+    return len(stream) - end > _SEARCH + 3
 
 
 def _open(path: Path) -> BinaryIO:
     if path.suffix.lower() == ".gz":
-        import gzip
-
         return cast(BinaryIO, gzip.open(path, "rb"))
     return path.open("rb")
 
 
-def _file_header(name: str, fh: BinaryIO) -> tuple[float, int]:
+def _file_header(name: str, fh: BinaryIO) -> tuple[float, int, int]:
     """Read the file header (``fh`` is left at the first object).
 
-    Returns (start time [s], byte offset of the first object).
+    Returns (start time [s], byte offset of the first object, file size the header gives
+    (0 when the writer did not say)).
     """
     size = _blf.FILE_HEADER_STRUCT.size
-    raw = fh.read(size)
+    try:
+        raw = fh.read(size)
+    except EOFError as exc:  # a .gz cut inside the header
+        raise InputFileError(name, "byte 0", "file truncated inside the BLF header") from exc
     if len(raw) < size:
         raise InputFileError(name, "byte 0", f"too short for a BLF header ({len(raw)} bytes)")
     header = _blf.FILE_HEADER_STRUCT.unpack_from(raw, 0)
@@ -116,33 +148,69 @@ def _file_header(name: str, fh: BinaryIO) -> tuple[float, int]:
     start = _blf.systemtime_to_timestamp(header[14:22])
     skip = int(header[1]) - size
     if skip > 0:
-        fh.read(skip)
-    return float(start), size + max(skip, 0)
+        _read(fh, skip, [False, isinstance(fh, gzip.GzipFile)])
+    return float(start), size + max(skip, 0), int(header[10])
 
 
-def _containers(name: str, fh: BinaryIO, pos: int) -> Iterator[bytes]:
+def _read(fh: BinaryIO, n: int, cut: list[bool]) -> bytes:
+    """Up to ``n`` bytes; a compressed stream that ends early reads as the file's end
+    (``cut[0]`` set), keeping the bytes before the cut."""
+    if not cut[1]:
+        return fh.read(n)
+    parts: list[bytes] = []
+    got = 0
+    while got < n:
+        try:
+            part = cast(gzip.GzipFile, fh).read1(n - got)
+        except EOFError:  # "Compressed file ended before the end-of-stream marker"
+            cut[0] = True
+            break
+        if not part:
+            break
+        parts.append(part)
+        got += len(part)
+    return parts[0] if len(parts) == 1 else b"".join(parts)
+
+
+def _containers(
+    name: str, fh: BinaryIO, pos: int, file_size: int, warn: Callable[[str], None]
+) -> Iterator[bytes]:
     """The decompressed payloads of the file's LOG_CONTAINER objects, one at a time
-    (``fh`` is at byte ``pos``, the first object)."""
+    (``fh`` is at byte ``pos``, the first object); a cut is reported to ``warn``."""
     count = 0
     unpack_base = _blf.OBJ_HEADER_BASE_STRUCT.unpack_from
     unpack_container = _blf.LOG_CONTAINER_STRUCT.unpack_from
+    gz_cut = [False, isinstance(fh, gzip.GzipFile)]  # [cut seen, gzip stream]
     while True:
-        base = fh.read(_BASE)
+        base = _read(fh, _BASE, gz_cut)
         if len(base) < _BASE:
-            break  # trailing bytes too short for an object header (python-can stops too)
+            # trailing bytes too short for an object header (python-can stops too)
+            if gz_cut[0]:
+                warn(f"compressed stream ends early (object {count}): file truncated; "
+                     "frames before the cut kept")
+            elif base:
+                warn(f"file ends inside the header of object {count} (byte {pos}): "
+                     "file truncated; frames before it kept")
+            elif file_size > pos:
+                warn(f"file ends at byte {pos}, its header says {file_size}: file truncated")
+            break
         signature, _, _, obj_size, obj_type = unpack_base(base, 0)
         if signature != b"LOBJ":
             raise InputFileError(name, f"object {count}", f"no LOBJ signature at byte {pos}")
         if obj_size < _BASE:
             raise InputFileError(name, f"object {count}", f"object size {obj_size} < {_BASE}")
-        body = fh.read(obj_size - _BASE)
-        if obj_size % 4:
-            fh.read(obj_size % 4)
-        pos += obj_size + obj_size % 4
+        body = _read(fh, obj_size - _BASE, gz_cut)
+        if len(body) < obj_size - _BASE:
+            warn(f"object {count} (byte {pos}) is cut after {_BASE + len(body)} of {obj_size} "
+                 "bytes: file truncated; frames before the cut kept")
+        pad = _read(fh, obj_size % 4, gz_cut) if obj_size % 4 else b""
+        pos += _BASE + len(body) + len(pad)
         if obj_type == _blf.LOG_CONTAINER:
             try:
                 method, _ = unpack_container(body)
             except struct.error as exc:
+                if len(body) < obj_size - _BASE:
+                    break  # the file's end cut the container header (warned above)
                 raise InputFileError(name, f"object {count}", "truncated container") from exc
             payload = body[_blf.LOG_CONTAINER_STRUCT.size :]
             del body

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 
@@ -130,15 +131,34 @@ def frames_from_columns(columns: dict[str, NDArray[np.generic]], n: int) -> CanF
 
 
 def _channel_number(channel: object) -> int:
+    """The channel as a number (-1 for none, a name or one past the int16 range)."""
+    number = -1
     if isinstance(channel, int) and not isinstance(channel, bool):
-        return channel
-    if isinstance(channel, str) and channel.isdigit():
-        return int(channel)
-    return -1
+        number = channel
+    elif isinstance(channel, str) and channel.isascii() and channel.isdigit():
+        number = int(channel) if len(channel) <= 6 else -1
+    return number if -1 <= number <= 0x7FFF else -1
+
+
+def _frame_problem(msg: can.Message) -> str | None:
+    """Why ``msg`` cannot be a row of :class:`CanFrames`, or None."""
+    if not math.isfinite(msg.timestamp):
+        return f"timestamp {msg.timestamp} is not finite"
+    if not 0 <= msg.arbitration_id <= 0x1FFFFFFF:
+        return f"arbitration id 0x{msg.arbitration_id:X} is not an 11- or 29-bit identifier"
+    if not 0 <= msg.dlc <= 255:
+        return f"DLC {msg.dlc} out of range"
+    if len(msg.data) > FD_WIDTH:
+        return f"{len(msg.data)} data bytes (at most {FD_WIDTH})"
+    return None
 
 
 def frames_from_messages(messages: Iterable[can.Message]) -> CanFrames:
-    """Collect python-can messages into :class:`CanFrames` (one pass, then numpy)."""
+    """Collect python-can messages into :class:`CanFrames` (one pass, then numpy).
+
+    Raises ValueError at the first message that fits no row (time not finite, identifier
+    over 29 bits, more than 64 data bytes), while the reader is still at that message.
+    """
     ts: list[float] = []
     ids: list[int] = []
     flags: list[tuple[bool, bool, bool, bool, bool, bool, bool]] = []
@@ -147,6 +167,9 @@ def frames_from_messages(messages: Iterable[can.Message]) -> CanFrames:
     length: list[int] = []
     payload: list[bytes] = []
     for msg in messages:
+        problem = _frame_problem(msg)
+        if problem is not None:
+            raise ValueError(problem)
         ts.append(msg.timestamp)
         ids.append(msg.arbitration_id)
         flags.append(

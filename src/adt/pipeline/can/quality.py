@@ -52,3 +52,6 @@ class CanQuality(BaseModel):
     )
     first_non_finite_frame: dict[str, int] = Field(default_factory=dict)
     duration_s: float = Field(ge=0.0, description="last minus first timestamp [s]")
+    warnings: list[str] = Field(
+        default_factory=list, description="what the reader noticed (a cut file), one line each"
+    )

@@ -3,7 +3,10 @@
 Text formats go through python-can's readers, fed through a line counter so that a parse
 error names its line; BLF goes through the vectorised reader (:mod:`blf_fast`) unless the
 caller asks for python-can's. Files are opened read-only. Every failure is an
-:class:`adt.errors.InputFileError` naming the file and the line, frame or object.
+:class:`adt.errors.InputFileError` naming the file and the line, frame or object. A cut file
+(a last line without its line end, an ASC log without ``End TriggerBlock``, a BLF shorter
+than its header says, a ``.gz`` ending early) yields the frames before the cut and one line
+in the caller's ``warnings`` list.
 """
 
 from __future__ import annotations
@@ -50,6 +53,9 @@ _PARSE_ERRORS = (
     BLFParseError,
     NotImplementedError,
     gzip.BadGzipFile,
+    OverflowError,
+    AttributeError,
+    can.CanError,
 )
 _ASC_KEYWORDS = re.compile(
     r"^(date\b|base\b|internal events logged|no internal events logged|"
@@ -69,21 +75,37 @@ def _check_asc_line(line: str) -> str | None:
     return f"unrecognised ASC line {shown!r}"
 
 
+_ASC_END = re.compile(r"^\s*end\s+triggerblock", re.IGNORECASE)
+
+
 class _LineCounter:
-    """A text file wrapper that counts the lines python-can's reader has taken."""
+    """A text file wrapper that counts the lines python-can's reader has taken, and ends
+    the file early (noting why in ``cut``) at a cut last line or a cut ``.gz`` stream."""
 
     def __init__(self, file: IO[str], check: Callable[[str], str | None] | None) -> None:
         self._file = file
         self._check = check
         self.line = 0
         self.problem: str | None = None
+        self.cut: str | None = None
+        self.asc_end = False
 
     def __iter__(self) -> _LineCounter:
         return self
 
     def __next__(self) -> str:
-        text = next(self._file)
+        try:
+            text = next(self._file)
+        except EOFError:  # gzip: "Compressed file ended before the end-of-stream marker"
+            self.cut = f"compressed stream ends early after line {self.line}: file truncated"
+            raise StopIteration from None
         self.line += 1
+        if not text.endswith("\n") and _is_data_line(text):
+            self.cut = (f"line {self.line} has no line end (file truncated?); "
+                        "that line is dropped")
+            raise StopIteration
+        if _ASC_END.match(text):
+            self.asc_end = True
         if self._check is not None and self.problem is None:
             self.problem = self._check(text)
             if self.problem is not None:
@@ -98,6 +120,12 @@ class _LineCounter:
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._file, name)
+
+
+def _is_data_line(text: str) -> bool:
+    """Whether a line may hold a frame (not blank, a comment or an ASC keyword line)."""
+    t = text.strip()
+    return bool(t) and not _ASC_KEYWORDS.match(t)
 
 
 class _GarbageLineError(Exception):
@@ -123,18 +151,26 @@ def _open_text(path: Path, compressed: bool) -> IO[str]:
     return path.open("r", encoding="utf-8", errors="strict", newline=None)
 
 
-def _read_text(path: Path, fmt: str, compressed: bool) -> CanFrames:
+def _read_text(
+    path: Path, fmt: str, compressed: bool, warnings: list[str] | None = None
+) -> CanFrames:
     name = str(path)
     with _open_text(path, compressed) as raw:
         counter = _LineCounter(raw, _check_asc_line if fmt == ".asc" else None)
         try:
-            return frames_from_messages(_TEXT_READERS[fmt](counter))
+            frames = frames_from_messages(_TEXT_READERS[fmt](counter))
         except _GarbageLineError as exc:
             raise InputFileError(name, f"line {counter.line}", str(exc)) from exc
         except _PARSE_ERRORS as exc:
             reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             where = f"line {counter.line}" if counter.line else ""
             raise InputFileError(name, where, f"cannot parse ({reason})") from exc
+    cut = counter.cut
+    if cut is None and fmt == ".asc" and len(frames) and not counter.asc_end:
+        cut = "no 'End TriggerBlock' line: file truncated?"
+    if cut is not None and warnings is not None:
+        warnings.append(cut)
+    return frames
 
 
 def _read_blf_python_can(path: Path, compressed: bool) -> CanFrames:
@@ -186,14 +222,16 @@ def _lazily(read: Callable[..., CanFrames], *args: Any) -> Iterator[CanFrames]:
 
 
 def iter_can_file(
-    path: str | Path, *, reader: str = "fast", chunk_bytes: int = DEFAULT_CHUNK_BYTES
+    path: str | Path, *, reader: str = "fast", chunk_bytes: int = DEFAULT_CHUNK_BYTES,
+    warnings: list[str] | None = None,
 ) -> Iterator[CanFrames]:
     """Read one CAN log block by block (file order; never an empty block).
 
     BLF through the fast reader comes in blocks of about ``chunk_bytes`` decompressed bytes
     (bounded memory); other formats and ``reader="python-can"`` come as one block.
     Refuses, like :func:`read_can_file`, empty files, files without frames, unparsable
-    lines and time going backwards (naming the frame index in the file).
+    lines and time going backwards (naming the frame index in the file). A cut file is
+    read up to the cut, and the cut appended to ``warnings`` (one line).
     """
     p = Path(path)
     fmt, compressed = _format_of(p)
@@ -205,11 +243,11 @@ def iter_can_file(
         raise InputFileError(str(p), "", "file is empty")
     blocks: Iterator[CanFrames]
     if fmt == ".blf" and reader == "fast":
-        blocks = iter_blf_fast(p, chunk_bytes=chunk_bytes)
+        blocks = iter_blf_fast(p, chunk_bytes=chunk_bytes, warnings=warnings)
     elif fmt == ".blf":
         blocks = _lazily(_read_blf_python_can, p, compressed)
     else:
-        blocks = _lazily(_read_text, p, fmt, compressed)
+        blocks = _lazily(_read_text, p, fmt, compressed, warnings)
     n = 0
     last: float | None = None
     while True:
@@ -229,14 +267,17 @@ def iter_can_file(
         raise InputFileError(str(p), "", "no CAN frames in the file")
 
 
-def read_can_file(path: str | Path, *, reader: str = "fast") -> CanFrames:
+def read_can_file(
+    path: str | Path, *, reader: str = "fast", warnings: list[str] | None = None
+) -> CanFrames:
     """Read one CAN log into :class:`CanFrames`.
 
     ``reader="fast"`` uses the vectorised BLF reader for BLF files, ``"python-can"`` uses
     python-can's BLFReader (text formats always go through python-can). Refuses empty
-    files, files without frames, unparsable lines and time going backwards.
+    files, files without frames, unparsable lines and time going backwards; a cut file's
+    frames before the cut are returned, the cut appended to ``warnings``.
     """
-    return concat_frames(list(iter_can_file(path, reader=reader)))
+    return concat_frames(list(iter_can_file(path, reader=reader, warnings=warnings)))
 
 
 def frame_counts(frames: CanFrames) -> CanFileCounts:
