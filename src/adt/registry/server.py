@@ -47,7 +47,7 @@ from adt.errors import (
     RegistryError,
 )
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion
-from adt.registry.names import SHA256_PATTERN, validate_alias, validate_ref
+from adt.registry.names import SHA256_PATTERN, parse_version_ref, validate_alias, validate_ref
 from adt.registry.objects import sha256_hex
 from adt.registry.store import LocalRegistry
 from adt.registry.tokens import PROTECTED_ALIASES, Role, TokenEntry, TokenStore
@@ -125,6 +125,12 @@ _STATUS: tuple[tuple[type[AdtError], int], ...] = (
 )
 
 
+class _ObjectResponse(FileResponse):
+    """A file response in large chunks (64 KiB chunks cost a thread hop each)."""
+
+    chunk_size = 4 << 20
+
+
 def _error(status: int, message: str, kind: str, headers: dict[str, str] | None = None) -> Any:
     return JSONResponse({"error": message, "type": kind}, status_code=status, headers=headers)
 
@@ -192,12 +198,22 @@ def create_app(
         """Every version, oldest first."""
         return ModelList(models=registry.list())
 
-    @app.get("/v1/models/{ref}", response_model=ModelVersion)
-    def show(ref: str, _: Reader, response: Response) -> ModelVersion:
+    versions_json: dict[int, bytes] = {}  # versions are immutable: serialised once
+
+    @app.get("/v1/models/{ref}", response_model=None,
+             responses={200: {"model": ModelVersion, "description": "the version"}})
+    def show(ref: str, _: Reader) -> Response:
         """The version ``ref`` names (``v3``, ``3`` or an alias)."""
         validate_ref(ref)
-        response.headers["Cache-Control"] = "no-store"
-        return registry.resolve(ref)
+        number = parse_version_ref(ref)
+        if number is None:
+            number = registry.aliases().get(ref)
+        body = None if number is None else versions_json.get(number)
+        if body is None:
+            version = registry.resolve(ref)
+            body = versions_json[version.number] = version.model_dump_json().encode()
+        return Response(body, media_type="application/json",
+                        headers={"Cache-Control": "no-store"})
 
     @app.get("/v1/aliases")
     def aliases(_: Reader) -> dict[str, int]:
@@ -225,8 +241,8 @@ def create_app(
                    "immutable"}
         if etag in request.headers.get("if-none-match", ""):
             return Response(status_code=304, headers=headers)
-        return FileResponse(path, stat_result=st, headers=headers,
-                            media_type="application/octet-stream")
+        return _ObjectResponse(path, stat_result=st, headers=headers,
+                               media_type="application/octet-stream")
 
     @app.put("/v1/objects/{digest}", status_code=201, response_model=ObjectReceipt)
     async def upload(digest: str, request: Request, _: Writer) -> ObjectReceipt:
