@@ -23,12 +23,7 @@ FUZZ = settings.get_profile("adt-fuzz")
 #: Findings in files this suite's owner does not maintain, tolerated here so that the fuzzers
 #: go on looking for others: (file under src/adt, exception type). Each has a strict xfail
 #: test below; when it passes, the finding is fixed: remove it from here.
-KNOWN_FINDINGS = {
-    ("sideslip/kernel_format.py", "error"),  # zlib.error from a corrupt deflate member
-    ("sideslip/kernel_format.py", "TokenError"),  # a .npy header numpy cannot tokenize
-    ("sideslip/kernel_format.py", "OverflowError"),  # sideslip_lag_s = 10**400
-    ("pipeline/dataset.py", "UnicodeDecodeError"),  # metadata.json not UTF-8
-}
+KNOWN_FINDINGS: set[tuple[str, str]] = set()
 
 
 def _known(exc: BaseException) -> bool:
@@ -170,7 +165,7 @@ def test_dataset_metadata_loads_or_is_refused(seeds: Any, dataset_copy: Any,
             raise
 
 
-# -- the known findings, one strict xfail each (XPASS: fixed, drop it from KNOWN_FINDINGS) --
+# -- what the fuzzers found, kept as regression tests --
 def _npz_with(name: str, payload: bytes, compress: bool = False) -> bytes:
     out = io.BytesIO()
     with zipfile.ZipFile(io.BytesIO(_NPZ)) as src, zipfile.ZipFile(out, "w") as dst:
@@ -183,16 +178,14 @@ def _npz_with(name: str, payload: bytes, compress: bool = False) -> bytes:
     return out.getvalue()
 
 
-@pytest.mark.xfail(strict=True, reason="kernel_format._read_npz lets zlib.error through")
-def test_known_corrupt_deflate_member_is_a_kernel_error() -> None:
+def test_found_corrupt_deflate_member_is_a_kernel_error() -> None:
     npz = bytearray(_NPZ)
     npz[61] = 0  # the fuzzer's find: the first member's deflate stream, broken
     with pytest.raises(AdtError):
         decode(bytes(npz), _META)
 
 
-@pytest.mark.xfail(strict=True, reason="kernel_format._npy_shape lets tokenize.TokenError out")
-def test_known_untokenizable_npy_header_is_a_kernel_error() -> None:
+def test_found_untokenizable_npy_header_is_a_kernel_error() -> None:
     head = b"{'descr': '<f8', 'fortran_order': False, 'shape': (4, 3), |"
     head = head.ljust(117) + b"\n"
     npz = _npz_with("support.npy", b"\x93NUMPY\x01\x00" + len(head).to_bytes(2, "little") + head)
@@ -200,16 +193,14 @@ def test_known_untokenizable_npy_header_is_a_kernel_error() -> None:
         decode(npz, _META)
 
 
-@pytest.mark.xfail(strict=True, reason="kernel_format.check_metadata: OverflowError on 10**400")
-def test_known_huge_lag_is_a_kernel_error() -> None:
+def test_found_huge_lag_is_a_kernel_error() -> None:
     meta = b'{"format": "adt.sideslip-kernel", "format_version": 1, "sideslip_lag_s": 1' \
         + b"0" * 400 + b"}"
     with pytest.raises(AdtError):
         decode(_NPZ, meta)
 
 
-@pytest.mark.xfail(strict=True, reason="dataset._read_metadata lets UnicodeDecodeError out")
-def test_known_non_utf8_metadata_is_a_dataset_error(dataset_copy: Any) -> None:
+def test_found_non_utf8_metadata_is_a_dataset_error(dataset_copy: Any) -> None:
     (dataset_copy / "metadata.json").write_bytes(b"\x80")
     with pytest.raises(AdtError):
         load_dataset(dataset_copy)

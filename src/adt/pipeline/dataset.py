@@ -120,6 +120,9 @@ def _read_metadata(folder: Path) -> DatasetMetadata:
         raw = (folder / METADATA_FILE).read_text(encoding="utf-8")
     except OSError as exc:
         raise DatasetError(f"{folder}: no readable {METADATA_FILE} ({exc.strerror})") from exc
+    except UnicodeDecodeError as exc:
+        raise DatasetError(f"{folder / METADATA_FILE}: not UTF-8 text (byte {exc.start})"
+                           ) from exc
     try:
         return DatasetMetadata.model_validate_json(raw)
     except ValidationError as exc:

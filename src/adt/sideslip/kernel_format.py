@@ -29,7 +29,9 @@ from __future__ import annotations
 import io
 import json
 import math
+import tokenize
 import zipfile
+import zlib
 from collections.abc import Mapping
 from typing import Any
 
@@ -100,7 +102,7 @@ def check_metadata(metadata: Mapping[str, Any]) -> float:
                               f"{KERNEL_FORMAT!r} <= {KERNEL_FORMAT_VERSION}")
     lag = metadata.get("sideslip_lag_s", 0.0)
     if (isinstance(lag, bool) or not isinstance(lag, int | float)
-            or not math.isfinite(lag) or lag < 0.0):
+            or not 0.0 <= lag < 1e6):  # also refuses NaN and integers too big for a float
         raise KernelDataError(f"{JSON_NAME}: sideslip_lag_s must be a number >= 0, got {lag!r}")
     return float(lag)
 
@@ -160,7 +162,8 @@ def _read_npz(npz: bytes) -> dict[str, np.ndarray]:
                     arrays[name] = np.lib.format.read_array(f, allow_pickle=False)
     except KernelDataError:
         raise
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
+    except (zipfile.BadZipFile, zlib.error, tokenize.TokenError, ValueError, SyntaxError,
+            OSError, EOFError, KeyError) as exc:  # tokenize, SyntaxError: a broken .npy header
         raise KernelDataError(f"{NPZ_NAME}: not a readable npz file ({exc})") from exc
     return {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items()}
 
