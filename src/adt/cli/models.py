@@ -229,6 +229,33 @@ def verify(
     report_verification("models", n, problems, json_out=json_out, quiet=quiet)
 
 
+@models_app.command("export")
+def export(
+    ref: RefArgument,
+    mlflow_uri: Annotated[str, typer.Option(
+        "--mlflow", help="MLflow tracking URI, e.g. sqlite:///mlflow.db or http://host:5000")],
+    name: Annotated[str, typer.Option("--name", help="name in the MLflow Model Registry")]
+    = "adt-sideslip",
+    json_out: JsonOption = False,
+    home: HomeOption = None,
+    registry: RegistryOption = None,
+    quiet: QuietOption = False,
+) -> None:
+    """Register version REF in an MLflow Model Registry (a pyfunc model over the numpy
+    runtime; needs `pip install 'adt[mlflow]'`).
+
+    Example: adt models export production --mlflow sqlite:///mlflow.db --name adt-sideslip
+    """
+    from adt.workflows.mlflow_export import export_to_mlflow
+
+    result = export_to_mlflow(_open(home, registry), ref, mlflow_uri, name)
+    if json_out:
+        emit_json({"model": result.version, "mlflow": result.model_dump()})
+    elif not quiet:
+        stdout.print(f"{result.version} -> {result.model_uri} (run {result.run_id})",
+                     highlight=False)
+
+
 def register(app: typer.Typer) -> None:
     """Add the ``models`` command group to the app."""
     app.add_typer(models_app, name="models")
