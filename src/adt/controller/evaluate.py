@@ -4,8 +4,9 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
+from adt.controller.adaptation import AdaptationStats, AdaptingFeedback
 from adt.controller.closed_loop import RunLog, StateEstimator, TruthFeedback, run_closed_loop
 from adt.controller.metrics import ControllerMetrics, compute_metrics
 from adt.controller.models import SideslipModel
@@ -14,6 +15,7 @@ from adt.controller.plant import Plant
 from adt.controller.reference import TrackLike
 from adt.controller.settings import ClosedLoopSettings, ControllerName, MpcSettings
 from adt.errors import ConfigError
+from adt.sideslip.adapt import AdaptSettings
 from adt.vehicle.params import VehicleParams
 
 CONTROLLERS: tuple[ControllerName, ...] = ("kinematic", "kinematic-slip", "graybox")
@@ -29,6 +31,10 @@ class EvaluationResult:
     settings: MpcSettings
     closed_loop: ClosedLoopSettings
     feedback: str
+    adapted: dict[str, Any] = field(default_factory=dict, repr=False)
+    """per adapted controller: its :class:`adt.sideslip.adapt.AdaptiveSideslip` at the end"""
+    adaptation: dict[str, AdaptationStats] = field(default_factory=dict)
+    """per adapted controller: what it learnt and the time learning took"""
 
 
 def _default_plant(params: VehicleParams, dt: float) -> Plant:
@@ -46,6 +52,7 @@ def evaluate(
     feedback: Literal["truth"] | Callable[[], StateEstimator] = "truth",
     closed_loop: ClosedLoopSettings | None = None,
     plant_factory: Callable[[VehicleParams, float], Plant] | None = None,
+    adapt: AdaptSettings | None = None,
 ) -> EvaluationResult:
     """Run each controller in closed loop on the same plant and track.
 
@@ -53,6 +60,8 @@ def evaluate(
     ``sideslip_model``). The MPC's model uses ``plant_params.kinematic()`` (Table I). The
     plant is ``adt.vehicle.truck.DynamicTruck`` unless ``plant_factory(params, dt)`` says
     otherwise; ``feedback`` is ``"truth"`` or a factory of a :class:`StateEstimator`.
+    ``adapt``: the gray-box model learns while driving (:mod:`adt.controller.adaptation`),
+    from the registered model afresh in each run (needs a ``SideslipRuntime``).
 
     >>> from adt.controller.evaluate import evaluate
     >>> from adt.controller.settings import ClosedLoopSettings
@@ -74,15 +83,32 @@ def evaluate(
         raise ConfigError("the graybox controller needs a sideslip model")
     metrics: dict[str, ControllerMetrics] = {}
     logs: dict[str, RunLog] = {}
+    adapted: dict[str, Any] = {}
+    adaptation: dict[str, AdaptationStats] = {}
     for n in names:
-        model = make_model(n, mpc_settings, sideslip_model)  # type: ignore[arg-type]
+        sideslip = sideslip_model
+        estimator: StateEstimator = TruthFeedback() if feedback == "truth" else feedback()
+        learner: AdaptingFeedback | None = None
+        if adapt is not None and n == "graybox":
+            from adt.sideslip import SideslipRuntime
+            from adt.sideslip.adapt import AdaptiveSideslip
+
+            if not isinstance(sideslip_model, SideslipRuntime):
+                raise ConfigError("adaptation needs the sideslip runtime of a registered model")
+            sideslip = AdaptiveSideslip(sideslip_model, adapt)
+            learner = AdaptingFeedback(estimator, sideslip)
+            estimator = learner
+        model = make_model(n, mpc_settings, sideslip)  # type: ignore[arg-type]
         mpc = LtvMpc(params.kinematic(), model, mpc_settings)
-        estimator = TruthFeedback() if feedback == "truth" else feedback()
         log = run_closed_loop(track, mpc, make_plant(params, cl.plant_dt), cl, estimator)
         logs[n] = log
         metrics[n] = compute_metrics(log, mpc_settings)
+        if learner is not None:
+            adapted[n] = sideslip
+            adaptation[n] = learner.stats
     return EvaluationResult(
         track=str(getattr(track, "name", "track")), metrics=metrics, logs=logs,
         settings=mpc_settings, closed_loop=cl,
         feedback=feedback if isinstance(feedback, str) else "custom",
+        adapted=adapted, adaptation=adaptation,
     )

@@ -20,7 +20,8 @@ from adt.errors import DatasetError
 from adt.gp_training.data import FloatArray, SideslipData, SideslipSamples, gather
 from adt.gp_training.lag import follow_lag_by_group
 from adt.gp_training.model import SideslipGP
-from adt.sideslip import SideslipRuntime
+from adt.sideslip import SideslipRuntime, follow_lag, follow_lag_std
+from adt.sideslip.adapt import AdaptiveSideslip, AdaptSettings
 
 SMALL_ALPHA_DEG = 10.0  # the paper's "alpha < 10 deg" subset
 VY_MIN = 0.3  # [m/s]: v_y error percentages only where |v_y| >= 0.3 m/s (the paper's rule)
@@ -278,3 +279,88 @@ def validate_model(
     ``labels`` as in :class:`GpSettings` (None: truth where the data has it).
     """
     return validate_samples(model, gather(data, labels), plot_dir=plot_dir)
+
+
+@dataclass(frozen=True)
+class PrequentialResult:
+    """Prequential scores of an adapted model beside the frozen one on the same rows.
+
+    ``pred`` (n,) [rad] and ``std`` (n,) [rad] are the adapted model's predictions of each
+    row, made before that row's label was seen (the model learnt only from labels at least
+    the smoother's delay older); ``model`` is what it had learnt at the end.
+    """
+
+    adapted: ValidationResult
+    frozen: ValidationResult
+    pred: FloatArray
+    std: FloatArray
+    model: AdaptiveSideslip
+
+
+def prequential_predictions(
+    runtime: SideslipRuntime, samples: SideslipSamples, settings: AdaptSettings | None = None,
+    learn_alpha: FloatArray | None = None,
+) -> tuple[FloatArray, FloatArray, AdaptiveSideslip]:
+    """(pred (n,) [rad], calibrated std (n,) [rad], the adapted model): each segment's rows in
+    time order, each predicted (lag filter included) by the model as adapted so far, then its
+    label (``learn_alpha`` (n,) [rad], default the samples' own) given to the fixed-lag
+    labeller, whose labels (older by its delay) the model learns. The std is the raw std
+    through the lag filter times the online calibration factor of the errors before it."""
+    model = AdaptiveSideslip(runtime, settings)
+    learn = samples.alpha if learn_alpha is None else np.asarray(learn_alpha, dtype=np.float64)
+    n = len(samples)
+    pred, std = np.empty(n), np.empty(n)
+    v0 = np.empty(n)
+    for start in range(0, n, 2048):
+        v0[start:start + 2048] = runtime.variance(samples.z[start:start + 2048])
+    lag = runtime.lag_s
+    for idx in _time_runs(samples):
+        labeller = model.labeller()
+        a_prev = s_prev = None
+        t_prev = float(samples.t[idx[0]])
+        for i in idx.tolist():
+            z = samples.z[i]
+            g = float(model.mean(z))
+            raw = float(model.raw_std(z[None, :], v0[i:i + 1])[0])
+            dt = float(samples.t[i]) - t_prev
+            t_prev = float(samples.t[i])
+            if a_prev is None or s_prev is None:
+                a_i, s_i = g, raw
+            else:
+                a_i = float(follow_lag([g], [dt], lag, a_prev)[0][0])
+                s_i = float(follow_lag_std([raw], [dt], lag, s_prev)[0])
+            a_prev, s_prev = a_i, s_i
+            pred[i] = a_i
+            std[i] = s_i * model.calibration_scale()
+            model.record_error(a_i - float(samples.alpha[i]), s_i)
+            for zl, target in labeller.push(float(samples.t[i]), z, float(learn[i])):
+                model.observe(zl, target)
+    return pred, std, model
+
+
+def _time_runs(samples: SideslipSamples) -> list[NDArray[np.int64]]:
+    return [idx[np.argsort(samples.t[idx], kind="stable")]
+            for idx in (np.flatnonzero(samples.group == g) for g in np.unique(samples.group))]
+
+
+def validate_prequential(
+    runtime: SideslipRuntime, samples: SideslipSamples, settings: AdaptSettings | None = None,
+    learn_alpha: FloatArray | None = None,
+) -> PrequentialResult:
+    """The frozen model's metrics and the adapted model's prequential ones on ``samples``
+    (see :func:`prequential_predictions`)."""
+    frozen = validate_samples(runtime, samples)
+    pred, std, model = prequential_predictions(runtime, samples, settings, learn_alpha)
+    return PrequentialResult(validation_from_predictions(samples, pred, std), frozen, pred,
+                             std, model)
+
+
+def validation_from_predictions(samples: SideslipSamples, pred: FloatArray, std: FloatArray
+                                ) -> ValidationResult:
+    """Metrics of predictions ``pred`` (n,) [rad] with std (n,) [rad] on ``samples``."""
+    vx = samples.z[:, 2]
+    vy = lateral_velocity_truth(samples)
+    return ValidationResult(
+        dataset_ids=list(samples.dataset_ids), label_source=samples.label_source,
+        n_rows=len(samples), model=compute_metrics(samples.alpha, pred, std, vx, vy),
+        zero=compute_metrics(samples.alpha, np.zeros_like(pred), None, vx, vy))

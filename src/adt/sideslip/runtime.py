@@ -76,6 +76,16 @@ class SideslipRuntime:
         self.signal_variance = float(a["signal_variance"])
         self.noise_variance = float(a["noise_variance"])
         self.box: tuple[FloatArray, FloatArray] = (a["box_min"], a["box_max"])
+        self.length_scales: FloatArray = a["length_scales"]
+        """ARD length scales in standardised input units"""
+        self.input_scale: FloatArray = a["input_scale"]
+        """the standardisation's scales (phi [rad], omega [rad/s], vx [m/s])"""
+        vs = self.metadata.get("variance_scale", 1.0)
+        if isinstance(vs, bool) or not isinstance(vs, int | float) or not vs > 0.0:
+            raise KernelDataError(f"variance_scale must be a number > 0, got {vs!r}")
+        self.variance_scale = float(vs)
+        """calibration factor of the predictive variance (``kernel.json``'s
+        ``variance_scale``, 1 when absent): see :meth:`predictive_std`"""
         # z -> u = (z - offset) / (input_scale * length_scales);
         # k_i(z) = sf^2 exp(-|u - xu_i|^2 / 2) = exp(xa_i . [u, 1, -|u|^2 / 2]) with
         # xa_i = [xu_i, log sf^2 - |xu_i|^2 / 2, 1]: one matrix product and one exp per call,
@@ -216,6 +226,16 @@ class SideslipRuntime:
             v = v + ((self._var_pos @ kt) ** 2).sum(axis=0)
         v = np.maximum(v, 0.0)
         return np.asarray(v[0]) if zz.ndim == 1 else v
+
+    def predictive_std(self, z: ArrayLike) -> FloatArray:
+        """Calibrated std [rad] of a prediction: sqrt(variance_scale (variance + s^2)),
+        () for z (3,), (b,) for z (b, 3)."""
+        v = self.variance(z) + self.noise_variance
+        return np.asarray(np.sqrt(self.variance_scale * v))
+
+    def outside(self, z: ArrayLike) -> NDArray[np.bool_]:
+        """Whether z lies outside the training domain (the box): () or (b,)."""
+        return self.clamp(z)[1]
 
     def mean_and_gradient(self, z: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """(alpha, d alpha / d z): ((), (3,)) for z (3,), ((b,), (b, 3)) for z (b, 3).

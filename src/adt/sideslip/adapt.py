@@ -1,0 +1,399 @@
+"""Online adaptation of the sideslip model on the truck: a residual GP under a fixed budget.
+
+The registered model g0 (:class:`~adt.sideslip.runtime.SideslipRuntime`) stays as it is and
+becomes the prior mean of a second, small exact GP r on the residuals of new labels:
+g(z) = g0(z) + r(z). Where the truck has driven, r's labels override g0; elsewhere g is g0.
+r holds at most ``budget`` support points. A new label is taken when it is informative (r's
+posterior variance there is high, or the label disagrees with g by more than its noise); it
+replaces the nearest held point when one lies within ``replace_radius`` (dense data: the
+newest wins), else the oldest point once the budget is full. r's inverse Gram matrix
+(K + s^2 I)^-1 is updated in place with O(n^2) block formulas (no refit); it is recomputed
+from scratch every ``refresh_every`` updates to bound rounding drift. Deterministic: no
+randomness at all.
+
+Labels come from the onboard estimator through :class:`LagLabeller`, a fixed-lag smoother:
+a local linear fit of alpha over +- ``half_window_s`` around a time ``delay_s`` in the past
+gives alpha and dalpha/dt there, and the target of the static map is alpha + T dalpha/dt
+(T = the model's lag, :mod:`adt.sideslip.lag`).
+
+numpy and :mod:`adt.errors` only: this runs on the truck.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from adt.errors import ConfigError
+from adt.sideslip.runtime import SideslipRuntime
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+Z95 = 1.959963984540054
+
+
+@dataclass(frozen=True)
+class AdaptSettings:
+    """How the residual GP learns.
+
+    ``budget``: most support points; ``signal_std`` [rad]: prior std of the residual r;
+    ``noise_std`` [rad]: std of a label's error; ``length_scale_factor``: r's length scales
+    relative to the base model's; ``replace_radius``: in the base model's standardised
+    input units, a held point this close to a new one is replaced by it; ``min_std`` [rad]:
+    a label is skipped when r's latent std there is below this and the label agrees with g
+    within ``agree_sigmas`` noise stds; ``refresh_every``: updates between exact
+    recomputations of the inverse; ``calibration_window``: prequential errors kept for the
+    online recalibration of the predictive std (:meth:`AdaptiveSideslip.predictive_std`).
+    """
+
+    budget: int = 400
+    signal_std: float = 0.02
+    noise_std: float = 0.01
+    length_scale_factor: float = 1.0
+    replace_radius: float = 0.1
+    min_std: float = 0.002
+    agree_sigmas: float = 1.0
+    refresh_every: int = 200
+    calibration_window: int = 300
+    label_delay_s: float = 1.0
+    label_half_window_s: float = 1.0
+    label_every_s: float = 0.3
+
+    def __post_init__(self) -> None:
+        if self.budget < 1 or self.refresh_every < 1 or self.calibration_window < 10:
+            raise ConfigError("budget and refresh_every must be >= 1, calibration_window >= 10")
+        for name in ("signal_std", "noise_std", "length_scale_factor"):
+            if not getattr(self, name) > 0.0:
+                raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
+        if self.replace_radius < 0.0 or self.min_std < 0.0 or self.agree_sigmas < 0.0:
+            raise ConfigError("replace_radius, min_std and agree_sigmas must be >= 0")
+
+    def as_dict(self) -> dict[str, float | int]:
+        """The settings as plain JSON values."""
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+class AdaptiveSideslip:
+    """g(z) = g0(z) + r(z): the base runtime plus the residual GP learnt while driving.
+
+    Same interface as :class:`SideslipRuntime` for the controller: ``mean``,
+    ``mean_and_gradient``, ``variance``, ``clamp``, ``lag_s``; z is (3,) or (b, 3) of
+    (phi [rad], omega [rad/s], vx [m/s]), alpha in rad. Memory is fixed by the budget.
+    """
+
+    def __init__(self, base: SideslipRuntime, settings: AdaptSettings | None = None) -> None:
+        self.base = base
+        self.settings = s = settings or AdaptSettings()
+        self.lag_s = base.lag_s
+        """the lag of the sideslip behind g [s] (the base model's)"""
+        self.metadata: dict[str, Any] = dict(base.metadata)
+        self._offset = base._offset
+        self._std_scale = base.input_scale
+        self._inv_cscale = 1.0 / (base._cscale * s.length_scale_factor)
+        self._sf2 = s.signal_std ** 2
+        self._s2 = s.noise_std ** 2
+        m = s.budget
+        self._z = np.zeros((m, 3))  # support inputs (SI)
+        self._u = np.zeros((m, 3))  # scaled inputs of r's kernel
+        self._y = np.zeros(m)  # residual labels [rad]
+        self._age = np.zeros(m, dtype=np.int64)  # when each point came (label count)
+        self._minv = np.zeros((m, m))  # (K + s^2 I)^-1 of the active block
+        self._w = np.zeros(m)
+        self.n = 0
+        """support points held now"""
+        self.labels_seen = 0
+        self.labels_taken = 0
+        self.replaced = 0
+        self._updates = 0
+        lo, hi = base.box
+        self.box: tuple[FloatArray, FloatArray] = (lo.copy(), hi.copy())
+        """the domain: the base model's box (g0 is not trusted beyond it)"""
+        self._zerr: deque[float] = deque(maxlen=s.calibration_window)
+
+    # ---- the residual GP's kernel -----------------------------------------------------------
+    def _scaled(self, z: FloatArray) -> FloatArray:
+        return (z - self._offset) * self._inv_cscale
+
+    def _k(self, u: FloatArray) -> FloatArray:
+        """k_r(u, support) (b, n) for scaled points u (b, 3)."""
+        n = self.n
+        d2 = ((u[:, None, :] - self._u[None, :n, :]) ** 2).sum(axis=2)
+        return self._sf2 * np.exp(-0.5 * d2)
+
+    def residual(self, z: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """(r(z) (b,) [rad], r's latent variance (b,) [rad^2]) for z (b, 3)."""
+        zz = np.atleast_2d(np.asarray(z, dtype=np.float64))
+        if self.n == 0:
+            return np.zeros(zz.shape[0]), np.full(zz.shape[0], self._sf2)
+        k = self._k(self._scaled(zz))
+        n = self.n
+        kb = k @ self._minv[:n, :n]
+        var = np.maximum(self._sf2 - np.einsum("ij,ij->i", kb, k), 0.0)
+        return k @ self._w[:n], var
+
+    # ---- evaluation (the controller's interface) -------------------------------------------
+    def mean(self, z: ArrayLike) -> FloatArray:
+        """alpha [rad] = g0(z) + r(z): () for z (3,), (b,) for z (b, 3)."""
+        zz = np.asarray(z, dtype=np.float64)
+        g0 = np.asarray(self.base.mean(zz), dtype=np.float64)
+        if self.n == 0:
+            return g0
+        r = np.atleast_2d(zz)
+        k = self._k(self._scaled(r))
+        out = g0 + (k @ self._w[: self.n]).reshape(g0.shape)
+        return np.asarray(out)
+
+    def mean_and_gradient(self, z: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """(alpha, d alpha / dz) [rad, per (phi, omega, vx)]: ((), (3,)) or ((b,), (b, 3))."""
+        zz = np.asarray(z, dtype=np.float64)
+        a0, g0 = self.base.mean_and_gradient(zz)
+        if self.n == 0:
+            return a0, g0
+        r = np.atleast_2d(zz)
+        u = self._scaled(r)
+        n = self.n
+        kw = self._k(u) * self._w[:n]  # (b, n)
+        a = kw.sum(axis=1)
+        # d/dz sum_i w_i k_i = sum_i w_i k_i (u_i - u) / cscale
+        grad = (kw @ self._u[:n] - u * a[:, None]) * self._inv_cscale
+        if zz.ndim == 1:
+            return np.asarray(a0 + a[0]), g0 + grad[0]
+        return a0 + a, g0 + grad
+
+    def variance(self, z: ArrayLike) -> FloatArray:
+        """Latent variance [rad^2]: the base model's, shrunk where r has learnt
+        (by r's posterior share var_r / sf_r^2): () for (3,), (b,) for (b, 3)."""
+        zz = np.asarray(z, dtype=np.float64)
+        v0 = np.atleast_1d(self.base.variance(zz))
+        _, vr = self.residual(np.atleast_2d(zz))
+        v = v0 * (vr / self._sf2)
+        return np.asarray(v[0]) if zz.ndim == 1 else v
+
+    def predictive_std(self, z: ArrayLike) -> FloatArray:
+        """Calibrated std [rad] of a prediction of g at z: sqrt(variance + s0^2), scaled by
+        the factor that puts 95 % of the recent prequential errors inside +- 1.96 std
+        (:meth:`calibration_scale`)."""
+        zz = np.asarray(z, dtype=np.float64)
+        raw = self.raw_std(np.atleast_2d(zz))
+        return np.asarray(self.calibration_scale() * (raw[0] if zz.ndim == 1 else raw))
+
+    def calibration_scale(self) -> float:
+        """The online recalibration factor of the std (the base model's ``variance_scale``
+        metadata, square-rooted, until 20 prequential errors are known)."""
+        if len(self._zerr) < 20:
+            return math.sqrt(self.base.variance_scale)
+        return float(np.quantile(np.asarray(self._zerr), 0.95)) / Z95
+
+    def labeller(self) -> LagLabeller:
+        """A fresh :class:`LagLabeller` with this model's lag and the settings' timing."""
+        s = self.settings
+        return LagLabeller(self.lag_s, s.label_delay_s, s.label_half_window_s, s.label_every_s)
+
+    def clamp(self, z: ArrayLike) -> tuple[FloatArray, BoolArray]:
+        """z clipped into the domain, and whether it was outside: ((3,), ()) or batched."""
+        zz = np.asarray(z, dtype=np.float64)
+        zc = np.clip(zz, self.box[0], self.box[1])
+        return zc, np.asarray(np.any(zc != zz, axis=-1))
+
+    @property
+    def n_support(self) -> int:
+        """Support points of the base model and of r together."""
+        return self.base.n_support + self.n
+
+    # ---- learning --------------------------------------------------------------------------
+    def record_error(self, error: float, raw_std: float) -> None:
+        """Record one prequential error [rad] of a prediction whose uncalibrated std was
+        ``raw_std`` [rad] (for :meth:`calibration_scale`)."""
+        if raw_std > 0.0 and math.isfinite(error) and math.isfinite(raw_std):
+            self._zerr.append(abs(error) / raw_std)
+
+    def raw_std(self, z: ArrayLike, base_variance: ArrayLike | None = None) -> FloatArray:
+        """Uncalibrated std [rad] (b,) at z (b, 3): sqrt(variance + s0^2); ``base_variance``
+        [rad^2] (b,) the base's latent variance when already known (it costs O(n0^2))."""
+        zz = np.atleast_2d(np.asarray(z, dtype=np.float64))
+        v0 = (np.asarray(self.base.variance(zz)) if base_variance is None
+              else np.asarray(base_variance, dtype=np.float64))
+        vr = self.residual(zz)[1]
+        return np.asarray(np.sqrt(v0 * (vr / self._sf2) + self.base.noise_variance))
+
+    def observe(self, z: ArrayLike, target: float) -> bool:
+        """Offer one label: the static map's target g(z) [rad] at z (3,) (phi [rad], omega
+        [rad/s], vx [m/s]). Returns whether it was taken into the support."""
+        zz = np.asarray(z, dtype=np.float64).reshape(3)
+        y_full = float(target)
+        if not (np.all(np.isfinite(zz)) and math.isfinite(y_full)):
+            return False
+        self.labels_seen += 1
+        s = self.settings
+        g0 = float(self.base.mean(zz))
+        r, vr = self.residual(zz[None, :])
+        innovation = y_full - g0 - float(r[0])
+        if (math.sqrt(float(vr[0])) < s.min_std
+                and abs(innovation) < s.agree_sigmas * s.noise_std):
+            return False
+        u = self._scaled(zz[None, :])[0]
+        y = y_full - g0
+        slot = self._choose_slot(zz)
+        if slot is not None:
+            self._remove(slot)
+            self.replaced += 1
+        self._append(zz, u, y)
+        self.labels_taken += 1
+        self._updates += 1
+        if self._updates % s.refresh_every == 0:
+            self._refresh()
+        self._w[: self.n] = self._minv[: self.n, : self.n] @ self._y[: self.n]
+        return True
+
+    def _choose_slot(self, z: FloatArray) -> int | None:
+        """The held point a new one at z replaces: the nearest within the radius, else the
+        oldest when the budget is full, else none."""
+        n = self.n
+        if n == 0:
+            return None
+        d = np.sqrt((((self._z[:n] - z) / self._std_scale) ** 2).sum(axis=1))
+        i = int(np.argmin(d))
+        if d[i] <= self.settings.replace_radius:
+            return i
+        if n >= self.settings.budget:
+            return int(np.argmin(self._age[:n]))
+        return None
+
+    def _remove(self, i: int) -> None:
+        """Drop point i: swap it to the end of the active block, then the Schur update."""
+        n = self.n
+        j = n - 1
+        if i != j:
+            for a in (self._z, self._u):
+                a[[i, j]] = a[[j, i]]
+            for v in (self._y, self._age):
+                v[[i, j]] = v[[j, i]]
+            m = self._minv
+            m[[i, j], :n] = m[[j, i], :n]
+            m[:n, [i, j]] = m[:n, [j, i]]
+        m = self._minv
+        b = m[:j, j].copy()
+        m[:j, :j] -= np.outer(b, b) / m[j, j]
+        m[j, :n] = 0.0
+        m[:n, j] = 0.0
+        self.n = j
+
+    def _append(self, z: FloatArray, u: FloatArray, y: float) -> None:
+        """Add one point with the block-inverse formula."""
+        n = self.n
+        m = self._minv
+        if n:
+            k = self._k(u[None, :])[0]
+            b = m[:n, :n] @ k
+            d = self._sf2 + self._s2 - float(k @ b)
+            d = max(d, 1e-12 * self._sf2)
+            m[:n, :n] += np.outer(b, b) / d
+            m[:n, n] = -b / d
+            m[n, :n] = -b / d
+            m[n, n] = 1.0 / d
+        else:
+            m[0, 0] = 1.0 / (self._sf2 + self._s2)
+        self._z[n], self._u[n], self._y[n] = z, u, y
+        self._age[n] = self.labels_seen
+        self.n = n + 1
+
+    def _refresh(self) -> None:
+        """Recompute the inverse exactly (Cholesky), bounding the updates' rounding drift."""
+        n = self.n
+        k = self._k(self._u[:n]) + self._s2 * np.eye(n)
+        li = np.linalg.inv(np.linalg.cholesky(k))
+        self._minv[:n, :n] = li.T @ li
+
+    # ---- export ----------------------------------------------------------------------------
+    def export(self, extra: Mapping[str, Any] | None = None
+               ) -> tuple[dict[str, FloatArray], dict[str, Any]]:
+        """(arrays, metadata) of the adapted model as ordinary kernel data
+        (:mod:`adt.sideslip.kernel_format`): the support points of g0 and r together, r's
+        weights rescaled to g0's kernel; the variance rows are g0's (``var_neg`` padded with
+        zeros for r's points), the box is the grown domain. The metadata say how it was
+        adapted (``adaptation``) and carry the online ``variance_scale``."""
+        b = self.base
+        n = self.n
+        ls_b = b.length_scales.copy()
+        if n and self.settings.length_scale_factor != 1.0:
+            raise ConfigError("a residual GP with its own length scales is not one kernel: "
+                              "export needs length_scale_factor = 1")
+        w_r = self._w[:n] * (self._sf2 / b.signal_variance)
+        arrays: dict[str, FloatArray] = {
+            "support": np.vstack([b.support, self._z[:n]]),
+            "weights": np.concatenate([b._w, w_r]),
+            "mean": np.asarray(b.prior_mean),
+            "length_scales": ls_b,
+            "signal_variance": np.asarray(b.signal_variance),
+            "noise_variance": np.asarray(b.noise_variance),
+            "input_offset": b._offset.copy(),
+            "input_scale": b.input_scale.copy(),
+            "var_neg": np.hstack([b._var_neg, np.zeros((b._var_neg.shape[0], n))]),
+            "var_pos": np.hstack([b._var_pos, np.zeros((b._var_pos.shape[0], n))]),
+            "box_min": self.box[0].copy(),
+            "box_max": self.box[1].copy(),
+        }
+        meta = {k: v for k, v in b.metadata.items() if k not in ("format", "format_version")}
+        meta["variance_scale"] = self.calibration_scale() ** 2
+        meta["adaptation"] = {
+            "settings": self.settings.as_dict(), "support_points_added": n,
+            "labels_seen": self.labels_seen, "labels_taken": self.labels_taken,
+            "replaced": self.replaced, **dict(extra or {}),
+        }
+        return arrays, meta
+
+
+class LagLabeller:
+    """Fixed-lag labels of the static map from a causal estimate of alpha.
+
+    Feed it (t [s], z (3,), alpha [rad]) samples in time order with :meth:`push`; it returns
+    the labels (z, target [rad]) for the times ``delay_s`` [s] in the past, one per
+    ``every_s`` [s]: alpha and dalpha/dt there from a least-squares line over
+    +- ``half_window_s`` [s], target = alpha + lag_s dalpha/dt (``lag_s`` = 0: alpha).
+    ``delay_s`` >= ``half_window_s`` and <= 2 s (the smoother the issue allows).
+    """
+
+    def __init__(self, lag_s: float, delay_s: float = 0.6, half_window_s: float = 0.5,
+                 every_s: float = 0.3) -> None:
+        if not 0.0 < half_window_s <= delay_s <= 2.0 or every_s <= 0.0 or lag_s < 0.0:
+            raise ConfigError("LagLabeller needs 0 < half_window_s <= delay_s <= 2 s, "
+                              "every_s > 0 and lag_s >= 0")
+        self.lag_s, self.delay_s, self.half = lag_s, delay_s, half_window_s
+        self.every_s = every_s
+        self._buf: deque[tuple[float, FloatArray, float]] = deque()
+        self._next: float | None = None
+
+    def push(self, t: float, z: ArrayLike, alpha: float) -> list[tuple[FloatArray, float]]:
+        """Add one sample; the labels (z (3,), target [rad]) that became due."""
+        zz = np.array(z, dtype=np.float64).reshape(3)
+        self._buf.append((float(t), zz, float(alpha)))
+        if self._next is None:
+            self._next = float(t) + self.half
+        out: list[tuple[FloatArray, float]] = []
+        while self._next is not None and self._next <= t - self.delay_s:
+            lab = self._label(self._next)
+            if lab is not None:
+                out.append(lab)
+            self._next += self.every_s
+        while self._buf and self._buf[0][0] < t - self.delay_s - self.half - 1.0:
+            self._buf.popleft()
+        return out
+
+    def _label(self, tc: float) -> tuple[FloatArray, float] | None:
+        rows = [r for r in self._buf if abs(r[0] - tc) <= self.half + 1e-9]
+        if len(rows) < 3:
+            return None
+        tt = np.array([r[0] for r in rows]) - tc
+        aa = np.array([r[2] for r in rows])
+        if not np.all(np.isfinite(aa)):
+            return None
+        slope, icept = np.polyfit(tt, aa, 1)
+        i = int(np.argmin(np.abs(tt)))
+        return rows[i][1], float(icept + self.lag_s * slope)
