@@ -63,6 +63,12 @@ def evaluate_command(
     registry: Annotated[str | None, typer.Option(help="registry folder or http(s) URL")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no table")] = False,
+    adapt: Annotated[bool, typer.Option(
+        "--adapt", help="the gray-box model learns while driving (from the estimator's alpha)"
+    )] = False,
+    register_adapted: Annotated[bool, typer.Option(
+        "--register", help="with --adapt: register the adapted model as a new version"
+    )] = False,
 ) -> None:
     """Run the kinematic, kinematic-slip and gray-box MPCs on the same truck and track."""
     from adt.controller.evaluate import evaluate
@@ -94,7 +100,7 @@ def evaluate_command(
     with stderr.status("closed loop", spinner="dots") if not (quiet or json_out) else nullcontext():
         result = evaluate(
             trk, names, sideslip_model=runtime, settings=mpc, plant_params=params,
-            feedback=est_factory, closed_loop=cl,
+            feedback=est_factory, closed_loop=cl, adapt=_adapt_settings(adapt, register_adapted),
         )
     wall = time.perf_counter() - t0
     report = write_report(result, out_dir, trk)
@@ -105,6 +111,8 @@ def evaluate_command(
             n: {k: getattr(m, k) for k in _METRIC_KEYS} for n, m in result.metrics.items()
         },
     }
+    payload.update(_adaptation_payload(result, ws, version_name, trk.name, site, feedback,
+                                       register_adapted))
     if json_out:
         emit_json(payload)
     elif not quiet:
@@ -124,6 +132,35 @@ def _terminal_table(result: Any) -> Table:
     for name, cells in summary_rows(result):
         table.add_row(name, *(Text(c) for c in cells))
     return table
+
+
+def _adapt_settings(adapt: bool, register_adapted: bool) -> Any:
+    if register_adapted and not adapt:
+        raise ConfigError("--register saves an adapted model: give --adapt too")
+    if not adapt:
+        return None
+    from adt.sideslip.adapt import AdaptSettings
+
+    return AdaptSettings()
+
+
+def _adaptation_payload(result: Any, ws: Workspace, parent: str | None, track: str,
+                        site: str, feedback: str, register_adapted: bool) -> dict[str, Any]:
+    """``adaptation`` (what was learnt) and, with --register, ``adapted_version``."""
+    if not result.adaptation:
+        return {}
+    from dataclasses import asdict
+
+    out: dict[str, Any] = {"adaptation": {n: asdict(a) for n, a in result.adaptation.items()}}
+    if register_adapted:
+        from adt.workflows.adaptation import register_adapted as _register
+
+        version = _register(ws.open_registry(create=False), result.adapted["graybox"], parent,
+                            drive={"track": track, "site": site, "feedback": feedback,
+                                   "laps": result.closed_loop.laps,
+                                   "duration_s": result.closed_loop.duration})
+        out["adapted_version"] = version.name
+    return out
 
 
 def _estimator_factory(feedback: str, params: Any) -> Any:

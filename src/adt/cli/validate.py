@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -33,6 +33,9 @@ def validate(
     registry: Annotated[str | None, typer.Option(help="registry folder or http(s) URL")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no table")] = False,
+    adapt: Annotated[bool, typer.Option(
+        "--adapt", help="also score each row prequentially with the model adapted online"
+    )] = False,
 ) -> None:
     """Alpha and lateral-velocity errors of a model on a dataset, beside alpha = 0."""
     from adt.gp_training.validation import validate_model
@@ -50,6 +53,8 @@ def validate(
                      highlight=False, markup=False)
     result = validate_model(runtime, datasets, labels=labels, plot_dir=plot_dir)
     metrics = result.headline()
+    if adapt:
+        metrics = {**metrics, **_prequential(runtime, datasets, labels)}
     if json_out:
         emit_json({"model": version_name, "datasets": ids, "in_sample": in_sample,
                    "labels": result.label_source, "rows": result.n_rows, **metrics,
@@ -57,6 +62,18 @@ def validate(
         return
     if not quiet:
         print_metrics(f"{version_name} on {', '.join(d.id for d in datasets)}", metrics)
+
+
+def _prequential(runtime: object, datasets: list[Any], labels: str | None
+                 ) -> dict[str, float | None]:
+    """The adapted model's prequential metrics, keys prefixed ``adapted_``."""
+    from adt.gp_training.data import gather
+    from adt.gp_training.validation import prequential_predictions, validation_from_predictions
+
+    samples = gather(datasets, labels)
+    pred, std, _ = prequential_predictions(runtime, samples)  # type: ignore[arg-type]
+    head = validation_from_predictions(samples, pred, std).headline()
+    return {f"adapted_{k}": v for k, v in head.items() if not k.startswith("zero_")}
 
 
 def register(app: typer.Typer) -> None:

@@ -206,6 +206,35 @@ def predicted_alpha(runtime: SideslipRuntime, samples: SideslipSamples, g: Float
     return follow_lag_by_group(g, samples.t, samples.group, runtime.lag_s)
 
 
+def predicted_std(runtime: SideslipRuntime, samples: SideslipSamples, std: FloatArray
+                  ) -> FloatArray:
+    """The std (n,) [rad] of :func:`predicted_alpha` from the static map's ``std``: through
+    the lag filter (:func:`adt.sideslip.follow_lag_std`) along each segment, started at its
+    first std; unchanged for a static model or when some rows have no std (NaN)."""
+    if runtime.lag_s <= 0.0 or not np.all(np.isfinite(std)):
+        return std
+    out = np.empty_like(std)
+    for idx in _time_runs(samples):
+        dt = np.diff(samples.t[idx], prepend=samples.t[idx[0]])
+        out[idx] = follow_lag_std(std[idx], dt, runtime.lag_s, float(std[idx[0]]))
+    return out
+
+
+def calibrate_variance_scale(runtime: SideslipRuntime, samples: SideslipSamples) -> float:
+    """The factor of the predictive variance (``kernel.json``'s ``variance_scale``) that puts
+    95 % of the errors on ``samples`` (held-out rows) inside +- 1.96 std: (q95(|e| / std) /
+    1.96)^2, the std taken without any scale the model already has."""
+    pred, std = predict_samples(runtime, samples.z)
+    std = std / math.sqrt(getattr(runtime, "variance_scale", 1.0))
+    pred = predicted_alpha(runtime, samples, pred)
+    std = predicted_std(runtime, samples, std)
+    ok = np.isfinite(std) & (std > 0)
+    if not ok.any():
+        raise DatasetError("no rows with a finite std to calibrate on")
+    q = float(np.quantile(np.abs(pred[ok] - samples.alpha[ok]) / std[ok], 0.95))
+    return (q / Z95) ** 2
+
+
 def predict_samples(
     model: SideslipGP | SideslipRuntime, z: FloatArray, max_std_rows: int = 20_000,
     chunk: int = 4096,
@@ -226,7 +255,7 @@ def predict_samples(
     for start in range(0, rows.shape[0], chunk):
         r = rows[start:start + chunk]
         std[r] = np.sqrt(runtime.variance(z[r]) + runtime.noise_variance)
-    return mean, std
+    return mean, std * math.sqrt(getattr(runtime, "variance_scale", 1.0))
 
 
 def validate_samples(
@@ -242,11 +271,12 @@ def validate_samples(
     ``train`` adds the training rows' errors to the box plot; the calibration uses at most
     ``max_std_rows`` rows (see :func:`predict_samples`). A lagged model (``lag_s`` > 0) is
     scored on its filtered prediction along each segment (:func:`predicted_alpha`); its std
-    is still the static map's.
+    is the static map's through the lag filter (:func:`predicted_std`).
     """
     runtime = model.export().runtime() if isinstance(model, SideslipGP) else model
     pred, std = predict_samples(runtime, samples.z, max_std_rows)
     pred = predicted_alpha(runtime, samples, pred)
+    std = predicted_std(runtime, samples, std)
     vx = samples.z[:, 2]
     vy = lateral_velocity_truth(samples)
     zeros = np.zeros_like(pred)

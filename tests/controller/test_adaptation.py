@@ -1,0 +1,52 @@
+"""The closed loop with --adapt: EKF labels teach the gray-box model, deterministically."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from adt.controller.ekf_feedback import EkfFeedback
+from adt.controller.evaluate import evaluate
+from adt.controller.settings import ClosedLoopSettings
+from adt.errors import ConfigError
+from adt.gp_training import GpSettings, SideslipGP
+from adt.gp_training.synthetic import synthetic_dataset
+from adt.sideslip import SideslipRuntime
+from adt.sideslip.adapt import AdaptiveSideslip, AdaptSettings
+from adt.vehicle.params import VehicleParams
+from adt.vehicle.tracks import Track
+
+
+@pytest.fixture(scope="module")
+def runtime() -> SideslipRuntime:
+    settings = GpSettings(max_points=150)
+    return SideslipGP(settings).fit(synthetic_dataset(1500, seed=3)).export().runtime()
+
+
+def test_adapting_closed_loop_learns_and_repeats(runtime: SideslipRuntime,
+                                                 s_track: Track) -> None:
+    params = VehicleParams()
+
+    def run() -> tuple[np.ndarray, AdaptiveSideslip, float]:
+        res = evaluate(s_track, ["graybox"], sideslip_model=runtime, plant_params=params,
+                       feedback=lambda: EkfFeedback(params),
+                       closed_loop=ClosedLoopSettings(duration=18.0),
+                       adapt=AdaptSettings(budget=50))
+        stats = res.adaptation["graybox"]
+        assert stats.labels_seen > 20 and 0 < stats.support_points <= 50
+        return (np.asarray(res.logs["graybox"].lateral_error), res.adapted["graybox"],
+                stats.learn_s)
+
+    e1, m1, learn_s = run()
+    e2, m2, _ = run()
+    np.testing.assert_array_equal(e1, e2)
+    assert m1.n == m2.n and learn_s > 0.0
+    assert np.all(np.isfinite(e1))
+
+
+def test_adaptation_needs_a_runtime(s_track: Track) -> None:
+    from tests.controller.conftest import AnalyticSideslip
+
+    with pytest.raises(ConfigError):
+        evaluate(s_track, ["graybox"], sideslip_model=AnalyticSideslip(),
+                 closed_loop=ClosedLoopSettings(duration=1.0), adapt=AdaptSettings())

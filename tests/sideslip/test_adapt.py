@@ -1,0 +1,118 @@
+"""The online residual GP: exact incremental algebra, learning, budget, export, labels."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from adt.errors import ConfigError
+from adt.gp_training import GpSettings, SideslipGP
+from adt.gp_training.synthetic import sideslip, synthetic_dataset
+from adt.sideslip import SideslipRuntime
+from adt.sideslip.adapt import AdaptiveSideslip, AdaptSettings, LagLabeller
+
+
+@pytest.fixture(scope="module")
+def base() -> SideslipRuntime:
+    settings = GpSettings(max_points=150, sideslip_lag_s=0.0)
+    return SideslipGP(settings).fit(synthetic_dataset(1500, seed=3)).export().runtime()
+
+
+def _points(rt: SideslipRuntime, n: int, seed: int) -> np.ndarray:
+    lo, hi = rt.box
+    return np.random.default_rng(seed).uniform(lo, hi, (n, 3))
+
+
+def _shifted(z: np.ndarray) -> np.ndarray:
+    """A new site's map: 30 % more sideslip than the synthetic truth."""
+    return 1.3 * sideslip(z[:, 0], z[:, 1], z[:, 2])
+
+
+def test_incremental_inverse_is_exact_after_replacements(base: SideslipRuntime) -> None:
+    s = AdaptSettings(budget=25, replace_radius=0.3, min_std=0.0, refresh_every=10_000)
+    ad = AdaptiveSideslip(base, s)
+    z = _points(base, 200, 1)
+    for zi, yi in zip(z, _shifted(z), strict=True):
+        ad.observe(zi, float(yi))
+    assert ad.n == 25 and ad.replaced > 0 and ad.labels_taken == 200
+    n = ad.n
+    k = ad._k(ad._u[:n]) + s.noise_std**2 * np.eye(n)
+    np.testing.assert_allclose(ad._minv[:n, :n] @ k, np.eye(n), atol=1e-6)
+    # the mean equals an exact GP on the held points (residual labels) over the base mean
+    q = _points(base, 50, 2)
+    w = np.linalg.solve(k, ad._y[:n])
+    exact = base.mean(q) + ad._k(ad._scaled(q)) @ w
+    np.testing.assert_allclose(ad.mean(q), exact, atol=1e-9)
+
+
+def test_learns_a_new_site_deterministically(base: SideslipRuntime) -> None:
+    def run() -> AdaptiveSideslip:
+        ad = AdaptiveSideslip(base, AdaptSettings(budget=120))
+        rng = np.random.default_rng(5)
+        z = _points(base, 600, 6)
+        for zi, yi in zip(z, _shifted(z) + rng.normal(0.0, 0.005, 600), strict=True):
+            ad.observe(zi, float(yi))
+        return ad
+
+    a, b = run(), run()
+    q = _points(base, 300, 7)
+    np.testing.assert_array_equal(a.mean(q), b.mean(q))
+    err_frozen = np.abs(base.mean(q) - _shifted(q)).mean()
+    err_adapted = np.abs(a.mean(q) - _shifted(q)).mean()
+    assert a.n <= 120  # the budget holds
+    assert err_adapted < 0.5 * err_frozen
+    # the model is surer where it learnt than the base model
+    assert np.all(a.variance(q) <= base.variance(q) + 1e-15)
+
+
+def test_gradient_matches_finite_differences(base: SideslipRuntime) -> None:
+    ad = AdaptiveSideslip(base)
+    z = _points(base, 80, 8)
+    for zi, yi in zip(z, _shifted(z), strict=True):
+        ad.observe(zi, float(yi))
+    q = _points(base, 6, 9)
+    _, g = ad.mean_and_gradient(q)
+    for j in range(3):
+        d = np.zeros(3)
+        d[j] = 1e-6
+        fd = (ad.mean(q + d) - ad.mean(q - d)) / 2e-6
+        np.testing.assert_allclose(g[:, j], fd, atol=1e-6)
+    a1, g1 = ad.mean_and_gradient(q[0])
+    assert float(a1) == pytest.approx(float(ad.mean(q[0])), abs=1e-12)
+    np.testing.assert_allclose(g1, g[0], atol=1e-12)
+
+
+def test_export_is_ordinary_kernel_data(base: SideslipRuntime) -> None:
+    ad = AdaptiveSideslip(base)
+    z = _points(base, 60, 10)
+    for zi, yi in zip(z, _shifted(z), strict=True):
+        ad.observe(zi, float(yi))
+    arrays, meta = ad.export({"parent": "v1", "drive": {"track": "t"}})
+    rt = SideslipRuntime(arrays, {"format": "adt.sideslip-kernel", "format_version": 1, **meta})
+    q = _points(base, 40, 11)
+    np.testing.assert_allclose(rt.mean(q), ad.mean(q), atol=1e-10)
+    np.testing.assert_allclose(rt.mean_and_gradient(q)[1], ad.mean_and_gradient(q)[1],
+                               atol=1e-9)
+    assert rt.n_support == base.n_support + ad.n
+    assert meta["adaptation"]["parent"] == "v1"
+
+
+def test_calibration_scale_follows_the_errors(base: SideslipRuntime) -> None:
+    ad = AdaptiveSideslip(base)
+    rng = np.random.default_rng(0)
+    for e in rng.normal(0.0, 0.004, 300):
+        ad.record_error(float(e), 0.002)
+    assert ad.calibration_scale() == pytest.approx(2.0, rel=0.15)
+
+
+def test_lag_labeller_recovers_the_static_target() -> None:
+    lab = LagLabeller(lag_s=0.3, delay_s=1.0, half_window_s=1.0, every_s=0.3)
+    out = []
+    for i in range(100):  # alpha = 0.01 t at 10 Hz: target alpha + 0.3 * 0.01
+        t = 0.1 * i
+        out += lab.push(t, [t, 0.0, 4.0], 0.01 * t)
+    assert len(out) > 20
+    for z, target in out:
+        assert target == pytest.approx(0.01 * z[0] + 0.003, abs=1e-9)
+    with pytest.raises(ConfigError):
+        LagLabeller(0.3, delay_s=3.0)
