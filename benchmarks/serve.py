@@ -119,6 +119,7 @@ def _client_thread(port: int, token: str | None, deadline: float, think_s: float
 
     while time.monotonic() < deadline:
         t0 = time.perf_counter()
+        warm_up = conditional and not etags  # a cold cache's first, full download: not timed
         try:
             status, body, _ = get("/v1/models/production")
             if status != 200:
@@ -133,7 +134,8 @@ def _client_thread(port: int, token: str | None, deadline: float, think_s: float
                 if status != 200 or len(data) == 0:
                     raise RuntimeError(f"download: HTTP {status}")
                 etags[digest] = response.getheader("etag") or f'"{digest}"'
-            out.append(time.perf_counter() - t0)
+            if not warm_up:
+                out.append(time.perf_counter() - t0)
         except Exception as exc:
             errors.append(f"{type(exc).__name__}: {exc}")
             conn.close()
