@@ -31,6 +31,7 @@ from adt.pipeline.dataset import (
 )
 from adt.pipeline.estimate import ESTIMATES, TRUTH_COLUMNS, estimate
 from adt.pipeline.mcap_reader import read_mcap
+from adt.pipeline.plausibility import check_recording, failures
 from adt.pipeline.quality import FileQuality, QualityReport, Rejection
 from adt.pipeline.signals import SourceSignals
 from adt.pipeline.site import SiteConfig
@@ -93,6 +94,11 @@ def ingest_file(task: FileTask) -> FileResult:
                f" segments shorter than {task.site.cleaning.min_segment_s:g} s: "
                f"{rep.segments_dropped_short})")
         return FileResult(path, source, None, None, why)
+    seg = cols["segment"]
+    windows = [(float(cols["t"][seg == k].min()), float(cols["t"][seg == k].max()))
+               for k in range(rep.segments)]
+    checks = check_recording(src, windows, task.params, task.site.vehicle_params().phi_max,
+                             rep.lever_arm, rep.origin)
     quality = FileQuality(
         path=path, kind=src.kind, read=src.counts.read, decoded=src.counts.decoded,
         unknown=src.counts.unknown, malformed=src.counts.malformed,
@@ -101,7 +107,7 @@ def ingest_file(task: FileTask) -> FileResult:
         segments_dropped_short=rep.segments_dropped_short, rows=rep.rows,
         rows_dropped=rep.rows_dropped, ekf_steps=rep.ekf_steps, updates=rep.updates,
         outliers_gated=rep.outliers, origin=rep.origin, lever_arm=rep.lever_arm,
-        has_truth="truth_alpha" in cols, warnings=list(src.counts.warnings),
+        has_truth="truth_alpha" in cols, warnings=list(src.counts.warnings), checks=checks,
     )
     return FileResult(path, source, cols, quality, None)
 
@@ -165,8 +171,10 @@ def ingest(
     """Ingest ``paths`` into one dataset at ``out`` (default ``datasets_root/<id>``).
 
     Files that cannot be used are listed in ``rejected``; if none is usable nothing is
-    written (``dataset`` None). ``strict``: any rejection raises :class:`DatasetError`
-    before anything is written. ``jobs`` > 1 runs files in a process pool.
+    written (``dataset`` None). A failed plausibility check marks the dataset's quality
+    ``fail`` (training refuses it) and is a warning. ``strict``: any rejection or failed
+    check raises :class:`DatasetError` before anything is written. ``jobs`` > 1 runs files
+    in a process pool.
     """
     if not paths:
         raise ConfigError("no input files")
@@ -202,10 +210,16 @@ def ingest(
     sources = [r.source for r in accepted if r.source is not None]
     ds_id = dataset_id([s.sha256 for s in sources], site_doc, adt.__version__, dbc_hash)
     qualities = [r.quality for r in accepted if r.quality is not None]
+    implausible = [f"{q.path}: {line}" for q in qualities for line in failures(q.checks)]
+    if strict and implausible:
+        raise DatasetError(f"--strict: {len(implausible)} plausibility check(s) failed; first: "
+                           f"{implausible[0]}")
     report = QualityReport(
         files=qualities, rejected=rejected, rows=int(columns["t"].size), segments=segments,
         outliers_gated=sum(sum(q.outliers_gated.values()) for q in qualities),
-        warnings=notes + [f"{q.path}: {w}" for q in qualities for w in q.warnings],
+        warnings=notes + [f"{q.path}: {w}" for q in qualities for w in q.warnings]
+        + implausible,
+        status="fail" if implausible else "ok", reasons=implausible,
     )
     meta = DatasetMetadata(
         id=ds_id, code_version=adt.__version__, sources=sources, dbc_sha256=dbc_hash,

@@ -55,7 +55,7 @@ SI_UNIT: dict[str, str] = {
     "heading": "rad",
 }
 
-_FROZEN = ConfigDict(frozen=True, extra="forbid")
+_FROZEN = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)  # a site is finite
 
 
 class McapField(BaseModel):
@@ -120,13 +120,18 @@ class Origin(BaseModel):
     altitude: float = Field(0.0, description="[m]")
 
 
+MAX_LEVER_ARM = 20.0  # [m] an antenna on a 30-t truck is within a few metres of its axle
+
+
 class GnssSettings(BaseModel):
     """Antenna lever arm and ENU origin."""
 
     model_config = _FROZEN
 
-    lever_arm_x: float = Field(0.0, description="antenna ahead of the front axle [m]")
-    lever_arm_y: float = Field(0.0, description="antenna left of the front axle [m]")
+    lever_arm_x: float = Field(0.0, ge=-MAX_LEVER_ARM, le=MAX_LEVER_ARM,
+                               description="antenna ahead of the front axle [m]")
+    lever_arm_y: float = Field(0.0, ge=-MAX_LEVER_ARM, le=MAX_LEVER_ARM,
+                               description="antenna left of the front axle [m]")
     origin: Origin | Literal["recording", "first-fix"] = Field(
         "recording", description="fixed origin, the recording's metadata, or the first fix"
     )

@@ -29,13 +29,24 @@ def quality_failures(data: Sequence[SideslipData], *, accept: bool) -> dict[str,
     return found
 
 
+MAX_MEAN_ALPHA_DEG = 15.0
+"""A truck's mean |alpha| over a drive is a few degrees (haul-road: about 1.5); labels far
+above it come from broken data, whatever the fit makes of them."""
+
+
 def require_sane_validation(result: ValidationResult, what: str) -> None:
-    """Refuse a model whose held-out alpha MAE is not finite or not below alpha = 0's."""
+    """Refuse a model whose held-out alpha MAE is not finite or not below alpha = 0's, or
+    whose held-out labels' mean |alpha| is beyond :data:`MAX_MEAN_ALPHA_DEG`."""
     mae, zero = result.alpha_mae_deg, result.zero.alpha.mean_deg
     if mae is None or zero is None:
         return
-    if not math.isfinite(mae):
-        raise FitError(f"{what}: held-out alpha MAE is {mae}: not registered")
+    if not math.isfinite(mae) or not math.isfinite(zero):
+        raise FitError(f"{what}: held-out alpha MAE is {mae} deg (alpha = 0: {zero}): "
+                       "not registered")
+    if zero > MAX_MEAN_ALPHA_DEG:
+        raise FitError(f"{what}: the held-out labels' mean |alpha| is {zero:.4g} deg, more "
+                       f"than the {MAX_MEAN_ALPHA_DEG:g} deg any truck slides: the data cannot "
+                       "be trusted; not registered")
     if mae >= zero:
         raise FitError(f"{what}: held-out alpha MAE {mae:.3g} deg is no better than alpha = 0 "
                        f"({zero:.3g} deg): the data cannot be trusted; not registered")
