@@ -8,6 +8,7 @@ from typing import Annotated
 
 import typer
 from rich.table import Table
+from rich.text import Text
 
 from adt.cli._common import Workspace, emit_json, stderr, stdout
 from adt.cli._common import first_line as _first_line
@@ -54,7 +55,7 @@ def demo(
     table = Table(title=f"adt demo ({wall:.0f} s): sideslip model {res.version}")
     for col in ("", "alpha MAE [deg]", "alpha max [deg]", "v_y err mean [%]",
                 "v_y err max [%]"):
-        table.add_column(col, justify="right" if col else "left")
+        table.add_column(Text(col), justify="right" if col else "left")  # [deg]: not markup
     for name, m in res.open_loop.items():
         table.add_row(f"GP on {name}", *(_fmt(m.get(k)) for k in (
             "alpha_mae_deg", "alpha_max_deg", "vy_err_mean_pct", "vy_err_max_pct")))
@@ -64,13 +65,13 @@ def demo(
     mpc = Table(title="MPC on haul-road (dynamic truck, one lap)")
     for col in ("controller", "lat err max [m]", "lat err mean [m]", "lat err RMS [m]",
                 "solve median [ms]"):
-        mpc.add_column(col, justify="left" if col == "controller" else "right")
+        mpc.add_column(Text(col), justify="left" if col == "controller" else "right")
     for name, c in res.controllers.items():
         mpc.add_row(name, _fmt(c["lat_err_max_m"]), _fmt(c["lat_err_mean_m"], 3),
                     _fmt(c["lat_err_rms_m"], 3), _fmt(c["solve_ms_median"]))
     stdout.print(table)
     stdout.print(mpc)
-    stdout.print(f"report: {res.report}")
+    stdout.print(f"report: {res.report}", highlight=False, markup=False)
 
 
 def register(app: typer.Typer) -> None:
