@@ -37,6 +37,10 @@ from adt.pipeline.signals import SourceSignals
 from adt.pipeline.site import SiteConfig
 from adt.vehicle.params import KinematicParams
 
+#: Runs the file tasks (calling ``progress`` as each ends); one result per task, in order.
+TaskRunner = Callable[[list["FileTask"], Callable[["FileResult"], None] | None],
+                      list["FileResult"]]
+
 #: Dataset columns in order (truth columns only when some source had truth).
 BASE_COLUMNS = ("t", "segment", *ESTIMATES, *(f"{n}_std" for n in ESTIMATES))
 
@@ -167,6 +171,7 @@ def ingest(
     params: KinematicParams | None = None,
     strict: bool = False,
     progress: Callable[[FileResult], None] | None = None,
+    run_tasks: TaskRunner | None = None,
 ) -> IngestResult:
     """Ingest ``paths`` into one dataset at ``out`` (default ``datasets_root/<id>``).
 
@@ -174,7 +179,8 @@ def ingest(
     written (``dataset`` None). A failed plausibility check marks the dataset's quality
     ``fail`` (training refuses it) and is a warning. ``strict``: any rejection or failed
     check raises :class:`DatasetError` before anything is written. ``jobs`` > 1 runs files
-    in a process pool.
+    in a process pool; ``run_tasks(tasks, progress)`` instead runs them as it likes (one
+    :class:`FileResult` per task, in task order: how ``adt.workflows`` brings Ray).
     """
     if not paths:
         raise ConfigError("no input files")
@@ -184,7 +190,9 @@ def ingest(
         raise ConfigError(f"{dbc_s}: DBC file not found")
     tasks, notes = _unique_tasks(paths, site, dbc_s, params)
     results: list[FileResult] = []
-    if jobs > 1 and len(tasks) > 1:
+    if run_tasks is not None:
+        results = run_tasks(tasks, progress)
+    elif jobs > 1 and len(tasks) > 1:
         workers = min(jobs, len(tasks), os.cpu_count() or 1)
         with ProcessPoolExecutor(max_workers=workers) as pool:
             for res in pool.map(ingest_file, tasks):

@@ -1,0 +1,249 @@
+"""The executor seam: one map of a plain function over serialisable items, run by a local
+process pool (``local``, the default) or by Ray (``ray``: a cluster at ``--ray-address`` /
+``$RAY_ADDRESS``, else a local Ray started for the run).
+
+Both run the same wrapper (:func:`run_one`) around the same function, so a task's outcome is
+the same on either: its value, or a :class:`TaskFailure` when it raised or its worker died.
+A failure is that item's, never the whole map's; the caller decides what it means.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any, Generic, Literal, TypeVar
+
+from adt.errors import ConfigError
+
+T = TypeVar("T")
+R = TypeVar("R")
+
+ExecutorName = Literal["local", "ray"]
+EXECUTORS: tuple[ExecutorName, ...] = ("local", "ray")
+RAY_ADDRESS_ENV = "RAY_ADDRESS"
+
+
+@dataclass(frozen=True)
+class TaskFailure:
+    """Why one task gave no value: the exception it raised (``error``) or its worker's death."""
+
+    reason: str
+    error: BaseException | None = None
+
+
+@dataclass(frozen=True)
+class Outcome(Generic[R]):
+    """One task's value, or its failure."""
+
+    value: R | None
+    failure: TaskFailure | None = None
+
+    @property
+    def ok(self) -> bool:
+        """True when the task returned a value."""
+        return self.failure is None
+
+
+OnDone = Callable[[int, "Outcome[Any]"], None]
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).splitlines()[0] if str(exc) else ""
+    text = text if len(text) <= 200 else text[:197] + "..."
+    return f"{type(exc).__name__}{': ' + text if text else ''}"
+
+
+def run_one(fn: Callable[[T], R], item: T) -> Outcome[R]:
+    """Call ``fn(item)``; an exception becomes the outcome's failure (what workers run)."""
+    try:
+        return Outcome(fn(item))
+    except Exception as exc:
+        return Outcome(None, TaskFailure(_one_line(exc), exc))
+
+
+class Executor(ABC):
+    """Runs ``fn`` over items; :meth:`map` returns outcomes in input order."""
+
+    name: ExecutorName
+    workers: int
+
+    @abstractmethod
+    def map(self, fn: Callable[[T], R], items: Sequence[T],
+            on_done: OnDone | None = None) -> list[Outcome[R]]:
+        """Outcomes of ``fn`` on each item, in input order; ``on_done(index, outcome)`` as
+        each finishes (in completion order)."""
+
+    def close(self) -> None:  # noqa: B027 - most executors hold nothing
+        """Release what the executor started."""
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class LocalExecutor(Executor):
+    """``jobs`` 1: in this process, one item after another; more: a process pool. A worker
+    that dies fails the items it may have held; the rest run on in a fresh pool."""
+
+    name: ExecutorName = "local"
+
+    def __init__(self, jobs: int = 1) -> None:
+        if jobs < 1:
+            raise ConfigError(f"--jobs must be at least 1, got {jobs}")
+        self.workers = jobs
+
+    def map(self, fn: Callable[[T], R], items: Sequence[T],
+            on_done: OnDone | None = None) -> list[Outcome[R]]:
+        """See :meth:`Executor.map`."""
+        out: dict[int, Outcome[R]] = {}
+
+        def done(i: int, o: Outcome[R]) -> None:
+            out[i] = o
+            if on_done:
+                on_done(i, o)
+
+        if self.workers == 1 or len(items) <= 1:
+            for i, item in enumerate(items):
+                done(i, run_one(fn, item))
+            return [out[i] for i in range(len(items))]
+        pending = list(range(len(items)))
+        width = min(self.workers, len(items))
+        workers = width
+        while pending:
+            pending, culprit = self._pool_round(fn, items, pending, workers, done)
+            # a worker died: one item per pool until the culprit is known, then wide again
+            workers = width if culprit or not pending else 1
+        return [out[i] for i in range(len(items))]
+
+    @staticmethod
+    def _pool_round(fn: Callable[[T], R], items: Sequence[T], pending: list[int],
+                    workers: int, done: Callable[[int, Outcome[R]], None]
+                    ) -> tuple[list[int], bool]:
+        """Run ``pending`` in one pool; returns the indices left when a worker died and
+        whether the culprit was found (in a pool of one worker: the first item it broke)."""
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures: dict[Future[Outcome[R]], int] = {
+                pool.submit(run_one, fn, items[i]): i for i in pending}
+            order = list(futures) if workers == 1 else as_completed(futures)
+            left: list[int] = []
+            culprit = False
+            for fut in order:
+                i = futures[fut]
+                try:
+                    done(i, fut.result())
+                except BrokenProcessPool as exc:
+                    if workers == 1 and not culprit:
+                        culprit = True
+                        done(i, Outcome(None, TaskFailure(f"worker died ({_one_line(exc)})")))
+                    else:
+                        left.append(i)
+                except Exception as exc:  # the result could not be sent back (pickling)
+                    done(i, Outcome(None, TaskFailure(_one_line(exc), exc)))
+        return sorted(left), culprit
+
+
+class RayExecutor(Executor):
+    """Ray tasks, at most ``jobs`` in flight (default: the cluster's CPUs). Connects to
+    ``address`` (or ``$RAY_ADDRESS``), or to the Ray this process has already started, else
+    starts a local Ray with ``jobs`` CPUs for the run and shuts it down on :meth:`close`."""
+
+    name: ExecutorName = "ray"
+
+    def __init__(self, jobs: int | None = None, address: str | None = None) -> None:
+        try:
+            import ray
+        except ImportError as exc:  # pragma: no cover - ray is a dependency
+            raise ConfigError("--executor ray needs the ray package (pip install ray)") from exc
+        if jobs is not None and jobs < 1:
+            raise ConfigError(f"--jobs must be at least 1, got {jobs}")
+        address = address or os.environ.get(RAY_ADDRESS_ENV) or None
+        self._started = False
+        if not ray.is_initialized():
+            kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
+                                      "logging_level": logging.WARNING,
+                                      "configure_logging": True}
+            env = {k: v for k in ("ADT_REGISTRY_TOKEN",) if (v := os.environ.get(k))}
+            if env:  # workers on other machines open the served registry with it
+                kwargs["runtime_env"] = {"env_vars": env}
+            try:
+                if address:
+                    ray.init(address=address, **kwargs)
+                else:
+                    ray.init(address="local", num_cpus=jobs or os.cpu_count() or 1, **kwargs)
+            except ConnectionError as exc:
+                raise ConfigError(f"cannot reach the Ray cluster at {address}: "
+                                  f"{_one_line(exc)}") from exc
+            except ValueError as exc:
+                raise ConfigError(f"Ray: {_one_line(exc)}") from exc
+            self._started = True
+        cpus = int(ray.cluster_resources().get("CPU", 1))
+        self.workers = max(1, min(jobs, cpus) if jobs else cpus)
+        self._remote: Any = ray.remote(run_one).options(max_retries=0, num_cpus=1)
+
+    def map(self, fn: Callable[[T], R], items: Sequence[T],
+            on_done: OnDone | None = None) -> list[Outcome[R]]:
+        """See :meth:`Executor.map`."""
+        import ray
+        from ray.exceptions import RayError, RayTaskError
+
+        out: dict[int, Outcome[R]] = {}
+        fn_ref = ray.put(fn)
+        queue = list(range(len(items)))
+        running: dict[Any, int] = {}
+        while queue or running:
+            while queue and len(running) < self.workers:
+                i = queue.pop(0)
+                running[self._remote.remote(fn_ref, items[i])] = i
+            ready, _ = ray.wait(list(running), num_returns=1)
+            for ref in ready:
+                i = running.pop(ref)
+                try:
+                    o: Outcome[R] = ray.get(ref)
+                except RayTaskError as exc:  # run_one itself failed: a deserialisation error
+                    o = Outcome(None, TaskFailure(_one_line(exc.cause), exc.cause))
+                except RayError as exc:  # the worker died (killed, out of memory, node lost)
+                    o = Outcome(None, TaskFailure(f"worker died ({type(exc).__name__})"))
+                out[i] = o
+                if on_done:
+                    on_done(i, o)
+        return [out[i] for i in range(len(items))]
+
+    def close(self) -> None:
+        """Shut down the local Ray this executor started (a cluster is left as it is)."""
+        if self._started:
+            import ray
+
+            ray.shutdown()
+            self._started = False
+
+
+def make_executor(name: str = "local", *, jobs: int | None = None,
+                  ray_address: str | None = None) -> Executor:
+    """The executor ``name`` (``local`` | ``ray``); a Ray address only goes with ``ray``."""
+    if name not in EXECUTORS:
+        raise ConfigError(f"unknown executor '{name}': use local or ray")
+    if name == "local":
+        if ray_address:
+            raise ConfigError("--ray-address goes with --executor ray")
+        return LocalExecutor(jobs or 1)
+    return RayExecutor(jobs, ray_address)
+
+
+@contextmanager
+def executor_for(name: str = "local", *, jobs: int | None = None,
+                 ray_address: str | None = None) -> Iterator[Executor]:
+    """:func:`make_executor` as a context: closed (a local Ray shut down) on exit."""
+    ex = make_executor(name, jobs=jobs, ray_address=ray_address)
+    try:
+        yield ex
+    finally:
+        ex.close()
+
