@@ -183,3 +183,26 @@ def test_any_reader_failure_is_that_files_rejection(
     assert res.files == [str(sim_files["haul.mcap"])]
     assert [r.path for r in res.rejected] == [str(bad)]
 
+
+
+def test_a_missing_dbc_blocks_only_can_logs(tmp_path: Path, sim_files: dict[str, Path]) -> None:
+    from adt.errors import ConfigError
+    from adt.pipeline.ingest import ingest
+    from adt.pipeline.site import load_site
+
+    site = load_site("default")
+    missing = tmp_path / "truck.dbc"
+    res = ingest([sim_files["haul.mcap"]], site, dbc=missing, out=tmp_path / "ds")
+    assert res.rows > 0
+    with pytest.raises(ConfigError, match="DBC file not found"):
+        ingest([sim_files["haul.blf"]], site, dbc=missing, out=tmp_path / "ds2")
+
+
+def test_an_unknown_dbc_signal_names_the_dbc_and_close_matches() -> None:
+    from adt.errors import ConfigError
+    from adt.pipeline.can.dbc import load_dbc
+    from adt.pipeline.can.decode import resolve_signal
+
+    with pytest.raises(ConfigError, match=r"not in the DBC /x\.dbc; close matches: "
+                                          r"ADT_ARTIC\.ArticulationAngle"):
+        resolve_signal(load_dbc(), "ARTIC_STATUS.ArtAngle", "the DBC /x.dbc")

@@ -186,8 +186,9 @@ def ingest(
         raise ConfigError("no input files")
     params = params or KinematicParams()
     dbc_s = str(dbc) if dbc is not None else None
-    if dbc_s is not None and not Path(dbc_s).is_file():
-        raise ConfigError(f"{dbc_s}: DBC file not found")
+    if (dbc_s is not None and not Path(dbc_s).is_file()
+            and any(is_can_log(str(p)) for p in paths)):  # MCAP-only runs need no DBC
+        raise ConfigError(f"{dbc_s}: DBC file not found (needed for the CAN logs)")
     tasks, notes = _unique_tasks(paths, site, dbc_s, params)
     results: list[FileResult] = []
     if run_tasks is not None:

@@ -7,6 +7,7 @@ message, and each wanted signal is decoded for all frames of its message at once
 
 from __future__ import annotations
 
+import difflib
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -75,11 +76,13 @@ def _requests(wanted: SignalRequest) -> dict[str, str]:
     return {str(name): str(name) for name in wanted}
 
 
-def resolve_signal(db: Database, name: str) -> tuple[int, Message, Signal]:
-    """Find ``name`` (``"Signal"`` or ``"Message.Signal"``) in ``db``.
+def resolve_signal(db: Database, name: str, where: str = "the DBC"
+                   ) -> tuple[int, Message, Signal]:
+    """Find ``name`` (``"Signal"`` or ``"Message.Signal"``) in ``db`` (``where`` names it in
+    errors, e.g. its path).
 
     Returns (message index in ``db.messages``, message, signal). Raises ``ConfigError`` for
-    unknown, ambiguous or multiplexed signals.
+    unknown (naming close matches), ambiguous or multiplexed signals.
     """
     msg_name, _, sig_name = name.rpartition(".")
     hits = [
@@ -90,7 +93,14 @@ def resolve_signal(db: Database, name: str) -> tuple[int, Message, Signal]:
         if s.name == sig_name
     ]
     if not hits:
-        raise ConfigError(f"signal '{name}' is not in the DBC")
+        known = [f"{m.name}.{sig.name}" for m in db.messages for sig in m.signals]
+        close = difflib.get_close_matches(name, known, n=3, cutoff=0.5)
+        if not close:  # compare the signal names alone
+            by_signal = {k.rpartition(".")[2]: k for k in known}
+            close = [by_signal[c] for c in
+                     difflib.get_close_matches(sig_name, list(by_signal), n=3, cutoff=0.6)]
+        hint = f"; close matches: {', '.join(close)}" if close else ""
+        raise ConfigError(f"signal '{name}' is not in {where}{hint}")
     if len(hits) > 1:
         where = ", ".join(f"{m.name}.{s.name}" for _, m, s in hits)
         raise ConfigError(f"signal '{name}' is ambiguous in the DBC ({where}); name the message")
@@ -118,8 +128,11 @@ class SignalDecoder:
 
     def __init__(self, dbc: Database | str | Path | None, wanted_signals: SignalRequest) -> None:
         db = load_dbc(dbc)
+        where = "the shipped DBC" if dbc is None else (
+            f"the DBC {dbc}" if isinstance(dbc, str | Path) else "the DBC")
         self._resolved = {
-            key: resolve_signal(db, name) for key, name in _requests(wanted_signals).items()
+            key: resolve_signal(db, name, where)
+            for key, name in _requests(wanted_signals).items()
         }
         self._layouts = {
             key: SignalLayout.from_signal(sig) for key, (_, _, sig) in self._resolved.items()
