@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
+from adt.cli import _executor_options as ex
 from adt.cli._common import Workspace, emit_json, stderr
 from adt.cli._common import first_line as _first_line
 from adt.errors import ConfigError, DatasetError
@@ -20,6 +21,7 @@ _EXAMPLE = """
 Example:
 
   adt ingest haul.mcap haul.blf --site default --jobs 2 --json
+  adt ingest day/*.mcap --executor ray --ray-address ray://head:10001
 """
 
 
@@ -42,7 +44,10 @@ def ingest_command(
     = None,
     out: Annotated[Path | None, typer.Option(help="dataset folder (default: "
                                              "<home>/datasets/<id>)")] = None,
-    jobs: Annotated[int, typer.Option(help="files in parallel (process pool)", min=1)] = 1,
+    jobs: Annotated[int | None, typer.Option(
+        help="files in parallel (default: 1 locally, every CPU on Ray)", min=1)] = None,
+    executor: ex.Executor = "local",
+    ray_address: ex.RayAddress = None,
     strict: Annotated[bool, typer.Option("--strict", help="any rejected file fails the run")]
     = False,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
@@ -55,7 +60,8 @@ def ingest_command(
     Each file's warnings (a truncated file, a duplicate input) and rejections are printed
     on stderr, one line each.
     """
-    from adt.pipeline.ingest import ingest  # the command's imports, only when it runs
+    from adt.workflows.executor import executor_for  # the command's imports, when it runs
+    from adt.workflows.fleet import ingest_files
 
     ws = Workspace.resolve(home)
     cfg = _site(site, site_file, ws.home / "sites")
@@ -69,9 +75,11 @@ def ingest_command(
             bar.update(task, advance=1, description=Path(res.path).name)
 
         site_dbc = Path(cfg.dbc) if cfg.dbc else None
-        result = ingest([str(f) for f in files], cfg, dbc=dbc or site_dbc, out=out,
-                        datasets_root=ws.home / "datasets", jobs=jobs, strict=strict,
-                        progress=step)
+        with executor_for(executor, jobs=jobs, ray_address=ray_address) as pool:
+            result = ingest_files([str(f) for f in files], cfg, executor=pool,
+                                  dbc=dbc or site_dbc, out=out,
+                                  datasets_root=ws.home / "datasets", strict=strict,
+                                  progress=step)
     for w in result.warnings:
         stderr.print(f"warning: {w}", highlight=False, markup=False, soft_wrap=True)
     for r in result.rejected:

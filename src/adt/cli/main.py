@@ -26,6 +26,7 @@ from adt.cli import (
     retrain,
     serve,
     simulate,
+    sweep,
     train,
     validate,
 )
@@ -56,7 +57,7 @@ def _options(
 
 
 for _command in (simulate, ingest, train, validate, models, datasets, evaluate, retrain, demo,
-                 serve):
+                 serve, sweep):
     _command.register(app)
 
 

@@ -7,6 +7,7 @@ from typing import Annotated
 
 import typer
 
+from adt.cli import _executor_options as ex
 from adt.cli import _gp_options as gp
 from adt.cli._common import (
     Workspace,
@@ -22,11 +23,14 @@ _EXAMPLE = """
 Example:
 
   adt retrain --site soft-ground --data .adt/datasets/ds-5c6d... --margin 2 --json
+  adt retrain --site quarry-a --site quarry-b --data ds-1... ds-2... --executor ray
 """
 
 
 def retrain_command(
-    site: Annotated[str, typer.Option(help="site name (<home>/sites/NAME.toml or built in)")],
+    site: Annotated[list[str], typer.Option(
+        help="site name (<home>/sites/NAME.toml or built in); repeat for several sites, each "
+        "retrained on the --data ingested for it")],
     data: Annotated[list[str], typer.Option("--data", help="the site's dataset(s) (repeat)")],
     from_ref: Annotated[
         str | None, typer.Option("--from", help="incumbent (default: site-NAME, production)")
@@ -52,43 +56,62 @@ def retrain_command(
     registry: Annotated[str | None, typer.Option(help="registry folder or http(s) URL")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress output")] = False,
+    jobs: Annotated[int | None, typer.Option(
+        help="sites in parallel (default: 1 locally, every CPU on Ray)", min=1)] = None,
+    executor: ex.Executor = "local",
+    ray_address: ex.RayAddress = None,
 ) -> None:
     """Train a candidate on a site's data, compare it with the site's model (held-out
     alpha error and closed-loop lateral error), register it, promote it only if better."""
     from adt.gp_training.settings import GpSettings
-    from adt.pipeline.site import load_site
-    from adt.registry import Registry, validate_alias
-    from adt.vehicle.tracks import load_track
-    from adt.workflows.retrain import incumbent_for, retrain, site_alias
+    from adt.registry import validate_alias
+    from adt.workflows.executor import executor_for
+    from adt.workflows.fleet import SiteRetrainTask, data_by_site, retrain_sites, site_failure
+    from adt.workflows.retrain import site_alias
 
     ws = Workspace.resolve(home, registry)
-    validate_alias(site_alias(site))
-    cfg = load_site(site, ws.home / "sites")
+    for name in site:
+        validate_alias(site_alias(name))
     settings = settings_from(
         GpSettings, hyperparameters=hyperparameters, method=method, max_points=max_points,
         labels=labels, sideslip_lag_s=sideslip_lag)
-    datasets = resolve_datasets(data, ws.home)
-    reg = Registry(ws.registry)
-    parent = []
-    if with_parent_data:
-        inc = incumbent_for(reg, site, from_ref)
-        if inc is not None:
-            parent = resolve_datasets(inc.metadata.dataset_ids, ws.home)
+    folders = [str(Path(d.path).resolve()) for d in resolve_datasets(data, ws.home)]
+    reg = ws.registry if ws.registry_is_url else Path(ws.registry).resolve()
+    home_dir = ws.home.resolve()  # workers may start elsewhere: absolute paths
+    tasks = [
+        SiteRetrainTask(
+            site=name, data=ds, registry=str(reg), sites_dir=str(home_dir / "sites"),
+            datasets_dir=str(home_dir / "datasets"), settings=settings, from_ref=from_ref,
+            with_parent_data=with_parent_data, margin_pct=margin, track=track, laps=laps,
+            accept_quality_warnings=accept_quality_warnings)
+        for name, ds in data_by_site(site, folders).items()]
     status = stderr.status("retraining") if not (quiet or json_out) else None
     if status is not None:
         status.start()
     try:
-        result = retrain(reg, site, datasets, params=cfg.vehicle_params(),
-                         track=load_track(track), settings=settings, from_ref=from_ref,
-                         parent_data=parent, margin_pct=margin, laps=laps,
-                         accept_quality_warnings=accept_quality_warnings)
+        with executor_for(executor, jobs=jobs, ray_address=ray_address) as pool:
+            outcomes = retrain_sites(tasks, pool)
     finally:
         if status is not None:
             status.stop()
+    failure = site_failure(outcomes)
+    if len(outcomes) == 1 and failure is not None:
+        raise failure
+    if not (json_out or quiet):
+        for o in outcomes:
+            prefix = f"{o.site}: " if len(outcomes) > 1 else ""
+            if o.result is not None:
+                stdout.print(f"{prefix}{o.result.version} registered; {o.result.reason}",
+                             highlight=False)
+            else:
+                stderr.print(f"{prefix}failed: {o.error}", highlight=False, markup=False)
+    if failure is not None:
+        raise failure
     if json_out:
-        emit_json(result.model_dump())
-    elif not quiet:
-        stdout.print(f"{result.version} registered; {result.reason}", highlight=False)
+        emit_json(outcomes[0].result.model_dump() if len(outcomes) == 1 and outcomes[0].result
+                  else {"sites": [{"site": o.site, **(o.result.model_dump() if o.result
+                                                      else {"error": o.error})}
+                                  for o in outcomes]})
 
 
 def register(app: typer.Typer) -> None:

@@ -19,7 +19,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Generic, Literal, TypeVar
 
-from adt.errors import ConfigError
+from adt.errors import AdtError, ConfigError
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -54,8 +54,12 @@ OnDone = Callable[[int, "Outcome[Any]"], None]
 
 
 def _one_line(exc: BaseException) -> str:
+    """The exception's first line (an :class:`AdtError` speaks for itself; others are named
+    with their type)."""
     text = str(exc).splitlines()[0] if str(exc) else ""
-    text = text if len(text) <= 200 else text[:197] + "..."
+    text = text if len(text) <= 300 else text[:297] + "..."
+    if isinstance(exc, AdtError) and text:
+        return text
     return f"{type(exc).__name__}{': ' + text if text else ''}"
 
 
@@ -115,7 +119,7 @@ class LocalExecutor(Executor):
                 done(i, run_one(fn, item))
             return [out[i] for i in range(len(items))]
         pending = list(range(len(items)))
-        width = min(self.workers, len(items))
+        width = min(self.workers, len(items), os.cpu_count() or 1)
         workers = width
         while pending:
             pending, culprit = self._pool_round(fn, items, pending, workers, done)

@@ -1,0 +1,173 @@
+"""A fleet's jobs on an executor (:mod:`adt.workflows.executor`): ingest one task per file,
+retrain one task per site. Each task is a plain function of serialisable inputs (paths,
+pydantic models) returning a serialisable result, so ``local`` and ``ray`` run the same code
+and give the same results; on a cluster the paths must be visible to the workers (a shared
+file system) and the registry a shared folder or an ``adt serve`` URL.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from adt.errors import AdtError, ConfigError, DatasetError
+from adt.gp_training.settings import GpSettings
+from adt.pipeline.ingest import FileResult, FileTask, IngestResult, TaskRunner, ingest, ingest_file
+from adt.pipeline.site import SiteConfig
+from adt.workflows.executor import Executor, Outcome
+from adt.workflows.retrain import RetrainResult, incumbent_for, retrain
+
+
+def _rejection(task: FileTask, outcome: Outcome[FileResult]) -> FileResult:
+    """A task's result, or its rejection when it raised or its worker died."""
+    if outcome.value is not None:
+        return outcome.value
+    reason = outcome.failure.reason if outcome.failure else "no result"
+    return FileResult(task.path, None, None, None, f"{task.path}: {reason}")
+
+
+def file_runner(executor: Executor) -> TaskRunner:
+    """The ingest's task runner on ``executor``: a file whose task fails (or whose worker dies)
+    is that file's rejection; a site configuration error stops the run."""
+
+    def run(tasks: list[FileTask], progress: Callable[[FileResult], None] | None
+            ) -> list[FileResult]:
+        def done(i: int, o: Outcome[Any]) -> None:
+            if progress:
+                progress(_rejection(tasks[i], o))
+
+        outcomes = executor.map(ingest_file, tasks, on_done=done)
+        for o in outcomes:
+            if o.failure is not None and isinstance(o.failure.error, ConfigError):
+                raise o.failure.error
+        return [_rejection(t, o) for t, o in zip(tasks, outcomes, strict=True)]
+
+    return run
+
+
+def ingest_files(paths: Sequence[str | Path], site: SiteConfig, *, executor: Executor,
+                 **options: Any) -> IngestResult:
+    """:func:`adt.pipeline.ingest.ingest` with one task per file on ``executor``; the dataset
+    is written once, by this process, atomically. ``options``: those of ``ingest``."""
+    return ingest(paths, site, run_tasks=file_runner(executor), **options)
+
+
+class SiteRetrainTask(BaseModel):
+    """One site's retraining, by value: everything a worker needs to run it."""
+
+    model_config = ConfigDict(frozen=True)
+
+    site: str
+    data: list[str]
+    """the site's dataset folders"""
+    registry: str
+    """registry folder or ``http(s)://`` URL (token: ``$ADT_REGISTRY_TOKEN``)"""
+    sites_dir: str | None = None
+    datasets_dir: str | None = None
+    """where the incumbent's datasets are found by id (``--with-parent-data``)"""
+    settings: GpSettings = GpSettings()
+    from_ref: str | None = None
+    with_parent_data: bool = False
+    margin_pct: float = 2.0
+    track: str = "haul-road"
+    laps: float = 1.0
+    accept_quality_warnings: bool = False
+
+
+class SiteOutcome(BaseModel):
+    """One site's retrain result, or why it failed (the other sites go on)."""
+
+    model_config = ConfigDict(frozen=True, arbitrary_types_allowed=True)
+
+    site: str
+    result: RetrainResult | None = None
+    error: str | None = None
+    exception: Exception | None = Field(None, exclude=True, repr=False)
+    """what the site's task raised (not in the JSON)"""
+
+
+def retrain_site(task: SiteRetrainTask) -> RetrainResult:
+    """Retrain one site (:func:`adt.workflows.retrain.retrain`): its own gate, its own
+    ``site-<name>`` alias move (compare-and-set, so concurrent sites never clash)."""
+    from adt.pipeline.dataset import load_dataset
+    from adt.pipeline.site import load_site
+    from adt.registry import open_registry
+    from adt.vehicle.tracks import load_track
+
+    cfg = load_site(task.site, Path(task.sites_dir) if task.sites_dir else None)
+    reg = open_registry(task.registry)
+    data = [load_dataset(p) for p in task.data]
+    parent = []
+    if task.with_parent_data:
+        inc = incumbent_for(reg, task.site, task.from_ref)
+        if inc is not None:
+            root = Path(task.datasets_dir or ".")
+            parent = [load_dataset(root / ds) for ds in inc.metadata.dataset_ids]
+    return retrain(reg, task.site, data, params=cfg.vehicle_params(),
+                   track=load_track(task.track), settings=task.settings,
+                   from_ref=task.from_ref, parent_data=parent, margin_pct=task.margin_pct,
+                   laps=task.laps, accept_quality_warnings=task.accept_quality_warnings)
+
+
+def retrain_sites(tasks: Sequence[SiteRetrainTask], executor: Executor,
+                  on_done: Callable[[SiteOutcome], None] | None = None) -> list[SiteOutcome]:
+    """Retrain each site on ``executor``, in parallel; outcomes in the order of ``tasks``."""
+    names = [t.site for t in tasks]
+    if len(set(names)) != len(names):
+        raise ConfigError(f"a site is named twice: {', '.join(names)}")
+
+    def outcome(i: int, o: Outcome[Any]) -> SiteOutcome:
+        if o.value is not None:
+            return SiteOutcome(site=tasks[i].site, result=o.value)
+        f = o.failure
+        exc = f.error if f is not None and isinstance(f.error, Exception) else None
+        return SiteOutcome(site=tasks[i].site, error=f.reason if f else "no result",
+                           exception=exc)
+
+    def done(i: int, o: Outcome[Any]) -> None:
+        if on_done:
+            on_done(outcome(i, o))
+
+    outs = executor.map(retrain_site, list(tasks), on_done=done)
+    return [outcome(i, o) for i, o in enumerate(outs)]
+
+
+def data_by_site(sites: Sequence[str], data: Sequence[str]) -> dict[str, list[str]]:
+    """Assign dataset folders to sites: with one site, all of them; with several, by the site
+    each dataset was ingested with (its metadata). A dataset of none of ``sites``, or a site
+    without data, is a :class:`DatasetError`."""
+    if not sites:
+        raise ConfigError("give at least one --site")
+    if len(sites) == 1:
+        return {sites[0]: list(data)}
+    from adt.pipeline.dataset import load_dataset
+
+    out: dict[str, list[str]] = {s: [] for s in sites}
+    for path in data:
+        name = str(load_dataset(path).metadata.site.get("name", ""))
+        if name not in out:
+            raise DatasetError(f"{path}: ingested for site '{name}', which is none of the "
+                               f"--site given ({', '.join(sites)})")
+        out[name].append(path)
+    empty = [s for s, d in out.items() if not d]
+    if empty:
+        raise DatasetError(f"no --data for site(s) {', '.join(empty)} (datasets go to the "
+                           "site they were ingested with)")
+    return out
+
+
+def site_failure(outcomes: Sequence[SiteOutcome]) -> Exception | None:
+    """What to raise when sites failed (None when none did): one site's own exception; for
+    several, an :class:`AdtError` naming them (a bug's exception, not an AdtError, first)."""
+    bad = [o for o in outcomes if o.error is not None]
+    if not bad:
+        return None
+    bugs = [o.exception for o in bad
+            if o.exception is not None and not isinstance(o.exception, AdtError)]
+    if len(outcomes) == 1 or bugs:
+        return bugs[0] if bugs else bad[0].exception or AdtError(bad[0].error)
+    return AdtError(f"{len(bad)} of {len(outcomes)} sites failed; {bad[0].site}: "
+                    f"{bad[0].error}", details={"sites": [o.model_dump() for o in outcomes]})
