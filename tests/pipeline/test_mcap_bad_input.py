@@ -69,8 +69,11 @@ def test_corrupt_chunk_zstd(mcap_builder: Any, tmp_path: Path) -> None:
 
 
 def test_unknown_message_encoding(mcap_builder: Any) -> None:
-    p = mcap_builder("proto.mcap", encoding="protobuf")
-    with pytest.raises(InputFileError, match=r"unknown message encoding 'protobuf'"):
+    p = mcap_builder("proto.mcap", encoding="protobuf")  # protobuf, with a JSON schema
+    with pytest.raises(InputFileError, match=r"protobuf channel without a protobuf schema"):
+        read_mcap(p, SITE)
+    p = mcap_builder("flatbuffer.mcap", encoding="flatbuffer")
+    with pytest.raises(InputFileError, match=r"unknown message encoding 'flatbuffer'"):
         read_mcap(p, SITE)
 
 
@@ -109,8 +112,9 @@ def test_required_field_missing(mcap_builder: Any) -> None:
         for _, fields in ch["/imu/yaw_rate"]:
             fields["rate"] = fields.pop("yaw_rate")
 
-    p = mcap_builder("renamed.mcap", edit=edit)
-    with pytest.raises(SignalMissingError, match=r"'/imu/yaw_rate\.yaw_rate' .*'yaw_rate'"):
+    p = mcap_builder("renamed.mcap", edit=edit)  # the path matches nothing: topic, path, fields
+    with pytest.raises(InputFileError, match=r"topic '/imu/yaw_rate'.*field 'yaw_rate' matches "
+                       r"nothing.*the message has: timestamp, rate"):
         read_mcap(p, SITE)
 
 

@@ -33,6 +33,7 @@ from adt.pipeline.estimate import ESTIMATES, TRUTH_COLUMNS, estimate
 from adt.pipeline.mcap_reader import read_mcap
 from adt.pipeline.plausibility import check_recording, failures
 from adt.pipeline.quality import FileQuality, QualityReport, Rejection
+from adt.pipeline.rosbag2 import bag_sha256, is_rosbag2, read_rosbag2
 from adt.pipeline.signals import SourceSignals
 from adt.pipeline.site import SiteConfig
 from adt.vehicle.params import KinematicParams
@@ -68,10 +69,23 @@ class FileResult:
 
 
 def read_source(path: str, site: SiteConfig, dbc: str | None) -> SourceSignals:
-    """Read one file with the adapter its suffix names."""
+    """Read one input with the adapter it needs: a folder as a rosbag2 bag, a CAN log by its
+    suffix, anything else as MCAP (``dbc`` decodes CAN logs and CAN frames inside bags)."""
+    if is_rosbag2(path):
+        return read_rosbag2(path, site, dbc)
     if is_can_log(path):
         return read_can_source(path, site, dbc)
-    return read_mcap(path, site)
+    return read_mcap(path, site, dbc)
+
+
+def input_identity(path: str, sha256: str | None = None) -> tuple[str, int, str]:
+    """(sha256, size [bytes], kind) of an input: a rosbag2 folder is hashed over its
+    metadata.yaml and split files. Raises OSError, or InputFileError for a bad bag folder."""
+    p = Path(path)
+    if is_rosbag2(p):
+        digest, size = bag_sha256(p)
+        return sha256 or digest, size, "rosbag2"
+    return sha256 or file_sha256(p), p.stat().st_size, "can" if is_can_log(path) else "mcap"
 
 
 def ingest_file(task: FileTask) -> FileResult:
@@ -79,10 +93,12 @@ def ingest_file(task: FileTask) -> FileResult:
     path = task.path
     try:
         p = Path(path)
-        source = SourceFile(path=path, name=p.name, sha256=task.sha256 or file_sha256(p),
-                            size=p.stat().st_size, kind="can" if is_can_log(path) else "mcap")
+        digest, size, kind = input_identity(path, task.sha256)
+        source = SourceFile(path=path, name=p.name, sha256=digest, size=size, kind=kind)
     except OSError as exc:
         return FileResult(path, None, None, None, f"{path}: cannot open: {exc.strerror or exc}")
+    except AdtError as exc:  # a folder that is no readable rosbag2 bag
+        return FileResult(path, None, None, None, str(exc))
     try:
         src = read_source(path, task.site, task.dbc)
         cols, rep = estimate(src, task.site, task.params)

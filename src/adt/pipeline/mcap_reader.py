@@ -3,7 +3,13 @@
 Reads sequentially with mcap's non-seeking reader (:mod:`adt.pipeline.mcap_stream`; chunks
 emitted whole and parsed here, so only wanted channels are decoded), so a truncated file
 yields what it holds up to the cut plus a warning. JSON channels are decoded a chunk at a
-time with one ``json.loads``; ROS 2 CDR channels through mcap-ros2-support's decoder factory.
+time with one ``json.loads``; ROS 2 CDR channels through mcap-ros2-support's decoder factory,
+protobuf channels through mcap-protobuf-support's. Fields are site paths
+(:mod:`adt.pipeline.fieldpath`: indices, ``[name=...]`` lookups, quaternion yaw); a message
+with a ``header.stamp`` is timed by it unless the site says ``time = "log"``. CAN frames in
+the file (``can_msgs/msg/Frame`` channels, or the site's ``can_topics``) are decoded with the
+DBC by the same vectorised decoder as a CAN log. A rosbag2 folder's split files are read in
+order into one :class:`_Collector` (:func:`read_mcap_files`).
 JSON is bounded before Python parses it (:data:`JSON_MAX_DEPTH`, :data:`JSON_MAX_DIGITS`): a
 message past the bounds is malformed (counted, warned about), never a RecursionError.
 """
@@ -26,7 +32,7 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from numpy.typing import NDArray
 
-from adt.errors import InputFileError, SignalMissingError
+from adt.errors import ConfigError, InputFileError, SignalMissingError
 from adt.pipeline._mcap_kernel import (
     JSON_OK,
     JSON_TOO_DEEP,
@@ -34,6 +40,15 @@ from adt.pipeline._mcap_kernel import (
     join_json,
     json_bounds,
     walk_records,
+)
+from adt.pipeline.fieldpath import (
+    Attr,
+    Step,
+    extract,
+    field_names,
+    parse_path,
+    resolve,
+    stamp_ns,
 )
 from adt.pipeline.mcap_stream import mcap_records
 from adt.pipeline.signals import ReadCounts, Series, SourceSignals, to_si
@@ -65,16 +80,31 @@ _MAGIC = b"\x89MCAP0\r\n"
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x03, 0x04, 0x05
 _TRUTH_FIELDS = ("x1", "y1", "psi1", "phi", "omega", "vx", "vy", "alpha", "yaw_rate")
 RECORDING_METADATA = "adt.recording"
+#: Schemas whose messages are CAN frames (ros2_socketcan records can_msgs/msg/Frame).
+CAN_FRAME_SCHEMAS = frozenset({"can_msgs/msg/Frame", "can_msgs/Frame"})
+STAMP_JUMP_S = 1.0
+"""A header stamp this much later than the one before (and 10 periods) is a jump [s]."""
 
 
 @dataclass
 class _Wanted:
-    """Fields wanted from one topic and the samples collected so far."""
+    """Fields wanted from one topic and the samples collected so far (log times, header
+    stamps [ns, -1 where none], values per field, and what the paths met)."""
 
     fields: list[str]
     times: list[NDArray[np.int64]] = field(default_factory=list)
+    stamps: list[NDArray[np.int64]] = field(default_factory=list)
     values: dict[str, list[FloatArray]] = field(default_factory=dict)
     seen: bool = False
+    steps: dict[str, tuple[Step, ...]] = field(default_factory=dict)
+    misses: dict[str, int] = field(default_factory=dict)
+    first_miss: dict[str, str] = field(default_factory=dict)
+    quaternion: set[str] = field(default_factory=set)
+    first_fields: list[str] | None = None
+    can: bool = False
+
+
+_CAN_COLUMNS = ("id", "is_extended", "is_rtr", "is_error", "dlc")
 
 
 @dataclass
@@ -112,43 +142,48 @@ def _json_batch(payloads: list[bytes]) -> list[Any]:
     return out
 
 
-def _get(msg: Any, path: str) -> Any:
-    for part in path.split("."):
-        msg = msg[part] if isinstance(msg, dict) else getattr(msg, part)
-    return msg
-
-
-def _extract(msgs: list[Any], name: str) -> FloatArray:
-    """Field ``name`` of every message as float64 (NaN where absent or not a number)."""
-    if "." not in name and msgs and isinstance(msgs[0], dict):
-        try:
-            out = np.array([m[name] for m in msgs], dtype=np.float64)
-            if out.shape == (len(msgs),):  # not lists of numbers
-                return out
-        except (KeyError, TypeError, ValueError, OverflowError):
-            pass  # some message lacks the field or holds no number: one by one below
-    out = np.empty(len(msgs))
-    for k, m in enumerate(msgs):
-        try:
-            out[k] = float(_get(m, name))
-        except (KeyError, AttributeError, TypeError, ValueError, OverflowError):
-            out[k] = np.nan  # absent or not a number: _check_values refuses it if wanted
-    return out
+def _fast_dict_field(msgs: list[Any], steps: tuple[Step, ...]) -> FloatArray | None:
+    """A plain top-level number of JSON dicts in one numpy call, or None (path walk)."""
+    if len(steps) != 1 or not isinstance(steps[0], Attr) or not msgs:
+        return None
+    if not isinstance(msgs[0], dict):
+        return None
+    name = steps[0].name
+    try:
+        out = np.array([m[name] for m in msgs], dtype=np.float64)
+    except (KeyError, TypeError, ValueError, OverflowError):
+        return None  # some message lacks the field or holds no number: one by one
+    return out if out.shape == (len(msgs),) else None
 
 
 class _Collector:
     """Decodes wanted channels as records arrive."""
 
-    def __init__(self, path: str, topics: dict[str, list[str]]) -> None:
+    def __init__(self, path: str, topics: dict[str, list[str]],
+                 can_topics: tuple[str, ...] = (), want_can: bool = False) -> None:
         self.path = path
-        self.topics = {t: _Wanted(fields=f) for t, f in topics.items()}
+        self.topics = {t: _Wanted(fields=f, steps={n: parse_path(n) for n in f})
+                       for t, f in topics.items()}
+        self.can_topics = set(can_topics)
+        self.want_can = want_can
+        self.can_wanted: dict[str, _Wanted] = {}
+        self.can_parts: dict[str, list[Any]] = {k: [] for k in (*_CAN_COLUMNS, "data", "t")}
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, _Channel] = {}
         self.counts = ReadCounts()
         self.metadata: dict[str, str] | None = None
         self.record = 0  # index of the current top-level record
         self._ros2: Any = None
-        self._missing_field: dict[tuple[str, str], int] = {}
+        self._protobuf: Any = None
+        self.stamp_checked: set[str] = set()
+
+    def next_file(self, path: str) -> None:
+        """The next split file of one recording: its own schema and channel ids."""
+        self.path = path
+        self.schemas.clear()
+        self.channels.clear()
+        self.record = 0
+        self._ros2 = self._protobuf = None  # their decoders are cached by schema id
 
     # -- records ------------------------------------------------------------------------
     def schema(self, s: Schema) -> None:
@@ -158,6 +193,11 @@ class _Collector:
         if c.id in self.channels:
             return
         wanted = self.topics.get(c.topic)
+        schema = self.schemas.get(c.schema_id)
+        if wanted is None and self.want_can and (
+                c.topic in self.can_topics
+                or (schema is not None and schema.name in CAN_FRAME_SCHEMAS)):
+            wanted = self.can_wanted.setdefault(c.topic, _Wanted(fields=[], can=True))
         decode = None
         if wanted is not None:
             decode = self._decoder(c)
@@ -187,10 +227,39 @@ class _Collector:
                     "CDR channel without a ros2msg schema",
                 )
             return lambda payloads: [fn(p) for p in payloads]
+        if enc == "protobuf":
+            return self._protobuf_decoder(c)
         raise InputFileError(
             self.path, f"record {self.record}, channel '{c.topic}'",
-            f"unknown message encoding '{enc}' (known: json, cdr)",
+            f"unknown message encoding '{enc}' (known: json, cdr, protobuf)",
         )
+
+    def _protobuf_decoder(self, c: Channel) -> Callable[[list[bytes]], list[Any]]:
+        schema = self.schemas.get(c.schema_id)
+        where = f"record {self.record}, channel '{c.topic}'"
+        if schema is None or schema.encoding != "protobuf":
+            raise InputFileError(self.path, where, "protobuf channel without a protobuf schema")
+        if self._protobuf is None:
+            from mcap_protobuf.decoder import DecoderFactory as ProtobufDecoders
+
+            self._protobuf = ProtobufDecoders()
+        try:
+            fn = self._protobuf.decoder_for("protobuf", schema)
+        except Exception as exc:  # descriptor parsing raises DecodeError, TypeError, ...
+            why = str(exc).splitlines()[0][:160] if str(exc) else type(exc).__name__
+            raise InputFileError(self.path, where,
+                                 f"cannot build a protobuf decoder: {why}") from exc
+        if fn is None:
+            raise InputFileError(self.path, where, "protobuf channel without a protobuf schema")
+        from google.protobuf.message import DecodeError
+
+        def decode(payloads: list[bytes]) -> list[Any]:
+            try:
+                return [fn(p) for p in payloads]
+            except DecodeError as exc:
+                raise ValueError(f"protobuf: {exc}") from None
+
+        return decode
 
     def messages(self, cid: int, times: list[int], payloads: list[bytes]) -> None:
         """A batch of messages of one channel (in file order)."""
@@ -307,9 +376,69 @@ class _Collector:
     def _store(self, ch: _Channel, times: NDArray[np.int64], msgs: list[Any]) -> None:
         w = ch.wanted
         assert w is not None
+        if w.first_fields is None and msgs:
+            w.first_fields = field_names(msgs[0])
+        if isinstance(msgs[0], dict) and "header" not in msgs[0]:
+            stamps = np.full(len(msgs), -1, dtype=np.int64)
+        else:
+            stamps = np.array([-1 if (st := stamp_ns(m)) is None else st for m in msgs],
+                              dtype=np.int64)
+        if w.can:
+            self._store_can(ch.topic, times, stamps, msgs)
+            return
         w.times.append(times)
+        w.stamps.append(stamps)
         for name in w.fields:
-            w.values.setdefault(name, []).append(_extract(msgs, name))
+            steps = w.steps[name]
+            fast = _fast_dict_field(msgs, steps)
+            if fast is None:
+                got = extract(msgs, steps)
+                fast = got.values
+                if got.misses:
+                    w.misses[name] = w.misses.get(name, 0) + got.misses
+                    if got.first_miss is not None:
+                        w.first_miss.setdefault(name, got.first_miss)
+                if got.quaternion:
+                    w.quaternion.add(name)
+            w.values.setdefault(name, []).append(fast)
+
+    def _store_can(self, topic: str, times: NDArray[np.int64], stamps: NDArray[np.int64],
+                   msgs: list[Any]) -> None:
+        """CAN frame messages as rows of :class:`~adt.pipeline.can.CanFrames` columns."""
+        n = len(msgs)
+        cols = {k: np.zeros(n, dtype=np.int64) for k in _CAN_COLUMNS}
+        data = np.zeros((n, 64), dtype=np.uint8)
+        keep = np.ones(n, dtype=bool)
+        for k, m in enumerate(msgs):
+            try:
+                fid = int(resolve(m, (Attr("id"),)))
+                raw = resolve(m, (Attr("data"),))
+                payload = bytes(raw) if not isinstance(raw, str) else raw.encode("latin-1")
+                flags = [_opt_int(m, name) for name in _CAN_COLUMNS[1:4]]
+                dlc = _opt_int(m, "dlc", _opt_int(m, "len", len(payload)))
+            except Exception:  # a frame message that is not one (bad id, data of no bytes)
+                keep[k] = False
+                continue
+            if not (0 <= fid <= 0x1FFFFFFF and len(payload) <= 64 and 0 <= dlc <= 64):
+                keep[k] = False
+                continue
+            cols["id"][k] = fid
+            for name, val in zip(_CAN_COLUMNS[1:4], flags, strict=True):
+                cols[name][k] = val
+            cols["dlc"][k] = dlc
+            data[k, :len(payload)] = np.frombuffer(payload, dtype=np.uint8)
+            # a 29-bit id without the flag (Foxglove-style frames carry none) is extended
+            if fid > 0x7FF:
+                cols["is_extended"][k] = 1
+        bad = int((~keep).sum())
+        if bad:
+            self.counts.malformed += bad
+            self._warn(f"{bad} message(s) on '{topic}' are no CAN frame (id, data); skipped")
+        t = np.where(stamps >= 0, stamps, times)[keep]
+        for name in _CAN_COLUMNS:
+            self.can_parts[name].append(cols[name][keep])
+        self.can_parts["data"].append(data[keep])
+        self.can_parts["t"].append(t)
 
     def unwanted(self, cid: int, n: int) -> None:
         """``n`` messages of a channel nobody asked for (or not declared yet)."""
@@ -328,6 +457,14 @@ class _Collector:
         t = np.concatenate(w.times)
         v = np.concatenate(w.values[name])
         return t, v
+
+
+def _opt_int(msg: Any, name: str, default: int = 0) -> int:
+    """An optional integer or boolean field of a frame message (``default`` when absent)."""
+    try:
+        return int(resolve(msg, (Attr(name),)))
+    except LookupError:
+        return default
 
 
 def _chunk_data(path: str, record: int, c: Chunk) -> bytes:
@@ -367,30 +504,42 @@ def _topics_for(site: SiteConfig) -> dict[str, list[str]]:
     return topics
 
 
-def read_mcap(path: str | Path, site: SiteConfig) -> SourceSignals:
-    """Read the site's MCAP quantities from ``path``.
+def read_mcap(path: str | Path, site: SiteConfig, dbc: str | Path | None = None
+              ) -> SourceSignals:
+    """Read the site's MCAP quantities from ``path`` (``dbc`` decodes CAN frames in it).
 
     Returns per-quantity :class:`Series` (t [s since epoch], SI values), the truth when the
     file has ``/truth/state``, and the ``adt.recording`` origin and lever arm when present.
     Raises :class:`InputFileError` for a file that cannot be used and
     :class:`SignalMissingError` for a configured field the file lacks.
     """
-    p = str(path)
-    try:
-        size = Path(path).stat().st_size
-        fh = open(path, "rb")  # noqa: SIM115 - closed below
-    except OSError as exc:
-        raise InputFileError(p, "", f"cannot open: {exc.strerror or exc}") from exc
-    with fh:
-        if size == 0:
-            raise InputFileError(p, "byte 0", "empty file")
-        head = fh.read(len(_MAGIC))
-        if head != _MAGIC:
-            raise InputFileError(p, "byte 0", "not an MCAP file (bad magic)")
-        fh.seek(0)
-        col = _Collector(p, _topics_for(site))
-        _pump(col, fh, p)
-    return _assemble(col, site)
+    return read_mcap_files([Path(path)], site, dbc, str(path))
+
+
+def read_mcap_files(paths: list[Path], site: SiteConfig, dbc: str | Path | None,
+                    name: str) -> SourceSignals:
+    """Read MCAP files in order as one recording named ``name`` (a rosbag2 folder's split
+    files); see :func:`read_mcap`."""
+    want_can = any(sm.can is not None for sm in site.signals.values())
+    col = _Collector(str(paths[0]), _topics_for(site), site.can_topics, want_can)
+    for path in paths:
+        p = str(path)
+        col.next_file(p)
+        try:
+            size = Path(path).stat().st_size
+            fh = open(path, "rb")  # noqa: SIM115 - closed below
+        except OSError as exc:
+            raise InputFileError(p, "", f"cannot open: {exc.strerror or exc}") from exc
+        with fh:
+            if size == 0:
+                raise InputFileError(p, "byte 0", "empty file")
+            head = fh.read(len(_MAGIC))
+            if head != _MAGIC:
+                raise InputFileError(p, "byte 0", "not an MCAP file (bad magic)")
+            fh.seek(0)
+            _pump(col, fh, p)
+    col.path = name
+    return _assemble(col, site, dbc)
 
 
 def _pump(col: _Collector, fh: Any, p: str) -> None:
@@ -431,25 +580,120 @@ def _check_values(p: str, source: str, t_ns: NDArray[np.int64], v: FloatArray) -
                              f"time goes backwards by {(t_ns[k - 1] - t_ns[k]) / 1e9:.6f} s")
 
 
-def _assemble(col: _Collector, site: SiteConfig) -> SourceSignals:
+def _field_series(col: _Collector, quantity: str, f: Any) -> Series:
+    """One mapped field as a :class:`Series`: path misses, quaternions and time checked."""
+    p = col.path
+    w = col.topics[f.topic]
+    name = f.field
+    t_log = np.concatenate(w.times)
+    v = np.concatenate(w.values[name])
+    n = v.size
+    misses = w.misses.get(name, 0)
+    if misses and (misses == n or np.isnan(v[: min(n, 10)]).all()):
+        why = w.first_miss.get(name, "")
+        have = ", ".join(w.first_fields or []) or "none"
+        raise InputFileError(p, f"topic '{f.topic}'",
+                             f"field '{name}' matches nothing ({why}); the message has: {have}")
+    if name in w.quaternion:
+        if quantity != "heading":
+            raise InputFileError(p, f"topic '{f.topic}'", f"field '{name}' is a quaternion; "
+                                 f"only heading can be mapped to one, not {quantity}")
+        if f.unit != "rad" or f.convention != "enu":
+            raise InputFileError(p, f"topic '{f.topic}'", f"field '{name}' is a quaternion "
+                                 "(its yaw is ENU, rad): set unit = \"rad\", convention = "
+                                 "\"enu\"")
+    if np.isnan(v).all():
+        raise SignalMissingError(p, f.source, quantity)
+    stamps = np.concatenate(w.stamps)
+    has = bool(stamps.size) and bool((stamps >= 0).all())
+    if f.time == "header" and not has:
+        k = int(np.argmax(stamps < 0)) if stamps.size else 0
+        raise InputFileError(p, f"'{f.topic}' message {k}",
+                             "time = \"header\" but the message has no header.stamp")
+    if f.time != "log" and has:
+        t_ns = _stamped(col, f.topic, stamps)
+        order = np.argsort(t_ns, kind="stable")
+        t_ns, v = t_ns[order], v[order]
+    else:
+        t_ns = t_log
+    _check_values(p, f.source, t_ns, v)
+    return Series(t_ns / 1e9, to_si(quantity, v, f.unit, f.convention))
+
+
+def _stamped(col: _Collector, topic: str, stamps: NDArray[np.int64]) -> NDArray[np.int64]:
+    """Header stamps [ns] of a topic; their backward steps and jumps become warnings."""
+    if topic in col.stamp_checked:
+        return stamps
+    col.stamp_checked.add(topic)
+    d = np.diff(stamps)
+    back = np.flatnonzero(d < 0)
+    if back.size:
+        col._warn(f"'{topic}' header.stamp runs backwards {back.size} time(s) (first at "
+                  f"message {int(back[0]) + 1}, by {-d[back[0]] / 1e9:.6f} s); sorted by stamp")
+    if d.size > 1:
+        period = float(np.median(d[d > 0])) if (d > 0).any() else 0.0
+        limit = max(STAMP_JUMP_S * 1e9, 10.0 * period)
+        jumps = np.flatnonzero(d > limit)
+        if jumps.size:
+            col._warn(f"'{topic}' header.stamp jumps {jumps.size} time(s) (largest "
+                      f"{d[jumps].max() / 1e9:.3f} s, first at message {int(jumps[0]) + 1})")
+    return stamps
+
+
+def _can_series(col: _Collector, site: SiteConfig, dbc: str | Path | None,
+                wanted: dict[str, str]) -> dict[str, Series]:
+    """The bag's CAN frames decoded with the DBC (the CAN logs' vectorised decoder)."""
+    from adt.pipeline.can.api import decode_frames_checked
+    from adt.pipeline.can.frames import frames_from_columns
+
+    parts = col.can_parts
+    t_ns = np.concatenate(parts["t"])
+    order = np.argsort(t_ns, kind="stable")
+    n = int(t_ns.size)
+    data = np.concatenate(parts["data"])[order]
+    dlc = np.concatenate(parts["dlc"])[order]
+    frames = frames_from_columns({
+        "timestamp": t_ns[order] / 1e9,
+        "arbitration_id": np.concatenate(parts["id"])[order],
+        "is_extended": np.concatenate(parts["is_extended"])[order].astype(bool),
+        "is_remote": np.concatenate(parts["is_rtr"])[order].astype(bool),
+        "is_error": np.concatenate(parts["is_error"])[order].astype(bool),
+        "dlc": dlc, "length": np.minimum(dlc, 64), "data": data,
+    }, n)
+    res = decode_frames_checked(frames, dbc, wanted, col.path)
+    out: dict[str, Series] = {}
+    for quantity, series in res.signals.items():
+        sm = site.signals[quantity]
+        assert sm.can is not None
+        out[quantity] = Series(np.asarray(series.t, dtype=np.float64),
+                               to_si(quantity, np.asarray(series.values, dtype=np.float64),
+                                     sm.can.unit, sm.can.convention))
+    return out
+
+
+def _assemble(col: _Collector, site: SiteConfig, dbc: str | Path | None = None
+              ) -> SourceSignals:
     p = col.path
     if col.counts.read == 0 and not col.channels:
         raise InputFileError(p, "", "no channels or messages (empty or cut before any data)")
     signals: dict[str, Series] = {}
+    from_can: dict[str, str] = {}
+    has_can = any(parts for parts in col.can_parts["t"])
     for quantity, sm in site.signals.items():
         f = sm.mcap
-        if f is None:
-            continue
-        got = col.series(f.topic, f.field)
-        if got is None:
-            if sm.required:
-                raise SignalMissingError(p, f.source, quantity)
-            continue
-        t_ns, v = got
-        if np.isnan(v).all():
-            raise SignalMissingError(p, f.source, quantity)
-        _check_values(p, f.source, t_ns, v)
-        signals[quantity] = Series(t_ns / 1e9, to_si(quantity, v, f.unit, f.convention))
+        w = col.topics.get(f.topic) if f is not None else None
+        if f is not None and w is not None and w.seen and w.times:
+            signals[quantity] = _field_series(col, quantity, f)
+        elif sm.can is not None and has_can:
+            from_can[quantity] = sm.can.source
+        elif sm.required:
+            source = f.source if f is not None else sm.can.source if sm.can else quantity
+            raise SignalMissingError(p, source, quantity)
+    if from_can:
+        try:
+            signals.update(_can_series(col, site, dbc, from_can))
+        except ConfigError as exc:  # a site's CAN name the DBC lacks: this file's problem
+            raise InputFileError(p, "CAN frames", str(exc)) from exc
     truth = None
     if site.truth is not None:
         tt = col.series(site.truth.topic, "x1")

@@ -12,7 +12,14 @@ from importlib import resources
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from adt.errors import ConfigError
 from adt.estimation.settings import EkfSettings
@@ -20,6 +27,7 @@ from adt.vehicle.params import GroundParams, VehicleParams
 
 Unit = Literal["deg", "rad", "km/h", "m/s", "deg/s", "rad/s"]
 HeadingConvention = Literal["enu", "compass"]
+TimeSource = Literal["auto", "header", "log"]
 
 #: The quantities a site maps, in the order the EKF thinks of them.
 QUANTITIES = (
@@ -59,16 +67,32 @@ _FROZEN = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)  # a site
 
 
 class McapField(BaseModel):
-    """A field of an MCAP topic (dotted path into the decoded message)."""
+    """A field of an MCAP topic: a path into the decoded message (:mod:`adt.pipeline.fieldpath`:
+    ``a.b``, ``position[0]``, ``position[name=joint]``; a quaternion gives its yaw [rad])."""
 
     model_config = _FROZEN
 
     topic: str = Field(min_length=1, description="MCAP channel topic")
-    field: str = Field(min_length=1, description="field of the message (dots for nesting)")
+    field: str = Field(min_length=1, max_length=500,
+                       description="path into the message: dots, [N], [name=VALUE]")
     unit: Unit = Field(description="unit of the field's values")
     convention: HeadingConvention = Field(
         "enu", description="heading only: 'enu' (CCW from east) or 'compass' (CW from north)"
     )
+    time: TimeSource = Field(
+        "auto", description="'header': header.stamp, 'log': the log time, 'auto': the stamp "
+        "where the messages have one")
+
+    @field_validator("field")
+    @classmethod
+    def _path(cls, v: str) -> str:
+        from adt.pipeline.fieldpath import parse_path
+
+        try:
+            parse_path(v)
+        except ConfigError as exc:
+            raise ValueError(str(exc)) from None
+        return v
 
     @property
     def source(self) -> str:
@@ -175,6 +199,10 @@ class SiteConfig(BaseModel):
     description: str = ""
     extends: str | None = Field(None, description="site whose settings this one starts from")
     dbc: str | None = Field(None, description="DBC file for CAN logs (default: the shipped one)")
+    can_topics: tuple[str, ...] = Field(
+        (), max_length=64,
+        description="MCAP topics of CAN frames (id, data[, dlc, is_extended]) besides the "
+        "can_msgs/msg/Frame channels, which are found by their schema")
     signals: dict[str, SignalMap] = Field(description="quantity -> where it comes from")
     truth: TruthMap | None = TruthMap()
     gnss: GnssSettings = GnssSettings()

@@ -16,6 +16,7 @@ from adt.pipeline.can.decode import (
     SignalSeries,
     _requests,
 )
+from adt.pipeline.can.frames import CanFrames
 from adt.pipeline.can.pgn import pgn_of
 from adt.pipeline.can.readers import iter_can_file
 
@@ -51,6 +52,26 @@ def decode_can_log_report(
     if warnings:
         result = CanDecodeResult(
             result.signals, result.quality.model_copy(update={"warnings": warnings}))
+    return checked_result(result, db, signals, str(path))
+
+
+def decode_frames_checked(
+    frames: CanFrames, dbc: Database | str | Path | None, signals: SignalRequest, path: str
+) -> CanDecodeResult:
+    """Decode ``signals`` from ``frames`` (CAN frames read from ``path``, e.g. a ROS 2 bag's
+    can_msgs channels) with the vectorised decoder; every signal is required, as in
+    :func:`decode_can_log_report`."""
+    db = load_dbc(dbc)
+    decoder = SignalDecoder(db, signals)
+    decoder.feed(frames)
+    return checked_result(decoder.result(), db, signals, path)
+
+
+def checked_result(
+    result: CanDecodeResult, db: Database, signals: SignalRequest, path: str
+) -> CanDecodeResult:
+    """``result`` unchanged, or :class:`SignalMissingError` for a signal with no frame and
+    :class:`InputFileError` for NaN or infinite decoded values (naming the frame)."""
     requests = _requests(signals)
     for key, series in result.signals.items():
         if len(series) == 0:
@@ -60,11 +81,11 @@ def decode_can_log_report(
                 if key != requests[key]
                 else f"{series.message} PGN 0x{pgn_of(msg.frame_id):05X}"
             )
-            raise SignalMissingError(str(path), f"{series.message}.{series.signal}", source)
+            raise SignalMissingError(path, f"{series.message}.{series.signal}", source)
     for key, first in result.quality.first_non_finite_frame.items():
         count = result.quality.non_finite[key]
         raise InputFileError(
-            str(path), f"frame {first}", f"signal {key} decodes to NaN/inf ({count} values)"
+            path, f"frame {first}", f"signal {key} decodes to NaN/inf ({count} values)"
         )
     return result
 

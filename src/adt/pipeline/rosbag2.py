@@ -1,0 +1,138 @@
+"""rosbag2 folders: ``metadata.yaml`` and its split files, read as one recording.
+
+MCAP storage is read by :mod:`adt.pipeline.mcap_reader` (all split files, in the order the
+metadata lists them). The older SQLite storage (``.db3``) is refused with a line that says how
+to convert it: its messages carry no schema, so reading them needs every message definition
+the truck used, which an MCAP bag holds itself.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from adt.errors import InputFileError
+from adt.pipeline.signals import SourceSignals
+from adt.pipeline.site import SiteConfig
+
+METADATA = "metadata.yaml"
+MAX_METADATA_BYTES = 4 << 20
+"""Largest ``metadata.yaml`` read [bytes]."""
+MAX_SPLIT_FILES = 10_000
+"""Most split files one bag may list."""
+
+
+class BagInfo(BaseModel):
+    """What adt needs of ``rosbag2_bagfile_information`` (other keys are kept, unread)."""
+
+    model_config = ConfigDict(extra="allow", frozen=True)
+
+    version: int = Field(ge=1, le=100)
+    storage_identifier: str = Field(min_length=1, max_length=64)
+    relative_file_paths: list[str] = Field(min_length=1, max_length=MAX_SPLIT_FILES)
+    compression_format: str = ""
+    compression_mode: str = ""
+
+
+def is_rosbag2(path: str | Path) -> bool:
+    """Whether ``path`` is a folder (a rosbag2 bag is one)."""
+    return Path(path).is_dir()
+
+
+def bag_info(path: str | Path) -> BagInfo:
+    """The parsed ``metadata.yaml`` of the bag folder ``path``; :class:`InputFileError` naming
+    the file and key for a folder that is not a bag."""
+    root = Path(path)
+    meta = root / METADATA
+    if not meta.is_file():
+        raise InputFileError(str(root), "", f"a folder but not a rosbag2 bag (no {METADATA})")
+    try:
+        raw = meta.read_bytes()
+    except OSError as exc:
+        raise InputFileError(str(meta), "", f"cannot read: {exc.strerror or exc}") from exc
+    if len(raw) > MAX_METADATA_BYTES:
+        raise InputFileError(str(meta), "", f"larger than {MAX_METADATA_BYTES} bytes")
+    try:
+        doc: Any = yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f"line {mark.line + 1}" if mark is not None else ""
+        why = str(getattr(exc, "problem", None) or type(exc).__name__)
+        raise InputFileError(str(meta), where, f"not valid YAML: {why}") from None
+    except (ValueError, RecursionError, MemoryError) as exc:  # deep nesting, huge numbers
+        raise InputFileError(str(meta), "", f"not valid YAML ({type(exc).__name__})") from None
+    info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
+    if not isinstance(info, dict):
+        raise InputFileError(str(meta), "", "no 'rosbag2_bagfile_information' mapping")
+    try:
+        return BagInfo.model_validate(info)
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        key = ".".join(str(x) for x in first["loc"])
+        raise InputFileError(str(meta), f"rosbag2_bagfile_information.{key}",
+                             first["msg"]) from None
+    except RecursionError:
+        raise InputFileError(str(meta), "", "nested too deep") from None
+
+
+def split_files(path: str | Path, info: BagInfo | None = None) -> list[Path]:
+    """The bag's split files in order (each checked to lie inside the folder and exist)."""
+    root = Path(path)
+    info = info or bag_info(root)
+    meta = str(root / METADATA)
+    out: list[Path] = []
+    for k, rel in enumerate(info.relative_file_paths):
+        where = f"relative_file_paths[{k}]"
+        rp = Path(rel)
+        if rp.is_absolute() or ".." in rp.parts or not rel.strip():
+            raise InputFileError(meta, where, f"'{rel}' is not a file inside the bag folder")
+        f = root / rp
+        if not f.is_file():
+            raise InputFileError(meta, where, f"'{rel}' is listed but not in the folder")
+        out.append(f)
+    return out
+
+
+def bag_sha256(path: str | Path) -> tuple[str, int]:
+    """sha256 (hex) over the bag's ``metadata.yaml`` and split files (names and bytes), and
+    their total size [bytes]."""
+    root = Path(path)
+    files = [root / METADATA, *split_files(root)]
+    h = hashlib.sha256()
+    size = 0
+    for f in files:
+        h.update(f.name.encode() + b"\0")
+        with open(f, "rb") as fh:
+            while block := fh.read(1 << 20):
+                h.update(block)
+                size += len(block)
+    return h.hexdigest(), size
+
+
+def read_rosbag2(path: str | Path, site: SiteConfig, dbc: str | Path | None) -> SourceSignals:
+    """Read a rosbag2 folder as one recording (see :func:`adt.pipeline.mcap_reader.read_mcap`
+    for what comes back). MCAP storage only; a ``.db3`` (SQLite) bag is refused, naming the
+    conversion."""
+    from adt.pipeline.mcap_reader import read_mcap_files
+
+    root = Path(path)
+    info = bag_info(root)
+    meta = str(root / METADATA)
+    storage = info.storage_identifier
+    if storage == "sqlite3" or any(p.endswith(".db3") for p in info.relative_file_paths):
+        raise InputFileError(meta, "storage_identifier", "SQLite (.db3) bags are not read; "
+                             "convert it to MCAP storage: ros2 bag convert (or rosbags-convert)")
+    if storage != "mcap":
+        raise InputFileError(meta, "storage_identifier",
+                             f"storage '{storage}' is not read (known: mcap)")
+    if info.compression_mode and info.compression_mode.upper() not in ("", "NONE"):
+        raise InputFileError(meta, "compression_mode", f"'{info.compression_mode}'-compressed "
+                             "bags are not read; MCAP's own chunk compression is")
+    files = split_files(root, info)
+    src = read_mcap_files(files, site, dbc, str(root))
+    return SourceSignals(src.path, "rosbag2", src.signals, src.counts, src.truth, src.origin,
+                         src.lever_arm)
