@@ -15,8 +15,11 @@ import pytest
 ADT = [sys.executable, "-c", "from adt.cli.main import main; main()"]
 
 
-def adt(*args: str, home: Path, expect: int = 0) -> subprocess.CompletedProcess[str]:
+def adt(*args: str, home: Path, expect: int = 0, env_columns: int | None = None
+        ) -> subprocess.CompletedProcess[str]:
     env = {**os.environ, "ADT_HOME": str(home)}
+    if env_columns is not None:
+        env["COLUMNS"] = str(env_columns)
     env.pop("ADT_REGISTRY", None)
     proc = subprocess.run([*ADT, *args], capture_output=True, text=True, env=env, timeout=600)
     assert proc.returncode == expect, (args, proc.returncode, proc.stderr[-2000:])
@@ -47,7 +50,8 @@ def workspace(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
         assert ing["rows"] > 0 and ing["rejected"] == [] and Path(ing["dataset"]).is_dir()
         ids[name] = ing["id"]
     tr = adt_json("train", "--data", ids["haul"], "--max-points", "500", "--alias",
-                  "production", home=home)
+                  "production", "--description", "haul-road baseline", "--tag", "stage=ci",
+                  home=home)
     return {"home": home, "ids": ids, "train": tr}
 
 
@@ -67,6 +71,12 @@ def test_train_validate_models(workspace: dict[str, Any]) -> None:
     assert again["version"] == "v1"  # the same data and settings: the same version
     listed = adt_json("models", "list", home=home)
     assert listed["models"][0]["version"] == "v1"
+    meta = listed["models"][0]["metadata"]
+    assert meta["description"] == "haul-road baseline" and meta["tags"] == {"stage": "ci"}
+    table = adt("models", "list", home=home, env_columns=200).stdout
+    assert "lag 0.3 s" in table and "paper" in table and "haul-road baseline" in table
+    shown = adt("models", "show", "v1", home=home).stdout
+    assert "sideslip lag [s]" in shown and "0.3" in shown
     assert "production" in listed["models"][0]["aliases"]
 
 

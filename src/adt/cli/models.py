@@ -7,6 +7,7 @@ from typing import Annotated, Any
 
 import typer
 from rich.table import Table
+from rich.text import Text
 
 from adt.cli._common import Workspace, emit_json, report_verification, stdout
 from adt.registry import AliasMove, ModelVersion, Registry
@@ -61,9 +62,36 @@ def _move_json(move: AliasMove) -> dict[str, Any]:
     }
 
 
-def _metrics_text(version: ModelVersion, limit: int = 3) -> str:
-    items = list(version.metadata.validation_metrics.items())[:limit]
-    return ", ".join(f"{k}={v:.3g}" for k, v in items)
+def _num(value: Any, fmt: str) -> str:
+    return "-" if not isinstance(value, int | float) else format(value, fmt)
+
+
+def _settings(version: ModelVersion) -> dict[str, Any]:
+    """The GP settings the version was trained with (empty for foreign versions)."""
+    settings = version.metadata.extra.get("settings")
+    return settings if isinstance(settings, dict) else {}
+
+
+_LIST_COLUMNS = ("version", "aliases", "created (UTC)", "model", "site", "alpha MAE [deg]",
+                 "v_y err mean/max [%]", "description")
+
+
+_NO_WRAP = ("version", "aliases", "created (UTC)")
+
+
+def _list_row(version: ModelVersion, aliases: list[str]) -> list[str]:
+    meta, settings = version.metadata, _settings(version)
+    m = meta.validation_metrics
+    preset = meta.hyperparameters.get("preset", settings.get("hyperparameters", "-"))
+    lag = settings.get("sideslip_lag_s")
+    model = f"{meta.method} {preset} " + (
+        f"lag {lag:g} s" if isinstance(lag, int | float) else "lag -") + f" {meta.labels}"
+    return [
+        version.name, ", ".join(aliases), meta.created_at.strftime("%Y-%m-%d %H:%M"), model,
+        meta.site or "", _num(m.get("alpha_mae_deg"), ".4f"),
+        f"{_num(m.get('vy_err_mean_pct'), '.2f')} / {_num(m.get('vy_err_max_pct'), '.1f')}",
+        meta.description[:40] + ("…" if len(meta.description) > 40 else ""),
+    ]
 
 
 def _show_table(version: ModelVersion, aliases: list[str]) -> Table:
@@ -79,6 +107,10 @@ def _show_table(version: ModelVersion, aliases: list[str]) -> Table:
         ("site", meta.site or "-"),
         ("datasets", ", ".join(meta.dataset_ids) or "-"),
         ("parent", f"v{meta.parent_version}" if meta.parent_version else "-"),
+        ("hyperparameter preset", str(meta.hyperparameters.get("preset", "-"))),
+        ("sideslip lag [s]", _num(_settings(version).get("sideslip_lag_s"), "g")),
+        ("description", meta.description or "-"),
+        ("tags", ", ".join(f"{k}={v}" for k, v in meta.tags.items()) or "-"),
         ("adt", meta.package_version),
         ("git commit", meta.git_commit or "unknown"),
     ]
@@ -87,7 +119,7 @@ def _show_table(version: ModelVersion, aliases: list[str]) -> Table:
     for file_name, sha in version.files.items():
         rows.append((f"file: {file_name}", f"{version.sizes[file_name]} B, sha256 {sha[:16]}…"))
     for field, value in rows:
-        table.add_row(field, value)
+        table.add_row(Text(field), Text(value))  # "[s]" is a unit, not rich markup
     return table
 
 
@@ -120,17 +152,14 @@ def list_models(
         emit_json({"models": [_model_json(v, by_version.get(v.number, [])) for v in versions]})
         return
     table = Table(title=f"models in {reg.location}")
-    for column in ("version", "aliases", "created (UTC)", "method", "site", "metrics"):
-        table.add_column(column)
-    for v in versions:
-        table.add_row(
-            v.name,
-            ", ".join(by_version.get(v.number, [])),
-            v.metadata.created_at.strftime("%Y-%m-%d %H:%M"),
-            v.metadata.method,
-            v.metadata.site or "",
-            _metrics_text(v),
-        )
+    rows = [_list_row(v, by_version.get(v.number, [])) for v in versions]
+    # columns nobody filled in are left out, so the table fits a terminal
+    keep = [k for k, name in enumerate(_LIST_COLUMNS)
+            if name not in ("site", "description", "aliases") or any(r[k] for r in rows)]
+    for k in keep:
+        table.add_column(Text(_LIST_COLUMNS[k]), no_wrap=_LIST_COLUMNS[k] in _NO_WRAP)
+    for row in rows:
+        table.add_row(*(Text(row[k]) for k in keep))
     if not quiet:
         stdout.print(table)
 

@@ -42,6 +42,9 @@ def train(
     ] = None,
     alias: Annotated[str | None, typer.Option(help="point this alias at the new version")] = None,
     site: Annotated[str | None, typer.Option(help="site the model is for")] = None,
+    description: Annotated[str, typer.Option(help="what the model is for")] = "",
+    tag: Annotated[list[str] | None, typer.Option(
+        "--tag", help="a label NAME=VALUE for the model (repeat)")] = None,
     accept_quality_warnings: Annotated[bool, typer.Option(
         "--accept-quality-warnings",
         help="train on datasets whose quality checks failed (recorded in the model)")] = False,
@@ -70,7 +73,8 @@ def train(
     with status, _removed_on_failure(plots):
         version, result = train_and_register(reg, datasets, settings, validate_on=held_out,
                                              plot_dir=plots, alias=alias, site=site,
-                                             accept_quality_warnings=accept_quality_warnings)
+                                             accept_quality_warnings=accept_quality_warnings,
+                                             description=description, tags=_tags(tag or []))
     metrics = result.test_metrics.headline()
     if json_out:
         emit_json({"version": version.name, "alias": alias, "metrics": metrics,
@@ -80,6 +84,19 @@ def train(
         return
     if not quiet:
         print_metrics(f"{version.name} registered in {ws.registry}", metrics)
+
+
+def _tags(values: list[str]) -> dict[str, str]:
+    """``NAME=VALUE`` options as a dict; anything else is a usage error."""
+    from adt.errors import ConfigError
+
+    out = {}
+    for value in values:
+        name, sep, text = value.partition("=")
+        if not sep or not name.strip():
+            raise ConfigError(f"--tag {value!r}: write NAME=VALUE")
+        out[name.strip()] = text.strip()
+    return out
 
 
 @contextmanager

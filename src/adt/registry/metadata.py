@@ -68,6 +68,8 @@ class ModelMetadata(BaseModel):
     package_version : the adt version that made it.
     git_commit : the adt source commit, when known.
     parent_version : the version it retrains, if any.
+    description : what the model is for, in the words of whoever trained it.
+    tags : short labels (``site-survey=2026-11``, ``candidate``), name -> value.
     extra : free-form JSON (for example a retrain comparison).
     """
 
@@ -83,6 +85,8 @@ class ModelMetadata(BaseModel):
     package_version: str = Field(default_factory=lambda: adt.__version__)
     git_commit: str | None = Field(default_factory=git_commit)
     parent_version: int | None = Field(default=None, ge=1)
+    description: str = Field("", max_length=2000)
+    tags: dict[str, str] = Field(default_factory=dict)
     extra: dict[str, Any] = Field(default_factory=dict)
 
     @field_validator("created_at")

@@ -35,6 +35,8 @@ def register_trained(
     site: str | None = None,
     parent_version: int | None = None,
     extra: dict[str, Any] | None = None,
+    description: str = "",
+    tags: dict[str, str] | None = None,
 ) -> ModelVersion:
     """Register the kernel data of ``result`` with its settings, data and metrics; a model
     whose held-out validation is absurd (see :func:`require_sane_validation`) is refused.
@@ -65,7 +67,7 @@ def register_trained(
         validation_metrics={
             k: v for k, v in result.test_metrics.headline().items() if v is not None
         },
-        parent_version=parent_version,
+        parent_version=parent_version, description=description, tags=dict(tags or {}),
         extra={"settings": settings.model_dump(), "training_key": key, **(extra or {})},
     )
     return registry.register(files, meta)
@@ -81,6 +83,8 @@ def train_and_register(
     alias: str | None = None,
     site: str | None = None,
     accept_quality_warnings: bool = False,
+    description: str = "",
+    tags: dict[str, str] | None = None,
 ) -> tuple[ModelVersion, TrainResult]:
     """Fit and validate on ``data`` (or on ``validate_on``), register the model and point
     ``alias`` at it: what ``adt train`` does. Datasets whose quality failed are refused
@@ -92,6 +96,7 @@ def train_and_register(
         extra={"validated_on": [d.id for d in validate_on] if validate_on
                else "held-out segments", "plots": result.test_metrics.plots,
                **({"accepted_quality_warnings": accepted} if accepted else {})},
+        description=description, tags=tags,
     )
     if alias:
         registry.set_alias(version.name, alias)
