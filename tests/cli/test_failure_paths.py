@@ -125,3 +125,14 @@ def test_version() -> None:
 
     proc = subprocess.run([*ADT, "--version"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and proc.stdout.strip() == f"adt {adt.__version__}"
+
+
+def test_long_commands_name_their_stages_without_a_terminal(tmp_path: Path) -> None:
+    proc = run("evaluate", "--controllers", "kinematic,kinematic-slip", "--duration", "3",
+               "--out", str(tmp_path / "r"), home=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    assert "closed loop of kinematic (1 of 2)" in proc.stderr
+    assert "closed loop of kinematic-slip (2 of 2, about" in proc.stderr
+    quiet = run("evaluate", "--controllers", "kinematic", "--duration", "3", "--json",
+                "--out", str(tmp_path / "q"), home=tmp_path)
+    assert "closed loop of" not in quiet.stderr  # --json: stderr stays quiet

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import time
-from contextlib import nullcontext
 from pathlib import Path
 from typing import Annotated, Any
 
@@ -13,12 +12,12 @@ from rich.table import Table
 from rich.text import Text
 
 from adt.cli._common import (
+    Stages,
     Workspace,
     emit_json,
     load_sideslip_model,
     settings_from,
     site_vehicle_params,
-    stderr,
     stdout,
     track_stem,
 )
@@ -97,10 +96,11 @@ def evaluate_command(
     cl = settings_from(ClosedLoopSettings, laps=laps, duration=duration)
     est_factory = _estimator_factory(feedback, params)
     t0 = time.perf_counter()
-    with stderr.status("closed loop", spinner="dots") if not (quiet or json_out) else nullcontext():
+    with Stages("evaluate", enabled=not (quiet or json_out)) as stages:
         result = evaluate(
             trk, names, sideslip_model=runtime, settings=mpc, plant_params=params,
             feedback=est_factory, closed_loop=cl, adapt=_adapt_settings(adapt, register_adapted),
+            progress=stages,
         )
     wall = time.perf_counter() - t0
     report = write_report(result, out_dir, trk)

@@ -6,7 +6,7 @@ import os
 import shutil
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager, nullcontext
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Annotated
 
@@ -14,12 +14,12 @@ import typer
 
 from adt.cli import _gp_options as gp
 from adt.cli._common import (
+    Stages,
     Workspace,
     emit_json,
     print_metrics,
     resolve_datasets,
     settings_from,
-    stderr,
 )
 from adt.cli._common import first_line as _first_line
 
@@ -69,12 +69,13 @@ def train(
     held_out = resolve_datasets(validate_on, ws.home) if validate_on else None
     reg = Registry(ws.registry)
     plots = ws.home / "runs" / f"train-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
-    status = stderr.status("fitting the sideslip GP") if not (quiet or json_out) else nullcontext()
-    with status, _removed_on_failure(plots):
+    with Stages("train", enabled=not (quiet or json_out)) as stages, \
+            _removed_on_failure(plots):
         version, result = train_and_register(reg, datasets, settings, validate_on=held_out,
                                              plot_dir=plots, alias=alias, site=site,
                                              accept_quality_warnings=accept_quality_warnings,
-                                             description=description, tags=_tags(tag or []))
+                                             description=description, tags=_tags(tag or []),
+                                             progress=stages)
     metrics = result.test_metrics.headline()
     if json_out:
         emit_json({"version": version.name, "alias": alias, "metrics": metrics,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -53,6 +54,7 @@ def evaluate(
     closed_loop: ClosedLoopSettings | None = None,
     plant_factory: Callable[[VehicleParams, float], Plant] | None = None,
     adapt: AdaptSettings | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> EvaluationResult:
     """Run each controller in closed loop on the same plant and track.
 
@@ -62,6 +64,7 @@ def evaluate(
     otherwise; ``feedback`` is ``"truth"`` or a factory of a :class:`StateEstimator`.
     ``adapt``: the gray-box model learns while driving (:mod:`adt.controller.adaptation`),
     from the registered model afresh in each run (needs a ``SideslipRuntime``).
+    ``progress`` gets one line per controller, with an estimate of the time left.
 
     >>> from adt.controller.evaluate import evaluate
     >>> from adt.controller.settings import ClosedLoopSettings
@@ -85,7 +88,12 @@ def evaluate(
     logs: dict[str, RunLog] = {}
     adapted: dict[str, Any] = {}
     adaptation: dict[str, AdaptationStats] = {}
-    for n in names:
+    started = time.perf_counter()
+    for k, n in enumerate(names):
+        if progress is not None:
+            spent = time.perf_counter() - started
+            left = f", about {spent / k * (len(names) - k):.0f} s left" if k else ""
+            progress(f"closed loop of {n} ({k + 1} of {len(names)}{left})")
         sideslip = sideslip_model
         estimator: StateEstimator = TruthFeedback() if feedback == "truth" else feedback()
         learner: AdaptingFeedback | None = None

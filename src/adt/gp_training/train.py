@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -31,12 +31,14 @@ def train_model(
     validate_on: SideslipData | Sequence[SideslipData] | None = None,
     test_fraction: float = 0.25,
     plot_dir: str | Path | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> TrainResult:
     """Fit on ``data`` and validate on its held-out segments, or on ``validate_on``.
 
     Without ``validate_on`` the rows are split by segment (time block for a single segment,
     see :func:`split_rows`); with it the model is fitted on all of ``data``. The split and the
-    label source are recorded in the kernel data's metadata.
+    label source are recorded in the kernel data's metadata. ``progress`` gets one line per
+    stage.
 
     >>> from adt.gp_training import GpSettings, train_model
     >>> from adt.gp_training.synthetic import synthetic_dataset
@@ -45,7 +47,9 @@ def train_model(
     True
     >>> runtime = result.kernel.runtime()  # the numpy runtime the truck runs
     """
+    say = progress or (lambda _line: None)
     s = settings if settings is not None else GpSettings()
+    say("reading the datasets")
     samples = gather(data, s.labels)
     split: Split | None = None
     if validate_on is None:
@@ -54,7 +58,9 @@ def train_model(
     else:
         train = samples
         test = gather(validate_on, train.label_source if s.labels is None else s.labels)
+    say(f"fitting the sideslip GP ({s.method}, {s.hyperparameters}) on {len(train)} rows")
     model = SideslipGP(s).fit_samples(train)
+    say(f"validating on {len(test)} held-out rows")
     train_metrics = validate_samples(model, train, max_std_rows=2000)
     test_metrics = validate_samples(model, test, plot_dir=plot_dir, train=train)
     kernel = model.export()

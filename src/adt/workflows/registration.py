@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -85,12 +85,16 @@ def train_and_register(
     accept_quality_warnings: bool = False,
     description: str = "",
     tags: dict[str, str] | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> tuple[ModelVersion, TrainResult]:
     """Fit and validate on ``data`` (or on ``validate_on``), register the model and point
     ``alias`` at it: what ``adt train`` does. Datasets whose quality failed are refused
     unless ``accept_quality_warnings`` (then recorded in the version's metadata)."""
     accepted = quality_failures([*data, *(validate_on or [])], accept=accept_quality_warnings)
-    result = train_model(list(data), settings, validate_on=validate_on, plot_dir=plot_dir)
+    result = train_model(list(data), settings, validate_on=validate_on, plot_dir=plot_dir,
+                         progress=progress)
+    if progress:
+        progress("registering")
     version = register_trained(
         registry, result, settings, [d.id for d in data], site=site,
         extra={"validated_on": [d.id for d in validate_on] if validate_on
