@@ -65,7 +65,7 @@ def test_csv_track_round_trip(tmp_path: Path) -> None:
         ("a,b\n1,2\n", "header must name columns x and y"),
         ("x,y\n0,0\n1,nan\n2,0\n", "line 3"),
         ("x,y\n0,0\n1,0\n", "at least 3 points"),
-        ("x,y\n0,0\n1,0\n2,0\n1,0\n3,0\n", "repeats an earlier point"),
+        ("x,y\n0,0\n1,0\n2,0\n1,0\n3,0\n", "turns back on itself"),
         ("x,y\n0,0\n1,0\n1,0\n2,0\n", "repeats the point before it"),
         ("x,y\n0,0\n1,zero\n2,0\n", "not a number"),
     ],

@@ -4,7 +4,8 @@
   directions with straights, reference speed 4-5 m/s (slower in tight curves).
 - ``test``: a random road from a seed, with curves tight enough that the articulation
   reference exceeds 50 deg; it keeps generating road, so any length exists.
-- a CSV file with header ``x,y`` and optional ``v`` [m, m, m/s].
+- a CSV file with header ``x,y`` and optional ``v`` [m, m, m/s], or ``lat,lon[,v]``;
+- a GPX track or route, a GeoJSON ``LineString`` (:mod:`adt.vehicle.routes`).
 
 Paths are built from a curvature profile with clothoid transitions and resampled every
 ``SPACING`` metres along the arc length.
@@ -287,25 +288,45 @@ MIN_TRACK_LENGTH = 1.0
 """Shortest CSV track [m]."""
 
 
-def track_from_csv(path: Path, default_speed: float = 4.5) -> Track:
-    """A user track from a CSV with header ``x,y`` and optional ``v`` [m, m, m/s]."""
+CLOSE_TOLERANCE = 1.0
+"""A track whose last point is this close to its first [m] (heading on within 90 deg) is a
+closed loop unless told otherwise."""
+CUSP_ANGLE = math.radians(150.0)
+"""A turn sharper than this between two consecutive segments is a reversal in place: the
+path is ambiguous there (which way does the truck go on?), and refused."""
+
+
+def track_from_csv(path: Path, default_speed: float = 4.5, closed: bool | None = None,
+                   origin: tuple[float, float] | None = None) -> Track:
+    """A user track from a CSV with header ``x,y`` and optional ``v`` [m, m, m/s], or a
+    route with header ``lat,lon`` (or ``latitude,longitude``) [WGS84 deg] and optional ``v``
+    (projected to local ENU, see :mod:`adt.vehicle.routes`). ``closed`` forces a loop (True)
+    or an open road (False); None: closed when the ends meet (:data:`CLOSE_TOLERANCE`)."""
     try:
         with path.open(newline="", encoding="utf-8") as fh:
             reader = csv.DictReader(fh)
-            header = [h.strip() for h in (reader.fieldnames or [])]
-            if "x" not in header or "y" not in header:
-                raise TrackError(f"{path}: header must name columns x and y, got {header}")
+            header = [h.strip().lower() for h in (reader.fieldnames or [])]
+            geo = next(((a, b) for a, b in (("lat", "lon"), ("latitude", "longitude"),
+                                            ("lat", "lng")) if a in header and b in header),
+                       None)
+            cx, cy = geo if geo is not None else ("x", "y")
+            if geo is None and ("x" not in header or "y" not in header):
+                raise TrackError(f"{path}: header must name columns x and y (metres) or lat "
+                                 f"and lon (degrees), got {header}")
             rows = []
             for line_no, row in enumerate(reader, start=2):
-                row = {k.strip(): v for k, v in row.items() if k is not None}
+                row = {k.strip().lower(): v for k, v in row.items() if k is not None}
                 try:
-                    vals = [float(row["x"]), float(row["y"])]
+                    vals = [float(row[cx]), float(row[cy])]
                     v_text = row.get("v")
                     vals.append(float(v_text) if v_text not in (None, "") else default_speed)
                 except (TypeError, ValueError):
                     raise TrackError(f"{path} (line {line_no}): not a number: {row}") from None
                 if not all(math.isfinite(a) for a in vals):
                     raise TrackError(f"{path} (line {line_no}): NaN or infinite value")
+                if geo is not None and not (abs(vals[0]) <= 90 and abs(vals[1]) <= 180):
+                    raise TrackError(f"{path} (line {line_no}): latitude must be within +-90 "
+                                     "and longitude within +-180 deg")
                 if max(abs(vals[0]), abs(vals[1])) > MAX_COORDINATE:
                     raise TrackError(f"{path} (line {line_no}): coordinate beyond "
                                      f"{MAX_COORDINATE:g} m")
@@ -321,20 +342,64 @@ def track_from_csv(path: Path, default_speed: float = 4.5) -> Track:
     if len(rows) < 3:
         raise TrackError(f"{path}: a track needs at least 3 points, got {len(rows)}")
     pts = np.array(rows)
-    seg = np.hypot(np.diff(pts[:, 0]), np.diff(pts[:, 1]))
+    if geo is not None:
+        from adt.vehicle.routes import to_enu
+
+        x, y = to_enu(pts[:, 0], pts[:, 1], origin, str(path))
+        pts = np.column_stack([x, y, pts[:, 2]])
+    return track_from_points(path.stem, pts[:, 0], pts[:, 1], pts[:, 2], closed, str(path),
+                             first_line=2)
+
+
+def track_from_points(name: str, x_in: FloatArray, y_in: FloatArray, v_in: FloatArray,
+                      closed: bool | None = None, where: str = "<track>",
+                      first_line: int | None = None) -> Track:
+    """A track through points ``x_in``, ``y_in`` [m] with speeds ``v_in`` [m/s], resampled
+    every ``SPACING`` m. The path may use the same road twice (out and back, figure eights):
+    progress along it resolves which pass is meant. Refused with one line (``where`` names
+    the file, ``first_line`` the first point's line or None for point numbers): repeated
+    points, reversals in place (:data:`CUSP_ANGLE`), a length out of range."""
+
+    def at(i: int) -> str:
+        return f"line {i + first_line}" if first_line is not None else f"point {i + 1}"
+
+    pts = np.column_stack([x_in, y_in, v_in]).astype(np.float64)
+    if len(pts) < 3:
+        raise TrackError(f"{where}: a track needs at least 3 points, got {len(pts)}")
+    if not np.isfinite(pts).all():
+        raise TrackError(f"{where}: NaN or infinite coordinate")
+    if np.abs(pts[:, :2]).max() > MAX_COORDINATE:
+        raise TrackError(f"{where}: coordinate beyond {MAX_COORDINATE:g} m")
+    seg_v = np.diff(pts[:, :2], axis=0)
+    seg = np.hypot(seg_v[:, 0], seg_v[:, 1])
     if np.any(seg < 1e-6):
         i = int(np.argmax(seg < 1e-6))
-        raise TrackError(f"{path} (line {i + 3}): repeats the point before it")
-    closed = bool(np.hypot(*(pts[-1, :2] - pts[0, :2])) < 1e-6)
-    if not closed:
-        # a point that reappears later (a self-overlapping duplicate) makes the path ambiguous
-        _, first = np.unique(np.round(pts[:, :2], 6), axis=0, return_index=True)
-        if first.size < len(pts):
-            dup = sorted(set(range(len(pts))) - set(first.tolist()))[0]
-            raise TrackError(f"{path} (line {dup + 2}): point repeats an earlier point")
+        raise TrackError(f"{where} ({at(i + 1)}): repeats the point before it")
+    ends = float(np.hypot(*(pts[-1, :2] - pts[0, :2])))
+    if closed is None:
+        d_end, d_start = seg_v[-1], seg_v[0]
+        on = float(np.dot(d_end, d_start)) > 0  # heading on within 90 deg
+        closed = ends <= CLOSE_TOLERANCE and on and len(pts) > 3
+    if closed and ends > 1e-6:
+        if ends > 100.0 * CLOSE_TOLERANCE:
+            raise TrackError(f"{where}: closed = true but the ends are {ends:.1f} m apart")
+        pts = np.vstack([pts, pts[:1]])  # close the loop on the first point
+        seg_v = np.diff(pts[:, :2], axis=0)
+        seg = np.hypot(seg_v[:, 0], seg_v[:, 1])
+    nxt = np.vstack([seg_v[1:], seg_v[:1]]) if closed else seg_v[1:]  # a loop's join too
+    prv = seg_v if closed else seg_v[:-1]
+    turn = np.arctan2(nxt[:, 0] * prv[:, 1] - nxt[:, 1] * prv[:, 0],
+                      np.sum(nxt * prv, axis=1))
+    cusp = np.abs(turn) > CUSP_ANGLE
+    if cusp.any():
+        i = (int(np.argmax(cusp)) + 1) % (len(pts) - 1 if closed else len(pts))
+        raise TrackError(f"{where} ({at(i)}): the path turns back on itself there (a "
+                         f"{math.degrees(float(np.abs(turn[cusp]).max())):.0f}-deg reversal; "
+                         "add the "
+                         "turning loop the truck drives)")
     s_raw = np.concatenate([[0.0], np.cumsum(seg)])
     if not MIN_TRACK_LENGTH <= s_raw[-1] <= MAX_TRACK_LENGTH:
-        raise TrackError(f"{path}: the track is {s_raw[-1]:.6g} m long; a track is "
+        raise TrackError(f"{where}: the track is {s_raw[-1]:.6g} m long; a track is "
                          f"{MIN_TRACK_LENGTH:g} to {MAX_TRACK_LENGTH:g} m")
     s = np.arange(0.0, s_raw[-1], SPACING)
     s = np.append(s, s_raw[-1]) if s_raw[-1] - s[-1] > 1e-9 else s
@@ -345,21 +410,32 @@ def track_from_csv(path: Path, default_speed: float = 4.5) -> Track:
     # resample uniformly so that SPACING holds for the projection window
     su = np.arange(0.0, s[-1] + 1e-9, SPACING)
     x, y, v = np.interp(su, s, x), np.interp(su, s, y), np.interp(su, s, v)
+    if closed:
+        x[-1], y[-1] = x[0], y[0]
     dx, dy = np.gradient(x), np.gradient(y)
     h = np.unwrap(np.arctan2(dy, dx))
     k = np.gradient(h) / SPACING
-    return Track(path.stem, su, x, y, h, k, v, closed=closed)
+    return Track(name, su, x, y, h, k, v, closed=bool(closed))
 
 
-def load_track(spec: str, seed: int = 0, length: float | None = None) -> Track:
-    """``haul-road``, ``test`` (random from ``seed``, ``length`` m) or a CSV path."""
+def load_track(spec: str, seed: int = 0, length: float | None = None,
+               closed: bool | None = None, origin: tuple[float, float] | None = None) -> Track:
+    """``haul-road``, ``test`` (random from ``seed``, ``length`` m), a CSV path (x,y [m] or
+    lat,lon [deg]), or a GPX / GeoJSON route [deg]; routes are projected to local ENU about
+    ``origin`` (lat, lon [deg]; default: the first point). ``closed`` forces loop or road."""
     if spec == "haul-road":
         return haul_road()
     if spec == "test":
         return test_track(seed, length or 1500.0)
     path = Path(spec)
-    if path.suffix.lower() == ".csv" or path.exists():
+    suffix = path.suffix.lower()
+    if suffix in (".gpx", ".geojson", ".json"):
+        from adt.vehicle.routes import read_route
+
+        return read_route(path, closed=closed, origin=origin)
+    if suffix == ".csv" or path.exists():
         if not path.is_file():
             raise TrackError(f"{path}: track file not found")
-        return track_from_csv(path)
-    raise TrackError(f"unknown track '{spec}': use haul-road, test or a CSV file with x,y[,v]")
+        return track_from_csv(path, closed=closed, origin=origin)
+    raise TrackError(f"unknown track '{spec}': use haul-road, test, a CSV file (x,y[,v] or "
+                     "lat,lon[,v]), a GPX or a GeoJSON route")
