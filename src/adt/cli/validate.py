@@ -51,7 +51,8 @@ def validate(
         stderr.print(f"warning: {version_name} was trained on {', '.join(in_sample)}: these "
                      "figures are in-sample (adt train's own held-out figures are not)",
                      highlight=False, markup=False)
-    result = validate_model(runtime, datasets, labels=labels, plot_dir=plot_dir)
+    result = validate_model(runtime, datasets, labels=labels, plot_dir=plot_dir,
+                            plot_title=f"{version_name} on {', '.join(ids)}")
     metrics = result.headline()
     if adapt:
         metrics = {**metrics, **_prequential(runtime, datasets, labels)}

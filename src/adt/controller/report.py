@@ -157,8 +157,8 @@ def _write_report_files(result: EvaluationResult, out: Path, track: TrackLike | 
         ax.plot(log.s, log.lateral_error, label=k, lw=1.0)
     ax.axhline(0.0, color="k", lw=0.5)
     ax.set_xlabel("arc length s [m]")
-    ax.set_ylabel("lateral error [m]")
-    ax.set_title(f"Lateral error of the front axle, {result.track}")
+    ax.set_ylabel("lateral error [m]\n(positive: left of the path)")
+    ax.set_title(f"Lateral error of the front axle, {result.track} ({result.feedback} feedback)")
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -167,9 +167,10 @@ def _write_report_files(result: EvaluationResult, out: Path, track: TrackLike | 
 
     fig, ax = plt.subplots(figsize=(5, 3.5))
     data = [np.abs(np.asarray(result.logs[k].lateral_error)) for k in names]
-    ax.boxplot(data, tick_labels=names)
+    ax.boxplot(data, tick_labels=names, flierprops={
+        "marker": ".", "markersize": 2, "alpha": 0.3, "markeredgecolor": "none"})
     ax.set_ylabel("|lateral error| [m]")
-    ax.set_title("Absolute lateral error")
+    ax.set_title(f"Absolute lateral error, {result.track}")
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
     fig.savefig(out / "lateral_error_box.png", dpi=120)
@@ -182,12 +183,13 @@ def _write_report_files(result: EvaluationResult, out: Path, track: TrackLike | 
         st = np.asarray(result.logs[k].state).reshape(-1, 6)
         ax.plot(st[:, 0], st[:, 1], lw=1.0, label=k)
     ax.set_aspect("equal")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
+    ax.set_xlabel("x east [m]")
+    ax.set_ylabel("y north [m]")
+    ax.set_title(f"Driven paths of the front axle, {result.track}")
     ax.legend()
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(out / "paths.png", dpi=120)
+    fig.savefig(out / "paths.png", dpi=120, bbox_inches="tight")
     plt.close(fig)
 
     lines = [

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -32,8 +33,17 @@ def _gapped(x: FloatArray, *ys: FloatArray) -> list[FloatArray]:
     return [np.insert(a.astype(float), cut, np.nan) for a in (x, *ys)]
 
 
+_FLIERS = {"marker": ".", "markersize": 2, "alpha": 0.3, "markeredgecolor": "none",
+           "markerfacecolor": "C0"}
+"""Box-plot outliers as faint dots: thousands of them would merge into black bars."""
+
+
+def _title(ax: Any, what: str, title: str) -> None:
+    ax.set_title(f"{what}: {title}" if title else what, fontsize=10)
+
+
 def plot_alpha_along_drive(path: Path, t: FloatArray, alpha: FloatArray, pred: FloatArray,
-                           std: FloatArray) -> Path:
+                           std: FloatArray, title: str = "") -> Path:
     """Fig. 4: measured vs predicted alpha [deg] along the drive, with the 95 % band."""
     x0, label = _axis(t)
     fig, ax = plt.subplots(figsize=(10, 3.5))
@@ -44,6 +54,7 @@ def plot_alpha_along_drive(path: Path, t: FloatArray, alpha: FloatArray, pred: F
     ax.plot(x, p, color="C1", lw=1.0, ls="--", label="GP prediction")
     ax.set_xlabel(label)
     ax.set_ylabel("sideslip alpha [deg]")
+    _title(ax, "Sideslip along the drive", title)
     ax.legend(loc="upper right")
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -52,13 +63,14 @@ def plot_alpha_along_drive(path: Path, t: FloatArray, alpha: FloatArray, pred: F
     return path
 
 
-def plot_error_boxes(path: Path, errors_deg: dict[str, FloatArray]) -> Path:
+def plot_error_boxes(path: Path, errors_deg: dict[str, FloatArray], title: str = "") -> Path:
     """Fig. 5: box plots of |alpha error| [deg] per set (train, test, test |alpha| < 10 deg)."""
     names = [k for k, v in errors_deg.items() if v.size]
     fig, ax = plt.subplots(figsize=(6, 4))
-    ax.boxplot([errors_deg[k] for k in names], showfliers=True)
+    ax.boxplot([errors_deg[k] for k in names], showfliers=True, flierprops=_FLIERS)
     ax.set_xticks(range(1, len(names) + 1), names)
     ax.set_ylabel("|alpha error| [deg]")
+    _title(ax, "Sideslip error", title)
     ax.grid(alpha=0.3, axis="y")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -66,7 +78,8 @@ def plot_error_boxes(path: Path, errors_deg: dict[str, FloatArray]) -> Path:
     return path
 
 
-def plot_lateral_velocity(path: Path, t: FloatArray, vy: FloatArray, vy_pred: FloatArray) -> Path:
+def plot_lateral_velocity(path: Path, t: FloatArray, vy: FloatArray, vy_pred: FloatArray,
+                          title: str = "") -> Path:
     """Fig. 6: v_y [m/s] of the truth vs the gray-box model vx tan(g(z))."""
     x0, label = _axis(t)
     fig, ax = plt.subplots(figsize=(10, 3.5))
@@ -75,6 +88,7 @@ def plot_lateral_velocity(path: Path, t: FloatArray, vy: FloatArray, vy_pred: Fl
     ax.plot(x, vp, lw=1.0, ls="--", label="gray-box v_x tan(alpha_GP)")
     ax.set_xlabel(label)
     ax.set_ylabel("lateral velocity [m/s]")
+    _title(ax, "Lateral velocity of the front axle", title)
     ax.legend(loc="upper right")
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -84,7 +98,7 @@ def plot_lateral_velocity(path: Path, t: FloatArray, vy: FloatArray, vy_pred: Fl
 
 
 def plot_lateral_velocity_error(path: Path, t: FloatArray, vy: FloatArray,
-                                vy_pred: FloatArray) -> Path:
+                                vy_pred: FloatArray, title: str = "") -> Path:
     """Fig. 7: v_y error [m/s] and |error| [%] where |v_y| >= 0.3 m/s."""
     x, label = _axis(t)
     err = vy_pred - vy
@@ -92,6 +106,7 @@ def plot_lateral_velocity_error(path: Path, t: FloatArray, vy: FloatArray,
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(10, 5), sharex=True)
     a1.plot(*_gapped(x, err), lw=0.8)
     a1.set_ylabel("v_y error [m/s]")
+    _title(a1, "Lateral velocity error", title)
     a1.grid(alpha=0.3)
     a2.plot(x[big], 100 * np.abs(err[big]) / np.abs(vy[big]), ".", ms=2)
     a2.set_ylabel("|v_y error| [%]\n(|v_y| >= 0.3 m/s)")
@@ -105,9 +120,10 @@ def plot_lateral_velocity_error(path: Path, t: FloatArray, vy: FloatArray,
 
 def write_validation_plots(
     folder: Path, t: FloatArray, alpha: FloatArray, pred: FloatArray, std: FloatArray,
-    vx: FloatArray, vy: FloatArray, train_err_deg: FloatArray | None = None,
+    vx: FloatArray, vy: FloatArray, train_err_deg: FloatArray | None = None, title: str = "",
 ) -> list[Path]:
-    """All four figures into ``folder``; returns their paths."""
+    """All four figures into ``folder``, each titled with ``title`` (model and data);
+    returns their paths."""
     folder.mkdir(parents=True, exist_ok=True)
     err = np.degrees(np.abs(pred - alpha))
     small = np.abs(np.degrees(alpha)) < SMALL_ALPHA_DEG
@@ -115,8 +131,9 @@ def write_validation_plots(
              "test": err, "test |alpha|<10 deg": err[small]}
     vy_pred = vx * np.tan(pred)
     return [
-        plot_alpha_along_drive(folder / "alpha_along_drive.png", t, alpha, pred, std),
-        plot_error_boxes(folder / "alpha_error_boxplot.png", boxes),
-        plot_lateral_velocity(folder / "lateral_velocity.png", t, vy, vy_pred),
-        plot_lateral_velocity_error(folder / "lateral_velocity_error.png", t, vy, vy_pred),
+        plot_alpha_along_drive(folder / "alpha_along_drive.png", t, alpha, pred, std, title),
+        plot_error_boxes(folder / "alpha_error_boxplot.png", boxes, title),
+        plot_lateral_velocity(folder / "lateral_velocity.png", t, vy, vy_pred, title),
+        plot_lateral_velocity_error(folder / "lateral_velocity_error.png", t, vy, vy_pred,
+                                    title),
     ]

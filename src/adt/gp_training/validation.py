@@ -265,8 +265,10 @@ def validate_samples(
     plot_dir: str | Path | None = None,
     train: SideslipSamples | None = None,
     max_std_rows: int = 20_000,
+    plot_title: str = "",
 ) -> ValidationResult:
-    """Metrics (and, with ``plot_dir``, the paper's Figs. 4-7 as PNG) of ``model`` on samples.
+    """Metrics (and, with ``plot_dir``, the paper's Figs. 4-7 as PNG, titled ``plot_title``
+    or the datasets' ids) of ``model`` on samples.
 
     ``train`` adds the training rows' errors to the box plot; the calibration uses at most
     ``max_std_rows`` rows (see :func:`predict_samples`). A lagged model (``lag_s`` > 0) is
@@ -288,8 +290,9 @@ def validate_samples(
         if train is not None and len(train):
             g_train = predict_samples(runtime, train.z, max_std_rows=0)[0]
             train_err = np.degrees(np.abs(predicted_alpha(runtime, train, g_train) - train.alpha))
+        title = plot_title or f"held-out rows of {', '.join(samples.dataset_ids)}"
         plots = [str(p) for p in write_validation_plots(
-            Path(plot_dir), samples.t, samples.alpha, pred, std, vx, vy, train_err)]
+            Path(plot_dir), samples.t, samples.alpha, pred, std, vx, vy, train_err, title)]
     return ValidationResult(
         dataset_ids=list(samples.dataset_ids), label_source=samples.label_source,
         n_rows=len(samples), model=compute_metrics(samples.alpha, pred, std, vx, vy),
@@ -303,12 +306,16 @@ def validate_model(
     *,
     labels: str | None = None,
     plot_dir: str | Path | None = None,
+    plot_title: str = "",
 ) -> ValidationResult:
     """Validate a fitted model (or the runtime loaded from a registry) on whole datasets.
 
-    ``labels`` as in :class:`GpSettings` (None: truth where the data has it).
+    ``labels`` as in :class:`GpSettings` (None: truth where the data has it); ``plot_title``
+    names model and data on the figures.
     """
-    return validate_samples(model, gather(data, labels), plot_dir=plot_dir)
+    samples = gather(data, labels)
+    return validate_samples(model, samples, plot_dir=plot_dir,
+                            plot_title=plot_title or f"on {', '.join(samples.dataset_ids)}")
 
 
 @dataclass(frozen=True)
