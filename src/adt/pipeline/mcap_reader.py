@@ -678,7 +678,7 @@ def _assemble(col: _Collector, site: SiteConfig, dbc: str | Path | None = None
         raise InputFileError(p, "", "no channels or messages (empty or cut before any data)")
     signals: dict[str, Series] = {}
     from_can: dict[str, str] = {}
-    has_can = any(parts for parts in col.can_parts["t"])
+    has_can = any(part.size for part in col.can_parts["t"])
     for quantity, sm in site.signals.items():
         f = sm.mcap
         w = col.topics.get(f.topic) if f is not None else None
