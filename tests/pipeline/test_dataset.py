@@ -23,8 +23,14 @@ def test_columns_and_metadata(sim_files: dict[str, Path], tmp_path: Path) -> Non
     assert res.dataset == tmp_path / res.id
     ds = load_dataset(res.dataset)
     assert ds.id == res.id == ds.metadata.id
-    assert ds.table.column_names == [*BASE_COLUMNS, *TRUTH]
-    for name in ("x", "y", "psi", "phi", "omega", "vx", "alpha"):
+    assert ds.table.column_names == [*BASE_COLUMNS, *TRUTH, "source", "time", "dataset"]
+    # for data scientists: a timestamp, the file and dataset of each row, units everywhere
+    assert str(ds.table.schema.field("time").type) == "timestamp[ns]"
+    assert set(ds.column("source").tolist()) == {"haul.mcap", "test.blf"}
+    assert set(ds.column("dataset").tolist()) == {res.id}
+    assert ds.table.schema.field("phi_std").metadata == {b"unit": b"rad"}
+    assert ds.metadata.units["truth_vy"] == "m/s" and ds.metadata.units["x1"] == "m"
+    for name in ("x1", "y1", "psi1", "phi", "omega", "vx", "alpha"):
         assert ds.has(f"{name}_std")
     assert len(ds) == res.rows and res.segments == 2
     seg = ds.column("segment")

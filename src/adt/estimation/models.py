@@ -16,6 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from adt.estimation.settings import EkfSettings
+from adt.vehicle.kinematic import STATE_NAMES as KINEMATIC_STATE_NAMES
 from adt.vehicle.kinematic import slip_jacobians, slip_rhs
 from adt.vehicle.params import KinematicParams
 
@@ -23,7 +24,7 @@ FloatArray = NDArray[np.float64]
 
 NS = 7
 X1, Y1, PSI, PHI, OMEGA, VX, ALPHA = range(NS)
-STATE_NAMES = ("x", "y", "psi", "phi", "omega", "vx", "alpha")
+STATE_NAMES = (*KINEMATIC_STATE_NAMES, "alpha")  # x1, y1, psi1: the front axle
 
 #: The sensors, in the order (their code) in which samples taken at one time are fused.
 SENSORS = ("yaw_rate", "articulation", "wheel_speed", "heading", "gnss_position",

@@ -67,6 +67,8 @@ class DatasetMetadata(BaseModel):
     data_sha256: str | None = Field(
         None, pattern=r"^[0-9a-f]{64}$",
         description="sha256 of data.parquet (set by write_dataset; required to load)")
+    units: dict[str, str] = Field(
+        default_factory=dict, description="column -> unit (also in the Parquet schema)")
 
 
 def file_sha256(path: str | Path) -> str:
@@ -220,6 +222,9 @@ def write_dataset(
     try:
         (tmp / _OWNER_FILE).write_text(_owner(), encoding="utf-8")
         table = pa.table({k: pa.array(np.asarray(v)) for k, v in columns.items()})
+        table = table.cast(pa.schema([
+            f.with_metadata({"unit": metadata.units[f.name]}) if f.name in metadata.units else f
+            for f in table.schema]))
         pq.write_table(table, tmp / DATA_FILE, compression="zstd")
         meta = metadata.model_copy(update={"data_sha256": file_sha256(tmp / DATA_FILE)})
         (tmp / METADATA_FILE).write_text(meta.model_dump_json(indent=2) + "\n",

@@ -160,11 +160,12 @@ def _combine(results: list[FileResult]) -> tuple[dict[str, NDArray[Any]], int]:
     ok = [r for r in results if r.columns is not None]
     with_truth = any("truth_alpha" in (r.columns or {}) for r in ok)
     names = list(BASE_COLUMNS) + (list(TRUTH_COLUMNS) if with_truth else [])
-    parts: dict[str, list[NDArray[Any]]] = {n: [] for n in names}
+    parts: dict[str, list[NDArray[Any]]] = {n: [] for n in [*names, "source"]}
     offset = 0
     for r in ok:
         cols = r.columns or {}
         n = cols["t"].size
+        parts["source"].append(np.full(n, Path(r.path).name, dtype=object))
         for name in names:
             if name == "segment":
                 parts[name].append(cols[name] + offset)
@@ -173,7 +174,22 @@ def _combine(results: list[FileResult]) -> tuple[dict[str, NDArray[Any]], int]:
             else:
                 parts[name].append(np.full(n, np.nan))
         offset += int(cols["segment"].max()) + 1
-    return {k: np.concatenate(v) for k, v in parts.items()}, offset
+    out = {k: np.concatenate(v) for k, v in parts.items()}
+    out["time"] = np.round(out["t"] * 1e9).astype("datetime64[ns]")  # UTC, for DuckDB/pandas
+    return out, offset
+
+
+def column_units(names: Sequence[str]) -> dict[str, str]:
+    """The unit of each dataset column (``*_std`` as its quantity, ``truth_*`` likewise)."""
+    base = {"t": "s since the Unix epoch (UTC)", "time": "UTC", "segment": "index",
+            "source": "file name", "dataset": "id", "x1": "m", "y1": "m", "psi1": "rad",
+            "phi": "rad", "omega": "rad/s", "vx": "m/s", "vy": "m/s", "alpha": "rad"}
+    out = {}
+    for name in names:
+        key = name.removeprefix("truth_").removesuffix("_std")
+        if key in base:
+            out[name] = base[key]
+    return out
 
 
 def ingest(
@@ -246,10 +262,11 @@ def ingest(
         + implausible,
         status="fail" if implausible else "ok", reasons=implausible,
     )
+    columns["dataset"] = np.full(report.rows, ds_id, dtype=object)  # for globs over many
     meta = DatasetMetadata(
         id=ds_id, code_version=adt.__version__, sources=sources, dbc_sha256=dbc_hash,
         site=site_doc, ekf=site.ekf.model_dump(mode="json"), columns=list(columns),
-        rows=report.rows, segments=segments, quality=report,
+        rows=report.rows, segments=segments, quality=report, units=column_units(columns),
     )
     target = Path(out) if out is not None else Path(datasets_root) / ds_id
     try:

@@ -92,7 +92,7 @@ def test_short_frames_are_malformed_and_unknown_counted() -> None:
 
 def test_unknown_or_ambiguous_names_refused() -> None:
     frames = _frames([])
-    with pytest.raises(ConfigError, match="not in the DBC"):
+    with pytest.raises(ConfigError, match="not in the shipped DBC"):
         decode_frames(frames, None, ["NoSuchSignal"])
     db = cantools.database.load_string(
         'VERSION ""\nBU_: N\nBO_ 2566844672 A: 8 N\n SG_ X : 0|8@1+ (1,0) [0|255] "" N\n'
