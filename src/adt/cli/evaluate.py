@@ -58,6 +58,9 @@ def evaluate_command(
     site: Annotated[str, typer.Option(help="site whose ground the plant drives on")]
     = "default",
     out: Annotated[Path | None, typer.Option(help="report folder")] = None,
+    mcap: Annotated[Path | None, typer.Option(
+        "--mcap", help="also record the closed loop as MCAP for Foxglove (reference, paths, "
+        "horizons, errors)")] = None,
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     registry: Annotated[str | None, typer.Option(help="registry folder or http(s) URL")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
@@ -104,9 +107,17 @@ def evaluate_command(
         )
     wall = time.perf_counter() - t0
     report = write_report(result, out_dir, trk)
+    if mcap is not None:
+        from adt.controller.foxglove_log import write_closed_loop_mcap
+
+        try:
+            write_closed_loop_mcap(result, trk, mcap)
+        except OSError as exc:
+            raise ConfigError(f"{mcap}: cannot write the MCAP: {exc.strerror or exc}") from exc
     payload: dict[str, Any] = {
         "track": trk.name, "model": version_name, "feedback": feedback, "site": site,
         "linearisation": mpc.linearisation, "report": str(report), "wall_s": round(wall, 3),
+        "mcap": str(mcap) if mcap is not None else None,
         "controllers": {
             n: {k: getattr(m, k) for k in _METRIC_KEYS} for n, m in result.metrics.items()
         },

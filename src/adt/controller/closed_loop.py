@@ -96,6 +96,8 @@ class RunLog:
     nan_state: list[bool] = field(default_factory=list)
     out_of_domain: list[int] = field(default_factory=list)
     slack: list[float] = field(default_factory=list)
+    horizon: list[FloatArray] = field(default_factory=list)
+    """per MPC call: the predicted states (N, 6), (0, 6) where none was solved for"""
     completed: bool = False
     diverged: bool = False
     wall_s: float = 0.0
@@ -156,6 +158,7 @@ def run_closed_loop(
             log.qp_ms.append(0.0)
             log.iterations.append(0)
             log.slack.append(0.0)
+            log.horizon.append(np.zeros((0, 6)))
         else:
             hz = ref.horizon(x_meas, t_ahead)
             res = mpc.step(t, x_meas, alpha_meas, hz.x_ref)
@@ -169,6 +172,7 @@ def run_closed_loop(
             log.qp_ms.append(res.qp_s * 1e3)
             log.iterations.append(res.iterations)
             log.slack.append(res.slack_max)
+            log.horizon.append(res.X)
         log.t_mpc.append(t)
         log.u.append(u)
         vd, wd = float(u[0]), float(u[1])
