@@ -1,0 +1,44 @@
+"""Shared fixtures of the fleet tests: one local Ray per test process (started on first use,
+shut down at the end) and short simulated drives of two sites."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def ray_session() -> Iterator[None]:
+    """A local Ray with 2 CPUs for the session (Ray's start costs seconds: started once)."""
+    import logging
+
+    import ray
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
+             logging_level=logging.WARNING)
+    try:
+        yield
+    finally:
+        ray.shutdown()
+
+
+@pytest.fixture(scope="session")
+def site_drives(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    """40 s of haul-road on the default site and on soft ground, and a test-track drive."""
+    from adt.pipeline.mcap_writer import write_recording_mcap
+    from adt.pipeline.site import load_site
+    from adt.vehicle.recording import simulate_drive
+    from adt.vehicle.tracks import load_track
+
+    root = tmp_path_factory.mktemp("drives")
+    out = {}
+    for name, site, track, seed in (("default", "default", "haul-road", 1),
+                                    ("soft", "soft-ground", "haul-road", 5),
+                                    ("test", "default", "test", 2)):
+        rec = simulate_drive(load_track(track, seed=seed, length=400.0), 40.0, seed=seed,
+                             params=load_site(site).vehicle_params())
+        write_recording_mcap(rec, root / f"{name}.mcap", site=site)
+        out[name] = root / f"{name}.mcap"
+    return out

@@ -1,0 +1,67 @@
+"""The local executor: outcomes in input order, a raising task or a dying worker fails only
+its item, a dying worker during ingest is that file's rejection; bad executor input."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+from adt.errors import ConfigError
+from adt.workflows.executor import LocalExecutor, make_executor
+
+
+def _square_or_fail(x: int) -> int:
+    if x == 3:
+        raise ValueError("three is refused")
+    if x == 5:
+        os._exit(1)  # the worker dies
+    return x * x
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_outcomes_in_order_and_failures_are_the_items_own(jobs: int) -> None:
+    items = [0, 1, 2, 3, 4] if jobs == 1 else [0, 1, 2, 3, 4, 5, 6, 7]
+    seen: list[int] = []
+    outs = LocalExecutor(jobs).map(_square_or_fail, items, on_done=lambda i, o: seen.append(i))
+    assert sorted(seen) == list(range(len(items)))
+    assert [o.value for o in outs if o.ok] == [x * x for x in items if x not in (3, 5)]
+    assert outs[3].failure is not None and outs[3].failure.reason == (
+        "ValueError: three is refused")
+    assert isinstance(outs[3].failure.error, ValueError)
+    if jobs == 2:
+        assert outs[5].failure is not None and "worker died" in outs[5].failure.reason
+
+
+def test_a_worker_dying_on_a_file_is_that_files_rejection(
+    site_drives: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import adt.pipeline.ingest as ingest_mod
+    from adt.pipeline.site import load_site
+    from adt.workflows.fleet import ingest_files
+
+    crash = tmp_path / "crash.mcap"
+    crash.write_bytes(site_drives["test"].read_bytes() + b"\0")  # another sha256
+    real = ingest_mod.read_source
+
+    def dying(path: str, *args: object) -> object:
+        if path.endswith("crash.mcap"):
+            os._exit(3)  # as a segfault in a reader would: the process is gone
+        return real(path, *args)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(ingest_mod, "read_source", dying)  # the forked workers inherit it
+    res = ingest_files([str(site_drives["default"]), str(crash), str(site_drives["test"])],
+                       load_site(), executor=LocalExecutor(2), out=tmp_path / "ds")
+    assert res.files == [str(site_drives["default"]), str(site_drives["test"])]
+    assert [r.path for r in res.rejected] == [str(crash)]
+    assert "worker died" in res.rejected[0].reason
+
+
+def test_bad_executor_input_is_a_config_error() -> None:
+    with pytest.raises(ConfigError, match="unknown executor 'dask'"):
+        make_executor("dask")
+    with pytest.raises(ConfigError, match="--ray-address goes with --executor ray"):
+        make_executor("local", ray_address="ray://head:10001")
+    with pytest.raises(ConfigError, match="at least 1"):
+        make_executor("local", jobs=0)
