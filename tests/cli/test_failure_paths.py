@@ -136,3 +136,22 @@ def test_long_commands_name_their_stages_without_a_terminal(tmp_path: Path) -> N
     quiet = run("evaluate", "--controllers", "kinematic", "--duration", "3", "--json",
                 "--out", str(tmp_path / "q"), home=tmp_path)
     assert "closed loop of" not in quiet.stderr  # --json: stderr stays quiet
+
+
+def test_help_reads_cleanly() -> None:
+    def helptext(*args: str) -> str:
+        proc = subprocess.run([*ADT, *args, "--help"], capture_output=True, text=True,
+                              timeout=60, env={**os.environ, "COLUMNS": "100"})
+        assert proc.returncode == 0
+        return proc.stdout
+
+    train = helptext("train")
+    assert "<bool>" not in train and "(default: 0.3 s)" in train
+    assert "GpSettings" not in train
+    retrain = helptext("retrain")
+    prose = retrain.split("Example:")[0]
+    assert all("  " not in line.strip() for line in prose.splitlines())  # no stray spaces
+    ingest = helptext("ingest")
+    assert "Usage: adt ingest [OPTIONS] {FILE}..." in ingest
+    assert "\n  adt ingest haul.mcap" in ingest  # example lines kept apart
+    assert "{ref}" not in helptext("models", "alias")

@@ -10,6 +10,7 @@ import typer
 from adt.cli._common import Workspace, report_verification
 
 datasets_app = typer.Typer(
+    rich_markup_mode=None,
     name="datasets", help="The datasets of a workspace.\n\nExample: adt datasets verify",
     no_args_is_help=True,
 )

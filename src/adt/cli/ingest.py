@@ -36,7 +36,8 @@ def _site(site: str | None, site_file: Path | None, sites_dir: Path) -> SiteConf
 
 
 def ingest_command(
-    files: Annotated[list[Path], typer.Argument(help="MCAP files and CAN logs")],
+    files: Annotated[list[Path], typer.Argument(metavar="FILE",
+                                                help="MCAP files and CAN logs")],
     site: Annotated[str | None, typer.Option(help="site name: <home>/sites/NAME.toml or built in")]
     = None,
     site_file: Annotated[Path | None, typer.Option(help="site TOML file")] = None,

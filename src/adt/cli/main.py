@@ -11,6 +11,7 @@ import errno
 import json
 import os
 import sys
+import textwrap
 import traceback
 from typing import Annotated, NoReturn
 
@@ -39,6 +40,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,  # plain help: no type tag on every flag, "[m]" stays text
 )
 
 
@@ -59,6 +61,34 @@ def _options(
 for _command in (simulate, ingest, train, validate, models, datasets, evaluate, retrain, demo,
                  serve, sweep):
     _command.register(app)
+
+
+def _tidy_help(text: str) -> str:
+    """A command's help as click should get it: the prose of each paragraph on unindented
+    lines (click rewraps it), the example lines after ``Example:`` as a verbatim block."""
+    prose, sep, example = text.partition("Example:")
+    paragraphs = [" ".join(line.strip() for line in par.splitlines() if line.strip())
+                  for par in prose.split("\n\n")]
+    out = "\n\n".join(p for p in paragraphs if p)
+    if sep:
+        lines = [line.rstrip() for line in example.strip("\n").splitlines()]
+        if len(lines) == 1 and lines[0].strip():  # "Example: adt ..." on one line
+            return f"{out}\n\nExample: {lines[0].strip()}"
+        body = "\n".join(lines)
+        out += "\n\nExample:\n\n\b\n" + textwrap.indent(textwrap.dedent(body), "  ")
+    return out
+
+
+def _tidy_all_help(typer_app: typer.Typer) -> None:
+    for info in typer_app.registered_commands:
+        if info.help:
+            info.help = _tidy_help(info.help)
+    for group in typer_app.registered_groups:
+        if group.typer_instance is not None:
+            _tidy_all_help(group.typer_instance)
+
+
+_tidy_all_help(app)
 
 
 _INTERRUPTED = 130

@@ -13,6 +13,7 @@ from adt.cli._common import Workspace, emit_json, report_verification, stdout
 from adt.registry import AliasMove, ModelVersion, Registry
 
 models_app = typer.Typer(
+    rich_markup_mode=None,
     name="models",
     help="The model registry: versions v1, v2, ... and aliases.\n\nExample: adt models list",
     no_args_is_help=True,
@@ -27,8 +28,9 @@ RegistryOption = Annotated[
     typer.Option("--registry", help="Registry folder or http(s):// URL of an `adt serve` "
                  "(default $ADT_REGISTRY or <home>/registry; token: $ADT_REGISTRY_TOKEN)."),
 ]
-RefArgument = Annotated[str, typer.Argument(help="A version (v3 or 3) or an alias.")]
-AliasArgument = Annotated[str, typer.Argument(help="Alias name, e.g. production or site-north.")]
+RefArgument = Annotated[str, typer.Argument(metavar="REF", help="A version (v3 or 3) or an alias.")]
+AliasArgument = Annotated[str, typer.Argument(
+    metavar="NAME", help="Alias name, e.g. production or site-north.")]
 
 
 QuietOption = Annotated[bool, typer.Option("--quiet", help="Print nothing but --json.")]

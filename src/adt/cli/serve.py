@@ -16,6 +16,7 @@ Example: adt serve --registry /srv/adt/registry --tokens /srv/adt/tokens.json --
 """
 
 tokens_app = typer.Typer(
+    rich_markup_mode=None,
     name="tokens",
     help="Named bearer tokens of `adt serve` (read: trucks, write: training, admin: moves "
     "production), stored hashed.\n\nExample: adt tokens add truck-17 --role read --tokens "
@@ -87,7 +88,8 @@ def serve(
 
 @tokens_app.command("add")
 def add(
-    name: Annotated[str, typer.Argument(help="token name, e.g. truck-17 or training")],
+    name: Annotated[str, typer.Argument(metavar="NAME",
+                                        help="token name, e.g. truck-17 or training")],
     role: Annotated[str, typer.Option(help="read | write | admin")] = "read",
     tokens: TokensOption = Path("tokens.json"),
     json_out: JsonOption = False,
