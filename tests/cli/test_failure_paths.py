@@ -153,5 +153,5 @@ def test_help_reads_cleanly() -> None:
     assert all("  " not in line.strip() for line in prose.splitlines())  # no stray spaces
     ingest = helptext("ingest")
     assert "Usage: adt ingest [OPTIONS] {FILE}..." in ingest
-    assert "\n  adt ingest haul.mcap" in ingest  # example lines kept apart
+    assert "\n    adt ingest haul.mcap" in ingest  # example lines kept apart
     assert "{ref}" not in helptext("models", "alias")
