@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 
 import adt
 from adt.errors import AdtError, ConfigError, DatasetError
+from adt.pipeline.can.dbc import default_dbc_path
 from adt.pipeline.can_source import is_can_log, read_can_source
 from adt.pipeline.dataset import (
     DatasetMetadata,
@@ -247,7 +248,10 @@ def ingest(
         return IngestResult(None, None, False, 0, 0, [], rejected, None, notes)
     columns, segments = _combine(results)
     site_doc = site.model_dump(mode="json")
-    dbc_hash = file_sha256(dbc_s) if dbc_s and any(is_can_log(r.path) for r in accepted) else None
+    # the DBC in effect is part of the id whenever it exists: CAN logs and bags with CAN
+    # frames decode through it (an MCAP-only run with a missing DBC has none)
+    effective_dbc = Path(dbc_s) if dbc_s else default_dbc_path()
+    dbc_hash = file_sha256(effective_dbc) if effective_dbc.is_file() else None
     sources = [r.source for r in accepted if r.source is not None]
     ds_id = dataset_id([s.sha256 for s in sources], site_doc, adt.__version__, dbc_hash)
     qualities = [r.quality for r in accepted if r.quality is not None]
@@ -266,7 +270,7 @@ def ingest(
     meta = DatasetMetadata(
         id=ds_id, code_version=adt.__version__, sources=sources, dbc_sha256=dbc_hash,
         site=site_doc, ekf=site.ekf.model_dump(mode="json"), columns=list(columns),
-        rows=report.rows, segments=segments, quality=report, units=column_units(columns),
+        rows=report.rows, segments=segments, quality=report, units=column_units(list(columns)),
     )
     target = Path(out) if out is not None else Path(datasets_root) / ds_id
     try:
