@@ -237,7 +237,7 @@ def make_executor(name: str = "local", *, jobs: int | None = None,
     if name == "local":
         if ray_address:
             raise ConfigError("--ray-address goes with --executor ray")
-        return LocalExecutor(jobs or 1)
+        return LocalExecutor(1 if jobs is None else jobs)
     return RayExecutor(jobs, ray_address)
 
 
