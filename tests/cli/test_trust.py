@@ -35,20 +35,18 @@ def careless(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     assert good in dbc
     wrong = home / "wrong.dbc"  # wheel speed x10: a plausible slip of a decimal
     wrong.write_text(dbc.replace(good, "SG_ WheelBasedVehicleSpeed : 8|16@1+ (0.0390625,0)"))
-    return {"home": home, "blf": blf, "wrong": wrong}
+    ingested = run("ingest", str(blf), "--dbc", str(wrong), "--json", home=home)
+    return {"home": home, "blf": blf, "wrong": wrong, "ingested": ingested}
 
 
 def test_wrong_factor_warns_and_fails_quality(careless: dict[str, Any]) -> None:
-    home = careless["home"]
-    proc = run("ingest", str(careless["blf"]), "--dbc", str(careless["wrong"]), "--json",
-               home=home)
+    home, proc = careless["home"], careless["ingested"]
     assert proc.returncode == 0, proc.stderr
     assert "wheel speed is 10x the GNSS speed" in proc.stderr
     out = json.loads(proc.stdout)
     meta = json.loads((Path(out["dataset"]) / "metadata.json").read_text())
     assert meta["quality"]["status"] == "fail"
     assert any("wheel-speed factor" in r for r in meta["quality"]["reasons"])
-    careless["dataset"] = out["id"]
     strict = run("ingest", str(careless["blf"]), "--dbc", str(careless["wrong"]), "--strict",
                  "--out", str(home / "strict"), home=home)
     assert strict.returncode == 2 and "plausibility" in strict.stderr
@@ -58,7 +56,7 @@ def test_wrong_factor_warns_and_fails_quality(careless: dict[str, Any]) -> None:
 def test_training_refuses_and_never_registers_the_absurd_model(
     careless: dict[str, Any]
 ) -> None:
-    home, ds = careless["home"], careless["dataset"]
+    home, ds = careless["home"], json.loads(careless["ingested"].stdout)["id"]
     refused = run("train", "--data", ds, "--max-points", "300", home=home)
     assert refused.returncode == 2
     assert "failed its quality checks" in refused.stderr

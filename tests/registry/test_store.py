@@ -127,7 +127,8 @@ def test_versions_are_immutable_in_the_index(
     assert registry.resolve("1").files == registry.list()[0].files
 
 
-def test_index_is_wal(backing: LocalRegistry) -> None:
+def test_index_is_wal(registry: Registry, backing: LocalRegistry, make_metadata: Make) -> None:
+    registry.register({"kernel.npz": b"x"}, make_metadata())  # the first write makes it
     conn = sqlite3.connect(backing.index_path)
     try:
         assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
@@ -138,6 +139,11 @@ def test_index_is_wal(backing: LocalRegistry) -> None:
 def test_open_without_create(tmp_path: Path) -> None:
     with pytest.raises(RegistryNotFoundError, match="no model registry at"):
         Registry(tmp_path / "nothing", create=False)
+    assert not (tmp_path / "nothing").exists()
+    reading = Registry(tmp_path / "nothing")  # reading never creates a registry
+    assert reading.list() == [] and reading.aliases() == {} and reading.verify() == []
+    with pytest.raises(ModelNotFoundError, match="the registry is empty"):
+        reading.resolve("production")
     assert not (tmp_path / "nothing").exists()
     (tmp_path / "file").write_text("x")
     with pytest.raises(RegistryError, match="not a folder"):

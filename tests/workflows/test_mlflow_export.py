@@ -62,4 +62,4 @@ def test_export_of_an_unknown_version_is_one_line(tmp_path: Path) -> None:
     result = CliRunner().invoke(models_app, ["export", "v3", "--mlflow",
                                              f"sqlite:///{tmp_path / 'm.db'}",
                                              "--registry", str(local.root)])
-    assert result.exit_code != 0 and "no model 'v3'" in str(result.exception)
+    assert result.exit_code != 0 and "no model" in str(result.exception)

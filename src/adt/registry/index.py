@@ -159,6 +159,11 @@ def initialise(path: Path) -> None:
             raise RegistryError(f"cannot open the registry index {path}: {exc}") from exc
 
 
+def create_schema(conn: sqlite3.Connection) -> None:
+    """Create the current schema on a fresh connection (e.g. an empty in-memory index)."""
+    _initialise_once(conn)
+
+
 def _initialise_once(conn: sqlite3.Connection) -> None:
     mode = conn.execute("PRAGMA journal_mode").fetchone()[0]
     if str(mode).lower() != "wal":

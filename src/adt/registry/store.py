@@ -22,6 +22,8 @@ import getpass
 import os
 import sqlite3
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from datetime import UTC, datetime
 from pathlib import Path
 
@@ -34,7 +36,7 @@ from adt.errors import (
     RegistryNotFoundError,
 )
 from adt.registry.base import Registry
-from adt.registry.index import initialise, opened, transaction
+from adt.registry.index import create_schema, initialise, opened, transaction
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion, as_utc, utc_now
 from adt.registry.names import (
     parse_version_ref,
@@ -107,19 +109,44 @@ class LocalRegistry(Registry):
         self.display_name = str(self.root)
         self.index_path = self.root / INDEX_FILE
         self.objects = ObjectStore(self.root / OBJECTS_DIR)
-        if not self.index_path.is_file():
-            if not create:
-                raise RegistryNotFoundError(f"no model registry at {self.root}")
-            if self.root.exists() and not self.root.is_dir():
-                raise RegistryError(f"registry root {self.root} is not a folder")
+        if self.root.exists() and not self.root.is_dir():
+            raise RegistryError(f"registry root {self.root} is not a folder")
+        self._ready = False
+        if self.index_path.is_file():
+            self._ensure()  # migrates an older schema in place
+        elif not create:
+            raise RegistryNotFoundError(f"no model registry at {self.root}")
+        # otherwise the folder and its index are made by the first write: reading a
+        # registry that does not exist yet shows an empty one and creates nothing
+
+    def _ensure(self) -> None:
+        """Create (or finish creating, if another process is at it) the folder and index;
+        once per instance."""
+        if not self._ready:
             self.objects.folder.mkdir(parents=True, exist_ok=True)
-        initialise(self.index_path)
+            initialise(self.index_path)
+            self._ready = True
+
+    @contextmanager
+    def _reading(self) -> Iterator[sqlite3.Connection]:
+        """A connection for reading: the index, or an empty one in memory if none exists."""
+        if self.index_path.is_file():
+            self._ensure()  # another process may still be writing the schema
+            with opened(self.index_path) as conn:
+                yield conn
+            return
+        conn = sqlite3.connect(":memory:")
+        try:
+            create_schema(conn)
+            yield conn
+        finally:
+            conn.close()
 
     def __repr__(self) -> str:
         return f"Registry({str(self.root)!r})"
 
     def exists(self) -> bool:
-        """True (the index exists once the registry is open)."""
+        """Whether the registry's index exists (it is made by the first write)."""
         return self.index_path.is_file()
 
     # -- versions ------------------------------------------------------------------------
@@ -149,6 +176,7 @@ class LocalRegistry(Registry):
             validate_file_name(name)
             if not isinstance(data, bytes):
                 raise TypeError(f"artifact {name!r} must be bytes, not {type(data).__name__}")
+        self._ensure()
         digests = {name: self.objects.put(data) for name, data in sorted(files.items())}
         sizes = {name: len(data) for name, data in sorted(files.items())}
         return self._commit(digests, sizes, metadata, request_id, who, token)
@@ -201,6 +229,7 @@ class LocalRegistry(Registry):
         metadata_json = metadata.model_dump_json()
         pause_s = _test_pause_s()
         try:
+            self._ensure()
             with opened(self.index_path) as conn, transaction(conn, write=True):
                 if request_id is not None:
                     row = conn.execute(
@@ -240,7 +269,7 @@ class LocalRegistry(Registry):
 
     def registered_by(self, version: ModelVersion) -> tuple[str, str | None] | None:
         """(who, token name) that registered ``version``; None for versions of schema 1."""
-        with opened(self.index_path) as conn:
+        with self._reading() as conn:
             row = conn.execute(
                 "SELECT who, token FROM registrations WHERE version = ?", (version.number,)
             ).fetchone()
@@ -253,7 +282,7 @@ class LocalRegistry(Registry):
         and :class:`InvalidNameError` if it is neither a number nor a valid alias.
         """
         validate_ref(ref)
-        with opened(self.index_path) as conn, transaction(conn, write=False):
+        with self._reading() as conn, transaction(conn, write=False):
             number = parse_version_ref(ref)
             if number is None:
                 row = conn.execute("SELECT version FROM aliases WHERE name = ?", (ref,))
@@ -290,7 +319,7 @@ class LocalRegistry(Registry):
 
     def list(self) -> builtins.list[ModelVersion]:
         """Every version, oldest first."""
-        with opened(self.index_path) as conn, transaction(conn, write=False):
+        with self._reading() as conn, transaction(conn, write=False):
             numbers = [n for (n,) in conn.execute("SELECT number FROM versions ORDER BY number")]
             loaded = [self._load(conn, n) for n in numbers]
         return [v for v in loaded if v is not None]
@@ -319,6 +348,7 @@ class LocalRegistry(Registry):
         actor = who if who is not None else _current_user()
         if not actor or "\n" in actor:
             raise InvalidNameError(f"invalid 'who' {actor!r}: give a non-empty single line")
+        self._ensure()
         with opened(self.index_path) as conn, transaction(conn, write=True):
             target = self._resolve_number(conn, ref)
             found = conn.execute("SELECT version FROM aliases WHERE name = ?", (name,))
@@ -345,7 +375,7 @@ class LocalRegistry(Registry):
     def alias_history(self, name: str) -> builtins.list[AliasMove]:
         """Every move of alias ``name``, oldest first (:class:`ModelNotFoundError` if none)."""
         validate_alias(name)
-        with opened(self.index_path) as conn, transaction(conn, write=False):
+        with self._reading() as conn, transaction(conn, write=False):
             rows = conn.execute(
                 "SELECT from_version, to_version, who, at_us, token FROM alias_moves "
                 "WHERE name = ? ORDER BY at_us, id",
@@ -360,7 +390,7 @@ class LocalRegistry(Registry):
 
     def aliases_of(self, version: ModelVersion) -> builtins.list[str]:
         """The aliases that point at ``version`` now, sorted."""
-        with opened(self.index_path) as conn:
+        with self._reading() as conn:
             rows = conn.execute(
                 "SELECT name FROM aliases WHERE version = ? ORDER BY name", (version.number,)
             ).fetchall()
@@ -368,7 +398,7 @@ class LocalRegistry(Registry):
 
     def aliases(self) -> dict[str, int]:
         """Every alias and the version number it points at now."""
-        with opened(self.index_path) as conn:
+        with self._reading() as conn:
             rows = conn.execute("SELECT name, version FROM aliases ORDER BY name").fetchall()
         return {name: int(number) for name, number in rows}
 
@@ -392,7 +422,7 @@ class LocalRegistry(Registry):
         progress (objects written, row not yet committed) keeps its objects. Returns the
         paths removed.
         """
-        with opened(self.index_path) as conn:
+        with self._reading() as conn:
             referenced = {d for (d,) in conn.execute("SELECT DISTINCT sha256 FROM artifacts")}
         cutoff = time.time() - older_than_s
         removed: builtins.list[Path] = []
