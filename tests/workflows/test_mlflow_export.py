@@ -17,6 +17,12 @@ from adt.sideslip.kernel_format import encode
 mlflow = pytest.importorskip("mlflow")
 
 
+@pytest.fixture(autouse=True)
+def _in_tmp(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """MLflow puts a SQLite store's artifacts in ./mlruns: keep them out of the checkout."""
+    monkeypatch.chdir(tmp_path)
+
+
 def test_export_registers_a_pyfunc_model(tmp_path: Path) -> None:
     rng = np.random.default_rng(3)
     arrays = {"support": rng.uniform(-1, 1, (30, 3)), "weights": rng.normal(0, 0.05, 30),
