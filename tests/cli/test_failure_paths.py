@@ -155,3 +155,17 @@ def test_help_reads_cleanly() -> None:
     assert "Usage: adt ingest [OPTIONS] {FILE}..." in ingest
     assert "\n    adt ingest haul.mcap" in ingest  # example lines kept apart
     assert "{ref}" not in helptext("models", "alias")
+
+
+@pytest.mark.parametrize("value", ["1e12", "nan"])
+def test_an_absurd_lever_arm_is_one_line(tmp_path: Path, value: str) -> None:
+    site = tmp_path / "site.toml"
+    site.write_text(f'extends = "default"\n[gnss]\nlever_arm_x = {value}\n')
+    line = one_line_error(run("ingest", str(tmp_path / "x.mcap"), "--site-file", str(site),
+                              home=tmp_path))
+    assert str(site) in line and "gnss.lever_arm_x" in line
+
+
+def test_no_controllers_is_one_line(tmp_path: Path) -> None:
+    assert "--controllers names none" in one_line_error(
+        run("evaluate", "--controllers", "", "--duration", "5", home=tmp_path, cwd=tmp_path))
