@@ -211,7 +211,7 @@ class Stages:
         if self._status is not None:
             self._status.update(line)
         else:
-            stderr.print(line, highlight=False, markup=False)
+            stderr.print(line, highlight=False, markup=False, soft_wrap=True)
 
     def __exit__(self, *exc: object) -> None:
         if self._status is not None:

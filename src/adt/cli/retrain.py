@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
 from adt.cli import _executor_options as ex
 from adt.cli import _gp_options as gp
 from adt.cli._common import (
+    Stages,
     Workspace,
     emit_json,
     resolve_datasets,
@@ -85,15 +86,16 @@ def retrain_command(
             with_parent_data=with_parent_data, margin_pct=margin, track=track, laps=laps,
             accept_quality_warnings=accept_quality_warnings)
         for name, ds in data_by_site(site, folders).items()]
-    status = stderr.status("retraining") if not (quiet or json_out) else None
-    if status is not None:
-        status.start()
-    try:
+    def done(o: Any) -> None:
+        stages(f"{o.site}: " + (f"{o.result.version} registered, "
+                                + ("promoted" if o.result.promoted else "not promoted")
+                                if o.result is not None else f"failed ({o.error})"))
+
+    with Stages("retrain", enabled=not (quiet or json_out)) as stages:
+        stages(f"training, validating and closing the loop for {', '.join(site)} "
+               f"({executor} executor)")
         with executor_for(executor, jobs=jobs, ray_address=ray_address) as pool:
-            outcomes = retrain_sites(tasks, pool)
-    finally:
-        if status is not None:
-            status.stop()
+            outcomes = retrain_sites(tasks, pool, on_done=done)
     failure = site_failure(outcomes)
     if len(outcomes) == 1 and failure is not None:
         raise failure
