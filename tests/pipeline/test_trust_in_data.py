@@ -206,3 +206,23 @@ def test_an_unknown_dbc_signal_names_the_dbc_and_close_matches() -> None:
     with pytest.raises(ConfigError, match=r"not in the DBC /x\.dbc; close matches: "
                                           r"ADT_ARTIC\.ArticulationAngle"):
         resolve_signal(load_dbc(), "ARTIC_STATUS.ArtAngle", "the DBC /x.dbc")
+
+
+def test_a_site_dbc_missing_a_signal_is_named_in_the_error(
+    tmp_path: Path, sim_files: dict[str, Path]
+) -> None:
+    import shutil
+
+    from adt.errors import ConfigError
+    from adt.pipeline.can import default_dbc_path
+    from adt.pipeline.site import load_site_file
+
+    dbc = tmp_path / "truck.dbc"
+    shutil.copy(default_dbc_path(), dbc)
+    site_file = tmp_path / "pit-3.toml"
+    site_file.write_text(f'name = "pit-3"\nextends = "default"\ndbc = "{dbc}"\n'
+                         '[signals.articulation]\n'
+                         'can = { message = "ARTIC_STATUS", signal = "ArtAngle", unit = "deg" }\n')
+    site = load_site_file(site_file)
+    with pytest.raises(ConfigError, match=rf"not in the DBC {dbc}; close matches: ADT_ARTIC"):
+        ingest([sim_files["haul.blf"]], site, dbc=site.dbc, out=tmp_path / "ds")

@@ -42,7 +42,7 @@ def decode_can_log_report(
     infinite decoded values (naming the frame).
     """
     db = load_dbc(dbc)
-    decoder = SignalDecoder(db, signals)
+    decoder = SignalDecoder(db, signals, dbc_name=_dbc_name(dbc))
     warnings: list[str] = []
     for frames in iter_can_file(path, reader=reader, chunk_bytes=chunk_bytes,
                                 warnings=warnings):
@@ -62,7 +62,7 @@ def decode_frames_checked(
     can_msgs channels) with the vectorised decoder; every signal is required, as in
     :func:`decode_can_log_report`."""
     db = load_dbc(dbc)
-    decoder = SignalDecoder(db, signals)
+    decoder = SignalDecoder(db, signals, dbc_name=_dbc_name(dbc))
     decoder.feed(frames)
     return checked_result(decoder.result(), db, signals, path)
 
@@ -99,3 +99,8 @@ def decode_can_log(
 ) -> dict[str, SignalSeries]:
     """Read ``path`` and decode ``signals``; see :func:`decode_can_log_report`."""
     return decode_can_log_report(path, dbc, signals, reader=reader).signals
+
+
+def _dbc_name(dbc: Database | str | Path | None) -> str | None:
+    """How errors name the DBC: its path, or None for the shipped one or a loaded database."""
+    return str(dbc) if isinstance(dbc, str | Path) else None

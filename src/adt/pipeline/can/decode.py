@@ -118,7 +118,8 @@ def _rate(t: NDArray[np.float64]) -> float:
 
 
 class SignalDecoder:
-    """Decode the wanted signals from blocks of frames fed in file order.
+    """Decode the wanted signals from blocks of frames fed in file order (``dbc_name``
+    names an already loaded DBC in errors).
 
     Only the decoded signal arrays and the counts are kept between blocks, so a log can be
     decoded block by block (:func:`adt.pipeline.can.readers.iter_can_file`) in bounded
@@ -126,9 +127,10 @@ class SignalDecoder:
     counts over the whole log).
     """
 
-    def __init__(self, dbc: Database | str | Path | None, wanted_signals: SignalRequest) -> None:
+    def __init__(self, dbc: Database | str | Path | None, wanted_signals: SignalRequest,
+                 dbc_name: str | None = None) -> None:
         db = load_dbc(dbc)
-        where = "the shipped DBC" if dbc is None else (
+        where = f"the DBC {dbc_name}" if dbc_name else "the shipped DBC" if dbc is None else (
             f"the DBC {dbc}" if isinstance(dbc, str | Path) else "the DBC")
         self._resolved = {
             key: resolve_signal(db, name, where)
