@@ -14,13 +14,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from adt.atomic import atomic_output
 from adt.controller.evaluate import EvaluationResult
 from adt.controller.reference import TrackLike
 
@@ -78,75 +77,64 @@ def write_closed_loop_mcap(result: EvaluationResult, track: TrackLike, path: str
     from mcap_protobuf.schema import register_schema
 
     out = Path(path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent)
     count = 0
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            w = Writer(fh, compression=CompressionType.ZSTD)
-            w.start(profile="", library="adt")
-            sid = {c: register_schema(w, c) for c in (SceneUpdate, PoseInFrame, PosesInFrame)}
-            err_sid = w.register_schema(name="adt.TrackingErrors", encoding="jsonschema",
-                                        data=json.dumps(_ERRORS_SCHEMA).encode())
+    with atomic_output(out) as fh:
+        w = Writer(fh, compression=CompressionType.ZSTD)
+        w.start(profile="", library="adt")
+        sid = {c: register_schema(w, c) for c in (SceneUpdate, PoseInFrame, PosesInFrame)}
+        err_sid = w.register_schema(name="adt.TrackingErrors", encoding="jsonschema",
+                                    data=json.dumps(_ERRORS_SCHEMA).encode())
 
-            def channel(topic: str, schema: int, enc: str = "protobuf") -> int:
-                return w.register_channel(topic=topic, message_encoding=enc, schema_id=schema)
+        def channel(topic: str, schema: int, enc: str = "protobuf") -> int:
+            return w.register_channel(topic=topic, message_encoding=enc, schema_id=schema)
 
-            entries: list[tuple[int, int, bytes]] = []
-            ref = channel("/reference", sid[SceneUpdate])
-            s = np.arange(0.0, track.length, 1.0)
-            rx, ry, *_ = track.at(s)
-            entries.append((_ns(0.0), ref, _line("reference", _ns(0.0), np.asarray(rx),
-                                                 np.asarray(ry), (0.6, 0.6, 0.6),
-                                                 0.4).SerializeToString()))
-            for k, (name, log) in enumerate(result.logs.items()):
-                rgb = _COLORS[k % len(_COLORS)]
-                c_pose = channel(f"/{name}/pose", sid[PoseInFrame])
-                c_path = channel(f"/{name}/path", sid[SceneUpdate])
-                c_hz = channel(f"/{name}/horizon", sid[PosesInFrame])
-                c_err = channel(f"/{name}/errors", err_sid, "json")
-                t = np.asarray(log.t, dtype=float)
-                st = np.asarray(log.state, dtype=float).reshape(-1, 6)
-                last_pose, last_path = -math.inf, -math.inf
-                for i in range(t.size):
-                    ti = float(t[i])
-                    t_ns = _ns(ti)
-                    he = log.heading_error[i] if i < len(log.heading_error) else 0.0
-                    entries.append((t_ns, c_err, json.dumps(
-                        {"lateral_error": log.lateral_error[i], "heading_error": he,
-                         "s": log.s[i]}, separators=(",", ":")).encode()))
-                    if ti - last_pose >= 1.0 / pose_hz - 1e-9:
-                        last_pose = ti
-                        msg = PoseInFrame(frame_id=FRAME)
-                        msg.timestamp.FromNanoseconds(t_ns)
-                        msg.pose.position.x, msg.pose.position.y = st[i, 0], st[i, 1]
-                        _quat(msg.pose.orientation, float(st[i, 2]))
-                        entries.append((t_ns, c_pose, msg.SerializeToString()))
-                    if ti - last_path >= 1.0 or i == t.size - 1:
-                        last_path = ti
-                        entries.append((t_ns, c_path, _line(
-                            f"{name}-path", t_ns, st[: i + 1, 0], st[: i + 1, 1], rgb,
-                            0.25).SerializeToString()))
-                for tm, X in zip(log.t_mpc, log.horizon, strict=False):
-                    t_ns = _ns(float(tm))
-                    poses = PosesInFrame(frame_id=FRAME)
-                    poses.timestamp.FromNanoseconds(t_ns)
-                    for row in np.asarray(X).tolist():
-                        p = poses.poses.add()
-                        p.position.x, p.position.y = row[0], row[1]
-                        _quat(p.orientation, row[2])
-                    entries.append((t_ns, c_hz, poses.SerializeToString()))
-            entries.sort(key=lambda e: (e[0], e[1]))
-            for t_ns, cid, data in entries:
-                w.add_message(channel_id=cid, log_time=t_ns, publish_time=t_ns, data=data)
-            count = len(entries)
-            w.finish()
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)
-        os.replace(tmp, out)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+        entries: list[tuple[int, int, bytes]] = []
+        ref = channel("/reference", sid[SceneUpdate])
+        s = np.arange(0.0, track.length, 1.0)
+        rx, ry, *_ = track.at(s)
+        entries.append((_ns(0.0), ref, _line("reference", _ns(0.0), np.asarray(rx),
+                                             np.asarray(ry), (0.6, 0.6, 0.6),
+                                             0.4).SerializeToString()))
+        for k, (name, log) in enumerate(result.logs.items()):
+            rgb = _COLORS[k % len(_COLORS)]
+            c_pose = channel(f"/{name}/pose", sid[PoseInFrame])
+            c_path = channel(f"/{name}/path", sid[SceneUpdate])
+            c_hz = channel(f"/{name}/horizon", sid[PosesInFrame])
+            c_err = channel(f"/{name}/errors", err_sid, "json")
+            t = np.asarray(log.t, dtype=float)
+            st = np.asarray(log.state, dtype=float).reshape(-1, 6)
+            last_pose, last_path = -math.inf, -math.inf
+            for i in range(t.size):
+                ti = float(t[i])
+                t_ns = _ns(ti)
+                he = log.heading_error[i] if i < len(log.heading_error) else 0.0
+                entries.append((t_ns, c_err, json.dumps(
+                    {"lateral_error": log.lateral_error[i], "heading_error": he,
+                     "s": log.s[i]}, separators=(",", ":")).encode()))
+                if ti - last_pose >= 1.0 / pose_hz - 1e-9:
+                    last_pose = ti
+                    msg = PoseInFrame(frame_id=FRAME)
+                    msg.timestamp.FromNanoseconds(t_ns)
+                    msg.pose.position.x, msg.pose.position.y = st[i, 0], st[i, 1]
+                    _quat(msg.pose.orientation, float(st[i, 2]))
+                    entries.append((t_ns, c_pose, msg.SerializeToString()))
+                if ti - last_path >= 1.0 or i == t.size - 1:
+                    last_path = ti
+                    entries.append((t_ns, c_path, _line(
+                        f"{name}-path", t_ns, st[: i + 1, 0], st[: i + 1, 1], rgb,
+                        0.25).SerializeToString()))
+            for tm, X in zip(log.t_mpc, log.horizon, strict=False):
+                t_ns = _ns(float(tm))
+                poses = PosesInFrame(frame_id=FRAME)
+                poses.timestamp.FromNanoseconds(t_ns)
+                for row in np.asarray(X).tolist():
+                    p = poses.poses.add()
+                    p.position.x, p.position.y = row[0], row[1]
+                    _quat(p.orientation, row[2])
+                entries.append((t_ns, c_hz, poses.SerializeToString()))
+        entries.sort(key=lambda e: (e[0], e[1]))
+        for t_ns, cid, data in entries:
+            w.add_message(channel_id=cid, log_time=t_ns, publish_time=t_ns, data=data)
+        count = len(entries)
+        w.finish()
     return count

@@ -10,8 +10,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -19,6 +17,7 @@ from typing import Any
 import numpy as np
 from mcap.writer import CompressionType, Writer
 
+from adt.atomic import atomic_output
 from adt.vehicle.recording import Recording
 from adt.vehicle.sensors import SensorStream
 
@@ -161,59 +160,48 @@ def _poses(truth: SensorStream, rate: float = 10.0) -> Iterator[tuple[int, dict[
 def write_recording_mcap(recording: Recording, path: Path, site: str = "default") -> int:
     """Write ``recording`` to ``path`` atomically; returns the number of messages."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp_name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     count = 0
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            writer = Writer(fh, compression=CompressionType.ZSTD)
-            writer.start(profile="", library="adt")
-            streams = [*recording.streams, recording.truth]
-            channel_ids: dict[str, int] = {}
-            for topic in [s.topic for s in streams] + ["/truth/pose"]:
-                name, schema = schema_for(topic)
-                sid = writer.register_schema(
-                    name=name, encoding="jsonschema",
-                    data=json.dumps(schema, sort_keys=True).encode(),
-                )
-                channel_ids[topic] = writer.register_channel(
-                    topic=topic, message_encoding="json", schema_id=sid
-                )
-            lever = recording.lever_arm
-            origin = recording.origin
-            writer.add_metadata("adt.recording", {
-                "origin_latitude": repr(origin[0]), "origin_longitude": repr(origin[1]),
-                "origin_altitude": repr(origin[2]), "gnss_lever_arm_x": repr(lever[0]),
-                "gnss_lever_arm_y": repr(lever[1]), "track": recording.track,
-                "seed": str(recording.seed), "site": site,
-                "driver": "steady" if recording.variation.is_steady else "wander",
-                "driver_line": repr(recording.variation.line),
-                "driver_speed": repr(recording.variation.speed),
-                "driver_briskness": repr(recording.variation.briskness),
-            })
-            # merge all streams in time order (ties: by topic order) for a well-formed log
-            entries: list[tuple[int, int, dict[str, Any] | str]] = []
-            for s in streams:
-                cid = channel_ids[s.topic]
-                entries.extend((t, cid, m) for t, m in _messages(s))
-            cid = channel_ids["/truth/pose"]
-            entries.extend((t, cid, m) for t, m in _poses(recording.truth))
-            entries.sort(key=lambda e: (e[0], e[1]))
-            seq: dict[int, int] = {}
-            for t, cid, msg in entries:
-                n = seq.get(cid, 0)
-                seq[cid] = n + 1
-                text = msg if isinstance(msg, str) else json.dumps(msg, separators=(",", ":"))
-                writer.add_message(channel_id=cid, log_time=t, publish_time=t, sequence=n,
-                                   data=text.encode())
-            count = len(entries)
-            writer.finish()
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp_name, 0o666 & ~umask)
-        os.replace(tmp_name, path)
-    except BaseException:
-        if os.path.exists(tmp_name):
-            os.unlink(tmp_name)
-        raise
+    with atomic_output(path) as fh:
+        writer = Writer(fh, compression=CompressionType.ZSTD)
+        writer.start(profile="", library="adt")
+        streams = [*recording.streams, recording.truth]
+        channel_ids: dict[str, int] = {}
+        for topic in [s.topic for s in streams] + ["/truth/pose"]:
+            name, schema = schema_for(topic)
+            sid = writer.register_schema(
+                name=name, encoding="jsonschema",
+                data=json.dumps(schema, sort_keys=True).encode(),
+            )
+            channel_ids[topic] = writer.register_channel(
+                topic=topic, message_encoding="json", schema_id=sid
+            )
+        lever = recording.lever_arm
+        origin = recording.origin
+        writer.add_metadata("adt.recording", {
+            "origin_latitude": repr(origin[0]), "origin_longitude": repr(origin[1]),
+            "origin_altitude": repr(origin[2]), "gnss_lever_arm_x": repr(lever[0]),
+            "gnss_lever_arm_y": repr(lever[1]), "track": recording.track,
+            "seed": str(recording.seed), "site": site,
+            "driver": "steady" if recording.variation.is_steady else "wander",
+            "driver_line": repr(recording.variation.line),
+            "driver_speed": repr(recording.variation.speed),
+            "driver_briskness": repr(recording.variation.briskness),
+        })
+        # merge all streams in time order (ties: by topic order) for a well-formed log
+        entries: list[tuple[int, int, dict[str, Any] | str]] = []
+        for s in streams:
+            cid = channel_ids[s.topic]
+            entries.extend((t, cid, m) for t, m in _messages(s))
+        cid = channel_ids["/truth/pose"]
+        entries.extend((t, cid, m) for t, m in _poses(recording.truth))
+        entries.sort(key=lambda e: (e[0], e[1]))
+        seq: dict[int, int] = {}
+        for t, cid, msg in entries:
+            n = seq.get(cid, 0)
+            seq[cid] = n + 1
+            text = msg if isinstance(msg, str) else json.dumps(msg, separators=(",", ":"))
+            writer.add_message(channel_id=cid, log_time=t, publish_time=t, sequence=n,
+                               data=text.encode())
+        count = len(entries)
+        writer.finish()
     return count

@@ -13,7 +13,9 @@ from datetime import datetime
 from pathlib import Path
 from typing import Any
 
+from adt.errors import RegistryError
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion, as_utc
+from adt.registry.names import validate_file_name
 
 #: Environment variable with the bearer token the HTTP backend sends.
 TOKEN_ENV = "ADT_REGISTRY_TOKEN"
@@ -22,6 +24,19 @@ TOKEN_ENV = "ADT_REGISTRY_TOKEN"
 def is_url(location: str | Path | None) -> bool:
     """True if ``location`` is an ``http://`` or ``https://`` URL (not a folder)."""
     return isinstance(location, str) and location.lower().startswith(("http://", "https://"))
+
+
+def check_registration(files: dict[str, bytes], metadata: ModelMetadata) -> None:
+    """What every backend refuses before registering: no files, an unsafe file name, bytes
+    or metadata of the wrong type."""
+    if not isinstance(metadata, ModelMetadata):
+        raise TypeError(f"metadata must be a ModelMetadata, not {type(metadata).__name__}")
+    if not files:
+        raise RegistryError("a model version needs at least one artifact file")
+    for name, data in files.items():
+        validate_file_name(name)
+        if not isinstance(data, bytes):
+            raise TypeError(f"artifact {name!r} must be bytes, not {type(data).__name__}")
 
 
 class Registry:

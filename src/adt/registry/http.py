@@ -28,7 +28,7 @@ from adt.errors import (
     RegistryError,
     RegistryNotFoundError,
 )
-from adt.registry.base import Registry
+from adt.registry.base import Registry, check_registration
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion
 from adt.registry.names import validate_alias, validate_file_name, validate_ref
 from adt.registry.objects import sha256_hex
@@ -221,14 +221,7 @@ class HttpRegistry(Registry):
         token: str | None = None,
     ) -> ModelVersion:
         """Upload the objects the server lacks, then register them (once, even if retried)."""
-        if not isinstance(metadata, ModelMetadata):
-            raise TypeError(f"metadata must be a ModelMetadata, not {type(metadata).__name__}")
-        if not files:
-            raise RegistryError("a model version needs at least one artifact file")
-        for name, data in files.items():
-            validate_file_name(name)
-            if not isinstance(data, bytes):
-                raise TypeError(f"artifact {name!r} must be bytes, not {type(data).__name__}")
+        check_registration(files, metadata)
         digests = {name: sha256_hex(data) for name, data in sorted(files.items())}
         for name, digest in digests.items():
             status, data, _ = self.request("HEAD", f"/v1/objects/{digest}")

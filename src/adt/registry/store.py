@@ -35,7 +35,7 @@ from adt.errors import (
     RegistryError,
     RegistryNotFoundError,
 )
-from adt.registry.base import Registry
+from adt.registry.base import Registry, check_registration
 from adt.registry.index import create_schema, initialise, opened, transaction
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion, as_utc, utc_now
 from adt.registry.names import (
@@ -168,14 +168,7 @@ class LocalRegistry(Registry):
         Raises :class:`InvalidNameError` for an unsafe file name and
         :class:`ModelNotFoundError` for an unknown ``parent_version``.
         """
-        if not isinstance(metadata, ModelMetadata):
-            raise TypeError(f"metadata must be a ModelMetadata, not {type(metadata).__name__}")
-        if not files:
-            raise RegistryError("a model version needs at least one artifact file")
-        for name, data in files.items():
-            validate_file_name(name)
-            if not isinstance(data, bytes):
-                raise TypeError(f"artifact {name!r} must be bytes, not {type(data).__name__}")
+        check_registration(files, metadata)
         self._ensure()
         digests = {name: self.objects.put(data) for name, data in sorted(files.items())}
         sizes = {name: len(data) for name, data in sorted(files.items())}

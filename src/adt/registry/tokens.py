@@ -15,15 +15,14 @@ from __future__ import annotations
 import hashlib
 import hmac
 import json
-import os
 import re
 import secrets
-import tempfile
 from pathlib import Path
 from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from adt.atomic import write_atomic
 from adt.errors import ConfigError
 
 Role = Literal["read", "write", "admin"]
@@ -121,20 +120,5 @@ def add_token(path: Path, name: str, role: Role) -> str:
         raise ConfigError(f"{path}: a token named {name!r} exists already")
     token = "adt_" + secrets.token_urlsafe(32)
     current.tokens.append(TokenEntry(name=name, role=role, sha256=hash_token(token)))
-    _write_atomic(path, json.dumps(current.model_dump(), indent=2).encode() + b"\n")
+    write_atomic(path, json.dumps(current.model_dump(), indent=2).encode() + b"\n", 0o600)
     return token
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
-    try:
-        os.fchmod(fd, 0o600)
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

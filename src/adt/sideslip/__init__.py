@@ -1,7 +1,8 @@
 """adt.sideslip: what runs on the truck. The kernel-data format, the numpy runtime of the
 learned sideslip alpha = g(phi, omega, vx) (mean, variance, gradient) and the lag filter.
 
-Imports numpy and :mod:`adt.errors` only (tested): no scipy, numba, torch or pydantic.
+Imports numpy, the standard library, :mod:`adt.errors` and :mod:`adt.atomic` only (tested):
+no scipy, numba, torch or pydantic.
 """
 
 from adt.sideslip.kernel_format import JSON_NAME, KERNEL_FORMAT, KERNEL_FORMAT_VERSION, NPZ_NAME

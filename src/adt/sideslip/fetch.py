@@ -23,7 +23,6 @@ import os
 import re
 import sqlite3
 import ssl
-import tempfile
 import time
 import warnings
 from dataclasses import dataclass, field
@@ -31,6 +30,7 @@ from pathlib import Path
 from typing import Any
 from urllib.parse import quote, urlsplit
 
+from adt.atomic import write_atomic
 from adt.errors import IntegrityError, ModelNotFoundError, RegistryError
 
 #: Environment variable with the bearer token (as for the registry client).
@@ -313,7 +313,7 @@ class _Cache:
         path = self._object(digest)
         if path.is_file():
             return
-        _write_atomic(path, data)
+        write_atomic(path, data)
 
     def _ref_file(self, url: str, ref: str) -> Path:
         key = hashlib.sha256(f"{url}\0{ref}".encode()).hexdigest()[:32]
@@ -342,26 +342,4 @@ class _Cache:
         entries = [e for e in self.recalled(url, ref) if e["number"] != number]
         entries.insert(0, {"number": number, "files": files, "fetched_at": time.time()})
         doc = {"source": url, "ref": ref, "entries": entries[:REMEMBERED]}
-        _write_atomic(self._ref_file(url, ref), json.dumps(doc, indent=1).encode())
-
-
-def _write_atomic(path: Path, data: bytes) -> None:
-    """Write ``data`` to a temporary file beside ``path``, fsync, rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    with contextlib.suppress(OSError):
-        dir_fd = os.open(path.parent, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
+        write_atomic(self._ref_file(url, ref), json.dumps(doc, indent=1).encode())
