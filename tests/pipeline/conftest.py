@@ -1,5 +1,5 @@
-"""Shared fixtures: short simulated drives written as MCAP and as a CAN log, and helpers
-that build MCAP files by hand (good and deliberately broken)."""
+"""Fixtures of the pipeline tests: the shared drives written as MCAP and as a CAN log, and
+helpers that build MCAP files by hand (good and deliberately broken)."""
 
 from __future__ import annotations
 
@@ -13,26 +13,9 @@ import pytest
 from mcap.writer import CompressionType, Writer
 
 from adt.pipeline.mcap_writer import write_recording_mcap
-from adt.vehicle.recording import Recording, simulate_drive
-from adt.vehicle.tracks import load_track
+from adt.vehicle.recording import Recording
 
-SIM_SECONDS = 50.0
 EPOCH_NS = 1_767_225_600 * 10**9
-
-
-def _drive(track: str, seed: int) -> Recording:
-    return simulate_drive(load_track(track, seed=seed, length=SIM_SECONDS * 5.5 + 100.0),
-                          SIM_SECONDS, seed=seed)
-
-
-@pytest.fixture(scope="session")
-def haul_recording() -> Recording:
-    return _drive("haul-road", 1)
-
-
-@pytest.fixture(scope="session")
-def test_recording() -> Recording:
-    return _drive("test", 2)
 
 
 @pytest.fixture(scope="session")

@@ -1,4 +1,4 @@
-"""Short simulated drives (the sensors of a recording) for the EKF tests."""
+"""Fixtures shared across the test packages: two short simulated drives."""
 
 from __future__ import annotations
 
@@ -17,9 +17,11 @@ def _drive(track: str, seed: int) -> Recording:
 
 @pytest.fixture(scope="session")
 def haul_recording() -> Recording:
+    """50 s of haul-road, seed 1."""
     return _drive("haul-road", 1)
 
 
 @pytest.fixture(scope="session")
 def test_recording() -> Recording:
+    """50 s of the test track, seed 2."""
     return _drive("test", 2)
