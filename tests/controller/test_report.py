@@ -64,3 +64,13 @@ def test_terminal_table_keeps_units(result) -> None:  # type: ignore[no-untyped-
     console.print(_terminal_table(result))
     text = console.export_text()
     assert "max |e| [m]" in text and "max heading err [deg]" in text and "[ms]" in text
+
+
+def test_summary_shows_the_out_of_domain_share(result) -> None:  # type: ignore[no-untyped-def]
+    from adt.controller.report import SUMMARY_COLUMNS, summary_rows
+
+    m = result.metrics["kinematic"]
+    assert m.out_of_domain_share == m.out_of_domain_steps / m.mpc_steps
+    keys = [k for k, _, _ in SUMMARY_COLUMNS]
+    cells = dict(summary_rows(result))["kinematic"]
+    assert cells[keys.index("out_of_domain_share")] == f"{m.out_of_domain_share:.1%}"

@@ -74,6 +74,26 @@ def _settings(version: ModelVersion) -> dict[str, Any]:
     return settings if isinstance(settings, dict) else {}
 
 
+def _domain_rows(extra: dict[str, Any]) -> list[tuple[str, str]]:
+    """The stored training domain and the share of the training and held-out rows outside."""
+    dom, cal = extra.get("domain"), extra.get("calibration")
+    if not isinstance(dom, dict):
+        return [("domain", "the training box (no support-distance domain stored)")]
+    rows = [("domain", f"within {_num(dom.get('radius'), '.3g')} (standardised inputs) of a "
+                       "support point, inside the training box")]
+    if isinstance(cal, dict):
+        rows.append(("outside domain: train / held-out rows",
+                     f"{_share(cal.get('outside_share_train'))} / "
+                     f"{_share(cal.get('outside_share_held_out'))}"))
+        rows.append(("95 % band on held-out rows: raw / calibrated",
+                     f"{_share(cal.get('coverage_95_raw'))} / {_share(cal.get('coverage_95'))}"))
+    return rows
+
+
+def _share(value: Any) -> str:
+    return "-" if not isinstance(value, int | float) else f"{100.0 * value:.1f} %"
+
+
 _LIST_COLUMNS = ("version", "aliases", "created (UTC)", "model", "site", "alpha MAE [deg]",
                  "v_y err mean/max [%]", "description")
 
@@ -118,6 +138,7 @@ def _show_table(version: ModelVersion, aliases: list[str]) -> Table:
     ]
     rows += [(f"hyper: {k}", str(v)) for k, v in meta.hyperparameters.items()]
     rows += [(f"metric: {k}", f"{v:.6g}") for k, v in meta.validation_metrics.items()]
+    rows += _domain_rows(meta.extra)
     for file_name, sha in version.files.items():
         rows.append((f"file: {file_name}", f"{version.sizes[file_name]} B, sha256 {sha[:16]}…"))
     for field, value in rows:

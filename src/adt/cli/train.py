@@ -81,6 +81,7 @@ def train(
         emit_json({"version": version.name, "alias": alias, "metrics": metrics,
                    "train_metrics": result.train_metrics.headline(),
                    "labels": result.test_metrics.label_source,
+                   "calibration": result.kernel.metadata.get("calibration"),
                    "plots": result.test_metrics.plots})
         return
     if not quiet:

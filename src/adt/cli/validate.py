@@ -59,6 +59,7 @@ def validate(
     if json_out:
         emit_json({"model": version_name, "datasets": ids, "in_sample": in_sample,
                    "labels": result.label_source, "rows": result.n_rows, **metrics,
+                   "domain": runtime.metadata.get("domain"),
                    "zero_alpha": result.zero.model_dump(), "plots": result.plots})
         return
     if not quiet:

@@ -24,7 +24,8 @@ class ControllerMetrics(BaseModel):
     shifted previous plan;
     ``nan_state_steps``: non-finite feedback, a safe command sent; ``fallback_steps`` the two
     together; ``out_of_domain_steps``: calls with a sideslip query clamped to the model's
-    box. ``constraint_violations``: plant samples with |phi| above the bound (0.5 deg
+    box, ``out_of_domain_share`` their share [0-1] of the MPC steps (0 with no steps).
+    ``constraint_violations``: plant samples with |phi| above the bound (0.5 deg
     tolerance) plus commands outside the input bounds.
     """
 
@@ -51,6 +52,7 @@ class ControllerMetrics(BaseModel):
     fallback_steps: int
     out_of_domain_steps: int
     out_of_domain_queries: int
+    out_of_domain_share: float
     constraint_violations: int
     phi_max_deg: float
     slack_max_deg: float
@@ -115,6 +117,8 @@ def compute_metrics(log: RunLog, settings: MpcSettings) -> ControllerMetrics:
         fallback_steps=infeasible + nan_steps,
         out_of_domain_steps=int(np.count_nonzero(np.asarray(log.out_of_domain) > 0)),
         out_of_domain_queries=int(np.sum(log.out_of_domain)),
+        out_of_domain_share=(float(np.count_nonzero(np.asarray(log.out_of_domain) > 0))
+                             / len(log.t_mpc) if log.t_mpc else 0.0),
         constraint_violations=input_viol + phi_viol,
         phi_max_deg=math.degrees(float(phi.max())) if phi.size else math.nan,
         slack_max_deg=math.degrees(float(max(log.slack, default=0.0))),

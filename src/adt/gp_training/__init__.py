@@ -12,6 +12,7 @@ import importlib
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
+    from adt.gp_training.calibration import calibrate_kernel
     from adt.gp_training.data import ArrayDataset, SideslipData, SideslipSamples, gather
     from adt.gp_training.export import KernelData
     from adt.gp_training.model import SelectionRecord, SideslipGP
@@ -27,6 +28,7 @@ if TYPE_CHECKING:
     )
 
 _HOMES = {
+    "calibrate_kernel": "calibration",
     "ArrayDataset": "data", "SideslipData": "data", "SideslipSamples": "data", "gather": "data",
     "KernelData": "export", "SelectionRecord": "model", "SideslipGP": "model",
     "GpSettings": "settings", "TrainResult": "train", "train_model": "train",
@@ -45,6 +47,7 @@ __all__ = [
     "Split",
     "TrainResult",
     "ValidationResult",
+    "calibrate_kernel",
     "gather",
     "split_rows",
     "train_model",

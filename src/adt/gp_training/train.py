@@ -6,6 +6,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+from adt.gp_training.calibration import calibrate_kernel
 from adt.gp_training.data import SideslipData, gather
 from adt.gp_training.export import KernelData
 from adt.gp_training.model import SideslipGP
@@ -37,8 +38,11 @@ def train_model(
 
     Without ``validate_on`` the rows are split by segment (time block for a single segment,
     see :func:`split_rows`); with it the model is fitted on all of ``data``. The split and the
-    label source are recorded in the kernel data's metadata. ``progress`` gets one line per
-    stage.
+    label source are recorded in the kernel data's metadata. The predictive std is then
+    calibrated and the training domain measured on the held-out rows
+    (:func:`~adt.gp_training.calibration.calibrate_kernel`; ``kernel.json``'s
+    ``calibration`` says how), so the held-out ``calibration_95`` is in-sample for that fit.
+    ``progress`` gets one line per stage.
 
     >>> from adt.gp_training import GpSettings, train_model
     >>> from adt.gp_training.synthetic import synthetic_dataset
@@ -60,10 +64,18 @@ def train_model(
         test = gather(validate_on, train.label_source if s.labels is None else s.labels)
     say(f"fitting the sideslip GP ({s.method}, {s.hyperparameters}) on {len(train)} rows")
     model = SideslipGP(s).fit_samples(train)
+    kernel = calibrate_kernel(model.export(), test, train)
+    cal = kernel.metadata["calibration"]
+    if "skipped" in cal:
+        say(f"std not calibrated: {cal['skipped']}")
+    else:
+        say(f"calibrated the std on {cal['rows']} held-out rows: 95 % band holds "
+            f"{_pct(cal['coverage_95_raw'])} raw, {_pct(cal['coverage_95'])} calibrated; "
+            f"{_pct(cal['outside_share_held_out'])} of them outside the domain")
     say(f"validating on {len(test)} held-out rows")
-    train_metrics = validate_samples(model, train, max_std_rows=2000)
-    test_metrics = validate_samples(model, test, plot_dir=plot_dir, train=train)
-    kernel = model.export()
+    runtime = kernel.runtime()
+    train_metrics = validate_samples(runtime, train, max_std_rows=2000)
+    test_metrics = validate_samples(runtime, test, plot_dir=plot_dir, train=train)
     meta = dict(kernel.metadata)
     meta["validation"] = {
         "split": split.how if split else "datasets",
@@ -71,3 +83,7 @@ def train_model(
         "test_metrics": test_metrics.model_dump(exclude={"plots"}),
     }
     return TrainResult(model, KernelData(kernel.arrays, meta), train_metrics, test_metrics, split)
+
+
+def _pct(share: float | None) -> str:
+    return "-" if share is None else f"{100.0 * share:.1f} %"

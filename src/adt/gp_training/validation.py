@@ -82,6 +82,9 @@ class ValidationResult(BaseModel):
     model: Metrics
     zero: Metrics
     plots: list[str] = []
+    outside_domain_share: float | None = None
+    """share [0-1] of the rows outside the model's training domain (box, and the stored
+    support-distance domain where there is one)"""
 
     def headline(self) -> dict[str, float | None]:
         """The flat metric dict (degrees and percent as the keys say); a metric with no rows
@@ -96,6 +99,7 @@ class ValidationResult(BaseModel):
             "vy_err_mean_pct": m.vy.err_mean_pct,
             "vy_err_max_pct": m.vy.err_max_pct,
             "calibration_95": m.calibration_95,
+            "outside_domain_share": self.outside_domain_share,
             "zero_alpha_mae_deg": self.zero.alpha.mean_deg,
             "zero_vy_err_mean_pct": self.zero.vy.err_mean_pct,
         }
@@ -223,9 +227,11 @@ def predicted_std(runtime: SideslipRuntime, samples: SideslipSamples, std: Float
 def calibrate_variance_scale(runtime: SideslipRuntime, samples: SideslipSamples) -> float:
     """The factor of the predictive variance (``kernel.json``'s ``variance_scale``) that puts
     95 % of the errors on ``samples`` (held-out rows) inside +- 1.96 std: (q95(|e| / std) /
-    1.96)^2, the std taken without any scale the model already has."""
-    pred, std = predict_samples(runtime, samples.z)
-    std = std / math.sqrt(getattr(runtime, "variance_scale", 1.0))
+    1.96)^2 of the raw std (:meth:`~adt.sideslip.SideslipRuntime.raw_std`, without any
+    calibration the model already has)."""
+    pred = predict_samples(runtime, samples.z, max_std_rows=0)[0]
+    std = np.concatenate([np.atleast_1d(runtime.raw_std(samples.z[s:s + 4096]))
+                          for s in range(0, len(samples), 4096)])
     pred = predicted_alpha(runtime, samples, pred)
     std = predicted_std(runtime, samples, std)
     ok = np.isfinite(std) & (std > 0)
@@ -254,8 +260,8 @@ def predict_samples(
             else np.unique(np.linspace(0, n - 1, max_std_rows).astype(np.int64)))
     for start in range(0, rows.shape[0], chunk):
         r = rows[start:start + chunk]
-        std[r] = np.sqrt(runtime.variance(z[r]) + runtime.noise_variance)
-    return mean, std * math.sqrt(getattr(runtime, "variance_scale", 1.0))
+        std[r] = runtime.predictive_std(z[r])
+    return mean, std
 
 
 def validate_samples(
@@ -297,7 +303,17 @@ def validate_samples(
         dataset_ids=list(samples.dataset_ids), label_source=samples.label_source,
         n_rows=len(samples), model=compute_metrics(samples.alpha, pred, std, vx, vy),
         zero=compute_metrics(samples.alpha, zeros, None, vx, vy), plots=plots,
+        outside_domain_share=outside_share(runtime, samples.z),
     )
+
+
+def outside_share(runtime: SideslipRuntime, z: FloatArray) -> float | None:
+    """Share [0-1] of the rows z (n, 3) outside ``runtime``'s domain (None for n = 0)."""
+    if z.shape[0] == 0:
+        return None
+    n_out = sum(int(np.count_nonzero(runtime.outside(z[s:s + 4096])))
+                for s in range(0, z.shape[0], 4096))
+    return n_out / z.shape[0]
 
 
 def validate_model(

@@ -19,7 +19,10 @@ box_min, box_max    (3,)       the training inputs' range
 ==================  =========  ====================================================
 
 ``kernel.json`` holds at least ``format`` and ``format_version``, and optionally
-``sideslip_lag_s`` [s] (see :mod:`adt.sideslip.lag`). The reader checks every declared shape
+``sideslip_lag_s`` [s] (see :mod:`adt.sideslip.lag`), ``variance_scale`` (> 0, default 1),
+``std_calibration`` (:class:`StdCalibration`'s fields: the calibrated predictive std) and
+``domain`` (:class:`Domain`'s fields: the training domain beyond the box). Files without
+the last two keep the raw std and the box as their domain. The reader checks every declared shape
 and dtype before it decompresses anything, so a crafted file cannot make it allocate more
 than :data:`MAX_ELEMENTS` numbers; it never unpickles.
 """
@@ -33,6 +36,7 @@ import tokenize
 import zipfile
 import zlib
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -107,6 +111,70 @@ def check_metadata(metadata: Mapping[str, Any]) -> float:
     return float(lag)
 
 
+STD_CALIBRATION_KIND = "abs-mean-latent"
+DOMAIN_KIND = "support-distance"
+
+
+@dataclass(frozen=True)
+class StdCalibration:
+    """Calibrated std of g [rad]: ``std0 + per_abs_mean |g(z)| + per_latent_std sqrt(v(z))``
+    (std0 [rad], the two factors dimensionless, v the latent variance [rad^2]), fitted so
+    that 95 % of held-out errors lie inside +- 1.96 std (``kernel.json``'s
+    ``std_calibration``)."""
+
+    std0: float
+    per_abs_mean: float
+    per_latent_std: float
+
+    def as_json(self) -> dict[str, Any]:
+        """The ``std_calibration`` object of ``kernel.json``."""
+        return {"kind": STD_CALIBRATION_KIND, "std0": self.std0,
+                "per_abs_mean": self.per_abs_mean, "per_latent_std": self.per_latent_std}
+
+
+@dataclass(frozen=True)
+class Domain:
+    """The training domain: standardised inputs within ``radius`` of a support point
+    ((z - input_offset) / input_scale, dimensionless), and inside the box (``kernel.json``'s
+    ``domain``). Beyond the radius the calibrated std grows by (distance / radius)^2."""
+
+    radius: float
+
+    def as_json(self) -> dict[str, Any]:
+        """The ``domain`` object of ``kernel.json``."""
+        return {"kind": DOMAIN_KIND, "radius": self.radius, "units": "standardised"}
+
+
+def _number(obj: Mapping[str, Any], key: str, where: str, *, positive: bool) -> float:
+    v = obj.get(key)
+    if (isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)
+            or not (v > 0.0 if positive else v >= 0.0) or v > 1e6):
+        raise KernelDataError(f"{JSON_NAME}: {where}.{key} must be a finite number "
+                              f"{'>' if positive else '>='} 0, got {v!r}")
+    return float(v)
+
+
+def read_calibration(metadata: Mapping[str, Any]) -> tuple[StdCalibration | None,
+                                                             Domain | None]:
+    """``kernel.json``'s ``std_calibration`` and ``domain`` (None where absent), checked."""
+    cal = dom = None
+    c = metadata.get("std_calibration")
+    if c is not None:
+        if not isinstance(c, dict) or c.get("kind") != STD_CALIBRATION_KIND:
+            raise KernelDataError(f"{JSON_NAME}: std_calibration must be an object of kind "
+                                  f"{STD_CALIBRATION_KIND!r}")
+        cal = StdCalibration(_number(c, "std0", "std_calibration", positive=True),
+                             _number(c, "per_abs_mean", "std_calibration", positive=False),
+                             _number(c, "per_latent_std", "std_calibration", positive=False))
+    d = metadata.get("domain")
+    if d is not None:
+        if not isinstance(d, dict) or d.get("kind") != DOMAIN_KIND:
+            raise KernelDataError(f"{JSON_NAME}: domain must be an object of kind "
+                                  f"{DOMAIN_KIND!r}")
+        dom = Domain(_number(d, "radius", "domain", positive=True))
+    return cal, dom
+
+
 def with_header(metadata: Mapping[str, Any]) -> dict[str, Any]:
     """``metadata`` with the format header first (what the writer stores)."""
     return {"format": KERNEL_FORMAT, "format_version": KERNEL_FORMAT_VERSION,
@@ -119,6 +187,7 @@ def encode(arrays: Mapping[str, np.ndarray], metadata: Mapping[str, Any]) -> dic
     check_arrays(floats)
     full = with_header(metadata)
     check_metadata(full)
+    read_calibration(full)
     buf = io.BytesIO()
     np.savez_compressed(buf, **floats)  # type: ignore[arg-type]
     meta = json.dumps(full, indent=2, allow_nan=False) + "\n"
@@ -134,6 +203,7 @@ def decode(npz: bytes, meta: bytes) -> tuple[dict[str, np.ndarray], dict[str, An
     if not isinstance(metadata, dict):
         raise KernelDataError(f"{JSON_NAME}: must hold a JSON object")
     check_metadata(metadata)
+    read_calibration(metadata)
     arrays = _read_npz(npz)
     check_arrays(arrays)
     return arrays, metadata

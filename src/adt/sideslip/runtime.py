@@ -33,9 +33,12 @@ from adt.sideslip.kernel_format import (
     ARRAYS,
     JSON_NAME,
     NPZ_NAME,
+    Domain,
+    StdCalibration,
     check_arrays,
     check_metadata,
     decode,
+    read_calibration,
 )
 
 FloatArray = NDArray[np.float64]
@@ -49,7 +52,8 @@ class _Registry(Protocol):
 
 
 class SideslipRuntime:
-    """alpha = g(phi, omega, vx) from kernel data: mean, variance, gradient, domain box.
+    """alpha = g(phi, omega, vx) from kernel data: mean, variance, gradient, calibrated std,
+    training domain.
 
     z is (3,) or (b, 3) of (phi [rad], omega [rad/s], vx [m/s]); alpha in rad. The methods
     work in preallocated arrays (no allocation of size n per call): one instance must not be
@@ -86,6 +90,13 @@ class SideslipRuntime:
         self.variance_scale = float(vs)
         """calibration factor of the predictive variance (``kernel.json``'s
         ``variance_scale``, 1 when absent): see :meth:`predictive_std`"""
+        cal, dom = read_calibration(self.metadata)
+        self.std_calibration: StdCalibration | None = cal
+        """the calibrated std's map (``kernel.json``'s ``std_calibration``), or None"""
+        self.domain: Domain | None = dom
+        """the training domain beyond the box (``kernel.json``'s ``domain``), or None"""
+        self._sup_std = (self.support - a["input_offset"]) / a["input_scale"]
+        self._sup_sq = (self._sup_std**2).sum(axis=1)
         # z -> u = (z - offset) / (input_scale * length_scales);
         # k_i(z) = sf^2 exp(-|u - xu_i|^2 / 2) = exp(xa_i . [u, 1, -|u|^2 / 2]) with
         # xa_i = [xu_i, log sf^2 - |xu_i|^2 / 2, 1]: one matrix product and one exp per call,
@@ -227,15 +238,43 @@ class SideslipRuntime:
         v = np.maximum(v, 0.0)
         return np.asarray(v[0]) if zz.ndim == 1 else v
 
+    def raw_std(self, z: ArrayLike) -> FloatArray:
+        """Uncalibrated std [rad]: sqrt(variance + s^2), () for z (3,), (b,) for z (b, 3)."""
+        return np.asarray(np.sqrt(self.variance(z) + self.noise_variance))
+
     def predictive_std(self, z: ArrayLike) -> FloatArray:
-        """Calibrated std [rad] of a prediction: sqrt(variance_scale (variance + s^2)),
-        () for z (3,), (b,) for z (b, 3)."""
-        v = self.variance(z) + self.noise_variance
-        return np.asarray(np.sqrt(self.variance_scale * v))
+        """Calibrated std [rad] of a prediction of g, () for z (3,), (b,) for z (b, 3).
+
+        With a ``std_calibration``: std0 + per_abs_mean |g(z)| + per_latent_std sqrt(v(z)),
+        times (distance / radius)^2 beyond the ``domain``'s radius ("unsure" outside it);
+        without: sqrt(variance + s^2) (the raw std). Either times sqrt(variance_scale)."""
+        cal = self.std_calibration
+        if cal is None:
+            return np.asarray(np.sqrt(self.variance_scale) * self.raw_std(z))
+        std = (cal.std0 + cal.per_abs_mean * np.abs(self.mean(z))
+               + cal.per_latent_std * np.sqrt(self.variance(z)))
+        if self.domain is not None:
+            std = std * np.maximum(1.0, self.support_distance(z) / self.domain.radius) ** 2
+        return np.asarray(np.sqrt(self.variance_scale) * std)
+
+    def support_distance(self, z: ArrayLike) -> FloatArray:
+        """Distance of z to the nearest support point in standardised inputs
+        ((z - input_offset) / input_scale, dimensionless): () for (3,), (b,) for (b, 3)."""
+        zz = np.asarray(z, dtype=np.float64)
+        u = (np.atleast_2d(zz) - self._offset) / self.input_scale
+        if u.ndim != 2 or u.shape[1] != 3:
+            raise ValueError(f"z must have shape (3,) or (b, 3), got {zz.shape}")
+        d2 = (u**2).sum(axis=1)[:, None] - 2.0 * (u @ self._sup_std.T) + self._sup_sq
+        d = np.sqrt(np.maximum(d2.min(axis=1), 0.0))
+        return np.asarray(d[0]) if zz.ndim == 1 else d
 
     def outside(self, z: ArrayLike) -> NDArray[np.bool_]:
-        """Whether z lies outside the training domain (the box): () or (b,)."""
-        return self.clamp(z)[1]
+        """Whether z lies outside the training domain: outside the box, or (with a stored
+        ``domain``) farther than its radius from every support point: () or (b,)."""
+        out = self.clamp(z)[1]
+        if self.domain is None:
+            return out
+        return np.asarray(out | (self.support_distance(z) > self.domain.radius))
 
     def mean_and_gradient(self, z: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """(alpha, d alpha / d z): ((), (3,)) for z (3,), ((b,), (b, 3)) for z (b, 3).

@@ -68,9 +68,16 @@ def register_trained(
             k: v for k, v in result.test_metrics.headline().items() if v is not None
         },
         parent_version=parent_version, description=description, tags=dict(tags or {}),
-        extra={"settings": settings.model_dump(), "training_key": key, **(extra or {})},
+        extra={"settings": settings.model_dump(), "training_key": key,
+               **_calibration(result.kernel.metadata), **(extra or {})},
     )
     return registry.register(files, meta)
+
+
+def _calibration(kernel_meta: dict[str, Any]) -> dict[str, Any]:
+    """The kernel data's calibration record and stored domain, for ``models show``."""
+    return {k: kernel_meta[k] for k in ("calibration", "domain", "std_calibration")
+            if k in kernel_meta}
 
 
 def train_and_register(

@@ -1,0 +1,57 @@
+"""Train-time std calibration and domain: stored, used by validation, honest on new rows."""
+
+import numpy as np
+import pytest
+
+from adt.gp_training import GpSettings, gather, train_model, validate_samples
+from adt.gp_training.calibration import calibrate_kernel
+from adt.gp_training.export import KernelData
+from adt.gp_training.synthetic import synthetic_dataset
+
+
+@pytest.fixture(scope="module")
+def trained():  # type: ignore[no-untyped-def]
+    return train_model(synthetic_dataset(1200, seed=0), GpSettings(max_points=200))
+
+
+def test_train_stores_calibration_and_domain(trained) -> None:  # type: ignore[no-untyped-def]
+    meta = trained.kernel.metadata
+    assert meta["std_calibration"]["kind"] == "abs-mean-latent"
+    assert meta["domain"]["radius"] > 0
+    cal = meta["calibration"]
+    assert cal["rows"] == trained.test_metrics.n_rows
+    assert cal["coverage_95"] == pytest.approx(0.95, abs=0.01)
+    assert trained.test_metrics.model.calibration_95 == pytest.approx(cal["coverage_95"])
+    assert 0.0 <= trained.test_metrics.outside_domain_share <= 0.01
+    # the stored files give the same runtime
+    rt = KernelData.from_bytes(trained.kernel.to_bytes()).runtime()
+    assert rt.std_calibration is not None and rt.domain is not None
+
+
+def test_calibration_narrows_the_band_on_new_drives(trained) -> None:  # type: ignore[no-untyped-def]
+    rt = trained.kernel.runtime()
+    raw = KernelData(trained.kernel.arrays, {k: v for k, v in trained.kernel.metadata.items()
+                                             if k not in ("std_calibration", "domain")}).runtime()
+    new = gather(synthetic_dataset(600, seed=5))
+    cal_v, raw_v = validate_samples(rt, new), validate_samples(raw, new)
+    assert raw_v.model.calibration_95 is not None and cal_v.model.calibration_95 is not None
+    assert cal_v.model.calibration_95 <= raw_v.model.calibration_95
+    assert 0.8 <= cal_v.model.calibration_95 <= 1.0
+    z = new.z[:200]
+    assert np.median(rt.predictive_std(z)) < np.median(raw.predictive_std(z))
+
+
+def test_queries_far_from_the_data_are_outside_and_unsure(trained) -> None:  # type: ignore[no-untyped-def]
+    rt = trained.kernel.runtime()
+    lo, hi = rt.box
+    inside = gather(synthetic_dataset(600, seed=5)).z[:50]
+    corner = np.array([hi[0], lo[1], hi[2] + 3 * rt.input_scale[2]])  # beyond the box
+    assert bool(rt.outside(corner)) and float(rt.support_distance(corner)) > rt.domain.radius
+    assert float(rt.predictive_std(corner)) > 3 * float(np.median(rt.predictive_std(inside)))
+
+
+def test_too_few_held_out_rows_leave_the_raw_std(trained) -> None:  # type: ignore[no-untyped-def]
+    few = gather(synthetic_dataset(600, seed=5)).take(np.arange(10))
+    k = calibrate_kernel(trained.kernel, few)
+    assert "skipped" in k.metadata["calibration"]
+    assert "std_calibration" not in k.metadata and k.runtime().std_calibration is None
