@@ -71,6 +71,10 @@ def evaluate_command(
     register_adapted: Annotated[bool, typer.Option(
         "--register", help="with --adapt: register the adapted model as a new version"
     )] = False,
+    cautious: Annotated[bool, typer.Option(
+        "--cautious", help="the gray-box MPC adds half of the model error it measures "
+        "(from the estimator's alpha)"
+    )] = False,
 ) -> None:
     """Run the kinematic, kinematic-slip and gray-box MPCs on the same truck and track."""
     from adt.controller.evaluate import evaluate
@@ -93,8 +97,12 @@ def evaluate_command(
     params = site_vehicle_params(site, ws)
     trk = load_track(track, seed=seed, length=(duration or 600.0) * 5.5 + 100.0)
     version_name, runtime = load_sideslip_model(ws, model) if model else (None, None)
+    if cautious and "graybox" not in names:
+        raise ConfigError("--cautious changes the graybox controller: add graybox to "
+                          "--controllers")
     mpc = settings_from(
-        MpcSettings, linearisation=linearisation.replace("-", "_") if linearisation else None
+        MpcSettings, linearisation=linearisation.replace("-", "_") if linearisation else None,
+        cautious=cautious or None,
     )
     cl = settings_from(ClosedLoopSettings, laps=laps, duration=duration)
     est_factory = _estimator_factory(feedback, params)
@@ -116,7 +124,8 @@ def evaluate_command(
             raise ConfigError(f"{mcap}: cannot write the MCAP: {exc.strerror or exc}") from exc
     payload: dict[str, Any] = {
         "track": trk.name, "model": version_name, "feedback": feedback, "site": site,
-        "linearisation": mpc.linearisation, "report": str(report), "wall_s": round(wall, 3),
+        "linearisation": mpc.linearisation, "cautious": mpc.cautious, "report": str(report),
+        "wall_s": round(wall, 3),
         "mcap": str(mcap) if mcap is not None else None,
         "controllers": {
             n: {k: getattr(m, k) for k in _METRIC_KEYS} for n, m in result.metrics.items()

@@ -204,7 +204,12 @@ class GrayBoxPrediction:
         """g (or the lagged alpha) and its gradient at points x (n, 6), ``tau`` (n,) [s]
         after the measurement (nondecreasing for a lagged model)."""
         if not self.depends_on_tau or x.shape[0] == 0:
-            return self._static(x)
+            ss = self._static(x)
+            if x.shape[0] == 0:
+                return ss
+            assert ss.grad is not None  # the static map always has a gradient
+            a, gr = self._target(ss.alpha, ss.grad, x[:, 3:6], np.asarray(tau, dtype=float))
+            return Sideslip(a, a, gr, True, ss.out_of_domain, ss.outside)
         # the dead-time points all repeat the measured state: query g once for them
         z = x[:, 3:6]
         equal = np.all(z == z[0], axis=1)  # all False when row 0 has a NaN
@@ -216,9 +221,18 @@ class GrayBoxPrediction:
         outside = None if ss.outside is None else ss.outside[rows]
         n_out = ss.out_of_domain + (same - 1) * int(ss.outside[0] if ss.outside is not None
                                                     else 0)
-        dt = np.diff(np.asarray(tau, dtype=float), prepend=0.0)
+        tau_f = np.asarray(tau, dtype=float)
+        g, grad = self._target(g, grad, z, tau_f)
+        dt = np.diff(tau_f, prepend=0.0)
         alpha, gain = follow_lag(g, dt, self.lag_s, self._alpha_meas)
         return Sideslip(alpha, alpha, grad * gain[:, None], True, n_out, outside)
+
+    def _target(self, g: FloatArray, grad: FloatArray, z: FloatArray, tau: FloatArray
+                ) -> tuple[FloatArray, FloatArray]:
+        """The sideslip the prediction follows, from g (n,) [rad] and its gradient (n, 3) at
+        z (n, 3) = (phi, omega, vx), ``tau`` (n,) [s]: g itself here;
+        :mod:`adt.controller.cautious` corrects it."""
+        return g, grad
 
     def _static(self, x: FloatArray) -> Sideslip:
         """g and its gradient at points x (n, 6), clamped to the box."""

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from adt.controller.cautious import CautiousGrayBoxPrediction
 from adt.controller.delay import CommandBuffer, predict_over_delay, substeps
 from adt.controller.discretise import zoh_affine
 from adt.controller.kernels import linearise_discretise
@@ -79,7 +80,8 @@ def _repeat_first(ss: Sideslip, n: int) -> Sideslip:
 
 def make_model(name: ControllerName, settings: MpcSettings,
                sideslip: SideslipModel | None = None) -> PredictionModel:
-    """The prediction model of a controller name (``graybox`` needs ``sideslip``)."""
+    """The prediction model of a controller name (``graybox`` needs ``sideslip``; with
+    ``settings.cautious`` it is :class:`CautiousGrayBoxPrediction`)."""
     if name == "kinematic":
         return KinematicPrediction()
     if name == "kinematic-slip":
@@ -87,6 +89,8 @@ def make_model(name: ControllerName, settings: MpcSettings,
     if name == "graybox":
         if sideslip is None:
             raise ConfigError("the graybox controller needs a sideslip model")
+        if settings.cautious:
+            return CautiousGrayBoxPrediction.from_settings(sideslip, settings)
         return GrayBoxPrediction(sideslip)
     raise ConfigError(f"unknown controller '{name}': use kinematic, kinematic-slip or graybox")
 

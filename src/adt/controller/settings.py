@@ -80,6 +80,16 @@ class MpcSettings(BaseModel):
     slip_ratio_phi_eps: float = Field(
         math.radians(3.0), gt=0, description="regularisation of slip_hold='ratio' [rad]"
     )
+    cautious: bool = Field(
+        False, description="graybox: add the trusted share of the measured model error "
+        "(docs/decisions/0005-cautious-mpc.md)"
+    )
+    cautious_fit_s: float = Field(
+        15.0, gt=0, description="memory of the cautious model-error fit [s]"
+    )
+    cautious_trust: float = Field(
+        0.5, ge=0, le=1, description="share of the fitted model error the cautious MPC uses"
+    )
     osqp_eps_abs: float = Field(1e-4, gt=0, description="OSQP absolute tolerance")
     osqp_eps_rel: float = Field(1e-4, gt=0, description="OSQP relative tolerance")
     osqp_max_iter: int = Field(4000, ge=10, description="OSQP iteration limit")

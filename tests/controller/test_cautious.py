@@ -1,0 +1,115 @@
+"""The cautious gray-box prediction: the fit of the measured model error, its share in the
+prediction, and the switch in the settings."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+from adt.controller.cautious import CautiousGrayBoxPrediction
+from adt.controller.evaluate import evaluate
+from adt.controller.models import GrayBoxPrediction
+from adt.controller.mpc import make_model
+from adt.controller.settings import MpcSettings
+from adt.vehicle.tracks import Track
+
+
+def _drive(model: CautiousGrayBoxPrediction, sideslip: object, slope: float,
+           steps: int = 300) -> None:
+    """Measure a truck whose alpha is g + slope phi [rad] along a weave of phi."""
+    for k in range(steps):
+        x = np.array([0.0, 0.0, 0.0, 0.3 * np.sin(0.1 * k), 0.02 * np.cos(0.1 * k), 4.0])
+        g = float(sideslip.mean_and_gradient(x[None, 3:6])[0][0])  # type: ignore[attr-defined]
+        model.measure(x, g + slope * x[3])
+
+
+def _points(n: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    x = np.zeros((n, 6))
+    x[:, 3] = np.linspace(-0.3, 0.4, n)
+    x[:, 4] = 0.01
+    x[:, 5] = 4.0
+    return x, 0.6 + 0.3 * np.arange(n)
+
+
+def test_fit_finds_the_trusted_share_of_a_gain_error(analytic_sideslip: object) -> None:
+    m = CautiousGrayBoxPrediction(analytic_sideslip, Ts=0.3, trust=0.5)  # type: ignore[arg-type]
+    _drive(m, analytic_sideslip, -0.08)
+    # <phi^2> = 0.045 against phi_eps^2 = 0.0025: 95 % of the half of -0.08
+    assert m.gain == pytest.approx(-0.04 * 0.045 / 0.0475, rel=0.05)
+    full = CautiousGrayBoxPrediction(analytic_sideslip, Ts=0.3, trust=1.0)  # type: ignore[arg-type]
+    _drive(full, analytic_sideslip, -0.08)
+    assert full.gain == pytest.approx(2 * m.gain, rel=1e-9)
+
+
+def test_right_model_gets_no_correction_and_predicts_as_the_plain_one(
+    analytic_sideslip: object
+) -> None:
+    m = CautiousGrayBoxPrediction(analytic_sideslip, Ts=0.3)  # type: ignore[arg-type]
+    _drive(m, analytic_sideslip, 0.0)
+    assert abs(m.gain) < 1e-12
+    x, tau = _points()
+    plain = GrayBoxPrediction(analytic_sideslip).sideslip(x, tau)  # type: ignore[arg-type]
+    ss = m.sideslip(x, tau)
+    np.testing.assert_allclose(ss.alpha, plain.alpha, atol=1e-12)
+
+
+def test_prediction_adds_gain_times_phi_and_its_gradient(analytic_sideslip: object) -> None:
+    m = CautiousGrayBoxPrediction(analytic_sideslip, Ts=0.3)  # type: ignore[arg-type]
+    _drive(m, analytic_sideslip, 0.1)
+    assert m.gain > 0.03
+    x, tau = _points()
+    plain = GrayBoxPrediction(analytic_sideslip).sideslip(x, tau)  # type: ignore[arg-type]
+    ss = m.sideslip(x, tau)
+    assert plain.grad is not None and ss.grad is not None
+    np.testing.assert_allclose(ss.alpha - plain.alpha, m.gain * x[:, 3], atol=1e-12)
+    np.testing.assert_allclose(ss.grad[:, 0] - plain.grad[:, 0], m.gain, atol=1e-12)
+    np.testing.assert_allclose(ss.grad[:, 1:], plain.grad[:, 1:], atol=1e-12)
+
+
+def test_gain_is_bounded_and_a_nan_alpha_keeps_the_fit(analytic_sideslip: object) -> None:
+    m = CautiousGrayBoxPrediction(analytic_sideslip, Ts=0.3, trust=1.0,  # type: ignore[arg-type]
+                                  gain_max=0.05)
+    _drive(m, analytic_sideslip, -0.5)
+    assert m.gain == -0.05
+    m.measure(np.array([0.0, 0.0, 0.0, 0.2, 0.0, 4.0]), float("nan"))
+    assert m.gain == -0.05
+    with pytest.raises(ValueError, match="trust"):
+        CautiousGrayBoxPrediction(analytic_sideslip, Ts=0.3, trust=1.5)  # type: ignore[arg-type]
+
+
+def test_lagged_model_fits_against_its_lagged_alpha(analytic_sideslip: object) -> None:
+    """A lagged model's own alpha lags g: a right lagged model gets no correction."""
+    m = CautiousGrayBoxPrediction(analytic_sideslip, Ts=0.3, lag_s=0.3)  # type: ignore[arg-type]
+    a = None
+    k = 1.0 - np.exp(-1.0)
+    for j in range(300):
+        x = np.array([0.0, 0.0, 0.0, 0.3 * np.sin(0.1 * j), 0.0, 4.0])
+        g = float(analytic_sideslip.mean_and_gradient(x[None, 3:6])[0][0])  # type: ignore[attr-defined]
+        a = g if a is None else a + k * (g - a)
+        m.measure(x, a)
+    assert abs(m.gain) < 1e-9
+
+
+def test_settings_switch_the_graybox_to_cautious(analytic_sideslip: object) -> None:
+    on = make_model("graybox", MpcSettings(cautious=True, cautious_trust=0.25),
+                    analytic_sideslip)  # type: ignore[arg-type]
+    assert isinstance(on, CautiousGrayBoxPrediction) and on.trust == 0.25
+    off = make_model("graybox", MpcSettings(), analytic_sideslip)  # type: ignore[arg-type]
+    assert type(off) is GrayBoxPrediction
+    with pytest.raises(ValidationError):
+        MpcSettings(cautious_trust=1.5)
+
+
+def test_cautious_closed_loop_completes_and_differs_from_plain(
+    s_track: Track, analytic_sideslip: object
+) -> None:
+    """The truck's ground is not the analytic model's: the cautious MPC corrects it."""
+    plain = evaluate(s_track, ["graybox"], sideslip_model=analytic_sideslip)  # type: ignore[arg-type]
+    cautious = evaluate(s_track, ["graybox"], sideslip_model=analytic_sideslip,  # type: ignore[arg-type]
+                        settings=MpcSettings(cautious=True))
+    m, p = cautious.metrics["graybox"], plain.metrics["graybox"]
+    assert m.completed and not m.diverged and m.lat_err_max_m < 1.0
+    assert cautious.settings.cautious
+    assert not np.allclose(cautious.logs["graybox"].u, plain.logs["graybox"].u)
+    assert m.lat_err_max_m < 1.5 * p.lat_err_max_m
