@@ -50,3 +50,27 @@ def test_adaptation_needs_a_runtime(s_track: Track) -> None:
     with pytest.raises(ConfigError):
         evaluate(s_track, ["graybox"], sideslip_model=AnalyticSideslip(),
                  closed_loop=ClosedLoopSettings(duration=1.0), adapt=AdaptSettings())
+
+
+def test_ekf_feedback_labels_from_its_fixed_lag_smoother(runtime: SideslipRuntime) -> None:
+    """--feedback ekf learns from the smoothed recent past; truth feedback from the truth."""
+    from adt.controller.adaptation import AdaptingFeedback
+    from adt.controller.closed_loop import TruthFeedback
+    from adt.vehicle.truck import DynamicTruck
+
+    params = VehicleParams()
+    ekf = EkfFeedback(params)
+    truck = DynamicTruck(params, dt=0.01)
+    truck.reset(0.0, 0.0, 0.0, 0.0, 5.0)
+    ekf.reset(truck)
+    for _ in range(300):
+        truck.step(5.0, 0.1)
+        ekf.update(truck)
+    t, xs, alpha = ekf.smoothed()
+    assert t[-1] == pytest.approx(3.0) and t[-1] - t[0] == pytest.approx(2.0)
+    x_now, a_now = ekf.estimate()
+    np.testing.assert_array_equal(xs[-1], x_now)
+    assert alpha[-1] == a_now and xs.shape == (t.shape[0], 6)
+    model = AdaptiveSideslip(runtime)
+    assert AdaptingFeedback(ekf, model)._smoother is ekf
+    assert AdaptingFeedback(TruthFeedback(), model)._smoother is None

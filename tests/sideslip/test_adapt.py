@@ -29,7 +29,8 @@ def _shifted(z: np.ndarray) -> np.ndarray:
 
 
 def test_incremental_inverse_is_exact_after_replacements(base: SideslipRuntime) -> None:
-    s = AdaptSettings(budget=25, replace_radius=0.3, min_std=0.0, refresh_every=10_000)
+    s = AdaptSettings(budget=25, replace_radius=0.3, min_std=0.0, refresh_every=10_000,
+                      discrepancy_rms=0.0)
     ad = AdaptiveSideslip(base, s)
     z = _points(base, 200, 1)
     for zi, yi in zip(z, _shifted(z), strict=True):
@@ -116,3 +117,47 @@ def test_lag_labeller_recovers_the_static_target() -> None:
         assert target == pytest.approx(0.01 * z[0] + 0.003, abs=1e-9)
     with pytest.raises(ConfigError):
         LagLabeller(0.3, delay_s=3.0)
+
+
+def test_the_gate_keeps_a_right_model_as_it_is(base: SideslipRuntime) -> None:
+    """Labels that agree with the base model within the label noise teach nothing; labels
+    of a new ground open the gate after ``gate_window`` labels, and the waiting ones are
+    learnt too."""
+    rng = np.random.default_rng(4)
+    s = AdaptSettings(gate_window=20, discrepancy_rms=0.0095)
+    right = AdaptiveSideslip(base, s)
+    z = _points(base, 200, 12)
+    for zi in z:  # label error 0.3 deg, about what the fixed-lag smoother gives
+        right.observe(zi, float(base.mean(zi)) + rng.normal(0.0, np.radians(0.3)))
+    assert right.labels_seen == 200 and right.labels_taken == 0 and right.n == 0
+    assert not right.learning
+    np.testing.assert_array_equal(right.mean(z), base.mean(z))
+
+    wrong = AdaptiveSideslip(base, s)
+    taken, gate = [], []
+    for zi in z[:40]:
+        taken.append(wrong.observe(zi, float(base.mean(zi)) + np.radians(1.0)))
+        gate.append(wrong.learning)
+    assert not any(taken[:19]) and taken[19] and gate[19] and not any(gate[:19])
+    assert wrong.labels_taken >= 20  # the 19 waiting labels came in with the 20th
+    err = np.abs(wrong.mean(z[:40]) - base.mean(z[:40]) - np.radians(1.0)).mean()
+    assert err < np.radians(0.3)
+
+
+def test_lag_labeller_takes_a_smoothers_window() -> None:
+    """push_window replaces the samples by the smoother's revised ones: the labels follow
+    the window, not what was pushed before."""
+    lab = LagLabeller(lag_s=0.3, delay_s=1.7, half_window_s=0.3, every_s=0.3)
+    for i in range(150):  # a filtered estimate that is wrong by 0.05 rad
+        lab.push(0.01 * i, [0.0, 0.0, 4.0], 0.05)
+    t = np.arange(0.0, 3.0, 0.01)
+    z = np.column_stack([t, np.zeros_like(t), np.full_like(t, 4.0)])
+    w = t > 0.5
+    out = lab.push_window(t[w], z[w], 0.02 * t[w])
+    assert len(out) >= 2
+    for zi, target in out:  # alpha = 0.02 t: target 0.02 t + 0.3 * 0.02
+        assert zi[0] <= 3.0 - 1.7 + 1e-9
+        assert target == pytest.approx(0.02 * zi[0] + 0.006, abs=1e-9)
+    assert lab.push_window(t[:0], z[:0], t[:0]) == []
+    with pytest.raises(ValueError):
+        lab.push_window(t, z[:-1], t)

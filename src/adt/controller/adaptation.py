@@ -1,8 +1,10 @@
 """The closed loop with online adaptation: the estimator's alpha teaches the gray-box model.
 
 :class:`AdaptingFeedback` wraps the loop's :class:`~adt.controller.closed_loop.StateEstimator`
-(the onboard EKF for ``--feedback ekf``): it samples the estimate at 10 Hz, turns it into
-fixed-lag labels (:class:`adt.sideslip.adapt.LagLabeller`) and offers them to the
+(the onboard EKF for ``--feedback ekf``). When the estimator has a fixed-lag smoother
+(:class:`SmoothingEstimator`, as :class:`~adt.controller.ekf_feedback.EkfFeedback` has), each
+label comes from the smoothed recent past; otherwise the estimate is sampled at 10 Hz (exact
+for truth feedback). The labels (:class:`adt.sideslip.adapt.LagLabeller`) go to the
 :class:`adt.sideslip.adapt.AdaptiveSideslip` that the gray-box MPC predicts with, so the
 next MPC call already uses what was learnt. The time spent learning is measured.
 """
@@ -11,6 +13,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,6 +23,15 @@ from adt.controller.plant import Plant
 from adt.sideslip.adapt import AdaptiveSideslip, LagLabeller
 
 FloatArray = NDArray[np.float64]
+
+
+@runtime_checkable
+class SmoothingEstimator(StateEstimator, Protocol):
+    """A state estimator that can also re-estimate its recent past (a fixed-lag smoother)."""
+
+    def smoothed(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """(t (n,) [s] since the run's start, states (n, 6) SI, alpha (n,) [rad])."""
+        ...
 
 
 @dataclass
@@ -50,6 +62,7 @@ class AdaptingFeedback:
         self.sample_every = sample_every
         self.warmup_s = warmup_s
         self.stats = AdaptationStats()
+        self._smoother = inner if isinstance(inner, SmoothingEstimator) else None
         self._steps = 0
         self._t = 0.0
 
@@ -60,17 +73,28 @@ class AdaptingFeedback:
         self._t = 0.0
 
     def update(self, plant: Plant) -> None:
-        """The inner update; every ``sample_every`` steps, label and learn."""
+        """The inner update; when a label is due, label and learn."""
         self.inner.update(plant)
         self._steps += 1
         self._t += float(plant.dt)
-        if self._steps % self.sample_every:
-            return
-        t0 = time.perf_counter()
-        x, alpha = self.inner.estimate()
-        if self._t >= self.warmup_s and np.all(np.isfinite(x)):
-            for z, target in self.labeller.push(self._t, x[3:6], alpha):
+        if self._smoother is not None:
+            # smooth only when a label falls due (once per label period)
+            if (self._t < self.warmup_s + self.labeller.delay_s
+                    or not self.labeller.due(self._t)):
+                return
+            t0 = time.perf_counter()
+            t, xs, alpha_s = self._smoother.smoothed()
+            ok = t >= self.warmup_s
+            for z, target in self.labeller.push_window(t[ok], xs[ok, 3:6], alpha_s[ok]):
                 self.model.observe(z, target)
+        else:
+            if self._steps % self.sample_every:
+                return
+            t0 = time.perf_counter()
+            x, alpha = self.inner.estimate()
+            if self._t >= self.warmup_s and np.all(np.isfinite(x)):
+                for z, target in self.labeller.push(self._t, x[3:6], alpha):
+                    self.model.observe(z, target)
         m = self.model
         self.stats = AdaptationStats(m.labels_seen, m.labels_taken, m.n, m.replaced,
                                      self.stats.learn_s + time.perf_counter() - t0)

@@ -2,8 +2,10 @@
 
 The plant's sensors are sampled by :class:`adt.vehicle.sensors.SensorSampler` (the
 recordings' sensor models: same rates, noise, bias and lever arm, seeded) and fused by
-:class:`adt.estimation.online.OnlineEkf` (ingestion's models and update equations). Unlike
-ingestion there is no smoother: the controller gets the filtered state.
+:class:`adt.estimation.fixed_lag.FixedLagEkf` (the online EKF with ingestion's models and update
+equations, keeping its last ``smoother_window_s`` seconds). The controller gets the filtered
+state; :meth:`EkfFeedback.smoothed` gives the fixed-lag smoothed recent past (what
+``--adapt`` learns from).
 """
 
 from __future__ import annotations
@@ -13,8 +15,8 @@ from numpy.typing import NDArray
 
 from adt.controller.plant import Plant
 from adt.errors import ConfigError
+from adt.estimation.fixed_lag import FixedLagEkf
 from adt.estimation.models import ALPHA
-from adt.estimation.online import OnlineEkf
 from adt.estimation.settings import EkfSettings
 from adt.vehicle.params import KinematicParams
 from adt.vehicle.sensors import SensorSampler, SensorSettings
@@ -32,20 +34,25 @@ class EkfFeedback:
         sensors: SensorSettings | None = None,
         ekf: EkfSettings | None = None,
         seed: int = 0,
+        smoother_window_s: float = 2.0,
     ) -> None:
         self.params = params.kinematic() if hasattr(params, "kinematic") else params
         self.sensors = sensors or SensorSettings()
         self.ekf = ekf or EkfSettings()
         self._seed = seed
+        self.smoother_window_s = smoother_window_s
+        """how far back [s] :meth:`smoothed` reaches"""
         self._lever = (self.sensors.lever_arm_x, self.sensors.lever_arm_y)
 
     def reset(self, plant: Plant) -> None:
         """Start from the plant's pose as a first GNSS fix would give it (alpha = 0)."""
-        _truck(plant)
+        truck = _truck(plant)
         self._t = 0.0
         self._sampler = SensorSampler(self.sensors, self._seed)
-        self.filter = OnlineEkf(self.params, self.ekf, self._lever,
-                                np.append(plant.kinematic_state(), 0.0))
+        self.filter = FixedLagEkf(self.params, self.ekf, self._lever,
+                                  np.append(plant.kinematic_state(), 0.0),
+                                  window_s=self.smoother_window_s,
+                                  max_steps=int(self.smoother_window_s / truck.dt) + 2)
 
     def update(self, plant: Plant) -> None:
         """Predict over one plant step [s], then fuse the sensor samples that are due."""
@@ -60,6 +67,12 @@ class EkfFeedback:
         """The filtered kinematic state (6,) (SI) and alpha [rad]."""
         x = self.filter.x
         return x[:6].copy(), float(x[ALPHA])
+
+    def smoothed(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The last ``smoother_window_s`` seconds, fixed-lag smoothed: (t (n,) [s], states
+        (n, 6) (SI), alpha (n,) [rad]), oldest first; t counts from the run's start."""
+        t, xs, _ = self.filter.smoothed()
+        return t, xs[:, :6], xs[:, ALPHA]
 
 
 def _truck(plant: Plant) -> DynamicTruck:

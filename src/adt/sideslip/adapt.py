@@ -3,8 +3,13 @@
 The registered model g0 (:class:`~adt.sideslip.runtime.SideslipRuntime`) stays as it is and
 becomes the prior mean of a second, small exact GP r on the residuals of new labels:
 g(z) = g0(z) + r(z). Where the truck has driven, r's labels override g0; elsewhere g is g0.
-r holds at most ``budget`` support points. A new label is taken when it is informative (r's
-posterior variance there is high, or the label disagrees with g by more than its noise); it
+Learning starts only where the model is shown wrong: the labels wait until the RMS of the
+last ``gate_window`` innovations (label - g, each taken before learning from it) exceeds
+``discrepancy_rms``, the spread that label error plus the base model's own error give on its
+training road; then the waiting labels and the following ones are learnt. On the training
+road the model thus stays as registered. r holds at most ``budget`` support points. A label
+is taken when it is informative (r's posterior variance there is high, or the label
+disagrees with g by more than its noise); it
 replaces the nearest held point when one lies within ``replace_radius`` (dense data: the
 newest wins), else the oldest point once the budget is full. r's inverse Gram matrix
 (K + s^2 I)^-1 is updated in place with O(n^2) block formulas (no refit); it is recomputed
@@ -50,7 +55,10 @@ class AdaptSettings:
     a label is skipped when r's latent std there is below this and the label agrees with g
     within ``agree_sigmas`` noise stds; ``refresh_every``: updates between exact
     recomputations of the inverse; ``calibration_window``: prequential errors kept for the
-    online recalibration of the predictive std (:meth:`AdaptiveSideslip.predictive_std`).
+    online recalibration of the predictive std (:meth:`AdaptiveSideslip.predictive_std`);
+    ``discrepancy_rms`` [rad] and ``gate_window`` (labels): learning opens while the RMS of
+    the last ``gate_window`` innovations exceeds ``discrepancy_rms`` (0: always learn);
+    ``label_*``: the :class:`LagLabeller`'s delay, half window and spacing [s].
     """
 
     budget: int = 400
@@ -62,18 +70,23 @@ class AdaptSettings:
     agree_sigmas: float = 1.0
     refresh_every: int = 200
     calibration_window: int = 300
-    label_delay_s: float = 1.0
-    label_half_window_s: float = 1.0
+    discrepancy_rms: float = 0.0095
+    gate_window: int = 30
+    label_delay_s: float = 1.7
+    label_half_window_s: float = 0.3
     label_every_s: float = 0.3
 
     def __post_init__(self) -> None:
-        if self.budget < 1 or self.refresh_every < 1 or self.calibration_window < 10:
-            raise ConfigError("budget and refresh_every must be >= 1, calibration_window >= 10")
+        if (self.budget < 1 or self.refresh_every < 1 or self.calibration_window < 10
+                or self.gate_window < 1):
+            raise ConfigError("budget, refresh_every and gate_window must be >= 1, "
+                              "calibration_window >= 10")
         for name in ("signal_std", "noise_std", "length_scale_factor"):
             if not getattr(self, name) > 0.0:
                 raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
-        if self.replace_radius < 0.0 or self.min_std < 0.0 or self.agree_sigmas < 0.0:
-            raise ConfigError("replace_radius, min_std and agree_sigmas must be >= 0")
+        if min(self.replace_radius, self.min_std, self.agree_sigmas, self.discrepancy_rms) < 0:
+            raise ConfigError("replace_radius, min_std, agree_sigmas and discrepancy_rms "
+                              "must be >= 0")
 
     def as_dict(self) -> dict[str, float | int]:
         """The settings as plain JSON values."""
@@ -116,6 +129,10 @@ class AdaptiveSideslip:
         self.box: tuple[FloatArray, FloatArray] = (lo.copy(), hi.copy())
         """the domain: the base model's box (g0 is not trusted beyond it)"""
         self._zerr: deque[float] = deque(maxlen=s.calibration_window)
+        self._innov2: deque[float] = deque(maxlen=s.gate_window)
+        self._waiting: deque[tuple[FloatArray, float]] = deque(maxlen=s.gate_window)
+        self.learning = s.discrepancy_rms == 0.0
+        """whether the discrepancy gate is open now (labels are being learnt)"""
 
     # ---- the residual GP's kernel -----------------------------------------------------------
     def _scaled(self, z: FloatArray) -> FloatArray:
@@ -225,12 +242,31 @@ class AdaptiveSideslip:
 
     def observe(self, z: ArrayLike, target: float) -> bool:
         """Offer one label: the static map's target g(z) [rad] at z (3,) (phi [rad], omega
-        [rad/s], vx [m/s]). Returns whether it was taken into the support."""
+        [rad/s], vx [m/s]). Returns whether it (or a waiting one) was taken into the
+        support: labels wait while the discrepancy gate is closed."""
         zz = np.asarray(z, dtype=np.float64).reshape(3)
         y_full = float(target)
         if not (np.all(np.isfinite(zz)) and math.isfinite(y_full)):
             return False
         self.labels_seen += 1
+        s = self.settings
+        if s.discrepancy_rms > 0.0:
+            innovation = y_full - float(self.mean(zz))
+            self._innov2.append(innovation * innovation)
+            self._waiting.append((zz.copy(), y_full))
+            rms = math.sqrt(sum(self._innov2) / len(self._innov2))
+            self.learning = (len(self._innov2) == s.gate_window
+                             and rms > s.discrepancy_rms)
+            if not self.learning:
+                return False
+            taken = False
+            while self._waiting:
+                taken = self._learn(*self._waiting.popleft()) or taken
+            return taken
+        return self._learn(zz, y_full)
+
+    def _learn(self, zz: FloatArray, y_full: float) -> bool:
+        """Take one label into r unless r is already sure there and agrees."""
         s = self.settings
         g0 = float(self.base.mean(zz))
         r, vr = self.residual(zz[None, :])
@@ -351,16 +387,18 @@ class AdaptiveSideslip:
 
 
 class LagLabeller:
-    """Fixed-lag labels of the static map from a causal estimate of alpha.
+    """Fixed-lag labels of the static map from an estimate of alpha.
 
-    Feed it (t [s], z (3,), alpha [rad]) samples in time order with :meth:`push`; it returns
-    the labels (z, target [rad]) for the times ``delay_s`` [s] in the past, one per
-    ``every_s`` [s]: alpha and dalpha/dt there from a least-squares line over
-    +- ``half_window_s`` [s], target = alpha + lag_s dalpha/dt (``lag_s`` = 0: alpha).
-    ``delay_s`` >= ``half_window_s`` and <= 2 s (the smoother the issue allows).
+    Feed it either causal samples (t [s], z (3,), alpha [rad]) in time order with
+    :meth:`push`, or, from a fixed-lag smoother, the whole re-estimated recent window with
+    :meth:`push_window` (it replaces what was pushed before). It returns the labels (z,
+    target [rad]) for the times ``delay_s`` [s] in the past, one per ``every_s`` [s]: alpha
+    and dalpha/dt there from a least-squares line over +- ``half_window_s`` [s], target =
+    alpha + lag_s dalpha/dt (``lag_s`` = 0: alpha). ``half_window_s`` <= ``delay_s`` <= 2 s
+    (the smoother the issue allows).
     """
 
-    def __init__(self, lag_s: float, delay_s: float = 0.6, half_window_s: float = 0.5,
+    def __init__(self, lag_s: float, delay_s: float = 1.5, half_window_s: float = 0.3,
                  every_s: float = 0.3) -> None:
         if not 0.0 < half_window_s <= delay_s <= 2.0 or every_s <= 0.0 or lag_s < 0.0:
             raise ConfigError("LagLabeller needs 0 < half_window_s <= delay_s <= 2 s, "
@@ -368,32 +406,69 @@ class LagLabeller:
         self.lag_s, self.delay_s, self.half = lag_s, delay_s, half_window_s
         self.every_s = every_s
         self._buf: deque[tuple[float, FloatArray, float]] = deque()
+        self._window: tuple[FloatArray, FloatArray, FloatArray] | None = None
         self._next: float | None = None
+
+    def due(self, t: float) -> bool:
+        """Whether a label falls due by time ``t`` [s] (for a smoother: whether to smooth)."""
+        return self._next is None or self._next <= t - self.delay_s
 
     def push(self, t: float, z: ArrayLike, alpha: float) -> list[tuple[FloatArray, float]]:
         """Add one sample; the labels (z (3,), target [rad]) that became due."""
         zz = np.array(z, dtype=np.float64).reshape(3)
         self._buf.append((float(t), zz, float(alpha)))
+        self._window = None
+        while self._buf and self._buf[0][0] < t - self.delay_s - self.half - 1.0:
+            self._buf.popleft()
+        return self._emit(float(t))
+
+    def push_window(self, t: ArrayLike, z: ArrayLike, alpha: ArrayLike
+                    ) -> list[tuple[FloatArray, float]]:
+        """Replace the samples by a smoother's window: t (n,) [s] increasing, z (n, 3),
+        alpha (n,) [rad]; the labels (z (3,), target [rad]) that became due."""
+        tt = np.asarray(t, dtype=np.float64).reshape(-1)
+        zz = np.asarray(z, dtype=np.float64).reshape(-1, 3)
+        aa = np.asarray(alpha, dtype=np.float64).reshape(-1)
+        if not tt.shape[0] == zz.shape[0] == aa.shape[0]:
+            raise ValueError("t, z and alpha must have the same number of rows")
+        if tt.shape[0] == 0:
+            return []
+        self._buf.clear()
+        self._window = (tt, zz, aa)
+        return self._emit(float(tt[-1]))
+
+    def _emit(self, t: float) -> list[tuple[FloatArray, float]]:
         if self._next is None:
-            self._next = float(t) + self.half
+            start = self._window[0][0] if self._window is not None else self._buf[0][0]
+            self._next = float(start) + self.half
         out: list[tuple[FloatArray, float]] = []
-        while self._next is not None and self._next <= t - self.delay_s:
+        while self._next <= t - self.delay_s:
             lab = self._label(self._next)
             if lab is not None:
                 out.append(lab)
             self._next += self.every_s
-        while self._buf and self._buf[0][0] < t - self.delay_s - self.half - 1.0:
-            self._buf.popleft()
         return out
 
     def _label(self, tc: float) -> tuple[FloatArray, float] | None:
-        rows = [r for r in self._buf if abs(r[0] - tc) <= self.half + 1e-9]
-        if len(rows) < 3:
+        if self._window is not None:
+            tt, zz, aa = self._window
+        else:
+            tt = np.array([r[0] for r in self._buf])
+            zz = np.array([r[1] for r in self._buf]).reshape(-1, 3)
+            aa = np.array([r[2] for r in self._buf])
+        tol = 0.05 * self.half  # a window's edge may miss by a sample (rounding of t)
+        if tt.shape[0] == 0 or tt[0] > tc - self.half + tol or tt[-1] < tc + self.half - tol:
+            return None  # the samples must cover the window around tc
+        near = np.abs(tt - tc) <= self.half + 1e-9
+        if np.count_nonzero(near) < 3:
             return None
-        tt = np.array([r[0] for r in rows]) - tc
-        aa = np.array([r[2] for r in rows])
-        if not np.all(np.isfinite(aa)):
+        dt, a = tt[near] - tc, aa[near]
+        if not np.all(np.isfinite(a)):
             return None
-        slope, icept = np.polyfit(tt, aa, 1)
-        i = int(np.argmin(np.abs(tt)))
-        return rows[i][1], float(icept + self.lag_s * slope)
+        # the least-squares line a = icept + slope dt, in closed form (np.polyfit costs 10x)
+        dm, am = float(dt.mean()), float(a.mean())
+        sxx = float(np.dot(dt - dm, dt - dm))
+        slope = float(np.dot(dt - dm, a - am)) / sxx if sxx > 0.0 else 0.0
+        icept = am - slope * dm
+        i = int(np.argmin(np.abs(dt)))
+        return zz[near][i].copy(), float(icept + self.lag_s * slope)

@@ -1,0 +1,118 @@
+"""The fixed-lag smoother: the generic RTS over the same steps, bounded memory, and a
+smoothed sideslip closer to the truth than the filter's on the closed loop's sensors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from adt.errors import ConfigError
+from adt.estimation.fixed_lag import FixedLagEkf
+from adt.estimation.models import ALPHA, transition
+from adt.estimation.online import OnlineEkf
+from adt.estimation.settings import EkfSettings
+from adt.estimation.smoother import rts_backward
+from adt.vehicle.params import VehicleParams
+from adt.vehicle.sensors import SensorSampler, SensorSettings
+from adt.vehicle.truck import DynamicTruck
+
+
+def _drive(steps: int, window_s: float) -> tuple[FixedLagEkf, list[tuple], DynamicTruck,
+                                                 list[tuple[float, float]]]:
+    """A turning truck, its sensors fused by a FixedLagEkf and (in parallel) a plain
+    OnlineEkf whose priors and posteriors are stored for the generic smoother."""
+    params = VehicleParams()
+    kp = params.kinematic()
+    truck = DynamicTruck(params, dt=0.01)
+    truck.reset(0.0, 0.0, 0.0, 0.0, 5.0)
+    sensors = SensorSettings()
+    lever = (sensors.lever_arm_x, sensors.lever_arm_y)
+    x0 = np.append(truck.kinematic_state(), 0.0)
+    fl = FixedLagEkf(kp, EkfSettings(), lever, x0, window_s=window_s,
+                     max_steps=int(window_s / 0.01) + 2)
+    ref = OnlineEkf(kp, EkfSettings(), lever, x0)
+    sampler = SensorSampler(sensors, seed=1)
+    steps_log: list[tuple] = []
+    truth: list[tuple[float, float]] = []
+    t = 0.0
+    for k in range(steps):
+        truck.step(5.0, 0.12 if (k // 300) % 2 == 0 else -0.12)
+        t += 0.01
+        x_post_prev = ref.x.copy()
+        fl.predict(0.01)
+        ref.predict(0.01)
+        x_prior, P_prior = ref.x.copy(), ref.P.copy()
+        samples = sampler.sample(t, truck.kinematic_state(), truck.vy1, truck.yaw_rate)
+        fl.fuse_all(samples)
+        ref.fuse_all(samples)
+        steps_log.append((t, x_post_prev, x_prior, P_prior, ref.x.copy(), ref.P.copy()))
+        truth.append((t, truck.alpha))
+    return fl, steps_log, truck, truth
+
+
+def test_smoothed_window_equals_the_generic_rts() -> None:
+    fl, log, _, _ = _drive(600, window_s=1.0)
+    t, xs, sd = fl.smoothed()
+    n = t.shape[0]  # 1 s at 100 Hz, both ends included
+    assert n == 101 and xs.shape == (n, 7) and sd.shape == (n, 7)
+    rows = log[-n:]
+    np.testing.assert_allclose(t, [r[0] for r in rows], atol=1e-9)
+    x_prior = np.array([r[2] for r in rows])
+    P_prior = np.array([r[3] for r in rows])
+    x_post = np.array([r[4] for r in rows])
+    P_post = np.array([r[5] for r in rows])
+    np.testing.assert_allclose(x_post[-1], fl.x, atol=1e-12)
+    params = fl.params
+
+    def transitions(lo: int, hi: int) -> np.ndarray:
+        return transition(params, x_post[lo:hi], np.full(hi - lo, 0.01))
+
+    xs_ref, sd_ref = rts_backward(x_prior, P_prior, x_post, P_post, transitions)
+    np.testing.assert_allclose(xs, xs_ref, rtol=1e-9, atol=1e-9)
+    np.testing.assert_allclose(sd, sd_ref, rtol=1e-7, atol=1e-10)
+    np.testing.assert_array_equal(xs[-1], fl.x)  # the newest row is the filter's
+
+
+def test_smoothed_alpha_beats_the_filtered_one() -> None:
+    """At 1.5 s of lag the smoothed sideslip is closer to the truck's than the
+    filter's estimate was at the time."""
+    params = VehicleParams()
+    truck = DynamicTruck(params, dt=0.01)
+    truck.reset(0.0, 0.0, 0.0, 0.0, 5.0)
+    sensors = SensorSettings()
+    fl = FixedLagEkf(params.kinematic(), EkfSettings(),
+                     (sensors.lever_arm_x, sensors.lever_arm_y),
+                     np.append(truck.kinematic_state(), 0.0), window_s=2.0, max_steps=202)
+    sampler = SensorSampler(sensors, seed=2)
+    filtered, smoothed, true = [], [], []
+    alpha_true, alpha_filt = [], []
+    for k in range(6000):
+        truck.step(5.0, 0.15 * np.sin(2 * np.pi * k / 1500))
+        fl.predict(0.01)
+        fl.fuse_all(sampler.sample(fl.time, truck.kinematic_state(), truck.vy1,
+                                   truck.yaw_rate))
+        alpha_true.append(truck.alpha)
+        alpha_filt.append(fl.x[ALPHA])
+        if k >= 1000 and k % 30 == 0:
+            t, xs, _ = fl.smoothed()
+            assert t[-1] - t[0] <= 2.0 + 1e-9
+            i = int(np.argmin(np.abs(t - (t[-1] - 1.5))))
+            j = k - (t.shape[0] - 1 - i)
+            smoothed.append(xs[i, ALPHA])
+            filtered.append(alpha_filt[j])
+            true.append(alpha_true[j])
+    e_filt = np.degrees(np.abs(np.array(filtered) - true)).mean()
+    e_smooth = np.degrees(np.abs(np.array(smoothed) - true)).mean()
+    assert e_smooth < 0.8 * e_filt  # measured: 0.15 against 0.23 deg
+
+
+def test_memory_is_bounded_and_bad_windows_are_refused() -> None:
+    fl, _, _, _ = _drive(400, window_s=0.5)
+    assert fl._x_post.shape[0] == 52
+    t, _, _ = fl.smoothed()
+    assert t.shape[0] == 51 and t[-1] == pytest.approx(4.0)
+    empty = FixedLagEkf(VehicleParams().kinematic(), EkfSettings(), (0.0, 0.0), np.zeros(7))
+    assert empty.smoothed()[0].shape == (0,)
+    with pytest.raises(ConfigError):
+        FixedLagEkf(VehicleParams().kinematic(), EkfSettings(), (0.0, 0.0), np.zeros(7),
+                    window_s=0.0)
