@@ -55,3 +55,23 @@ def test_too_few_held_out_rows_leave_the_raw_std(trained) -> None:  # type: igno
     k = calibrate_kernel(trained.kernel, few)
     assert "skipped" in k.metadata["calibration"]
     assert "std_calibration" not in k.metadata and k.runtime().std_calibration is None
+
+
+def test_an_adapted_export_keeps_the_domain_not_the_base_std_calibration(trained) -> None:  # type: ignore[no-untyped-def]
+    """The adapted model's std is its own (raw times the online factor): the base's
+    train-time calibration, fitted to the base's errors, is not carried over."""
+    from adt.sideslip import SideslipRuntime
+    from adt.sideslip.adapt import AdaptiveSideslip, AdaptSettings
+
+    base = trained.kernel.runtime()
+    ad = AdaptiveSideslip(base, AdaptSettings(discrepancy_rms=0.0))
+    z = gather(synthetic_dataset(300, seed=6)).z[:50]
+    for zi in z:
+        ad.observe(zi, float(base.mean(zi)) + 0.02)
+    arrays, meta = ad.export()
+    assert "std_calibration" not in meta and "calibration" not in meta
+    assert meta["domain"] == trained.kernel.metadata["domain"]
+    rt = SideslipRuntime(arrays, {"format": "adt.sideslip-kernel", "format_version": 1, **meta})
+    assert rt.std_calibration is None and rt.domain is not None
+    raw = np.sqrt(rt.variance(z) + rt.noise_variance)
+    np.testing.assert_allclose(rt.predictive_std(z), raw * np.sqrt(meta["variance_scale"]))

@@ -376,7 +376,10 @@ class AdaptiveSideslip:
             "box_min": self.box[0].copy(),
             "box_max": self.box[1].copy(),
         }
-        meta = {k: v for k, v in b.metadata.items() if k not in ("format", "format_version")}
+        # the std: the raw one times the online factor (``variance_scale``), not the base's
+        # train-time calibration, which was fitted to the base model's errors
+        meta = {k: v for k, v in b.metadata.items()
+                if k not in ("format", "format_version", "std_calibration", "calibration")}
         meta["variance_scale"] = self.calibration_scale() ** 2
         meta["adaptation"] = {
             "settings": self.settings.as_dict(), "support_points_added": n,

@@ -12,6 +12,7 @@ from pydantic import BaseModel, ConfigDict
 from adt.controller.evaluate import evaluate
 from adt.controller.settings import ClosedLoopSettings
 from adt.errors import ConfigError, ModelNotFoundError
+from adt.gp_training.calibration import calibrate_kernel
 from adt.gp_training.data import SideslipData, SideslipSamples, gather
 from adt.gp_training.model import SideslipGP
 from adt.gp_training.settings import GpSettings
@@ -136,8 +137,9 @@ def retrain(
     if parent_data:
         train = concat_samples(train, gather(list(parent_data), site_samples.label_source))
     model = SideslipGP(s).fit_samples(train)
-    cand_open = validate_samples(model, test)
-    result = TrainResult(model, model.export(), validate_samples(model, train), cand_open, split)
+    kernel = calibrate_kernel(model.export(), test, train)  # the std as adt train's
+    cand_open = validate_samples(kernel.runtime(), test)
+    result = TrainResult(model, kernel, validate_samples(model, train), cand_open, split)
     cand_closed = closed_loop_score(result.kernel.runtime(), track, params, laps)
     metrics: dict[str, Any] = {
         "candidate": {**cand_open.headline(), **cand_closed.model_dump()},
