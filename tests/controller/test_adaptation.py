@@ -74,3 +74,26 @@ def test_ekf_feedback_labels_from_its_fixed_lag_smoother(runtime: SideslipRuntim
     model = AdaptiveSideslip(runtime)
     assert AdaptingFeedback(ekf, model)._smoother is ekf
     assert AdaptingFeedback(TruthFeedback(), model)._smoother is None
+
+
+def test_evaluate_reports_the_time_outside_the_domain(runtime: SideslipRuntime,
+                                                       s_track: Track) -> None:
+    res = evaluate(s_track, ["graybox", "kinematic"], sideslip_model=runtime,
+                   closed_loop=ClosedLoopSettings(duration=8.0))
+    z = np.asarray(res.logs["graybox"].state)[:, 3:6]
+    share = res.metrics["graybox"].out_of_domain_share
+    assert share == pytest.approx(float(np.mean(runtime.outside(z))))
+    narrow = SideslipRuntime({**_arrays_of(runtime), "box_max": runtime.box[0] + 1e-3 * (
+        runtime.box[1] - runtime.box[0])}, runtime.metadata)
+    res2 = evaluate(s_track, ["graybox"], sideslip_model=narrow,
+                    closed_loop=ClosedLoopSettings(duration=8.0))
+    assert res2.metrics["graybox"].out_of_domain_share > 0.9  # a box nobody drives in
+    assert res.metrics["kinematic"].out_of_domain_share == 0.0
+
+
+def _arrays_of(rt: SideslipRuntime) -> dict[str, np.ndarray]:
+    return {"support": rt.support, "weights": rt._w, "mean": np.asarray(rt.prior_mean),
+            "length_scales": rt.length_scales, "signal_variance": np.asarray(rt.signal_variance),
+            "noise_variance": np.asarray(rt.noise_variance), "input_offset": rt._offset,
+            "input_scale": rt.input_scale, "var_neg": rt._var_neg, "var_pos": rt._var_pos,
+            "box_min": rt.box[0], "box_max": rt.box[1]}

@@ -75,3 +75,18 @@ def test_an_adapted_export_keeps_the_domain_not_the_base_std_calibration(trained
     assert rt.std_calibration is None and rt.domain is not None
     raw = np.sqrt(rt.variance(z) + rt.noise_variance)
     np.testing.assert_allclose(rt.predictive_std(z), raw * np.sqrt(meta["variance_scale"]))
+
+
+def test_an_adapted_model_counts_what_it_learnt_as_its_domain(trained) -> None:  # type: ignore[no-untyped-def]
+    from adt.sideslip.adapt import AdaptiveSideslip, AdaptSettings
+
+    base = trained.kernel.runtime()
+    lo, hi = base.box
+    grid = lo + (hi - lo) * np.random.default_rng(1).random((4000, 3))
+    far = grid[base.outside(grid) & ~base.clamp(grid)[1]]  # in the box, off the support
+    assert far.shape[0] > 0
+    ad = AdaptiveSideslip(base, AdaptSettings(discrepancy_rms=0.0, min_std=0.0))
+    assert np.array_equal(ad.outside(far), base.outside(far))
+    ad.observe(far[0], 0.01)
+    assert not ad.outside(far[0]) and base.outside(far[0])
+    assert bool(ad.outside(hi + 1.0))  # outside the box stays outside

@@ -34,8 +34,8 @@ Example:
 _METRIC_KEYS = (
     "lat_err_max_m", "lat_err_mean_m", "lat_err_rms_m", "lat_err_p95_m", "heading_err_max_deg",
     "solve_ms_median", "solve_ms_p99", "infeasible_steps", "fallback_steps",
-    "out_of_domain_steps", "nan_state_steps", "constraint_violations", "completed",
-    "diverged", "alpha_max_deg", "realtime_factor",
+    "out_of_domain_steps", "out_of_domain_share", "nan_state_steps", "constraint_violations",
+    "completed", "diverged", "alpha_max_deg", "realtime_factor",
 )
 
 

@@ -7,6 +7,9 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+import numpy as np
+from numpy.typing import NDArray
+
 from adt.controller.adaptation import AdaptationStats, AdaptingFeedback
 from adt.controller.closed_loop import RunLog, StateEstimator, TruthFeedback, run_closed_loop
 from adt.controller.metrics import ControllerMetrics, compute_metrics
@@ -36,6 +39,21 @@ class EvaluationResult:
     """per adapted controller: its :class:`adt.sideslip.adapt.AdaptiveSideslip` at the end"""
     adaptation: dict[str, AdaptationStats] = field(default_factory=dict)
     """per adapted controller: what it learnt and the time learning took"""
+
+
+def _outside_domain(model: object, log: RunLog) -> NDArray[np.bool_] | None:
+    """Per logged plant sample, whether the truck's (phi, omega, vx) lay outside the model's
+    training domain (None for a model without ``outside``); a non-finite state counts as
+    inside (it is counted as such)."""
+    outside = getattr(model, "outside", None)
+    if outside is None or not log.state:
+        return None
+    z = np.asarray(log.state, dtype=float)[:, 3:6]
+    ok = np.all(np.isfinite(z), axis=1)
+    mask = np.zeros(z.shape[0], dtype=bool)
+    if ok.any():
+        mask[ok] = np.asarray(outside(z[ok]), dtype=bool).reshape(-1)
+    return mask
 
 
 def _default_plant(params: VehicleParams, dt: float) -> Plant:
@@ -110,7 +128,8 @@ def evaluate(
         mpc = LtvMpc(params.kinematic(), model, mpc_settings)
         log = run_closed_loop(track, mpc, make_plant(params, cl.plant_dt), cl, estimator)
         logs[n] = log
-        metrics[n] = compute_metrics(log, mpc_settings)
+        metrics[n] = compute_metrics(log, mpc_settings, _outside_domain(sideslip, log)
+                                     if n == "graybox" else None)
         if learner is not None:
             adapted[n] = sideslip
             adaptation[n] = learner.stats

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict
 
 from adt.controller.closed_loop import RunLog
@@ -24,7 +25,9 @@ class ControllerMetrics(BaseModel):
     shifted previous plan;
     ``nan_state_steps``: non-finite feedback, a safe command sent; ``fallback_steps`` the two
     together; ``out_of_domain_steps``: calls with a sideslip query clamped to the model's
-    box, ``out_of_domain_share`` their share [0-1] of the MPC steps (0 with no steps).
+    box; ``out_of_domain_share`` [0-1]: the share of the run's time (logged plant samples)
+    whose state lay outside the model's stored training domain (box and support distance)
+    when ``outside_domain`` is given, else the clamped calls' share of the MPC steps.
     ``constraint_violations``: plant samples with |phi| above the bound (0.5 deg
     tolerance) plus commands outside the input bounds.
     """
@@ -63,12 +66,18 @@ class ControllerMetrics(BaseModel):
     realtime_factor: float
 
 
+def _share(mask: NDArray[np.bool_]) -> float:
+    return float(np.count_nonzero(mask)) / mask.size if mask.size else 0.0
+
+
 def _pct(a: np.ndarray, q: float) -> float:
     return float(np.percentile(a, q)) if a.size else math.nan
 
 
-def compute_metrics(log: RunLog, settings: MpcSettings) -> ControllerMetrics:
-    """Metrics of a :class:`RunLog` under the bounds of ``settings``."""
+def compute_metrics(log: RunLog, settings: MpcSettings,
+                    outside_domain: NDArray[np.bool_] | None = None) -> ControllerMetrics:
+    """Metrics of a :class:`RunLog` under the bounds of ``settings``; ``outside_domain``
+    (one per logged plant sample): whether its state lay outside the model's domain."""
     e = np.abs(np.asarray(log.lateral_error, dtype=float))
     he = np.abs(np.asarray(log.heading_error, dtype=float))
     solved_ms = np.asarray(
@@ -117,8 +126,8 @@ def compute_metrics(log: RunLog, settings: MpcSettings) -> ControllerMetrics:
         fallback_steps=infeasible + nan_steps,
         out_of_domain_steps=int(np.count_nonzero(np.asarray(log.out_of_domain) > 0)),
         out_of_domain_queries=int(np.sum(log.out_of_domain)),
-        out_of_domain_share=(float(np.count_nonzero(np.asarray(log.out_of_domain) > 0))
-                             / len(log.t_mpc) if log.t_mpc else 0.0),
+        out_of_domain_share=_share(np.asarray(log.out_of_domain) > 0 if outside_domain is None
+                                   else np.asarray(outside_domain, dtype=bool)),
         constraint_violations=input_viol + phi_viol,
         phi_max_deg=math.degrees(float(phi.max())) if phi.size else math.nan,
         slack_max_deg=math.degrees(float(max(log.slack, default=0.0))),

@@ -37,7 +37,7 @@ SUMMARY_COLUMNS = (
     ("infeasible_steps", "infeasible", "{}"),
     ("fallback_steps", "fallback", "{}"),
     ("out_of_domain_steps", "out of domain", "{}"),
-    ("out_of_domain_share", "out of domain share of steps", "{:.1%}"),
+    ("out_of_domain_share", "outside domain [% of time]", "{:.1%}"),
     ("constraint_violations", "violations", "{}"),
     ("completed", "completed", "{}"),
 )
@@ -48,7 +48,9 @@ LEGEND = (
     "of it. infeasible: MPC calls whose QP was not solved (the shifted previous plan was "
     "used); fallback: those plus calls with non-finite feedback (a safe command was sent); "
     "out of domain: gray-box calls with a sideslip query outside the model's training box "
-    "(clamped to its edge), and their share of the MPC steps; violations: plant samples "
+    "(clamped to its edge); outside domain: the share of the drive's time with the truck's "
+    "(phi, omega, vx) outside the model's training domain (its box and the stored distance "
+    "to its support points); violations: plant samples "
     "with |phi| above the bound (0.5 deg tolerance) plus commands outside the input bounds."
 )
 

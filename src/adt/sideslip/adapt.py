@@ -219,6 +219,20 @@ class AdaptiveSideslip:
         zc = np.clip(zz, self.box[0], self.box[1])
         return zc, np.asarray(np.any(zc != zz, axis=-1))
 
+    def outside(self, z: ArrayLike) -> NDArray[np.bool_]:
+        """Whether z lies outside the domain: the base model's (:meth:`SideslipRuntime.outside`)
+        unless within its domain radius of a point learnt here: () or (b,)."""
+        zz = np.asarray(z, dtype=np.float64)
+        out = np.atleast_1d(np.asarray(self.base.outside(zz), dtype=bool))
+        dom = self.base.domain
+        if self.n and dom is not None and out.any():
+            u = (np.atleast_2d(zz) - self._offset) / self._std_scale
+            held = (self._z[: self.n] - self._offset) / self._std_scale
+            d2 = ((u[:, None, :] - held[None, :, :]) ** 2).sum(axis=2).min(axis=1)
+            inside_box = ~np.atleast_1d(np.asarray(self.clamp(zz)[1], dtype=bool))
+            out &= ~(inside_box & (d2 <= dom.radius**2))
+        return np.asarray(out[0]) if zz.ndim == 1 else out
+
     @property
     def n_support(self) -> int:
         """Support points of the base model and of r together."""
