@@ -52,9 +52,9 @@ def _drive(steps: int, window_s: float) -> tuple[FixedLagEkf, list[tuple], Dynam
 
 def test_smoothed_window_equals_the_generic_rts() -> None:
     fl, log, _, _ = _drive(600, window_s=1.0)
-    t, xs, sd = fl.smoothed()
+    t, xs = fl.smoothed()
     n = t.shape[0]  # 1 s at 100 Hz, both ends included
-    assert n == 101 and xs.shape == (n, 7) and sd.shape == (n, 7)
+    assert n == 101 and xs.shape == (n, 7)
     rows = log[-n:]
     np.testing.assert_allclose(t, [r[0] for r in rows], atol=1e-9)
     x_prior = np.array([r[2] for r in rows])
@@ -67,9 +67,8 @@ def test_smoothed_window_equals_the_generic_rts() -> None:
     def transitions(lo: int, hi: int) -> np.ndarray:
         return transition(params, x_post[lo:hi], np.full(hi - lo, 0.01))
 
-    xs_ref, sd_ref = rts_backward(x_prior, P_prior, x_post, P_post, transitions)
+    xs_ref, _ = rts_backward(x_prior, P_prior, x_post, P_post, transitions)
     np.testing.assert_allclose(xs, xs_ref, rtol=1e-9, atol=1e-9)
-    np.testing.assert_allclose(sd, sd_ref, rtol=1e-7, atol=1e-10)
     np.testing.assert_array_equal(xs[-1], fl.x)  # the newest row is the filter's
 
 
@@ -94,7 +93,7 @@ def test_smoothed_alpha_beats_the_filtered_one() -> None:
         alpha_true.append(truck.alpha)
         alpha_filt.append(fl.x[ALPHA])
         if k >= 1000 and k % 30 == 0:
-            t, xs, _ = fl.smoothed()
+            t, xs = fl.smoothed()
             assert t[-1] - t[0] <= 2.0 + 1e-9
             i = int(np.argmin(np.abs(t - (t[-1] - 1.5))))
             j = k - (t.shape[0] - 1 - i)
@@ -109,7 +108,7 @@ def test_smoothed_alpha_beats_the_filtered_one() -> None:
 def test_memory_is_bounded_and_bad_windows_are_refused() -> None:
     fl, _, _, _ = _drive(400, window_s=0.5)
     assert fl._x_post.shape[0] == 52
-    t, _, _ = fl.smoothed()
+    t, _ = fl.smoothed()
     assert t.shape[0] == 51 and t[-1] == pytest.approx(4.0)
     empty = FixedLagEkf(VehicleParams().kinematic(), EkfSettings(), (0.0, 0.0), np.zeros(7))
     assert empty.smoothed()[0].shape == (0,)

@@ -71,7 +71,7 @@ class EkfFeedback:
     def smoothed(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The last ``smoother_window_s`` seconds, fixed-lag smoothed: (t (n,) [s], states
         (n, 6) (SI), alpha (n,) [rad]), oldest first; t counts from the run's start."""
-        t, xs, _ = self.filter.smoothed()
+        t, xs = self.filter.smoothed()
         return t, xs[:, :6], xs[:, ALPHA]
 
 

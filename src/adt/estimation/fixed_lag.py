@@ -1,9 +1,9 @@
 """A fixed-lag smoother on the online EKF: the last seconds re-estimated with what followed.
 
 :class:`FixedLagEkf` is an :class:`~adt.estimation.online.OnlineEkf` that keeps its last
-``window_s`` seconds of steps (prior mean and posterior of each predict step) and runs the
-compiled RTS backward pass (:func:`adt.estimation.kernel.rts_model`, which recomputes each
-prior covariance exactly as the filter did) over them on request: ~0.1 ms for 2 s at 100 Hz. A state
+``window_s`` seconds of steps (prior and posterior of each predict step) and runs the
+compiled RTS backward pass for the means (:func:`adt.estimation.kernel.rts_means`) over them
+on request: ~0.1 ms for 2 s at 100 Hz. A state
 ``d`` seconds old is then estimated from ``d`` seconds of later measurements too, so its
 sideslip is no longer the filter's lagging, noisy alpha: on the closed loop's sensors the
 error of the lag-model labels drops from ~0.86 deg (filtered) to ~0.23 deg at 1.5 s
@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from adt.errors import ConfigError
-from adt.estimation.kernel import rts_model
+from adt.estimation.kernel import rts_means
 from adt.estimation.models import NS
 from adt.estimation.online import OnlineEkf
 from adt.estimation.settings import EkfSettings
@@ -46,6 +46,7 @@ class FixedLagEkf(OnlineEkf):
         m = int(max_steps)
         self._t = np.zeros(m)
         self._x_prior = np.zeros((m, NS))
+        self._P_prior = np.zeros((m, NS, NS))
         self._x_post = np.zeros((m, NS))
         self._P_post = np.zeros((m, NS, NS))
         self._head = 0  # slot of the newest step
@@ -66,25 +67,23 @@ class FixedLagEkf(OnlineEkf):
         h = self._head
         self._t[h] = self.time
         self._x_prior[h] = self.x
+        self._P_prior[h] = self.P
 
-    def smoothed(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """(t (n,) [s], states (n, 7), standard deviations (n, 7)), SI, of the steps in the
-        last ``window_s`` seconds, oldest first, smoothed with everything fused since; the
-        newest row is the filter's present estimate."""
+    def smoothed(self) -> tuple[FloatArray, FloatArray]:
+        """(t (n,) [s], states (n, 7)), SI, of the steps in the last ``window_s`` seconds,
+        oldest first, smoothed with everything fused since; the newest row is the filter's
+        present estimate."""
         m = self._t.shape[0]
         n = self._count
         if n == 0:
-            return np.zeros(0), np.zeros((0, NS)), np.zeros((0, NS))
+            return np.zeros(0), np.zeros((0, NS))
         idx = (self._head - np.arange(n)[::-1]) % m
-        t = self._t[idx]
-        keep = t >= self.time - self.window_s - 1e-9
-        idx = idx[keep]
+        idx = idx[self._t[idx] >= self.time - self.window_s - 1e-9]
         x_post = self._x_post[idx]
         P_post = self._P_post[idx]
         x_post[-1], P_post[-1] = self.x, self.P
         t = self._t[idx]
         xs = np.empty_like(x_post)
-        var = np.empty_like(x_post)
-        rts_model(t, self._x_prior[idx], x_post, P_post, self._q, self.params.l1,
-                  self.params.l2, xs, var)
-        return t, xs, np.sqrt(np.clip(var, 0.0, None))
+        rts_means(t, self._x_prior[idx], self._P_prior[idx], x_post, P_post, self.params.l1,
+                  self.params.l2, xs)
+        return t, xs

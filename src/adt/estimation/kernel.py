@@ -166,6 +166,44 @@ def rts_model(
 
 
 @numba.njit(cache=True)
+def rts_means(
+    t: FloatArray, x_prior: FloatArray, P_prior: FloatArray, x_post: FloatArray,
+    P_post: FloatArray, l1: float, l2: float, xs: FloatArray,
+) -> None:  # pragma: no cover - compiled; tested against the generic smoother
+    """The RTS means only, over stored priors and posteriors (n, 7) / (n, 7, 7): half the
+    work of :func:`rts_model` (no prior covariance recomputed, no smoothed covariance), for
+    the fixed-lag smoother that re-runs every label period."""
+    n = t.shape[0]
+    F = np.zeros((_NS, _NS))
+    B = np.zeros((_NS, _NS))
+    L = np.zeros((_NS, _NS))
+    Ct = np.zeros((_NS, _NS))
+    d = np.zeros(_NS)
+    x_next = x_post[n - 1].copy()
+    for i in range(_NS):
+        xs[n - 1, i] = x_next[i]
+    for k in range(n - 2, -1, -1):
+        transition_into(x_post[k], t[k + 1] - t[k], l1, l2, F)
+        Pk = P_post[k]
+        for a in range(_NS):
+            for b in range(_NS):
+                acc = 0.0
+                for c in range(_NS):
+                    acc += F[a, c] * Pk[c, b]
+                B[a, b] = acc
+        _cho_solve_into(P_prior[k + 1], B, L, Ct)  # C^T = P_prior^{-1} F P_post[k]
+        for i in range(_NS):
+            d[i] = x_next[i] - x_prior[k + 1, i]
+        for i in range(_NS):
+            acc = x_post[k, i]
+            for j in range(_NS):
+                acc += Ct[j, i] * d[j]
+            x_next[i] = acc
+        for i in range(_NS):
+            xs[k, i] = x_next[i]
+
+
+@numba.njit(cache=True)
 def update1(
     x: FloatArray, P: FloatArray, h: FloatArray, y: float, r: float, gate: float,
     force: bool,

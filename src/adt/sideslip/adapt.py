@@ -330,7 +330,8 @@ class AdaptiveSideslip:
             m[:n, [i, j]] = m[:n, [j, i]]
         m = self._minv
         b = m[:j, j].copy()
-        m[:j, :j] -= np.outer(b, b) / m[j, j]
+        blk = m[:j, :j]
+        blk -= np.outer(b * (1.0 / m[j, j]), b)  # one n x n temporary (memory-bound)
         m[j, :n] = 0.0
         m[:n, j] = 0.0
         self.n = j
@@ -344,7 +345,8 @@ class AdaptiveSideslip:
             b = m[:n, :n] @ k
             d = self._sf2 + self._s2 - float(k @ b)
             d = max(d, 1e-12 * self._sf2)
-            m[:n, :n] += np.outer(b, b) / d
+            blk = m[:n, :n]
+            blk += np.outer(b * (1.0 / d), b)
             m[:n, n] = -b / d
             m[n, :n] = -b / d
             m[n, n] = 1.0 / d
@@ -476,10 +478,10 @@ class LagLabeller:
         tol = 0.05 * self.half  # a window's edge may miss by a sample (rounding of t)
         if tt.shape[0] == 0 or tt[0] > tc - self.half + tol or tt[-1] < tc + self.half - tol:
             return None  # the samples must cover the window around tc
-        near = np.abs(tt - tc) <= self.half + 1e-9
-        if np.count_nonzero(near) < 3:
+        lo, hi = np.searchsorted(tt, [tc - self.half - 1e-9, tc + self.half + 1e-9])
+        if hi - lo < 3:
             return None
-        dt, a = tt[near] - tc, aa[near]
+        dt, a = tt[lo:hi] - tc, aa[lo:hi]
         if not np.all(np.isfinite(a)):
             return None
         # the least-squares line a = icept + slope dt, in closed form (np.polyfit costs 10x)
@@ -487,5 +489,5 @@ class LagLabeller:
         sxx = float(np.dot(dt - dm, dt - dm))
         slope = float(np.dot(dt - dm, a - am)) / sxx if sxx > 0.0 else 0.0
         icept = am - slope * dm
-        i = int(np.argmin(np.abs(dt)))
-        return zz[near][i].copy(), float(icept + self.lag_s * slope)
+        i = lo + int(np.argmin(np.abs(dt)))
+        return zz[i].copy(), float(icept + self.lag_s * slope)
