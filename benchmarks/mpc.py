@@ -226,7 +226,7 @@ def _row(name: str, d: dict[str, Any]) -> str:
     qp = d.get("qp") or {}
     vals = (d.get("median_ms"), d.get("p99_ms"), cpu.get("median_ms"), cpu.get("p99_ms"),
             qp.get("median_ms"))
-    return f"{name:38s}" + "".join(f"{float(v):9.3f}" if v is not None else f"{'-':>9s}"
+    return f"{name:50s}" + "".join(f"{float(v):9.3f}" if v is not None else f"{'-':>9s}"
                                    for v in vals)
 
 
@@ -234,11 +234,15 @@ def table(out: dict[str, Any]) -> str:
     """The results side by side: step times [ms] (wall and this thread's CPU time), do-mpc
     beside the LTV-MPC, the evaluation as a multiple of real time."""
     lines = [f"machine load (1, 5, 15 min): {out.get('machine_load')}",
-             f"{'one MPC step [ms]':38s} wall med  wall p99   cpu med   cpu p99    qp med"]
+             f"{'one MPC step [ms]':50s} wall med  wall p99   cpu med   cpu p99    qp med"]
     steps = out.get("step", {})
     assert isinstance(steps, dict)
     for k, v in steps.items():
-        lines.append(_row(k, v) if isinstance(v, dict) else f"{k:38s} {v}")
+        lines.append(_row(k, v) if isinstance(v, dict) else f"{k:50s} {v}")
+        if isinstance(v, dict) and "learning_ms_per_step" in v:
+            lines.append(f"{'    learning per control step (0.3 s)':50s}"
+                         f"{v['learning_ms_per_step']:9.3f}   ({v['support_points_added']} "
+                         "points learnt)")
     dm = out.get("do_mpc")
     if isinstance(dm, dict):
         d, lt = dm["do_mpc"], dm["ltv_kinematic"]
@@ -310,6 +314,25 @@ def main(argv: list[str] | None = None) -> int:
                                           "sideslip_lag_s": 0.3})
         log = _closed("graybox", MpcSettings(), lagged, "haul-road", duration)
         steps["graybox/trajectory/SideslipRuntime/lag"] = {
+            **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms)}
+        # --adapt (EKF feedback, the gate open throughout: the residual GP fills its budget,
+        # the worst case of the cost) and --cautious, on the same lagged model
+        from adt.controller.ekf_feedback import EkfFeedback
+        from adt.sideslip.adapt import AdaptSettings
+
+        vp = VehicleParams()
+        cl = ClosedLoopSettings(duration=duration)
+        res = evaluate(load_track("haul-road"), ["graybox"], sideslip_model=lagged,
+                       feedback=lambda: EkfFeedback(vp), closed_loop=cl,
+                       adapt=AdaptSettings(discrepancy_rms=0.0))
+        log = res.logs["graybox"]
+        learn = res.adaptation["graybox"]
+        steps["graybox/trajectory/SideslipRuntime/lag/--adapt"] = {
+            **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms),
+            "learning_ms_per_step": 1e3 * learn.learn_s / max(len(log.step_ms), 1),
+            "support_points_added": learn.support_points}
+        log = _closed("graybox", MpcSettings(cautious=True), lagged, "haul-road", duration)
+        steps["graybox/trajectory/SideslipRuntime/lag/--cautious"] = {
             **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms)}
     except ImportError as exc:  # the runtime is another module's; the stand-in suffices
         steps["graybox/trajectory/SideslipRuntime"] = f"not available: {exc}"
