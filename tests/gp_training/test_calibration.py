@@ -90,3 +90,15 @@ def test_an_adapted_model_counts_what_it_learnt_as_its_domain(trained) -> None: 
     ad.observe(far[0], 0.01)
     assert not ad.outside(far[0]) and base.outside(far[0])
     assert bool(ad.outside(hi + 1.0))  # outside the box stays outside
+
+
+def test_an_adapted_model_starts_from_the_registered_models_calibrated_std(trained) -> None:  # type: ignore[no-untyped-def]
+    from adt.sideslip.adapt import AdaptiveSideslip
+
+    base = trained.kernel.runtime()
+    ad = AdaptiveSideslip(base)
+    z = gather(synthetic_dataset(100, seed=8)).z[:10]
+    np.testing.assert_allclose(ad.predictive_std(z), base.predictive_std(z))
+    for _ in range(30):  # errors of twice the raw std: the online factor takes over
+        ad.record_error(0.004, 0.002)
+    np.testing.assert_allclose(ad.predictive_std(z), 2.0 / 1.959963984540054 * ad.raw_std(z))

@@ -196,14 +196,17 @@ class AdaptiveSideslip:
     def predictive_std(self, z: ArrayLike) -> FloatArray:
         """Calibrated std [rad] of a prediction of g at z: sqrt(variance + s0^2), scaled by
         the factor that puts 95 % of the recent prequential errors inside +- 1.96 std
-        (:meth:`calibration_scale`)."""
+        (:meth:`calibration_scale`); until 20 such errors are known, the registered
+        model's own calibrated std (:meth:`SideslipRuntime.predictive_std`)."""
         zz = np.asarray(z, dtype=np.float64)
+        if len(self._zerr) < 20:
+            return np.asarray(self.base.predictive_std(zz))
         raw = self.raw_std(np.atleast_2d(zz))
         return np.asarray(self.calibration_scale() * (raw[0] if zz.ndim == 1 else raw))
 
     def calibration_scale(self) -> float:
-        """The online recalibration factor of the std (the base model's ``variance_scale``
-        metadata, square-rooted, until 20 prequential errors are known)."""
+        """The online recalibration factor of the raw std (the base model's
+        ``variance_scale``, square-rooted, until 20 prequential errors are known)."""
         if len(self._zerr) < 20:
             return math.sqrt(self.base.variance_scale)
         return float(np.quantile(np.asarray(self._zerr), 0.95)) / Z95
