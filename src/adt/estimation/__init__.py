@@ -4,7 +4,8 @@
 sensor models, noise vectors), :mod:`~adt.estimation.equations` (predict and update in
 numpy), :mod:`~adt.estimation.kernel` (their compiled twins, the segment loop and the RTS
 recursion), :mod:`~adt.estimation.filter` (the segment EKF, three backends),
-:mod:`~adt.estimation.smoother` (RTS) and :mod:`~adt.estimation.online` (the online EKF).
+:mod:`~adt.estimation.smoother` (RTS), :mod:`~adt.estimation.online` (the online EKF) and
+:mod:`~adt.estimation.fixed_lag` (the online EKF with a fixed-lag smoother).
 It knows no files, no MPC and no pipeline.
 
 Public names are loaded on first use, so importing one submodule stays cheap.
@@ -22,6 +23,7 @@ _EXPORTS = {
     "run_ekf": "adt.estimation.filter",
     "rts_smooth": "adt.estimation.smoother",
     "OnlineEkf": "adt.estimation.online",
+    "FixedLagEkf": "adt.estimation.fixed_lag",
     "SENSORS": "adt.estimation.models",
     "STATE_NAMES": "adt.estimation.models",
 }
