@@ -107,7 +107,7 @@ def test_smoothed_alpha_beats_the_filtered_one() -> None:
 
 def test_memory_is_bounded_and_bad_windows_are_refused() -> None:
     fl, _, _, _ = _drive(400, window_s=0.5)
-    assert fl._x_post.shape[0] == 52
+    assert fl._x_post.shape[0] == 2 * 52  # two windows of steps at most
     t, _ = fl.smoothed()
     assert t.shape[0] == 51 and t[-1] == pytest.approx(4.0)
     empty = FixedLagEkf(VehicleParams().kinematic(), EkfSettings(), (0.0, 0.0), np.zeros(7))

@@ -84,8 +84,8 @@ class AdaptingFeedback:
                 return
             t0 = time.perf_counter()
             t, xs, alpha_s = self._smoother.smoothed()
-            ok = t >= self.warmup_s
-            for z, target in self.labeller.push_window(t[ok], xs[ok, 3:6], alpha_s[ok]):
+            k = int(np.searchsorted(t, self.warmup_s))  # t increases: no label from warm-up
+            for z, target in self.labeller.push_window(t[k:], xs[k:, 3:6], alpha_s[k:]):
                 self.model.observe(z, target)
         else:
             if self._steps % self.sample_every:

@@ -44,46 +44,53 @@ class FixedLagEkf(OnlineEkf):
         self.time = 0.0
         """seconds since the start (the sum of the predict steps) [s]"""
         m = int(max_steps)
-        self._t = np.zeros(m)
-        self._x_prior = np.zeros((m, NS))
-        self._P_prior = np.zeros((m, NS, NS))
-        self._x_post = np.zeros((m, NS))
-        self._P_post = np.zeros((m, NS, NS))
-        self._head = 0  # slot of the newest step
-        self._count = 0  # steps held (their posteriors: all but the newest, which is self.x)
+        self._m = m
+        # linear buffers of twice the capacity: the window is always one contiguous slice
+        # (no copy per smoothing); when full, the newest m - 1 steps move to the front
+        self._t = np.zeros(2 * m)
+        self._x_prior = np.zeros((2 * m, NS))
+        self._P_prior = np.zeros((2 * m, NS, NS))
+        self._x_post = np.zeros((2 * m, NS))
+        self._P_post = np.zeros((2 * m, NS, NS))
+        self._end = 0  # one past the newest step
+        self._start = 0  # the oldest step held
 
     def predict(self, dt: float) -> None:
         """Close the current step (its posterior is the present state), then predict."""
         if not dt > 0.0:
             return
-        m = self._t.shape[0]
-        if self._count:
-            self._x_post[self._head] = self.x
-            self._P_post[self._head] = self.P
+        if self._end:
+            self._x_post[self._end - 1] = self.x
+            self._P_post[self._end - 1] = self.P
         super().predict(dt)
         self.time += float(dt)
-        self._head = (self._head + 1) % m if self._count else 0
-        self._count = min(self._count + 1, m)
-        h = self._head
+        if self._end == self._t.shape[0]:
+            keep = self._m - 1
+            for a in (self._t, self._x_prior, self._P_prior, self._x_post, self._P_post):
+                a[:keep] = a[self._end - keep:self._end]
+            self._start, self._end = 0, keep
+        h = self._end
         self._t[h] = self.time
         self._x_prior[h] = self.x
         self._P_prior[h] = self.P
+        self._end = h + 1
+        self._start = max(self._start, self._end - self._m)
 
     def smoothed(self) -> tuple[FloatArray, FloatArray]:
         """(t (n,) [s], states (n, 7)), SI, of the steps in the last ``window_s`` seconds,
         oldest first, smoothed with everything fused since; the newest row is the filter's
         present estimate."""
-        m = self._t.shape[0]
-        n = self._count
-        if n == 0:
+        end = self._end
+        if end == 0:
             return np.zeros(0), np.zeros((0, NS))
-        idx = (self._head - np.arange(n)[::-1]) % m
-        idx = idx[self._t[idx] >= self.time - self.window_s - 1e-9]
-        x_post = self._x_post[idx]
-        P_post = self._P_post[idx]
-        x_post[-1], P_post[-1] = self.x, self.P
-        t = self._t[idx]
-        xs = np.empty_like(x_post)
-        rts_means(t, self._x_prior[idx], self._P_prior[idx], x_post, P_post, self.params.l1,
-                  self.params.l2, xs)
+        # the newest step's posterior so far is the present state (overwritten when the
+        # step is closed)
+        self._x_post[end - 1] = self.x
+        self._P_post[end - 1] = self.P
+        t_all = self._t[self._start:end]
+        lo = self._start + int(np.searchsorted(t_all, self.time - self.window_s - 1e-9))
+        t = self._t[lo:end].copy()
+        xs = np.empty((end - lo, NS))
+        rts_means(t, self._x_prior[lo:end], self._P_prior[lo:end], self._x_post[lo:end],
+                  self._P_post[lo:end], self.params.l1, self.params.l2, xs)
         return t, xs
