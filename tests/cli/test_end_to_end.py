@@ -139,3 +139,27 @@ def test_errors_are_one_line_and_exit_2(workspace: dict[str, Any], tmp_path: Pat
     steady = adt_json("simulate", "--duration", "5", "--driver", "steady", "--out",
                       str(tmp_path / "y.mcap"), home=home)
     assert steady["driver"] == "steady" and (tmp_path / "y.mcap").exists()
+
+
+def test_evaluate_adapt_registers_only_what_was_learnt(workspace: dict[str, Any]) -> None:
+    """On soft ground the gate opens, the model learns and --register stores it with its
+    lineage; on its own ground with truth feedback nothing is learnt and nothing stored."""
+    home = workspace["home"]
+    soft = adt_json("evaluate", "--model", "v1", "--controllers", "graybox", "--feedback",
+                    "ekf", "--site", "soft-ground", "--laps", "0.6", "--adapt", "--register",
+                    home=home)
+    learnt = soft["adaptation"]["graybox"]
+    assert 0 < learnt["labels_taken"] <= learnt["labels_seen"]
+    assert learnt["support_points"] > 0
+    version = soft["adapted_version"]
+    shown = adt_json("models", "show", version, home=home)["model"]["metadata"]
+    assert shown["parent_version"] == 1 and shown["labels"] == "online-ekf"
+    assert shown["extra"]["drive"]["site"] == "soft-ground"
+    own = adt("evaluate", "--model", "v1", "--controllers", "graybox", "--laps", "0.3",
+              "--adapt", "--register", home=home)
+    assert "not registered: nothing was learnt" in own.stdout
+    assert "adapted graybox: 0 of" in own.stdout
+    listed = adt_json("models", "list", home=home)
+    assert [m["version"] for m in listed["models"]].count(version) == 1
+    assert version == max((m["version"] for m in listed["models"]),
+                          key=lambda v: int(v[1:]))  # no version after the adapted one

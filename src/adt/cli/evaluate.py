@@ -138,7 +138,23 @@ def evaluate_command(
     elif not quiet:
         stdout.print(_terminal_table(result), soft_wrap=False)
         stdout.print(LEGEND, highlight=False, markup=False)
+        for line in _adaptation_lines(payload):
+            stdout.print(line, highlight=False, markup=False)
         stdout.print(f"report: {report}", highlight=False, markup=False)
+
+
+def _adaptation_lines(payload: dict[str, Any]) -> list[str]:
+    """What --adapt learnt (and registered), as text lines."""
+    lines = []
+    for name, a in payload.get("adaptation", {}).items():
+        lines.append(f"adapted {name}: {a['labels_taken']} of {a['labels_seen']} labels learnt, "
+                     f"{a['support_points']} support points added, "
+                     f"{a['learn_s'] * 1e3:.0f} ms spent learning")
+    if payload.get("adapted_version"):
+        lines.append(f"registered the adapted model as {payload['adapted_version']}")
+    elif "not_registered" in payload:
+        lines.append(f"not registered: {payload['not_registered']}")
+    return lines
 
 
 def _terminal_table(result: Any) -> Table:
@@ -172,7 +188,11 @@ def _adaptation_payload(result: Any, ws: Workspace, parent: str | None, track: s
     from dataclasses import asdict
 
     out: dict[str, Any] = {"adaptation": {n: asdict(a) for n, a in result.adaptation.items()}}
-    if register_adapted:
+    if register_adapted and result.adapted["graybox"].n == 0:
+        out["adapted_version"] = None
+        out["not_registered"] = (f"nothing was learnt: the labels agreed with {parent} (the "
+                                 "model was not shown wrong on this drive)")
+    elif register_adapted:
         from adt.workflows.adaptation import register_adapted as _register
 
         version = _register(ws.open_registry(create=False), result.adapted["graybox"], parent,

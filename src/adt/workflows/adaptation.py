@@ -18,6 +18,9 @@ def register_adapted(registry: Registry, model: AdaptiveSideslip, parent: str | 
     like any candidate."""
     if parent is None:
         raise ConfigError("an adapted model needs the registered model it started from")
+    if model.n == 0:
+        raise ConfigError(f"nothing was learnt from {parent} on this drive (the labels agreed "
+                          "with it): no new version")
     parent_version = registry.resolve(parent)
     arrays, meta = model.export({"parent": parent_version.name, "drive": drive})
     files = KernelData(arrays, meta).to_bytes()
