@@ -39,6 +39,8 @@ def test_adaptation_beats_frozen_on_a_new_site(runtime: SideslipRuntime) -> None
     assert adapted < 0.7 * frozen
     assert res.model.n > 0
     assert np.all(np.isfinite(res.std)) and np.all(res.std > 0)
+    share = res.adapted.outside_domain_share  # the adapted model's domain, grown or not
+    assert share is not None and share <= res.frozen.outside_domain_share
 
 
 def test_rows_are_scored_before_their_labels(runtime: SideslipRuntime) -> None:

@@ -307,8 +307,9 @@ def validate_samples(
     )
 
 
-def outside_share(runtime: SideslipRuntime, z: FloatArray) -> float | None:
-    """Share [0-1] of the rows z (n, 3) outside ``runtime``'s domain (None for n = 0)."""
+def outside_share(runtime: SideslipRuntime | AdaptiveSideslip, z: FloatArray) -> float | None:
+    """Share [0-1] of the rows z (n, 3) outside ``runtime``'s domain (None for n = 0); for
+    an adapted model, its domain at the end (with what it learnt)."""
     if z.shape[0] == 0:
         return None
     n_out = sum(int(np.count_nonzero(runtime.outside(z[s:s + 4096])))
@@ -404,8 +405,9 @@ def validate_prequential(
     (see :func:`prequential_predictions`)."""
     frozen = validate_samples(runtime, samples)
     pred, std, model = prequential_predictions(runtime, samples, settings, learn_alpha)
-    return PrequentialResult(validation_from_predictions(samples, pred, std), frozen, pred,
-                             std, model)
+    adapted = validation_from_predictions(samples, pred, std).model_copy(
+        update={"outside_domain_share": outside_share(model, samples.z)})
+    return PrequentialResult(adapted, frozen, pred, std, model)
 
 
 def validation_from_predictions(samples: SideslipSamples, pred: FloatArray, std: FloatArray
