@@ -185,12 +185,17 @@ def rts_means(
     for k in range(n - 2, -1, -1):
         transition_into(x_post[k], t[k + 1] - t[k], l1, l2, F)
         Pk = P_post[k]
+        # B = F P_post[k] with F = I + (rows 0-3 of) A dt: only those rows differ from P
+        # (transition_into sets no other; the generic smoother test would catch one)
         for a in range(_NS):
             for b in range(_NS):
-                acc = 0.0
-                for c in range(_NS):
-                    acc += F[a, c] * Pk[c, b]
-                B[a, b] = acc
+                B[a, b] = Pk[a, b]
+        for a in range(4):
+            for c in range(_NS):
+                f = F[a, c] - (1.0 if a == c else 0.0)
+                if f != 0.0:
+                    for b in range(_NS):
+                        B[a, b] += f * Pk[c, b]
         _cho_solve_into(P_prior[k + 1], B, L, Ct)  # C^T = P_prior^{-1} F P_post[k]
         for i in range(_NS):
             d[i] = x_next[i] - x_prior[k + 1, i]
