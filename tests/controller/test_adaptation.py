@@ -88,7 +88,7 @@ def test_evaluate_reports_the_time_outside_the_domain(runtime: SideslipRuntime,
     res2 = evaluate(s_track, ["graybox"], sideslip_model=narrow,
                     closed_loop=ClosedLoopSettings(duration=8.0))
     assert res2.metrics["graybox"].out_of_domain_share > 0.9  # a box nobody drives in
-    assert res.metrics["kinematic"].out_of_domain_share == 0.0
+    assert res.metrics["kinematic"].out_of_domain_share is None
 
 
 def _arrays_of(rt: SideslipRuntime) -> dict[str, np.ndarray]:
@@ -97,3 +97,28 @@ def _arrays_of(rt: SideslipRuntime) -> dict[str, np.ndarray]:
             "noise_variance": np.asarray(rt.noise_variance), "input_offset": rt._offset,
             "input_scale": rt.input_scale, "var_neg": rt._var_neg, "var_pos": rt._var_pos,
             "box_min": rt.box[0], "box_max": rt.box[1]}
+
+
+def test_a_reset_run_labels_again_and_the_window_must_reach_the_labels(
+        runtime: SideslipRuntime) -> None:
+    """After reset (time restarts at 0) the labeller starts afresh; labels older than the
+    smoother's window are refused at construction, not silently skipped."""
+    from adt.controller.adaptation import AdaptingFeedback
+    from adt.vehicle.truck import DynamicTruck
+
+    params = VehicleParams()
+    model = AdaptiveSideslip(runtime, AdaptSettings(discrepancy_rms=0.0))
+    learner = AdaptingFeedback(EkfFeedback(params), model, warmup_s=1.0)
+    seen = []
+    for _ in range(2):
+        truck = DynamicTruck(params, dt=0.01)
+        truck.reset(0.0, 0.0, 0.0, 0.0, 5.0)
+        learner.reset(truck)
+        before = model.labels_seen
+        for k in range(800):
+            truck.step(5.0, 0.1 if k < 400 else -0.1)
+            learner.update(truck)
+        seen.append(model.labels_seen - before)
+    assert seen[0] > 10 and seen[1] == seen[0]
+    with pytest.raises(ConfigError, match="smoothed past"):
+        AdaptingFeedback(EkfFeedback(params, smoother_window_s=1.5), model)

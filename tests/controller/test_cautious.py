@@ -113,3 +113,22 @@ def test_cautious_closed_loop_completes_and_differs_from_plain(
     assert cautious.settings.cautious
     assert not np.allclose(cautious.logs["graybox"].u, plain.logs["graybox"].u)
     assert m.lat_err_max_m < 1.5 * p.lat_err_max_m
+
+
+def test_a_new_run_starts_the_fit_afresh(analytic_sideslip: object) -> None:
+    """LtvMpc.reset (a new run) resets its prediction model: no correction carried over."""
+    from adt.controller.mpc import LtvMpc
+    from adt.vehicle.params import VehicleParams
+
+    st = MpcSettings(cautious=True)
+    model = make_model("graybox", st, analytic_sideslip)  # type: ignore[arg-type]
+    assert isinstance(model, CautiousGrayBoxPrediction)
+    _drive(model, analytic_sideslip, -0.08)
+    assert model.gain < -0.01
+    mpc = LtvMpc(VehicleParams().kinematic(), model, st)
+    mpc.reset(0.0, np.zeros(2))
+    assert model.gain == 0.0 and model._a_model is None and model._sxx == 0.0
+    _drive(model, analytic_sideslip, -0.08)  # and it learns the same again
+    fresh = make_model("graybox", st, analytic_sideslip)  # type: ignore[arg-type]
+    _drive(fresh, analytic_sideslip, -0.08)  # type: ignore[arg-type]
+    assert model.gain == fresh.gain  # type: ignore[attr-defined]

@@ -70,7 +70,7 @@ def test_summary_shows_the_out_of_domain_share(result) -> None:  # type: ignore[
     from adt.controller.report import SUMMARY_COLUMNS, summary_rows
 
     m = result.metrics["kinematic"]
-    assert m.out_of_domain_share == m.out_of_domain_steps / m.mpc_steps
+    assert m.out_of_domain_share is None  # no model, no domain: "-", not "0.0 %"
     keys = [k for k, _, _ in SUMMARY_COLUMNS]
     cells = dict(summary_rows(result))["kinematic"]
-    assert cells[keys.index("out_of_domain_share")] == f"{m.out_of_domain_share:.1%}"
+    assert cells[keys.index("out_of_domain_share")] == "-"

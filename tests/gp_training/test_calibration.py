@@ -58,8 +58,9 @@ def test_too_few_held_out_rows_leave_the_raw_std(trained) -> None:  # type: igno
 
 
 def test_an_adapted_export_keeps_the_domain_not_the_base_std_calibration(trained) -> None:  # type: ignore[no-untyped-def]
-    """The adapted model's std is its own (raw times the online factor): the base's
-    train-time calibration, fitted to the base's errors, is not carried over."""
+    """With its own prequential errors the adapted model's std is its own (raw times the
+    online factor): the base's train-time calibration, fitted to the base's errors, is not
+    carried over."""
     from adt.sideslip import SideslipRuntime
     from adt.sideslip.adapt import AdaptiveSideslip, AdaptSettings
 
@@ -68,6 +69,8 @@ def test_an_adapted_export_keeps_the_domain_not_the_base_std_calibration(trained
     z = gather(synthetic_dataset(300, seed=6)).z[:50]
     for zi in z:
         ad.observe(zi, float(base.mean(zi)) + 0.02)
+    for _ in range(25):
+        ad.record_error(0.003, 0.002)
     arrays, meta = ad.export()
     assert "std_calibration" not in meta and "calibration" not in meta
     assert meta["domain"] == trained.kernel.metadata["domain"]
@@ -102,3 +105,23 @@ def test_an_adapted_model_starts_from_the_registered_models_calibrated_std(train
     for _ in range(30):  # errors of twice the raw std: the online factor takes over
         ad.record_error(0.004, 0.002)
     np.testing.assert_allclose(ad.predictive_std(z), 2.0 / 1.959963984540054 * ad.raw_std(z))
+
+
+def test_an_adapted_export_without_its_own_errors_keeps_the_base_calibration(trained) -> None:  # type: ignore[no-untyped-def]
+    """The closed loop records no prequential errors: the registered adapted model then keeps
+    the parent's calibrated std (not the raw 1.8 deg one), as it had in memory."""
+    from adt.sideslip import SideslipRuntime
+    from adt.sideslip.adapt import AdaptiveSideslip, AdaptSettings
+
+    base = trained.kernel.runtime()
+    ad = AdaptiveSideslip(base, AdaptSettings(discrepancy_rms=0.0))
+    z = gather(synthetic_dataset(300, seed=7)).z[:50]
+    for zi in z:
+        ad.observe(zi, float(base.mean(zi)) + 0.002)
+    arrays, meta = ad.export()
+    assert meta["std_calibration"] == trained.kernel.metadata["std_calibration"]
+    rt = SideslipRuntime(arrays, {"format": "adt.sideslip-kernel", "format_version": 1, **meta})
+    assert rt.std_calibration is not None
+    # the same calibration; only |g| differs by what was learnt (0.002 rad here)
+    np.testing.assert_allclose(rt.predictive_std(z), ad.predictive_std(z), rtol=0.05)
+    assert np.all(rt.predictive_std(z) < 0.5 * rt.raw_std(z))

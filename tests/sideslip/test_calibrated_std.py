@@ -63,6 +63,8 @@ def test_calibration_round_trips_through_the_format() -> None:
     {"std_calibration": [1, 2]},
     {"domain": {**DOM, "radius": float("nan")}},
     {"domain": {**DOM, "radius": True}},
+    {"domain": {**DOM, "radius": 10**400}},  # a 400-digit JSON integer: no OverflowError
+    {"std_calibration": {**CAL, "std0": -10**400}},
 ])
 def test_bad_calibration_is_refused(meta: dict) -> None:
     with pytest.raises(KernelDataError):

@@ -72,8 +72,9 @@ def evaluate_command(
         "--register", help="with --adapt: register the adapted model as a new version"
     )] = False,
     cautious: Annotated[bool, typer.Option(
-        "--cautious", help="the gray-box MPC adds half of the model error it measures "
-        "(from the estimator's alpha)"
+        "--cautious", help="the gray-box MPC adds the trusted share (MpcSettings."
+        "cautious_trust, default half) of the model error it measures from the estimator's "
+        "alpha"
     )] = False,
 ) -> None:
     """Run the kinematic, kinematic-slip and gray-box MPCs on the same truck and track."""

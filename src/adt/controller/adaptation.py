@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 
 from adt.controller.closed_loop import StateEstimator
 from adt.controller.plant import Plant
+from adt.errors import ConfigError
 from adt.sideslip.adapt import AdaptiveSideslip, LagLabeller
 
 FloatArray = NDArray[np.float64]
@@ -27,7 +28,10 @@ FloatArray = NDArray[np.float64]
 
 @runtime_checkable
 class SmoothingEstimator(StateEstimator, Protocol):
-    """A state estimator that can also re-estimate its recent past (a fixed-lag smoother)."""
+    """A state estimator that can also re-estimate its recent past (a fixed-lag smoother)
+    over its last ``smoother_window_s`` [s]."""
+
+    smoother_window_s: float
 
     def smoothed(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """(t (n,) [s] since the run's start, states (n, 6) SI, alpha (n,) [rad])."""
@@ -63,12 +67,21 @@ class AdaptingFeedback:
         self.warmup_s = warmup_s
         self.stats = AdaptationStats()
         self._smoother = inner if isinstance(inner, SmoothingEstimator) else None
+        lab = self.labeller
+        if (self._smoother is not None
+                and lab.delay_s + lab.half > self._smoother.smoother_window_s + 1e-9):
+            raise ConfigError(
+                f"labels {lab.delay_s:g} s old with a +- {lab.half:g} s window need "
+                f"{lab.delay_s + lab.half:g} s of smoothed past; the estimator keeps "
+                f"{self._smoother.smoother_window_s:g} s")
         self._steps = 0
         self._t = 0.0
 
     def reset(self, plant: Plant) -> None:
-        """A new run: the inner estimator restarts (the model keeps what it learnt)."""
+        """A new run: the inner estimator and the labeller restart (time starts at 0
+        again); the model keeps what it learnt, its discrepancy gate included."""
         self.inner.reset(plant)
+        self.labeller = self.model.labeller()
         self._steps = 0
         self._t = 0.0
 

@@ -71,6 +71,15 @@ class CautiousGrayBoxPrediction(GrayBoxPrediction):
         ``cautious_trust``)."""
         return cls(model, settings.Ts, settings.cautious_fit_s, settings.cautious_trust)
 
+    def reset(self) -> None:
+        """A new run: the fit starts afresh (no correction until it has measured)."""
+        super().reset()
+        self._a_model = None
+        self._phi_lag = 0.0
+        self._sxy = 0.0
+        self._sxx = 0.0
+        self.gain = 0.0
+
     def measure(self, x: FloatArray, alpha: float) -> None:
         """Update the fit from the measured state x (6,) and alpha [rad]; a non-finite
         alpha or (phi, omega, vx) leaves it as it was."""

@@ -26,8 +26,9 @@ class ControllerMetrics(BaseModel):
     ``nan_state_steps``: non-finite feedback, a safe command sent; ``fallback_steps`` the two
     together; ``out_of_domain_steps``: calls with a sideslip query clamped to the model's
     box; ``out_of_domain_share`` [0-1]: the share of the run's time (logged plant samples)
-    whose state lay outside the model's stored training domain (box and support distance)
-    when ``outside_domain`` is given, else the clamped calls' share of the MPC steps.
+    whose state lay outside the model's stored training domain (box and support distance;
+    an adapted model's as it was at the end) when ``outside_domain`` is given, else the
+    clamped calls' share of the MPC steps for the gray box and None for the others.
     ``constraint_violations``: plant samples with |phi| above the bound (0.5 deg
     tolerance) plus commands outside the input bounds.
     """
@@ -55,7 +56,7 @@ class ControllerMetrics(BaseModel):
     fallback_steps: int
     out_of_domain_steps: int
     out_of_domain_queries: int
-    out_of_domain_share: float
+    out_of_domain_share: float | None
     constraint_violations: int
     phi_max_deg: float
     slack_max_deg: float
@@ -126,8 +127,10 @@ def compute_metrics(log: RunLog, settings: MpcSettings,
         fallback_steps=infeasible + nan_steps,
         out_of_domain_steps=int(np.count_nonzero(np.asarray(log.out_of_domain) > 0)),
         out_of_domain_queries=int(np.sum(log.out_of_domain)),
-        out_of_domain_share=_share(np.asarray(log.out_of_domain) > 0 if outside_domain is None
-                                   else np.asarray(outside_domain, dtype=bool)),
+        out_of_domain_share=(
+            _share(np.asarray(outside_domain, dtype=bool)) if outside_domain is not None
+            else _share(np.asarray(log.out_of_domain) > 0) if log.controller == "graybox"
+            else None),
         constraint_violations=input_viol + phi_viol,
         phi_max_deg=math.degrees(float(phi.max())) if phi.size else math.nan,
         slack_max_deg=math.degrees(float(max(log.slack, default=0.0))),

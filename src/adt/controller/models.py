@@ -89,6 +89,10 @@ class PredictionModel(Protocol):
     name: str
     depends_on_tau: bool
 
+    def reset(self) -> None:
+        """A new run: forget what earlier calls measured."""
+        ...
+
     def measure(self, x: FloatArray, alpha: float) -> None:
         """Record the measured state x (6,) and sideslip alpha [rad] of this call."""
         ...
@@ -103,6 +107,9 @@ class KinematicPrediction:
 
     name = "kinematic"
     depends_on_tau = False  # the sideslip is a function of the point alone
+
+    def reset(self) -> None:
+        """Nothing to forget."""
 
     def measure(self, x: FloatArray, alpha: float) -> None:
         """Nothing to record."""
@@ -139,6 +146,11 @@ class KinematicSlipPrediction:
     def from_settings(cls, settings: MpcSettings) -> KinematicSlipPrediction:
         """The variant the settings choose."""
         return cls(settings.slip_hold, settings.slip_decay_s, settings.slip_ratio_phi_eps)
+
+    def reset(self) -> None:
+        """Hold nothing (alpha = 0) until the first measurement."""
+        self._alpha = 0.0
+        self._rho = 0.0
 
     def measure(self, x: FloatArray, alpha: float) -> None:
         """Hold alpha [rad] (a non-finite value holds 0) measured at state x (6,)."""
@@ -193,6 +205,10 @@ class GrayBoxPrediction:
         self.lag_s = lag
         """the sideslip's lag behind g [s] (default: the model's own ``lag_s``, else 0)"""
         self.depends_on_tau = lag > 0.0  # a lagged alpha depends on the time since measuring
+        self._alpha_meas = 0.0
+
+    def reset(self) -> None:
+        """Forget the measured alpha (0 until the first measurement)."""
         self._alpha_meas = 0.0
 
     def measure(self, x: FloatArray, alpha: float) -> None:

@@ -134,6 +134,7 @@ class LtvMpc:
     def reset(self, t0: float, u0: FloatArray) -> None:
         """Start a run at ``t0`` [s]; ``u0`` (2,) is what the plant has been receiving."""
         self.buffer.reset(t0, np.asarray(u0, dtype=float))
+        self.model.reset()
         self._plan_X = None
         self._plan_U = None
         self._plan_age = 0

@@ -50,7 +50,8 @@ LEGEND = (
     "out of domain: gray-box calls with a sideslip query outside the model's training box "
     "(clamped to its edge); outside domain: the share of the drive's time with the truck's "
     "(phi, omega, vx) outside the model's training domain (its box and the stored distance "
-    "to its support points); violations: plant samples "
+    "to its support points; for an adapted model, the domain at the end of the run; - for "
+    "a controller without a model); violations: plant samples "
     "with |phi| above the bound (0.5 deg tolerance) plus commands outside the input bounds."
 )
 
@@ -60,7 +61,8 @@ def summary_rows(result: EvaluationResult) -> list[tuple[str, list[str]]]:
     rows = []
     for name, m in result.metrics.items():
         d = m.model_dump()
-        rows.append((name, [fmt.format(d[k]) for k, _, fmt in SUMMARY_COLUMNS]))
+        rows.append((name, ["-" if d[k] is None else fmt.format(d[k])
+                            for k, _, fmt in SUMMARY_COLUMNS]))
     return rows
 
 

@@ -3,10 +3,10 @@
 :class:`FixedLagEkf` is an :class:`~adt.estimation.online.OnlineEkf` that keeps its last
 ``window_s`` seconds of steps (prior and posterior of each predict step) and runs the
 compiled RTS backward pass for the means (:func:`adt.estimation.kernel.rts_means`) over them
-on request: ~0.1 ms for 2 s at 100 Hz. A state
-``d`` seconds old is then estimated from ``d`` seconds of later measurements too, so its
-sideslip is no longer the filter's lagging, noisy alpha: on the closed loop's sensors the
-error of the lag-model labels drops from ~0.86 deg (filtered) to ~0.23 deg at 1.5 s
+on request (~0.1 ms for 2 s at 100 Hz on a 2-core machine). A state ``d`` seconds old is
+then estimated from ``d`` seconds of later measurements too, so its sideslip is no longer
+the filter's lagging, noisy alpha: on the closed loop's sensors the error of the lag-model
+labels drops from ~0.86 deg (filtered) to ~0.23 deg at 1.5 s
 (``docs/decisions/0004-online-adaptation.md``). Memory is fixed by the window.
 """
 
@@ -28,9 +28,9 @@ FloatArray = NDArray[np.float64]
 class FixedLagEkf(OnlineEkf):
     """The online EKF with its last ``window_s`` [s] of steps kept for smoothing.
 
-    ``max_steps`` bounds the memory (the ring holds at most that many predict steps; the
-    window is the shorter of the two). Use it exactly like :class:`OnlineEkf`: a step is
-    one :meth:`predict` and the fusions that follow it.
+    ``max_steps`` bounds the memory (at most that many predict steps are kept, in buffers
+    of twice that length; the window is the shorter of the two). Use it exactly like
+    :class:`OnlineEkf`: a step is one :meth:`predict` and the fusions that follow it.
     """
 
     def __init__(

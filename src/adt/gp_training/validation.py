@@ -245,9 +245,10 @@ def predict_samples(
     model: SideslipGP | SideslipRuntime, z: FloatArray, max_std_rows: int = 20_000,
     chunk: int = 4096,
 ) -> tuple[FloatArray, FloatArray]:
-    """(mean (n,), total std (n,)) [rad] from the numpy runtime (what the controller runs).
+    """(mean (n,), std (n,)) [rad] from the numpy runtime (what the controller runs).
 
-    The std (latent variance plus the noise variance) costs O(n_support^2) per row, so it is
+    The std is the runtime's :meth:`~adt.sideslip.SideslipRuntime.predictive_std` (calibrated
+    where the model stores a calibration). It costs O(n_support^2) per row, so it is
     computed on at most ``max_std_rows`` evenly spaced rows and NaN elsewhere.
     """
     runtime = model.export().runtime() if isinstance(model, SideslipGP) else model

@@ -372,8 +372,10 @@ class AdaptiveSideslip:
         """(arrays, metadata) of the adapted model as ordinary kernel data
         (:mod:`adt.sideslip.kernel_format`): the support points of g0 and r together, r's
         weights rescaled to g0's kernel; the variance rows are g0's (``var_neg`` padded with
-        zeros for r's points), the box is the grown domain. The metadata say how it was
-        adapted (``adaptation``) and carry the online ``variance_scale``."""
+        zeros for r's points), the box is the base's. The metadata say how it was adapted
+        (``adaptation``); its std is what :meth:`predictive_std` gives: with 20 or more
+        prequential errors the raw std times the online factor (``variance_scale``, the
+        base's ``std_calibration`` dropped), else the base's calibration as it is."""
         b = self.base
         n = self.n
         ls_b = b.length_scales.copy()
@@ -395,11 +397,12 @@ class AdaptiveSideslip:
             "box_min": self.box[0].copy(),
             "box_max": self.box[1].copy(),
         }
-        # the std: the raw one times the online factor (``variance_scale``), not the base's
-        # train-time calibration, which was fitted to the base model's errors
-        meta = {k: v for k, v in b.metadata.items()
-                if k not in ("format", "format_version", "std_calibration", "calibration")}
-        meta["variance_scale"] = self.calibration_scale() ** 2
+        meta = {k: v for k, v in b.metadata.items() if k not in ("format", "format_version")}
+        if len(self._zerr) >= 20:
+            # the online factor applies to the raw std, not to the base's calibration
+            meta.pop("std_calibration", None)
+            meta.pop("calibration", None)
+            meta["variance_scale"] = self.calibration_scale() ** 2
         meta["adaptation"] = {
             "settings": self.settings.as_dict(), "support_points_added": n,
             "labels_seen": self.labels_seen, "labels_taken": self.labels_taken,
@@ -417,10 +420,11 @@ class LagLabeller:
     target [rad]) for the times ``delay_s`` [s] in the past, one per ``every_s`` [s]: alpha
     and dalpha/dt there from a least-squares line over +- ``half_window_s`` [s], target =
     alpha + lag_s dalpha/dt (``lag_s`` = 0: alpha). ``half_window_s`` <= ``delay_s`` <= 2 s
-    (the smoother the issue allows).
+    (labels at most 2 s old: issue 15's bound on the smoother's lag); a smoother's window
+    must reach ``delay_s + half_window_s`` back, or the labels are skipped.
     """
 
-    def __init__(self, lag_s: float, delay_s: float = 1.5, half_window_s: float = 0.3,
+    def __init__(self, lag_s: float, delay_s: float = 1.7, half_window_s: float = 0.3,
                  every_s: float = 0.3) -> None:
         if not 0.0 < half_window_s <= delay_s <= 2.0 or every_s <= 0.0 or lag_s < 0.0:
             raise ConfigError("LagLabeller needs 0 < half_window_s <= delay_s <= 2 s, "

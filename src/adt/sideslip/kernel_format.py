@@ -147,8 +147,9 @@ class Domain:
 
 def _number(obj: Mapping[str, Any], key: str, where: str, *, positive: bool) -> float:
     v = obj.get(key)
-    if (isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)
-            or not (v > 0.0 if positive else v >= 0.0) or v > 1e6):
+    # compared before any conversion: a 400-digit JSON integer would overflow a float
+    if (isinstance(v, bool) or not isinstance(v, int | float)
+            or not ((0 < v <= 1e6) if positive else (0 <= v <= 1e6))):
         raise KernelDataError(f"{JSON_NAME}: {where}.{key} must be a finite number "
                               f"{'>' if positive else '>='} 0, got {v!r}")
     return float(v)

@@ -30,6 +30,7 @@ def register_adapted(registry: Registry, model: AdaptiveSideslip, parent: str | 
         method=f"{pm.method}+online-residual", hyperparameters=dict(pm.hyperparameters),
         labels="online-ekf", parent_version=parent_version.number,
         extra={"adapted_from": parent_version.name, "drive": drive,
-               "adaptation": meta["adaptation"], "variance_scale": meta["variance_scale"]},
+               "adaptation": meta["adaptation"],
+               "variance_scale": meta.get("variance_scale", 1.0)},
     )
     return registry.register(files, metadata)
