@@ -163,3 +163,15 @@ def test_evaluate_adapt_registers_only_what_was_learnt(workspace: dict[str, Any]
     assert [m["version"] for m in listed["models"]].count(version) == 1
     assert version == max((m["version"] for m in listed["models"]),
                           key=lambda v: int(v[1:]))  # no version after the adapted one
+    # the adapted version goes through retrain's gate like any candidate, nothing trained
+    gate = adt_json("retrain", "--site", "soft-ground", "--data", workspace["ids"]["soft"],
+                    "--candidate", version, "--from", "v1", home=home)
+    assert gate["version"] == version and gate["baseline"] == "v1"
+    assert "alpha MAE" in gate["reason"] and "closed-loop RMS" in gate["reason"]
+    after = adt_json("models", "list", home=home)
+    assert len(after["models"]) == len(listed["models"])  # no new version
+    aliases = {m["version"]: m["aliases"] for m in after["models"]}
+    assert ("site-soft-ground" in aliases[version]) == gate["promoted"]
+    same = adt("retrain", "--site", "soft-ground", "--data", workspace["ids"]["soft"],
+               "--candidate", "v1", "--from", "v1", home=home, expect=2)
+    assert "is the incumbent itself" in same.stderr

@@ -19,6 +19,7 @@ from adt.cli._common import (
     stdout,
 )
 from adt.cli._common import first_line as _first_line
+from adt.errors import ConfigError
 
 _EXAMPLE = """
 Example:
@@ -33,6 +34,9 @@ def retrain_command(
         help="site name (<home>/sites/NAME.toml or built in); repeat for several sites, each "
         "retrained on the --data ingested for it")],
     data: Annotated[list[str], typer.Option("--data", help="the site's dataset(s) (repeat)")],
+    candidate: Annotated[str | None, typer.Option(
+        "--candidate", help="gate this registered version (e.g. one adapted while driving) "
+        "instead of training one")] = None,
     from_ref: Annotated[
         str | None, typer.Option("--from", help="incumbent (default: site-NAME, production)")
     ] = None,
@@ -73,6 +77,9 @@ def retrain_command(
     ws = Workspace.resolve(home, registry)
     for name in site:
         validate_alias(site_alias(name))
+    if candidate is not None and len(site) != 1:
+        raise ConfigError("--candidate gates one version for one site: give one --site")
+    done_word = "gated" if candidate is not None else "registered"
     settings = settings_from(
         GpSettings, hyperparameters=hyperparameters, method=method, max_points=max_points,
         labels=labels, sideslip_lag_s=sideslip_lag)
@@ -84,15 +91,16 @@ def retrain_command(
             site=name, data=ds, registry=str(reg), sites_dir=str(home_dir / "sites"),
             datasets_dir=str(home_dir / "datasets"), settings=settings, from_ref=from_ref,
             with_parent_data=with_parent_data, margin_pct=margin, track=track, laps=laps,
-            accept_quality_warnings=accept_quality_warnings)
+            accept_quality_warnings=accept_quality_warnings, candidate=candidate)
         for name, ds in data_by_site(site, folders).items()]
     def done(o: Any) -> None:
-        stages(f"{o.site}: " + (f"{o.result.version} registered, "
+        stages(f"{o.site}: " + (f"{o.result.version} {done_word}, "
                                 + ("promoted" if o.result.promoted else "not promoted")
                                 if o.result is not None else f"failed ({o.error})"))
 
     with Stages("retrain", enabled=not (quiet or json_out)) as stages:
-        stages(f"training, validating and closing the loop for {', '.join(site)} "
+        stages(("validating and closing the loop for " if candidate is not None
+                else "training, validating and closing the loop for ") + f"{', '.join(site)} "
                f"({executor} executor)")
         with executor_for(executor, jobs=jobs, ray_address=ray_address) as pool:
             outcomes = retrain_sites(tasks, pool, on_done=done)
@@ -103,7 +111,7 @@ def retrain_command(
         for o in outcomes:
             prefix = f"{o.site}: " if len(outcomes) > 1 else ""
             if o.result is not None:
-                stdout.print(f"{prefix}{o.result.version} registered; {o.result.reason}",
+                stdout.print(f"{prefix}{o.result.version} {done_word}; {o.result.reason}",
                              highlight=False)
             else:
                 stderr.print(f"{prefix}failed: {o.error}", highlight=False, markup=False)

@@ -75,6 +75,8 @@ class SiteRetrainTask(BaseModel):
     track: str = "haul-road"
     laps: float = 1.0
     accept_quality_warnings: bool = False
+    candidate: str | None = None
+    """a registered version to gate instead of training one"""
 
 
 class SiteOutcome(BaseModel):
@@ -109,7 +111,8 @@ def retrain_site(task: SiteRetrainTask) -> RetrainResult:
     return retrain(reg, task.site, data, params=cfg.vehicle_params(),
                    track=load_track(task.track), settings=task.settings,
                    from_ref=task.from_ref, parent_data=parent, margin_pct=task.margin_pct,
-                   laps=task.laps, accept_quality_warnings=task.accept_quality_warnings)
+                   laps=task.laps, accept_quality_warnings=task.accept_quality_warnings,
+                   candidate=task.candidate)
 
 
 def retrain_sites(tasks: Sequence[SiteRetrainTask], executor: Executor,

@@ -118,14 +118,20 @@ def retrain(
     margin_pct: float = 2.0,
     laps: float = 1.0,
     accept_quality_warnings: bool = False,
+    candidate: str | None = None,
 ) -> RetrainResult:
     """Train on the site's ``data`` (plus ``parent_data``), compare with the incumbent on the
     site's held-out segments (alpha MAE) and on its track (gray-box MPC lateral RMS error),
     register the candidate in every case, and move ``site-<site>`` to it only when it beats
     the incumbent by ``margin_pct`` percent on both. Datasets whose quality failed are refused
-    unless ``accept_quality_warnings``."""
+    unless ``accept_quality_warnings``. With ``candidate`` (a registered version, such as a
+    model adapted while driving, ``adt evaluate --adapt --register``) nothing is trained:
+    that version goes through the same gate on the same held-out rows."""
     if not 0.0 <= margin_pct < 100.0:
         raise ConfigError(f"margin must be in [0, 100) %, got {margin_pct}")
+    if candidate is not None and parent_data:
+        raise ConfigError("a registered candidate is not trained: --with-parent-data does "
+                          "not apply")
     accepted = quality_failures([*data, *parent_data], accept=accept_quality_warnings)
     s = settings or GpSettings()
     alias = site_alias(site)
@@ -136,11 +142,20 @@ def retrain(
     train, test = site_samples.take(split.train), site_samples.take(split.test)
     if parent_data:
         train = concat_samples(train, gather(list(parent_data), site_samples.label_source))
-    model = SideslipGP(s).fit_samples(train)
-    kernel = calibrate_kernel(model.export(), test, train)  # the std as adt train's
-    cand_open = validate_samples(kernel.runtime(), test)
-    result = TrainResult(model, kernel, validate_samples(model, train), cand_open, split)
-    cand_closed = closed_loop_score(result.kernel.runtime(), track, params, laps)
+    result: TrainResult | None = None
+    if candidate is not None:
+        cand_version = registry.resolve(candidate)
+        if incumbent is not None and cand_version.number == incumbent.number:
+            raise ConfigError(f"the candidate {cand_version.name} is the incumbent itself")
+        cand_runtime = SideslipRuntime.from_registry(registry, cand_version.name)
+    else:
+        model = SideslipGP(s).fit_samples(train)
+        kernel = calibrate_kernel(model.export(), test, train)  # the std as adt train's
+        cand_runtime = kernel.runtime()
+    cand_open = validate_samples(cand_runtime, test)
+    if candidate is None:
+        result = TrainResult(model, kernel, validate_samples(model, train), cand_open, split)
+    cand_closed = closed_loop_score(cand_runtime, track, params, laps)
     metrics: dict[str, Any] = {
         "candidate": {**cand_open.headline(), **cand_closed.model_dump()},
     }
@@ -167,14 +182,18 @@ def retrain(
             + ")",
         ]
         reason = ("promoted: " if promoted else "not promoted: ") + "; ".join(why)
-    version = register_trained(
-        registry, result, s, [d.id for d in [*data, *parent_data]], site=site,
-        parent_version=incumbent.number if incumbent else None,
-        extra={"retrain": {"promoted": promoted, "reason": reason, "margin_pct": margin_pct,
-                           "baseline": incumbent.name if incumbent else None,
-                           "comparison": metrics},
-               **({"accepted_quality_warnings": accepted} if accepted else {})},
-    )
+    if result is None:  # a registered candidate: the decision is the alias move alone
+        version = cand_version
+    else:
+        version = register_trained(
+            registry, result, s, [d.id for d in [*data, *parent_data]], site=site,
+            parent_version=incumbent.number if incumbent else None,
+            extra={"retrain": {"promoted": promoted, "reason": reason,
+                               "margin_pct": margin_pct,
+                               "baseline": incumbent.name if incumbent else None,
+                               "comparison": metrics},
+                   **({"accepted_quality_warnings": accepted} if accepted else {})},
+        )
     if incumbent is not None and version.number == incumbent.number:
         promoted = False
         reason = (f"not promoted: the same data and settings gave {version.name}, which is "
