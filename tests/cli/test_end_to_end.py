@@ -175,3 +175,18 @@ def test_evaluate_adapt_registers_only_what_was_learnt(workspace: dict[str, Any]
     same = adt("retrain", "--site", "soft-ground", "--data", workspace["ids"]["soft"],
                "--candidate", "v1", "--from", "v1", home=home, expect=2)
     assert "is the incumbent itself" in same.stderr
+
+
+def test_models_show_tells_an_adapted_version_apart(workspace: dict[str, Any]) -> None:
+    home = workspace["home"]
+    soft = adt_json("evaluate", "--model", "v1", "--controllers", "graybox", "--feedback",
+                    "ekf", "--site", "soft-ground", "--laps", "0.6", "--adapt", "--register",
+                    home=home)
+    listed = adt_json("models", "list", home=home)["models"]
+    again = [m["version"] for m in listed if m["metadata"].get("labels") == "online-ekf"]
+    assert again == [soft["adapted_version"]]  # the same drive again: the same version
+    shown = adt("models", "show", soft["adapted_version"], home=home, env_columns=200).stdout
+    assert "labels learnt" in shown and "points added to v1" in shown
+    assert "adapted on" in shown and "soft-ground" in shown
+    assert "sideslip lag [s]" in shown and "0.3" in shown  # the parent's settings
+    assert "within" in shown  # the domain, carried over from the parent

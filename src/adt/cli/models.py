@@ -90,6 +90,20 @@ def _domain_rows(extra: dict[str, Any]) -> list[tuple[str, str]]:
     return rows
 
 
+def _adaptation_rows(extra: dict[str, Any]) -> list[tuple[str, str]]:
+    """What an adapted version (``adt evaluate --adapt --register``) learnt, and where."""
+    ad, drive = extra.get("adaptation"), extra.get("drive")
+    if not isinstance(ad, dict):
+        return []
+    rows = [("adapted", f"{ad.get('labels_taken', '-')} of {ad.get('labels_seen', '-')} "
+                        f"labels learnt, {ad.get('support_points_added', '-')} support "
+                        f"points added to {extra.get('adapted_from', '-')}")]
+    if isinstance(drive, dict):
+        rows.append(("adapted on", ", ".join(f"{k} {v}" for k, v in drive.items()
+                                             if v is not None)))
+    return rows
+
+
 def _share(value: Any) -> str:
     return "-" if not isinstance(value, int | float) else f"{100.0 * value:.1f} %"
 
@@ -139,6 +153,7 @@ def _show_table(version: ModelVersion, aliases: list[str]) -> Table:
     rows += [(f"hyper: {k}", str(v)) for k, v in meta.hyperparameters.items()]
     rows += [(f"metric: {k}", f"{v:.6g}") for k, v in meta.validation_metrics.items()]
     rows += _domain_rows(meta.extra)
+    rows += _adaptation_rows(meta.extra)
     for file_name, sha in version.files.items():
         rows.append((f"file: {file_name}", f"{version.sizes[file_name]} B, sha256 {sha[:16]}…"))
     for field, value in rows:
