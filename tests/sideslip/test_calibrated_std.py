@@ -65,6 +65,9 @@ def test_calibration_round_trips_through_the_format() -> None:
     {"domain": {**DOM, "radius": True}},
     {"domain": {**DOM, "radius": 10**400}},  # a 400-digit JSON integer: no OverflowError
     {"std_calibration": {**CAL, "std0": -10**400}},
+    {"variance_scale": 10**400},
+    {"variance_scale": float("nan")},
+    {"variance_scale": 0},
 ])
 def test_bad_calibration_is_refused(meta: dict) -> None:
     with pytest.raises(KernelDataError):

@@ -155,6 +155,16 @@ def _number(obj: Mapping[str, Any], key: str, where: str, *, positive: bool) -> 
     return float(v)
 
 
+def read_variance_scale(metadata: Mapping[str, Any]) -> float:
+    """``kernel.json``'s ``variance_scale`` (1 when absent), checked: a number in (0, 1e6]."""
+    vs = metadata.get("variance_scale", 1.0)
+    if (isinstance(vs, bool) or not isinstance(vs, int | float)
+            or not 0.0 < vs <= 1e6):  # also refuses NaN and integers too big for a float
+        raise KernelDataError(f"{JSON_NAME}: variance_scale must be a number in (0, 1e6], "
+                              f"got {vs!r}")
+    return float(vs)
+
+
 def read_calibration(metadata: Mapping[str, Any]) -> tuple[StdCalibration | None,
                                                              Domain | None]:
     """``kernel.json``'s ``std_calibration`` and ``domain`` (None where absent), checked."""
@@ -188,6 +198,7 @@ def encode(arrays: Mapping[str, np.ndarray], metadata: Mapping[str, Any]) -> dic
     check_arrays(floats)
     full = with_header(metadata)
     check_metadata(full)
+    read_variance_scale(full)
     read_calibration(full)
     buf = io.BytesIO()
     np.savez_compressed(buf, **floats)  # type: ignore[arg-type]
@@ -204,6 +215,7 @@ def decode(npz: bytes, meta: bytes) -> tuple[dict[str, np.ndarray], dict[str, An
     if not isinstance(metadata, dict):
         raise KernelDataError(f"{JSON_NAME}: must hold a JSON object")
     check_metadata(metadata)
+    read_variance_scale(metadata)
     read_calibration(metadata)
     arrays = _read_npz(npz)
     check_arrays(arrays)

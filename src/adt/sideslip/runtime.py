@@ -39,6 +39,7 @@ from adt.sideslip.kernel_format import (
     check_metadata,
     decode,
     read_calibration,
+    read_variance_scale,
 )
 
 FloatArray = NDArray[np.float64]
@@ -84,10 +85,7 @@ class SideslipRuntime:
         """ARD length scales in standardised input units"""
         self.input_scale: FloatArray = a["input_scale"]
         """the standardisation's scales (phi [rad], omega [rad/s], vx [m/s])"""
-        vs = self.metadata.get("variance_scale", 1.0)
-        if isinstance(vs, bool) or not isinstance(vs, int | float) or not vs > 0.0:
-            raise KernelDataError(f"variance_scale must be a number > 0, got {vs!r}")
-        self.variance_scale = float(vs)
+        self.variance_scale = read_variance_scale(self.metadata)
         """calibration factor of the predictive variance (``kernel.json``'s
         ``variance_scale``, 1 when absent): see :meth:`predictive_std`"""
         cal, dom = read_calibration(self.metadata)
