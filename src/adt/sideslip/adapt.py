@@ -7,7 +7,8 @@ Learning starts only where the model is shown wrong: the labels wait until the R
 last ``gate_window`` innovations (label - g, each taken before learning from it) exceeds
 ``discrepancy_rms``, the spread that label error plus the base model's own error give on its
 training road; then the waiting labels and the following ones are learnt. On the training
-road the model thus stays as registered. r holds at most ``budget`` support points. A label
+road the model thus stayed as registered in the measured runs (not a guarantee: a stretch
+of 30 labels above the threshold opens the gate). r holds at most ``budget`` support points. A label
 is taken when it is informative (r's posterior variance there is high, or the label
 disagrees with g by more than its noise); it
 replaces the nearest held point when one lies within ``replace_radius`` (dense data: the
