@@ -225,6 +225,8 @@ class GrayBoxPrediction:
                 return ss
             assert ss.grad is not None  # the static map always has a gradient
             a, gr = self._target(ss.alpha, ss.grad, x[:, 3:6], np.asarray(tau, dtype=float))
+            if a is ss.alpha and gr is ss.grad:  # the plain gray box: nothing to rebuild
+                return ss
             return Sideslip(a, a, gr, True, ss.out_of_domain, ss.outside)
         # the dead-time points all repeat the measured state: query g once for them
         z = x[:, 3:6]

@@ -107,6 +107,19 @@ def _cho_solve_into(A: FloatArray, B: FloatArray, L: FloatArray, X: FloatArray) 
 
 
 @numba.njit(cache=True)
+def _rts_mean_step(Ct: FloatArray, x_post_k: FloatArray, x_prior_next: FloatArray,
+                   d: FloatArray, x_next: FloatArray) -> None:  # pragma: no cover - compiled
+    """x_next <- x_post[k] + C (x_next - x_prior[k+1]), C^T given as ``Ct``; d: work."""
+    for i in range(_NS):
+        d[i] = x_next[i] - x_prior_next[i]
+    for i in range(_NS):
+        acc = x_post_k[i]
+        for j in range(_NS):
+            acc += Ct[j, i] * d[j]
+        x_next[i] = acc
+
+
+@numba.njit(cache=True)
 def rts_model(
     t: FloatArray, x_prior: FloatArray, x_post: FloatArray, P_post: FloatArray,
     q: FloatArray, l1: float, l2: float, xs: FloatArray, var: FloatArray,
@@ -138,13 +151,7 @@ def rts_model(
                     acc += F[a, c] * Pk[c, b]
                 B[a, b] = acc
         _cho_solve_into(Pp, B, L, Ct)  # C^T = Pp^{-1} F P_post[k]
-        for i in range(_NS):
-            d[i] = x_next[i] - x_prior[k + 1, i]
-        for i in range(_NS):
-            acc = x_post[k, i]
-            for j in range(_NS):
-                acc += Ct[j, i] * d[j]
-            x_next[i] = acc
+        _rts_mean_step(Ct, x_post[k], x_prior[k + 1], d, x_next)
         for i in range(_NS):
             for j in range(_NS):
                 Pp[i, j] = P_next[i, j] - Pp[i, j]
@@ -197,13 +204,7 @@ def rts_means(
                     for b in range(_NS):
                         B[a, b] += f * Pk[c, b]
         _cho_solve_into(P_prior[k + 1], B, L, Ct)  # C^T = P_prior^{-1} F P_post[k]
-        for i in range(_NS):
-            d[i] = x_next[i] - x_prior[k + 1, i]
-        for i in range(_NS):
-            acc = x_post[k, i]
-            for j in range(_NS):
-                acc += Ct[j, i] * d[j]
-            x_next[i] = acc
+        _rts_mean_step(Ct, x_post[k], x_prior[k + 1], d, x_next)
         for i in range(_NS):
             xs[k, i] = x_next[i]
 

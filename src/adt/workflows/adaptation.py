@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import hashlib
 from typing import Any
 
 from adt.errors import ConfigError
 from adt.gp_training.export import KernelData
 from adt.registry import ModelMetadata, ModelVersion, Registry
+from adt.registry.objects import sha256_hex
 from adt.sideslip.adapt import AdaptiveSideslip
 
 
@@ -26,7 +26,7 @@ def register_adapted(registry: Registry, model: AdaptiveSideslip, parent: str | 
     parent_version = registry.resolve(parent)
     arrays, meta = model.export({"parent": parent_version.name, "drive": drive})
     files = KernelData(arrays, meta).to_bytes()
-    digests = {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
+    digests = {name: sha256_hex(data) for name, data in files.items()}
     for existing in registry.list():  # the same drive again gives back the same version
         if existing.files == digests:
             return existing
