@@ -7,6 +7,8 @@ users can catch them either way.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
+
 
 class AdtError(Exception):
     """Root of every error caused by bad input or usage (CLI exit code 2).
@@ -52,6 +54,39 @@ class SignalMissingError(AdtError, KeyError):
 
     def __str__(self) -> str:  # KeyError quotes its argument; keep the plain line.
         return str(self.args[0])
+
+
+class SignalsMissingError(SignalMissingError):
+    """Every configured signal that one file lacks or cannot give, reported at once.
+
+    ``missing`` holds one ``(quantity, source, why)`` per signal (``source`` is
+    ``topic.field`` or ``Message.Signal``); ``topics`` maps each topic of the file to its
+    type (empty for a CAN log). The message is one line: the file, each signal with why, then
+    the file's topics (the first :data:`TOPICS_IN_MESSAGE`); ``details`` (what ``--json``
+    prints) holds the lists whole.
+    """
+
+    TOPICS_IN_MESSAGE = 40
+
+    def __init__(self, path: str, missing: Sequence[tuple[str, str, str]],
+                 topics: Mapping[str, str] | None = None) -> None:
+        self.path = path
+        self.missing = [tuple(m) for m in missing]
+        self.topics = dict(topics or {})
+        quantity, source, _ = self.missing[0]
+        self.signal, self.source = source, quantity  # as SignalMissingError names them
+        n = len(self.missing)
+        items = "; ".join(f"'{src}' ({q}): {why}" for q, src, why in self.missing)
+        line = f"{path}: {n} of the site's signals cannot be read: {items}"
+        if topics is not None:
+            names = [f"{t} ({typ})" if typ else t for t, typ in self.topics.items()]
+            shown = names[:self.TOPICS_IN_MESSAGE]
+            more = f", ... ({len(names) - len(shown)} more)" if len(names) > len(shown) else ""
+            line += (f"; the file's {len(names)} topic{'s' if len(names) != 1 else ''}: "
+                     + (", ".join(shown) + more if names else "none"))
+        AdtError.__init__(self, line, details={
+            "missing": [{"quantity": q, "source": s, "reason": w} for q, s, w in self.missing],
+            "topics": self.topics})
 
 
 class RegistryError(AdtError):

@@ -103,8 +103,9 @@ def test_required_topic_missing(mcap_builder: Any) -> None:
     p = mcap_builder("nowheel.mcap", edit=lambda ch: ch.pop("/wheel_speed"))
     with pytest.raises(SignalMissingError) as err:
         read_mcap(p, SITE)
-    assert str(err.value) == (f"{p}: signal '/wheel_speed.speed' (configured as 'wheel_speed')"
-                              " not found")
+    assert str(err.value).startswith(
+        f"{p}: 1 of the site's signals cannot be read: '/wheel_speed.speed' (wheel_speed): no "
+        "topic '/wheel_speed' in the file; the file's 5 topics: /gnss/fix (any), ")
 
 
 def test_required_field_missing(mcap_builder: Any) -> None:
@@ -113,8 +114,8 @@ def test_required_field_missing(mcap_builder: Any) -> None:
             fields["rate"] = fields.pop("yaw_rate")
 
     p = mcap_builder("renamed.mcap", edit=edit)  # the path matches nothing: topic, path, fields
-    with pytest.raises(InputFileError, match=r"topic '/imu/yaw_rate'.*field 'yaw_rate' matches "
-                       r"nothing.*the message has: timestamp, rate"):
+    with pytest.raises(SignalMissingError, match=r"field 'yaw_rate' of topic '/imu/yaw_rate' "
+                       r"matches nothing.*the message has: timestamp, rate"):
         read_mcap(p, SITE)
 
 

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 import yaml
 
-from adt.errors import ConfigError, InputFileError
+from adt.errors import ConfigError, InputFileError, SignalMissingError
 from adt.pipeline.estimate import estimate
 from adt.pipeline.ingest import ingest, read_source
 from adt.pipeline.site import SignalMap, SiteConfig, load_site, parse_site
@@ -161,10 +161,10 @@ def test_path_that_matches_nothing_names_topic_path_and_fields(
 ) -> None:
     p = _joint_bag(tmp_path, [(["j"], [0.0])] * 5)
     site = _only({"articulation": {"topic": "/joint_states", "field": field, "unit": "rad"}})
-    with pytest.raises(InputFileError, match=message) as info:
+    with pytest.raises(SignalMissingError, match=message) as info:
         read_source(str(p), site, None)
     text = str(info.value)
-    assert "topic '/joint_states'" in text and f"field '{field}'" in text
+    assert f"field '{field}' of topic '/joint_states'" in text
     assert "the message has: header, name, position, velocity, effort" in text
 
 

@@ -87,7 +87,9 @@ def ingest_command(
         stderr.print(f"rejected: {r.reason}", highlight=False, markup=False, soft_wrap=True)
     if result.dataset is None:
         raise DatasetError(f"every input file was rejected ({len(result.rejected)}); "
-                           "no dataset written")
+                           "no dataset written",
+                           details={"rejected": [r.model_dump() for r in result.rejected],
+                                    "warnings": result.warnings})
     payload = {
         "dataset": str(result.dataset),
         "id": result.id,

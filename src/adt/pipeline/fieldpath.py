@@ -107,6 +107,9 @@ def field_names(obj: Any) -> list[str]:
     desc = getattr(obj, "DESCRIPTOR", None)
     if desc is not None and hasattr(desc, "fields"):
         return [f.name for f in desc.fields]
+    fields = getattr(type(obj), "__dataclass_fields__", None)  # rosbags' decoded messages
+    if fields is not None:
+        return list(fields)
     slots = getattr(type(obj), "__slots__", None)
     if slots:
         return [s for s in slots if not s.startswith("_")]
@@ -189,12 +192,29 @@ def yaw_of(x: float, y: float, z: float, w: float) -> float:
 @dataclass
 class Extracted:
     """One path over a batch of messages: values [field's unit, or rad for a quaternion's
-    yaw], and what the path met (how many misses, the first miss's reason, quaternions)."""
+    yaw], and what the path met (how many misses, the first miss's reason, quaternions, what
+    the first value that is no number is: see :func:`kind_of`)."""
 
     values: NDArray[np.float64]
     misses: int
     first_miss: str | None
     quaternion: bool
+    not_a_number: str | None = None
+
+
+def kind_of(value: Any) -> str:
+    """What a value that is no number is, for an error message: ``text``, ``an array of N``,
+    ``a message with fields a, b``, ``null``."""
+    if value is None:
+        return "null"
+    if isinstance(value, str):
+        return "text"
+    if _is_array(value):
+        return f"an array of {len(value)}"
+    names = field_names(value)
+    if names:
+        return f"a message with fields {', '.join(names[:12])}"
+    return f"a {type(value).__name__}"
 
 
 def extract(msgs: Sequence[Any], steps: Sequence[Step]) -> Extracted:
@@ -204,6 +224,7 @@ def extract(msgs: Sequence[Any], steps: Sequence[Step]) -> Extracted:
     misses = 0
     first: str | None = None
     quat = False
+    other: str | None = None
     for k, m in enumerate(msgs):
         try:
             v = resolve(m, steps)
@@ -225,8 +246,9 @@ def extract(msgs: Sequence[Any], steps: Sequence[Step]) -> Extracted:
             quat = True
             out[k] = yaw_of(*q)
         else:
+            other = other or kind_of(v)
             out[k] = np.nan
-    return Extracted(out, misses, first, quat)
+    return Extracted(out, misses, first, quat, other)
 
 
 def stamp_ns(msg: Any) -> int | None:

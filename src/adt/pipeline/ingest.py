@@ -67,6 +67,8 @@ class FileResult:
     columns: dict[str, NDArray[Any]] | None
     quality: FileQuality | None
     rejection: str | None
+    rejection_details: dict[str, Any] | None = None
+    """The rejection as data (:attr:`adt.errors.AdtError.details`), where it has some."""
 
 
 def read_source(path: str, site: SiteConfig, dbc: str | None) -> SourceSignals:
@@ -106,7 +108,7 @@ def ingest_file(task: FileTask) -> FileResult:
     except ConfigError:
         raise
     except AdtError as exc:
-        return FileResult(path, source, None, None, str(exc))
+        return FileResult(path, source, None, None, str(exc), exc.details or None)
     except Exception as exc:  # hostile content (RecursionError, MemoryError, OverflowError)
         # or a reader's bug: this file's rejection, named with its type, never the others' loss
         return FileResult(path, source, None, None, _unexpected(path, exc))
@@ -239,7 +241,8 @@ def ingest(
             results.append(res)
             if progress:
                 progress(res)
-    rejected = [Rejection(path=r.path, reason=r.rejection) for r in results if r.rejection]
+    rejected = [Rejection(path=r.path, reason=r.rejection, details=r.rejection_details or {})
+                for r in results if r.rejection]
     accepted = [r for r in results if r.rejection is None]
     if strict and rejected:
         raise DatasetError(f"--strict: {len(rejected)} file(s) rejected; first: "

@@ -16,6 +16,7 @@ message past the bounds is malformed (counted, warned about), never a RecursionE
 
 from __future__ import annotations
 
+import difflib
 import json
 import math
 import struct
@@ -32,7 +33,7 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from numpy.typing import NDArray
 
-from adt.errors import ConfigError, InputFileError, SignalMissingError
+from adt.errors import ConfigError, InputFileError, SignalsMissingError
 from adt.pipeline._mcap_kernel import (
     JSON_OK,
     JSON_TOO_DEEP,
@@ -84,6 +85,11 @@ RECORDING_METADATA = "adt.recording"
 CAN_FRAME_SCHEMAS = frozenset({"can_msgs/msg/Frame", "can_msgs/Frame"})
 STAMP_JUMP_S = 1.0
 """A header stamp this much later than the one before (and 10 periods) is a jump [s]."""
+MAX_TOPICS_KEPT = 10_000
+"""Most topics (and their types) of a file kept for error messages."""
+
+#: Builds a channel's batch decoder (payloads -> decoded messages); asked only when wanted.
+DecoderFactory = Callable[[], Callable[[list[bytes]], list[Any]]]
 
 
 @dataclass
@@ -100,6 +106,7 @@ class _Wanted:
     misses: dict[str, int] = field(default_factory=dict)
     first_miss: dict[str, str] = field(default_factory=dict)
     quaternion: set[str] = field(default_factory=set)
+    not_a_number: dict[str, str] = field(default_factory=dict)
     first_fields: list[str] | None = None
     can: bool = False
 
@@ -176,6 +183,7 @@ class _Collector:
         self._ros2: Any = None
         self._protobuf: Any = None
         self.stamp_checked: set[str] = set()
+        self.topic_types: dict[str, str] = {}  # every topic of the recording -> its type
 
     def next_file(self, path: str) -> None:
         """The next split file of one recording: its own schema and channel ids."""
@@ -192,17 +200,29 @@ class _Collector:
     def channel(self, c: Channel) -> None:
         if c.id in self.channels:
             return
-        wanted = self.topics.get(c.topic)
         schema = self.schemas.get(c.schema_id)
+        type_name = schema.name if schema is not None and schema.name else c.message_encoding
+        self.declare(c.id, c.topic, type_name, c.message_encoding, lambda: self._decoder(c))
+
+    def declare(self, cid: int, topic: str, type_name: str, encoding: str,
+                decoder: DecoderFactory) -> None:
+        """Channel ``cid`` of the current file: ``topic`` of ``type_name`` (a schema name
+        such as ``sensor_msgs/msg/Imu``) in ``encoding``; ``decoder()`` is called only when
+        the topic is wanted. The MCAP records and the rosbag2 SQLite adapter
+        (:mod:`adt.pipeline.rosbag2_sqlite`) both declare channels this way."""
+        if cid in self.channels:
+            return
+        if len(self.topic_types) < MAX_TOPICS_KEPT:
+            self.topic_types.setdefault(topic, type_name)
+        wanted = self.topics.get(topic)
         if wanted is None and self.want_can and (
-                c.topic in self.can_topics
-                or (schema is not None and schema.name in CAN_FRAME_SCHEMAS)):
-            wanted = self.can_wanted.setdefault(c.topic, _Wanted(fields=[], can=True))
+                topic in self.can_topics or type_name in CAN_FRAME_SCHEMAS):
+            wanted = self.can_wanted.setdefault(topic, _Wanted(fields=[], can=True))
         decode = None
         if wanted is not None:
-            decode = self._decoder(c)
+            decode = decoder()
             wanted.seen = True
-        self.channels[c.id] = _Channel(c.topic, c.message_encoding, decode, wanted, self.record)
+        self.channels[cid] = _Channel(topic, encoding, decode, wanted, self.record)
 
     def _decoder(self, c: Channel) -> Callable[[list[bytes]], list[Any]]:
         enc = c.message_encoding
@@ -400,6 +420,8 @@ class _Collector:
                         w.first_miss.setdefault(name, got.first_miss)
                 if got.quaternion:
                     w.quaternion.add(name)
+                if got.not_a_number is not None:
+                    w.not_a_number.setdefault(name, got.not_a_number)
             w.values.setdefault(name, []).append(fast)
 
     def _store_can(self, topic: str, times: NDArray[np.int64], stamps: NDArray[np.int64],
@@ -511,7 +533,8 @@ def read_mcap(path: str | Path, site: SiteConfig, dbc: str | Path | None = None
     Returns per-quantity :class:`Series` (t [s since epoch], SI values), the truth when the
     file has ``/truth/state``, and the ``adt.recording`` origin and lever arm when present.
     Raises :class:`InputFileError` for a file that cannot be used and
-    :class:`SignalMissingError` for a configured field the file lacks.
+    :class:`~adt.errors.SignalsMissingError` naming every configured field the file lacks
+    or cannot give (with the file's topics).
     """
     return read_mcap_files([Path(path)], site, dbc, str(path))
 
@@ -580,20 +603,47 @@ def _check_values(p: str, source: str, t_ns: NDArray[np.int64], v: FloatArray) -
                              f"time goes backwards by {(t_ns[k - 1] - t_ns[k]) / 1e9:.6f} s")
 
 
-def _field_series(col: _Collector, quantity: str, f: Any) -> Series:
-    """One mapped field as a :class:`Series`: path misses, quaternions and time checked."""
-    p = col.path
+def _field_problem(col: _Collector, f: Any) -> str | None:
+    """Why the mapped field ``f`` of a topic the file has gives no numbers (a path that
+    matches nothing, a field of text or arrays), or None when it gives some."""
     w = col.topics[f.topic]
     name = f.field
-    t_log = np.concatenate(w.times)
     v = np.concatenate(w.values[name])
     n = v.size
     misses = w.misses.get(name, 0)
     if misses and (misses == n or np.isnan(v[: min(n, 10)]).all()):
         why = w.first_miss.get(name, "")
         have = ", ".join(w.first_fields or []) or "none"
-        raise InputFileError(p, f"topic '{f.topic}'",
-                             f"field '{name}' matches nothing ({why}); the message has: {have}")
+        return (f"field '{name}' of topic '{f.topic}' matches nothing ({why}); the message "
+                f"has: {have}")
+    if not np.isnan(v).all():
+        return None
+    typ = col.topic_types.get(f.topic, "")
+    of = f"field '{name}' of topic '{f.topic}'" + (f" ({typ})" if typ else "")
+    kind = w.not_a_number.get(name)
+    if kind is None:
+        return f"{of} is NaN or absent in every message"
+    hint = f" (pick an element: {name}[0])" if kind.startswith("an array") else ""
+    return f"{of} is {kind}, not a number{hint}"
+
+
+def _topic_problem(col: _Collector, topic: str) -> str:
+    """Why a topic gave nothing: not in the file (with a close match), or no messages."""
+    if topic in col.topic_types:
+        return f"topic '{topic}' has no messages"
+    close = difflib.get_close_matches(topic, list(col.topic_types), n=1, cutoff=0.6)
+    return f"no topic '{topic}' in the file" + (f" (did you mean '{close[0]}'?)" if close
+                                                 else "")
+
+
+def _field_series(col: _Collector, quantity: str, f: Any) -> Series:
+    """One mapped field as a :class:`Series` (its :func:`_field_problem` is None):
+    quaternions and time checked."""
+    p = col.path
+    w = col.topics[f.topic]
+    name = f.field
+    t_log = np.concatenate(w.times)
+    v = np.concatenate(w.values[name])
     if name in w.quaternion:
         if quantity != "heading":
             raise InputFileError(p, f"topic '{f.topic}'", f"field '{name}' is a quaternion; "
@@ -602,8 +652,6 @@ def _field_series(col: _Collector, quantity: str, f: Any) -> Series:
             raise InputFileError(p, f"topic '{f.topic}'", f"field '{name}' is a quaternion "
                                  "(its yaw is ENU, rad): set unit = \"rad\", convention = "
                                  "\"enu\"")
-    if np.isnan(v).all():
-        raise SignalMissingError(p, f.source, quantity)
     stamps = np.concatenate(w.stamps)
     has = bool(stamps.size) and bool((stamps >= 0).all())
     if f.time == "header" and not has:
@@ -679,21 +727,39 @@ def _assemble(col: _Collector, site: SiteConfig, dbc: str | Path | None = None
     signals: dict[str, Series] = {}
     from_can: dict[str, str] = {}
     has_can = any(part.size for part in col.can_parts["t"])
+    missing: list[tuple[str, str, str]] = []  # every unusable signal, reported at once
+    found: list[tuple[str, Any]] = []
     for quantity, sm in site.signals.items():
         f = sm.mcap
         w = col.topics.get(f.topic) if f is not None else None
         if f is not None and w is not None and w.seen and w.times:
-            signals[quantity] = _field_series(col, quantity, f)
+            why = _field_problem(col, f)
+            if why is None:
+                found.append((quantity, f))
+            else:
+                missing.append((quantity, f.source, why))
         elif sm.can is not None and has_can:
             from_can[quantity] = sm.can.source
         elif sm.required:
-            source = f.source if f is not None else sm.can.source if sm.can else quantity
-            raise SignalMissingError(p, source, quantity)
+            if f is not None:
+                missing.append((quantity, f.source, _topic_problem(col, f.topic)))
+            elif sm.can is not None:
+                missing.append((quantity, sm.can.source, "no CAN frames in the file"))
+            else:
+                missing.append((quantity, quantity, "the site maps no field for it"))
+    can_signals: dict[str, Series] = {}
     if from_can:
         try:
-            signals.update(_can_series(col, site, dbc, from_can))
+            can_signals = _can_series(col, site, dbc, from_can)
+        except SignalsMissingError as exc:
+            missing.extend(exc.missing)  # type: ignore[arg-type]
         except ConfigError as exc:  # a site's CAN name the DBC lacks: this file's problem
             raise InputFileError(p, "CAN frames", str(exc)) from exc
+    if missing:
+        raise SignalsMissingError(p, missing, col.topic_types)
+    for quantity, f in found:  # quaternions, NaN, time: once every signal is there
+        signals[quantity] = _field_series(col, quantity, f)
+    signals.update(can_signals)
     truth = None
     if site.truth is not None:
         tt = col.series(site.truth.topic, "x1")

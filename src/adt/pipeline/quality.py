@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -45,6 +45,9 @@ class Rejection(BaseModel):
 
     path: str
     reason: str
+    details: dict[str, Any] = Field(
+        default_factory=dict, description="the reason as data, where it has some (for "
+        "missing signals: 'missing' [{quantity, source, reason}], 'topics' {topic: type})")
 
 
 class QualityReport(BaseModel):

@@ -109,7 +109,8 @@ def test_unknown_ids_are_counted_not_fatal(tmp_path: Path) -> None:
 def test_required_signal_missing(tmp_path: Path) -> None:
     path = _asc(tmp_path, ASC_LINE.format(t=0.01, data=GOOD))
     with pytest.raises(
-        SignalMissingError, match=r"bad\.asc: signal 'VDC2.YawRate' \(configured as 'yaw_rate'\)"
+        SignalMissingError, match=r"bad\.asc: 1 of the site's signals cannot be read: "
+        r"'VDC2.YawRate' \(yaw_rate\): no frame of VDC2 \(PGN 0x0F009\) in the file$"
     ):
         decode_can_log(path, None, {"speed": "WheelBasedVehicleSpeed", "yaw_rate": "YawRate"})
 

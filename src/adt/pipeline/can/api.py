@@ -6,7 +6,7 @@ from pathlib import Path
 
 from cantools.database.can import Database
 
-from adt.errors import InputFileError, SignalMissingError
+from adt.errors import InputFileError, SignalsMissingError
 from adt.pipeline.can.blf_fast import DEFAULT_CHUNK_BYTES
 from adt.pipeline.can.dbc import load_dbc
 from adt.pipeline.can.decode import (
@@ -14,7 +14,6 @@ from adt.pipeline.can.decode import (
     SignalDecoder,
     SignalRequest,
     SignalSeries,
-    _requests,
 )
 from adt.pipeline.can.frames import CanFrames
 from adt.pipeline.can.pgn import pgn_of
@@ -37,8 +36,8 @@ def decode_can_log_report(
 
     A cut file is decoded up to the cut; the cut is in ``quality.warnings``.
 
-    Raises :class:`SignalMissingError` for a signal with no frame in the file (its source
-    is the request key), :class:`InputFileError` for unreadable files and for NaN or
+    Raises :class:`SignalsMissingError` naming every signal with no frame in the file (each
+    by its request key), :class:`InputFileError` for unreadable files and for NaN or
     infinite decoded values (naming the frame).
     """
     db = load_dbc(dbc)
@@ -70,18 +69,18 @@ def decode_frames_checked(
 def checked_result(
     result: CanDecodeResult, db: Database, signals: SignalRequest, path: str
 ) -> CanDecodeResult:
-    """``result`` unchanged, or :class:`SignalMissingError` for a signal with no frame and
+    """``result`` unchanged, or :class:`SignalsMissingError` naming every signal with no
+    frame, and
     :class:`InputFileError` for NaN or infinite decoded values (naming the frame)."""
-    requests = _requests(signals)
+    missing = []
     for key, series in result.signals.items():
         if len(series) == 0:
             msg = db.get_message_by_name(series.message)
-            source = (
-                key
-                if key != requests[key]
-                else f"{series.message} PGN 0x{pgn_of(msg.frame_id):05X}"
-            )
-            raise SignalMissingError(path, f"{series.message}.{series.signal}", source)
+            missing.append((key, f"{series.message}.{series.signal}",
+                            f"no frame of {series.message} (PGN 0x{pgn_of(msg.frame_id):05X}) "
+                            "in the file"))
+    if missing:
+        raise SignalsMissingError(path, missing)
     for key, first in result.quality.first_non_finite_frame.items():
         count = result.quality.non_finite[key]
         raise InputFileError(
