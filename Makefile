@@ -19,8 +19,13 @@ install: $(STAMP)
 demo: $(STAMP)
 	$(BIN)/adt demo
 
+# then the numerical tests again under another CPU dispatch (older BLAS kernels, numpy's
+# baseline SIMD, torch's and numba's generic code): a tolerance tighter than the arithmetic
+# guarantees fails here, on any developer's machine (tests/dispatch_env.py, tests/numerics.py)
 test: $(STAMP)
 	$(BIN)/python -m pytest -n 2
+	dispatch="$$($(BIN)/python tests/dispatch_env.py)" && echo "second pass: $$dispatch" && \
+	  env $$dispatch $(BIN)/python -m pytest -n 2 -m numerics
 
 # the fuzz suite (tests/fuzz) with a larger, freshly drawn budget: FUZZ_EXAMPLES per test
 FUZZ_EXAMPLES ?= 2000

@@ -1,0 +1,119 @@
+"""Rounding-error bounds for tests that compare two code paths (the one home of them).
+
+Two paths that compute the same quantity in another order (a BLAS gemv against a gemm, a
+SIMD loop against a scalar one, a compiled twin against its numpy reference) agree only to
+rounding, and how closely depends on the kernel the CPU picks. A test therefore compares them
+within an a-priori bound of float64 arithmetic that holds for every order of the operations
+(Higham, *Accuracy and Stability of Numerical Algorithms*, 2nd ed., ch. 2-3 for sums and
+products, ch. 9-10 for solves, ch. 10.3 for the exponential), computed from the actual sizes:
+the number of terms ``n``, their total magnitude, a condition number. Each path lies within
+``b`` of the exact value, so the two differ by at most ``2 b``.
+
+Where two paths do the same operations in the same order (a rerun, a copy, the same call)
+the tests keep exact equality and say so; ``make test`` reruns the tests marked
+``numerics`` under another CPU dispatch (``tests/dispatch_env.py``) to hold both to it.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+EPS = float(np.finfo(np.float64).eps)
+"""2.2e-16: the spacing of float64 at 1; one ulp of x is at most EPS |x|"""
+U = EPS / 2
+"""the unit roundoff: fl(a op b) = (a op b)(1 + d) with |d| <= U for + - * / sqrt"""
+FN = EPS
+"""relative error of one float64 sin, cos, tan, exp, expm1, log, arctan: <= 1 ulp, i.e. EPS
+relative (numpy's own accuracy tests hold its float64 ufuncs to 1 ulp on every dispatch,
+``numpy/_core/tests/data/umath-validation-set-*.csv``; glibc's manual lists 1 ulp on x86_64)"""
+
+
+def gamma(n: float) -> float:
+    """Higham's gamma_n = n U / (1 - n U): the relative error of n chained roundings."""
+    if n * U >= 1.0:
+        raise ValueError(f"gamma_n needs n U < 1, got n = {n}")
+    return n * U / (1.0 - n * U)
+
+
+def sum_bound(n: int, scale: ArrayLike) -> NDArray[np.float64]:
+    """|fl(sum) - sum| of ``n`` terms in any order and blocking: gamma_{n-1} sum |x_i|
+    (``scale``)."""
+    return gamma(max(n - 1, 0)) * np.asarray(scale, dtype=np.float64)
+
+
+def dot_bound(n: int, scale: ArrayLike) -> NDArray[np.float64]:
+    """|fl(a . b) - a . b| of an ``n``-term dot product in any order, FMA or not:
+    gamma_n sum |a_i b_i| (``scale``)."""
+    return gamma(n) * np.asarray(scale, dtype=np.float64)
+
+
+def matmul_bound(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
+    """Elementwise |fl(a @ b) - a @ b| (batched like ``@``): gamma_k |a| @ |b|, k the inner
+    dimension."""
+    aa, bb = np.abs(np.asarray(a, dtype=np.float64)), np.abs(np.asarray(b, dtype=np.float64))
+    k = bb.shape[-2] if bb.ndim > 1 else bb.shape[0]
+    return gamma(k) * (aa @ bb)
+
+
+def solve_rel_bound(A: ArrayLike) -> float:
+    """Relative (inf-norm) forward error of a backward-stable solve of the n x n system A
+    (LU with partial pivoting, Cholesky): first order, cond_inf(A) n gamma_{3n} (backward
+    error |dA| <= gamma_{3n} |L||U| with the growth ||L||U|| <= n ||A|| taken for the small,
+    well-scaled systems of these tests; Higham Thm. 9.4, 10.4)."""
+    a = np.asarray(A, dtype=np.float64)
+    n = a.shape[-1]
+    return float(np.linalg.cond(a, np.inf)) * n * gamma(3 * n)
+
+
+def expm_bounds(M: ArrayLike, squarings: int, order: int = 9) -> tuple[float, float]:
+    """(truncation, rounding) relative inf-norm error bounds of the Taylor-``order`` scaling
+    and squaring exponential of ``adt.controller.discretise`` (Horner after dividing M by
+    N = 2^``squarings``, then N squarings), for one matrix M (m, m).
+
+    * truncation, rigorous: T = e^X (I + F) with X = M / N, ||F|| <= e^||X|| ||R||,
+      ||R|| <= ||X||^(order+1) / (order+1)! / (1 - ||X|| / (order+2)) (the series' tail);
+      F commutes with e^X, so ||T^N - e^M|| <= ||e^M|| ((1 + ||F||)^N - 1).
+    * rounding, first order (Higham 10.3): Horner's ``order`` stages of m-term products err
+      by <= order gamma_{m+1} e^(2 ||X||) relative; squaring E_j -> E_j^2 doubles a relative
+      error d and adds gamma_m, both times K_j = || |E_j|^2 || / ||E_j^2|| (the squaring's
+      cancellation; E_j = e^(M / 2^j) from scipy).
+    """
+    import scipy.linalg
+
+    m = np.asarray(M, dtype=np.float64)
+    n_sq = 2**squarings
+    x = float(np.linalg.norm(m, np.inf)) / n_sq
+    tail = x ** (order + 1) / math.factorial(order + 1) / (1.0 - x / (order + 2))
+    trunc = (1.0 + math.exp(x) * tail) ** n_sq - 1.0
+    d = order * gamma(m.shape[-1] + 1) * math.exp(2.0 * x)
+    for j in range(squarings, 0, -1):
+        e = scipy.linalg.expm(m / 2.0**j)
+        k = float(np.linalg.norm(np.abs(e) @ np.abs(e), np.inf)
+                  / np.linalg.norm(e @ e, np.inf))
+        d = k * (2.0 * d + gamma(m.shape[-1]))
+    return trunc, d
+
+
+def assert_within(actual: ArrayLike, desired: ArrayLike, bound: ArrayLike,
+                  err_msg: str = "") -> None:
+    """|actual - desired| <= bound elementwise (``bound`` broadcasts); NaN must meet NaN.
+    The message names the worst element and its share of the bound."""
+    a, d, b = np.broadcast_arrays(np.asarray(actual, dtype=np.float64),
+                                  np.asarray(desired, dtype=np.float64),
+                                  np.asarray(bound, dtype=np.float64))
+    nan = np.isnan(a) | np.isnan(d)
+    if not np.array_equal(np.isnan(a), np.isnan(d)):
+        raise AssertionError(f"{err_msg}: NaN at different places")
+    diff = np.where(nan, 0.0, np.abs(a - d))
+    ratio = np.divide(diff, b, out=np.where(diff > 0, np.inf, 0.0), where=b > 0)
+    if np.all(ratio <= 1.0):
+        return
+    i = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+    raise AssertionError(
+        f"{err_msg}: |actual - desired| exceeds its bound at {len(np.flatnonzero(ratio > 1))}"
+        f" of {ratio.size} elements; worst at {tuple(int(j) for j in i)}: actual "
+        f"{a[i]!r}, desired {d[i]!r}, difference "
+        f"{diff[i]:.3e}, bound {b[i]:.3e} ({ratio[i]:.3g} x)")
