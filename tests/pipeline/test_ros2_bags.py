@@ -241,8 +241,8 @@ def _copy(bag: Path, tmp_path: Path) -> Path:
 
 
 @pytest.mark.parametrize(("edit", "message"), [
-    (lambda m: m["rosbag2_bagfile_information"].update(storage_identifier="sqlite3"),
-     r"SQLite \(\.db3\) bags are not read; convert it to MCAP storage"),
+    (lambda m: m["rosbag2_bagfile_information"].update(storage_identifier="rosbag_v1"),
+     r"storage 'rosbag_v1' is not read \(known: mcap, sqlite3\)"),
     (lambda m: m["rosbag2_bagfile_information"]["relative_file_paths"].append("gone.mcap"),
      r"relative_file_paths\[3\]\).*'gone.mcap' is listed but not in the folder"),
     (lambda m: m["rosbag2_bagfile_information"]["relative_file_paths"].append("../x.mcap"),

@@ -34,7 +34,8 @@ from adt.pipeline.estimate import ESTIMATES, TRUTH_COLUMNS, estimate
 from adt.pipeline.mcap_reader import read_mcap
 from adt.pipeline.plausibility import check_recording, failures
 from adt.pipeline.quality import FileQuality, QualityReport, Rejection
-from adt.pipeline.rosbag2 import bag_sha256, is_rosbag2, read_rosbag2
+from adt.pipeline.rosbag2 import bag_root, bag_sha256, is_rosbag2, read_rosbag2
+from adt.pipeline.rosbag2_sqlite import is_sqlite_bag_file, read_sqlite_bag
 from adt.pipeline.signals import SourceSignals
 from adt.pipeline.site import SiteConfig
 from adt.vehicle.params import KinematicParams
@@ -72,10 +73,14 @@ class FileResult:
 
 
 def read_source(path: str, site: SiteConfig, dbc: str | None) -> SourceSignals:
-    """Read one input with the adapter it needs: a folder as a rosbag2 bag, a CAN log by its
+    """Read one input with the adapter it needs: a folder as a rosbag2 bag, a ``.db3`` as its
+    folder's bag (or alone, see :func:`~adt.pipeline.rosbag2.bag_root`), a CAN log by its
     suffix, anything else as MCAP (``dbc`` decodes CAN logs and CAN frames inside bags)."""
     if is_rosbag2(path):
         return read_rosbag2(path, site, dbc)
+    if is_sqlite_bag_file(path):
+        root = bag_root(path)
+        return read_rosbag2(root, site, dbc) if root else read_sqlite_bag(path, site, dbc)
     if is_can_log(path):
         return read_can_source(path, site, dbc)
     return read_mcap(path, site, dbc)
@@ -85,10 +90,12 @@ def input_identity(path: str, sha256: str | None = None) -> tuple[str, int, str]
     """(sha256, size [bytes], kind) of an input: a rosbag2 folder is hashed over its
     metadata.yaml and split files. Raises OSError, or InputFileError for a bad bag folder."""
     p = Path(path)
-    if is_rosbag2(p):
-        digest, size = bag_sha256(p)
+    root = bag_root(p) if is_sqlite_bag_file(p) else None
+    if is_rosbag2(p) or root is not None:
+        digest, size = bag_sha256(root or p)
         return sha256 or digest, size, "rosbag2"
-    return sha256 or file_sha256(p), p.stat().st_size, "can" if is_can_log(path) else "mcap"
+    kind = "can" if is_can_log(path) else "rosbag2" if is_sqlite_bag_file(path) else "mcap"
+    return sha256 or file_sha256(p), p.stat().st_size, kind
 
 
 def ingest_file(task: FileTask) -> FileResult:
@@ -289,21 +296,26 @@ def _unique_tasks(
 ) -> tuple[list[FileTask], list[str]]:
     """One task per distinct content (sha256), in input order, and a warning per duplicate.
 
-    A file that cannot be hashed gets its task anyway: :func:`ingest_file` reports why.
+    A ``.db3`` file of a bag folder becomes a task for the folder (two of its files, or the
+    folder and one of them, are the same bag). A file that cannot be hashed gets its task
+    anyway: :func:`ingest_file` reports why.
     """
     tasks: list[FileTask] = []
     notes: list[str] = []
     first: dict[str, str] = {}
     for p in paths:
         path = str(p)
+        digest: str | None
         try:
-            digest: str | None = file_sha256(path)
-        except OSError:
+            root = bag_root(path) if is_sqlite_bag_file(path) else None
+            path = str(root) if root is not None else path
+            digest = bag_sha256(path)[0] if is_rosbag2(path) else file_sha256(path)
+        except (OSError, AdtError):
             digest = None  # ingest_file rejects it with the reason
         if digest is not None and digest in first:
-            notes.append(f"{path}: same content (sha256) as {first[digest]}; ingested once")
+            notes.append(f"{p}: same content (sha256) as {first[digest]}; ingested once")
             continue
         if digest is not None:
-            first[digest] = path
+            first[digest] = str(p)
         tasks.append(FileTask(path, site, dbc, params, digest))
     return tasks, notes

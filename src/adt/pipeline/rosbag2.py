@@ -1,9 +1,9 @@
 """rosbag2 folders: ``metadata.yaml`` and its split files, read as one recording.
 
 MCAP storage is read by :mod:`adt.pipeline.mcap_reader` (all split files, in the order the
-metadata lists them). The older SQLite storage (``.db3``) is refused with a line that says how
-to convert it: its messages carry no schema, so reading them needs every message definition
-the truck used, which an MCAP bag holds itself.
+metadata lists them); SQLite storage (``.db3``) by :mod:`adt.pipeline.rosbag2_sqlite` through
+the ``rosbags`` library. A ``.db3`` file given alone is read as its folder's bag when the
+folder's ``metadata.yaml`` lists it (:func:`bag_root`), else as a bag of one file.
 """
 
 from __future__ import annotations
@@ -113,22 +113,36 @@ def bag_sha256(path: str | Path) -> tuple[str, int]:
     return h.hexdigest(), size
 
 
+def bag_root(path: str | Path) -> Path | None:
+    """The bag folder of a ``.db3`` file whose folder's ``metadata.yaml`` lists it, else None
+    (a folder, or a file of no bag)."""
+    p = Path(path)
+    if p.is_dir() or not p.name.lower().endswith(".db3"):
+        return None
+    meta = p.parent / METADATA
+    if not meta.is_file():
+        return None
+    listed = {Path(rel).name for rel in bag_info(p.parent).relative_file_paths}
+    return p.parent if p.name in listed else None
+
+
 def read_rosbag2(path: str | Path, site: SiteConfig, dbc: str | Path | None) -> SourceSignals:
     """Read a rosbag2 folder as one recording (see :func:`adt.pipeline.mcap_reader.read_mcap`
-    for what comes back). MCAP storage only; a ``.db3`` (SQLite) bag is refused, naming the
-    conversion."""
+    for what comes back): MCAP or SQLite (``sqlite3``) storage."""
     from adt.pipeline.mcap_reader import read_mcap_files
 
     root = Path(path)
     info = bag_info(root)
     meta = str(root / METADATA)
     storage = info.storage_identifier
-    if storage == "sqlite3" or any(p.endswith(".db3") for p in info.relative_file_paths):
-        raise InputFileError(meta, "storage_identifier", "SQLite (.db3) bags are not read; "
-                             "convert it to MCAP storage: ros2 bag convert (or rosbags-convert)")
+    if storage == "sqlite3":
+        from adt.pipeline.rosbag2_sqlite import read_sqlite_bag
+
+        split_files(root, info)  # each listed file inside the folder and there
+        return read_sqlite_bag(root, site, dbc)
     if storage != "mcap":
         raise InputFileError(meta, "storage_identifier",
-                             f"storage '{storage}' is not read (known: mcap)")
+                             f"storage '{storage}' is not read (known: mcap, sqlite3)")
     if info.compression_mode and info.compression_mode.upper() not in ("", "NONE"):
         raise InputFileError(meta, "compression_mode", f"'{info.compression_mode}'-compressed "
                              "bags are not read; MCAP's own chunk compression is")
