@@ -308,8 +308,10 @@ def export(
     registry: RegistryOption = None,
     quiet: QuietOption = False,
 ) -> None:
-    """Register version REF in an MLflow Model Registry (a pyfunc model over the numpy
-    runtime; needs `pip install 'adt[mlflow]'`).
+    """Register version REF in an MLflow Model Registry: a pyfunc model over the numpy
+    runtime that loads where adt is not installed, with REF's adt aliases as MLflow aliases.
+    Exporting a version again reuses its MLflow model version. Needs
+    `pip install 'adt-graybox[mlflow]'`.
 
     Example: adt models export production --mlflow sqlite:///mlflow.db --name adt-sideslip
     """
@@ -317,10 +319,14 @@ def export(
 
     result = export_to_mlflow(_open(home, registry), ref, mlflow_uri, name)
     if json_out:
-        emit_json({"model": result.version, "mlflow": result.model_dump()})
+        emit_json({"model": result.adt_version, "mlflow": result.model_dump()})
     elif not quiet:
-        stdout.print(f"{result.version} -> {result.model_uri} (run {result.run_id})",
-                     highlight=False)
+        again = "already exported: " if result.reused else ""
+        aliases = f"; aliases {', '.join(result.aliases)}" if result.aliases else ""
+        stdout.print(f"{result.adt_version} -> {again}{result.model_uri} "
+                     f"(run {result.run_id}{aliases})", highlight=False)
+        for alias, why in result.aliases_not_set.items():
+            stdout.print(f"alias {alias!r} not set in MLflow: {why}", highlight=False)
 
 
 def register(app: typer.Typer) -> None:

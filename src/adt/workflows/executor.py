@@ -164,8 +164,9 @@ class RayExecutor(Executor):
     def __init__(self, jobs: int | None = None, address: str | None = None) -> None:
         try:
             import ray
-        except ImportError as exc:  # pragma: no cover - ray is a dependency
-            raise ConfigError("--executor ray needs the ray package (pip install ray)") from exc
+        except ImportError as exc:  # pragma: no cover - make install has the ray extra
+            raise ConfigError("--executor ray needs the ray extra: "
+                              "pip install 'adt-graybox[ray]'") from exc
         if jobs is not None and jobs < 1:
             raise ConfigError(f"--jobs must be at least 1, got {jobs}")
         address = address or os.environ.get(RAY_ADDRESS_ENV) or None
