@@ -7,11 +7,14 @@ import json
 
 import numpy as np
 import pytest
+from numerics import FN, assert_within, gamma
 
 from adt.errors import KernelDataError
 from adt.gp_training import GpSettings, SideslipGP
 from adt.gp_training.synthetic import synthetic_dataset
 from adt.sideslip import SideslipRuntime
+
+pytestmark = pytest.mark.numerics
 
 
 @pytest.fixture(scope="module", params=[("exact", "learn"), ("sparse", "learn"),
@@ -29,25 +32,72 @@ def _points(rt: SideslipRuntime, n: int, seed: int = 0) -> np.ndarray:
     return np.random.default_rng(seed).uniform(lo - 0.2 * span, hi + 0.2 * span, (n, 3))
 
 
+def _bounds(fitted: SideslipGP, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rounding bounds of one evaluation path (runtime batch or one-point, or torch) on the
+    mean (b,), the gradient (b, 3) and the variance (b,) at z (b, 3).
+
+    Every path builds k_i = sf^2 exp(xu_i . u - |u|^2 / 2 - |xu_i|^2 / 2) (u = z scaled by
+    input scale and length scales, xu_i the support's) from a few-term dot product: its
+    exponent errs by <= gamma_12 S_i, S_i = |xu_i| |u| + |u|^2 / 2 + |xu_i|^2 / 2 + log-terms
+    (the scaling's own roundings included), so k_i by r_i = gamma_12 S_i + 2 FN relative.
+    The mean is an n-term dot product: gamma_{n+1} (|m0| + sum |k_i w_i|) + sum r_i |k_i w_i|
+    (sum |k_i w_i| is ~1e4 x |mean| here: the weights cancel). The gradient g_j = (sum k_i
+    w_i xu_ij - u_j sum k_i w_i) / c_j likewise, with 3 more roundings. The variance
+    sf^2 - |V k|^2 (+ |V+ k|^2): (V k)_r errs by D_r = gamma_n (|V| |k|)_r + (|V| (r k))_r,
+    and by gamma_n (|V| |L| |V| |k|)_r more for the exact fit, where torch solves L v = k
+    and the runtime multiplies by V = L^-1; |v|^2 then by 2 sum |v_r| D_r + gamma_n |v|^2.
+    """
+    kd = fitted.export()
+    a = kd.arrays
+    c = a["input_scale"] * a["length_scales"]
+    xu = (a["support"] - a["input_offset"]) / c
+    u = (z - a["input_offset"]) / c
+    n = xu.shape[0]
+    s = (np.abs(u) @ np.abs(xu).T + 0.5 * (u**2).sum(1)[:, None]
+         + 0.5 * (xu**2).sum(1)[None, :] + abs(np.log(float(a["signal_variance"]))))
+    k = kd.runtime().kernel_vector(z)
+    r = gamma(12) * s + 2 * FN
+    kw = np.abs(k * a["weights"])
+    mean = gamma(n + 1) * (abs(float(a["mean"])) + kw.sum(1)) + (r * kw).sum(1)
+    rj = gamma(n) * (kw @ np.abs(xu)) + (r * kw) @ np.abs(xu)
+    r3 = (gamma(n) * kw.sum(1) + (r * kw).sum(1))[:, None]
+    grad = (rj + np.abs(u) * r3
+            + gamma(3) * (kw @ np.abs(xu) + np.abs(u) * kw.sum(1)[:, None])) / c
+    var = np.full(z.shape[0], gamma(2) * float(a["signal_variance"]))
+    for v in (a["var_neg"], a["var_pos"]):
+        if not v.size:
+            continue
+        vk = k @ v.T
+        d = gamma(n) * (k @ np.abs(v).T) + (r * k) @ np.abs(v).T
+        if fitted.settings.method == "exact" and v is a["var_neg"]:
+            d += gamma(n) * (((k @ np.abs(v).T) @ np.abs(np.linalg.inv(v)).T) @ np.abs(v).T)
+        var = var + 2 * (np.abs(vk) * d).sum(1) + gamma(n) * (vk**2).sum(1)
+        var = var + gamma(2) * (vk**2).sum(1)
+    return mean, grad, var
+
+
 def test_equals_torch_posterior(fitted: SideslipGP) -> None:
     rt = fitted.export().runtime()
     z = _points(rt, 200)
     mean, std = fitted.predict_with_std(z)
-    np.testing.assert_allclose(rt.mean(z), mean, rtol=0, atol=1e-8)
-    np.testing.assert_allclose(rt.variance(z), std**2, rtol=0, atol=1e-8)
-    np.testing.assert_allclose(rt.mean_and_gradient(z)[0], mean, rtol=0, atol=1e-8)
+    # two paths, each within _bounds of the exact value: 2 x each
+    bm, _, bv = _bounds(fitted, z)
+    assert_within(rt.mean(z), mean, 2 * bm, "mean")
+    assert_within(rt.variance(z), std**2, 2 * bv, "variance")
+    assert_within(rt.mean_and_gradient(z)[0], mean, 2 * bm, "mean_and_gradient")
     lo, hi = rt.box
     far = np.stack([hi + 50 * (hi - lo), lo - 3 * (hi - lo)])  # no overflow far outside
     mf, sf = fitted.predict_with_std(far)
-    np.testing.assert_allclose(rt.mean(far), mf, rtol=0, atol=1e-8)
-    np.testing.assert_allclose(rt.variance(far), sf**2, rtol=0, atol=1e-8)
-    np.testing.assert_allclose(rt.mean_and_gradient(far)[0], mf, rtol=0, atol=1e-8)
-    assert float(rt.mean(far[0])) == pytest.approx(mf[0], abs=1e-8)
-    assert float(rt.mean_and_gradient(far[0])[0]) == pytest.approx(mf[0], abs=1e-8)
-    for zi, mi, si in zip(z[:5], mean[:5], std[:5], strict=True):  # one-point paths
-        assert float(rt.mean(zi)) == pytest.approx(mi, abs=1e-8)
-        assert float(rt.variance(zi)) == pytest.approx(si**2, abs=1e-8)
-        assert float(rt.mean_and_gradient(zi)[0]) == pytest.approx(mi, abs=1e-8)
+    bmf, _, bvf = _bounds(fitted, far)
+    assert_within(rt.mean(far), mf, 2 * bmf, "mean far")
+    assert_within(rt.variance(far), sf**2, 2 * bvf, "variance far")
+    assert_within(rt.mean_and_gradient(far)[0], mf, 2 * bmf, "mean_and_gradient far")
+    assert_within(rt.mean(far[0]), mf[0], 2 * bmf[0], "one-point mean far")
+    assert_within(rt.mean_and_gradient(far[0])[0], mf[0], 2 * bmf[0], "one-point far")
+    for i, (zi, mi, si) in enumerate(zip(z[:5], mean[:5], std[:5], strict=True)):
+        assert_within(rt.mean(zi), mi, 2 * bm[i], "one-point mean")
+        assert_within(rt.variance(zi), si**2, 2 * bv[i], "one-point variance")
+        assert_within(rt.mean_and_gradient(zi)[0], mi, 2 * bm[i], "one-point m_and_g")
 
 
 def test_gradient_matches_central_differences(fitted: SideslipGP) -> None:
@@ -62,8 +112,9 @@ def test_gradient_matches_central_differences(fitted: SideslipGP) -> None:
         e[j] = h[j]
         fd[:, j] = (rt.mean(z + e) - rt.mean(z - e)) / (2 * h[j])
     np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-8)
+    # the one-point path (gemv) and the batch (gemm): each within _bounds, 2 x apart
     g1 = rt.mean_and_gradient(z[3])[1]
-    np.testing.assert_allclose(g1, grad[3], rtol=1e-12, atol=1e-14)
+    assert_within(g1, grad[3], 2 * _bounds(fitted, z[3:4])[1][0], "one-point gradient")
 
 
 def test_work_arrays_are_reused_safely(fitted: SideslipGP) -> None:
@@ -72,21 +123,24 @@ def test_work_arrays_are_reused_safely(fitted: SideslipGP) -> None:
     rt = fitted.export().runtime()
     z = _points(rt, CACHED_ROWS + 10, seed=2)
     ref_m, ref_g = fitted.export().runtime().mean_and_gradient(z)  # a fresh instance
+    # another batch size may take another BLAS kernel: each within _bounds, 2 x apart
+    bm, bg, _ = _bounds(fitted, z)
     for rows in (20, 5, 20, CACHED_ROWS + 10, 1):  # grow, shrink, beyond the cache
         m, g = rt.mean_and_gradient(z[:rows])
-        np.testing.assert_allclose(m, ref_m[:rows], rtol=0, atol=1e-12)
-        np.testing.assert_allclose(g, ref_g[:rows], rtol=0, atol=1e-12)
+        assert_within(m, ref_m[:rows], 2 * bm[:rows], f"mean, {rows} rows")
+        assert_within(g, ref_g[:rows], 2 * bg[:rows], f"gradient, {rows} rows")
     _, g1 = rt.mean_and_gradient(z[0])
     k1 = rt.kernel_vector(z[0])
     g1_copy, k1_copy = g1.copy(), k1.copy()
     rt.mean_and_gradient(z[1])  # results are new arrays, not views of the work arrays
     rt.kernel_vector(z[1])
+    # exact: nothing may write into a returned array
     np.testing.assert_array_equal(g1, g1_copy)
     np.testing.assert_array_equal(k1, k1_copy)
     m5, g5 = rt.mean_and_gradient(z[:5])
     rt.mean_and_gradient(z[5:10])
-    np.testing.assert_allclose(g5, ref_g[:5], rtol=0, atol=1e-12)
-    np.testing.assert_allclose(m5, ref_m[:5], rtol=0, atol=1e-12)
+    assert_within(g5, ref_g[:5], 2 * bg[:5], "gradient, kept")
+    assert_within(m5, ref_m[:5], 2 * bm[:5], "mean, kept")
 
 
 def test_bytes_and_files_roundtrip(fitted: SideslipGP, tmp_path: object) -> None:
@@ -96,6 +150,7 @@ def test_bytes_and_files_roundtrip(fitted: SideslipGP, tmp_path: object) -> None
     npz, js = kd.save(tmp_path)  # type: ignore[arg-type]
     rt2 = SideslipRuntime.from_files(npz, js)
     z = _points(rt, 10)
+    # exact: the same arrays through the same arithmetic
     np.testing.assert_array_equal(rt.mean(z), rt2.mean(z))
     assert rt.metadata["method"] == fitted.settings.method
     assert rt.n_support == fitted.support_.shape[0]
@@ -107,6 +162,7 @@ def test_clamp_to_training_box(fitted: SideslipGP) -> None:
     inside = 0.5 * (lo + hi)
     outside = hi + 1.0
     zc, mask = rt.clamp(np.stack([inside, outside]))
+    # exact: clipping rounds nothing
     np.testing.assert_array_equal(zc[0], inside)
     np.testing.assert_array_equal(zc[1], hi)
     assert mask.tolist() == [False, True]
