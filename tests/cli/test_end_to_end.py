@@ -177,6 +177,29 @@ def test_evaluate_adapt_registers_only_what_was_learnt(workspace: dict[str, Any]
     assert "is the incumbent itself" in same.stderr
 
 
+def test_evaluate_adapt_never_registers_a_diverged_drive(workspace: dict[str, Any]) -> None:
+    """On ice (mu 0.12) the EKF-fed gray-box loop diverges: the labels it made there are
+    partly refused (beyond 15 deg) and --register stores nothing, saying why (issue 24)."""
+    home = workspace["home"]
+    (home / "sites").mkdir(exist_ok=True)
+    (home / "sites" / "ice.toml").write_text('name = "ice"\nextends = "default"\n'
+                                             "[ground]\nmu = 0.12\n")
+    before = adt_json("models", "list", home=home)["models"]
+    ice = adt_json("evaluate", "--model", "v1", "--controllers", "graybox", "--feedback",
+                   "ekf", "--site", "ice", "--laps", "0.5", "--adapt", "--register", home=home)
+    assert ice["controllers"]["graybox"]["diverged"]
+    assert ice["adapted_version"] is None and "diverged" in ice["not_registered"]
+    learnt = ice["adaptation"]["graybox"]
+    assert learnt["labels_refused"]["alpha_bound"] > 0
+    assert adt_json("models", "list", home=home)["models"] == before
+    heavy = home / "sites" / "heavy.toml"
+    heavy.write_text('name = "heavy"\nextends = "default"\n[vehicle]\nm2 = 1e30\n')
+    p = adt("evaluate", "--model", "v1", "--controllers", "graybox", "--site", "heavy",
+            home=home, expect=2)
+    assert "heavy.toml" in p.stderr and "vehicle.m2" in p.stderr
+    assert p.stderr.strip().count("\n") == 0
+
+
 def test_models_show_tells_an_adapted_version_apart(workspace: dict[str, Any]) -> None:
     home = workspace["home"]
     soft = adt_json("evaluate", "--model", "v1", "--controllers", "graybox", "--feedback",

@@ -113,8 +113,9 @@ def test_lag_labeller_recovers_the_static_target() -> None:
         t = 0.1 * i
         out += lab.push(t, [t, 0.0, 4.0], 0.01 * t)
     assert len(out) > 20
-    for z, target in out:
+    for z, target, rate in out:
         assert target == pytest.approx(0.01 * z[0] + 0.003, abs=1e-9)
+        assert rate == pytest.approx(0.01, abs=1e-9)
     with pytest.raises(ConfigError):
         LagLabeller(0.3, delay_s=3.0)
 
@@ -155,7 +156,7 @@ def test_lag_labeller_takes_a_smoothers_window() -> None:
     w = t > 0.5
     out = lab.push_window(t[w], z[w], 0.02 * t[w])
     assert len(out) >= 2
-    for zi, target in out:  # alpha = 0.02 t: target 0.02 t + 0.3 * 0.02
+    for zi, target, _ in out:  # alpha = 0.02 t: target 0.02 t + 0.3 * 0.02
         assert zi[0] <= 3.0 - 1.7 + 1e-9
         assert target == pytest.approx(0.02 * zi[0] + 0.006, abs=1e-9)
     assert lab.push_window(t[:0], z[:0], t[:0]) == []

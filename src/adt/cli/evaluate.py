@@ -22,6 +22,7 @@ from adt.cli._common import (
     track_stem,
 )
 from adt.cli._common import first_line as _first_line
+from adt.cli._track_options import TRACK_HELP
 from adt.errors import ConfigError
 from adt.vehicle.tracks import load_track
 
@@ -40,7 +41,7 @@ _METRIC_KEYS = (
 
 
 def evaluate_command(
-    track: Annotated[str, typer.Option(help="haul-road, test, or a CSV file with x,y[,v]")]
+    track: Annotated[str, typer.Option(help=TRACK_HELP)]
     = "haul-road",
     model: Annotated[
         str | None, typer.Option(help="sideslip model for graybox: v3, 3 or an alias")
@@ -189,17 +190,22 @@ def _adaptation_payload(result: Any, ws: Workspace, parent: str | None, track: s
     from dataclasses import asdict
 
     out: dict[str, Any] = {"adaptation": {n: asdict(a) for n, a in result.adaptation.items()}}
-    if register_adapted and result.adapted["graybox"].n == 0:
-        out["adapted_version"] = None
-        out["not_registered"] = (f"nothing was learnt: the labels agreed with {parent} (the "
-                                 "model was not shown wrong on this drive)")
-    elif register_adapted:
-        from adt.workflows.adaptation import register_adapted as _register
+    if not register_adapted:
+        return out
+    from adt.workflows.adaptation import not_registrable
+    from adt.workflows.adaptation import register_adapted as _register
 
-        version = _register(ws.open_registry(create=False), result.adapted["graybox"], parent,
+    model, metrics = result.adapted["graybox"], result.metrics["graybox"]
+    why = not_registrable(model, completed=metrics.completed, diverged=metrics.diverged)
+    if why is not None:
+        out["adapted_version"] = None
+        out["not_registered"] = why
+    else:
+        version = _register(ws.open_registry(create=False), model, parent,
                             drive={"track": track, "site": site, "feedback": feedback,
                                    "laps": result.closed_loop.laps,
-                                   "duration_s": result.closed_loop.duration})
+                                   "duration_s": result.closed_loop.duration},
+                            completed=metrics.completed, diverged=metrics.diverged)
         out["adapted_version"] = version.name
     return out
 

@@ -12,7 +12,7 @@ next MPC call already uses what was learnt. The time spent learning is measured.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -41,13 +41,19 @@ class SmoothingEstimator(StateEstimator, Protocol):
 @dataclass
 class AdaptationStats:
     """What one run learnt: labels offered and taken, support points held, points replaced,
-    and the wall time spent learning ``learn_s`` [s]."""
+    the wall time spent learning ``learn_s`` [s]; labels refused by reason, labels whose
+    innovation was clipped, the longest run of refused labels and whether the estimator is
+    suspect at the end (:attr:`adt.sideslip.adapt.AdaptiveSideslip.estimator_suspect`)."""
 
     labels_seen: int = 0
     labels_taken: int = 0
     support_points: int = 0
     replaced: int = 0
     learn_s: float = 0.0
+    labels_refused: dict[str, int] = field(default_factory=dict)
+    labels_clipped: int = 0
+    longest_refused_run: int = 0
+    estimator_suspect: bool = False
 
 
 class AdaptingFeedback:
@@ -98,19 +104,21 @@ class AdaptingFeedback:
             t0 = time.perf_counter()
             t, xs, alpha_s = self._smoother.smoothed()
             k = int(np.searchsorted(t, self.warmup_s))  # t increases: no label from warm-up
-            for z, target in self.labeller.push_window(t[k:], xs[k:, 3:6], alpha_s[k:]):
-                self.model.observe(z, target)
+            for label in self.labeller.push_window(t[k:], xs[k:, 3:6], alpha_s[k:]):
+                self.model.observe(label.z, label.target, label.rate)
         else:
             if self._steps % self.sample_every:
                 return
             t0 = time.perf_counter()
             x, alpha = self.inner.estimate()
             if self._t >= self.warmup_s and np.all(np.isfinite(x)):
-                for z, target in self.labeller.push(self._t, x[3:6], alpha):
-                    self.model.observe(z, target)
+                for label in self.labeller.push(self._t, x[3:6], alpha):
+                    self.model.observe(label.z, label.target, label.rate)
         m = self.model
         self.stats = AdaptationStats(m.labels_seen, m.labels_taken, m.n, m.replaced,
-                                     self.stats.learn_s + time.perf_counter() - t0)
+                                     self.stats.learn_s + time.perf_counter() - t0,
+                                     dict(m.labels_refused), m.labels_clipped,
+                                     m.longest_refused_run, m.estimator_suspect)
 
     def estimate(self) -> tuple[FloatArray, float]:
         """The inner estimator's state (6,) and alpha [rad]."""

@@ -388,8 +388,8 @@ def prequential_predictions(
             pred[i] = a_i
             std[i] = s_i * model.calibration_scale()
             model.record_error(a_i - float(samples.alpha[i]), s_i)
-            for zl, target in labeller.push(float(samples.t[i]), z, float(learn[i])):
-                model.observe(zl, target)
+            for label in labeller.push(float(samples.t[i]), z, float(learn[i])):
+                model.observe(label.z, label.target, label.rate)
     return pred, std, model
 
 

@@ -217,6 +217,17 @@ class SiteConfig(BaseModel):
         return VehicleParams(ground=self.ground, **over)
 
     @model_validator(mode="after")
+    def _vehicle_in_range(self) -> SiteConfig:
+        """The overrides within :class:`VehicleParams`' ranges (one home for them)."""
+        try:
+            self.vehicle_params()
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            where = ".".join(str(p) for p in err["loc"])
+            raise ValueError(f"vehicle.{where} = {err.get('input')!r}: {err['msg']}") from None
+        return self
+
+    @model_validator(mode="after")
     def _all_quantities(self) -> SiteConfig:
         missing = [q for q in QUANTITIES if q not in self.signals]
         extra = [q for q in self.signals if q not in QUANTITIES]
@@ -294,7 +305,8 @@ def parse_site(
     except ValidationError as exc:
         first = exc.errors()[0]
         where = ".".join(str(p) for p in first["loc"])
-        raise ConfigError(f"{origin}: {where}: {first['msg']}") from exc
+        msg = str(first["msg"]).removeprefix("Value error, ")
+        raise ConfigError(f"{origin}: {where}: {msg}" if where else f"{origin}: {msg}") from exc
 
 
 def load_site_file(path: str | Path, sites_dir: Path | None = None) -> SiteConfig:

@@ -17,6 +17,16 @@ newest wins), else the oldest point once the budget is full. r's inverse Gram ma
 from scratch every ``refresh_every`` updates to bound rounding drift. Deterministic: no
 randomness at all.
 
+Every label is hostile until shown otherwise (it comes from an estimator that can diverge):
+one whose target lies beyond ``alpha_bound``, whose rate lies beyond ``rate_bound`` or whose
+input lies beyond ``domain_margin`` of the base model's box is refused and counted by
+reason (:attr:`AdaptiveSideslip.labels_refused`); a run of ``refused_run_alarm`` refused
+labels in a row sets :attr:`AdaptiveSideslip.estimator_suspect` (the estimator has failed,
+which the controller should know). A taken label's innovation (label - g) is clipped to
+``max_innovation``, which bounds what one label moves the mean at its own point, and what it
+adds to the discrepancy gate; the mean is held within +- ``alpha_bound`` everywhere, so no
+sequence of labels makes it non-finite or larger than the training bound.
+
 Labels come from the onboard estimator through :class:`LagLabeller`, a fixed-lag smoother:
 a local linear fit of alpha over +- ``half_window_s`` around a time ``delay_s`` in the past
 gives alpha and dalpha/dt there, and the target of the static map is alpha + T dalpha/dt
@@ -31,7 +41,7 @@ import math
 from collections import deque
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -43,6 +53,19 @@ FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 Z95 = 1.959963984540054
+
+REFUSAL_REASONS = ("non_finite", "alpha_bound", "rate_bound", "domain")
+"""Why a label is refused: a non-finite input or target, |target| > ``alpha_bound``,
+|dalpha/dt| > ``rate_bound``, an input beyond ``domain_margin`` of the box."""
+
+
+class Label(NamedTuple):
+    """One label of the static map: input z (3,) (phi [rad], omega [rad/s], vx [m/s]), the
+    target [rad] and the estimate's rate dalpha/dt there [rad/s] (None when unknown)."""
+
+    z: FloatArray
+    target: float
+    rate: float | None = None
 
 
 @dataclass(frozen=True)
@@ -60,6 +83,13 @@ class AdaptSettings:
     ``discrepancy_rms`` [rad] and ``gate_window`` (labels): learning opens while the RMS of
     the last ``gate_window`` innovations exceeds ``discrepancy_rms`` (0: always learn);
     ``label_*``: the :class:`LagLabeller`'s delay, half window and spacing [s].
+
+    Bounds on hostile labels: ``alpha_bound`` [rad] (labels beyond are refused, the mean is
+    held within it; training's bound, 15 deg), ``rate_bound`` [rad/s] (labels whose
+    estimated dalpha/dt is beyond are refused), ``domain_margin`` (labels whose input lies
+    more than this share of the box's width outside the box are refused),
+    ``max_innovation`` [rad] (a taken label's innovation is clipped to it),
+    ``refused_run_alarm`` (refused labels in a row that mark the estimator as suspect).
     """
 
     budget: int = 400
@@ -76,6 +106,11 @@ class AdaptSettings:
     label_delay_s: float = 1.7
     label_half_window_s: float = 0.3
     label_every_s: float = 0.3
+    alpha_bound: float = math.radians(15.0)
+    rate_bound: float = math.radians(40.0)
+    domain_margin: float = 0.25
+    max_innovation: float = math.radians(2.0)
+    refused_run_alarm: int = 10
 
     def __post_init__(self) -> None:
         if (self.budget < 1 or self.refresh_every < 1 or self.calibration_window < 10
@@ -88,6 +123,14 @@ class AdaptSettings:
         if min(self.replace_radius, self.min_std, self.agree_sigmas, self.discrepancy_rms) < 0:
             raise ConfigError("replace_radius, min_std, agree_sigmas and discrepancy_rms "
                               "must be >= 0")
+        if not 0.0 < self.alpha_bound <= math.pi / 2:
+            raise ConfigError(f"alpha_bound must be in (0, pi/2] rad, got {self.alpha_bound}")
+        for name in ("rate_bound", "max_innovation"):
+            value = getattr(self, name)
+            if not (value > 0.0 and math.isfinite(value)):
+                raise ConfigError(f"{name} must be a finite number > 0, got {value}")
+        if not 0.0 <= self.domain_margin <= 10.0 or self.refused_run_alarm < 1:
+            raise ConfigError("domain_margin must be in [0, 10] and refused_run_alarm >= 1")
 
     def as_dict(self) -> dict[str, float | int]:
         """The settings as plain JSON values."""
@@ -125,10 +168,19 @@ class AdaptiveSideslip:
         self.labels_seen = 0
         self.labels_taken = 0
         self.replaced = 0
+        self.labels_refused: dict[str, int] = dict.fromkeys(REFUSAL_REASONS, 0)
+        """labels refused, by reason (:data:`REFUSAL_REASONS`)"""
+        self.labels_clipped = 0
+        """labels taken with their innovation clipped to ``max_innovation``"""
+        self.refused_run = 0
+        """refused labels in a row now"""
+        self.longest_refused_run = 0
         self._updates = 0
         lo, hi = base.box
         self.box: tuple[FloatArray, FloatArray] = (lo.copy(), hi.copy())
         """the domain: the base model's box (g0 is not trusted beyond it)"""
+        width = hi - lo
+        self._accept_box = (lo - s.domain_margin * width, hi + s.domain_margin * width)
         self._zerr: deque[float] = deque(maxlen=s.calibration_window)
         self._innov2: deque[float] = deque(maxlen=s.gate_window)
         self._waiting: deque[tuple[FloatArray, float]] = deque(maxlen=s.gate_window)
@@ -162,18 +214,23 @@ class AdaptiveSideslip:
         zz = np.asarray(z, dtype=np.float64)
         g0 = np.asarray(self.base.mean(zz), dtype=np.float64)
         if self.n == 0:
-            return g0
+            return self._bounded(g0)
         r = np.atleast_2d(zz)
         k = self._k(self._scaled(r))
         out = g0 + (k @ self._w[: self.n]).reshape(g0.shape)
-        return np.asarray(out)
+        return self._bounded(out)
+
+    def _bounded(self, alpha: FloatArray) -> FloatArray:
+        """alpha held within +- ``alpha_bound`` (NaN stays NaN: an input that was NaN)."""
+        b = self.settings.alpha_bound
+        return np.asarray(np.clip(alpha, -b, b))
 
     def mean_and_gradient(self, z: ArrayLike) -> tuple[FloatArray, FloatArray]:
         """(alpha, d alpha / dz) [rad, per (phi, omega, vx)]: ((), (3,)) or ((b,), (b, 3))."""
         zz = np.asarray(z, dtype=np.float64)
         a0, g0 = self.base.mean_and_gradient(zz)
         if self.n == 0:
-            return a0, g0
+            return self._bounded_with_gradient(np.asarray(a0), np.asarray(g0))
         r = np.atleast_2d(zz)
         u = self._scaled(r)
         n = self.n
@@ -182,8 +239,18 @@ class AdaptiveSideslip:
         # d/dz sum_i w_i k_i = sum_i w_i k_i (u_i - u) / cscale
         grad = (kw @ self._u[:n] - u * a[:, None]) * self._inv_cscale
         if zz.ndim == 1:
-            return np.asarray(a0 + a[0]), g0 + grad[0]
-        return a0 + a, g0 + grad
+            return self._bounded_with_gradient(np.asarray(a0 + a[0]), g0 + grad[0])
+        return self._bounded_with_gradient(a0 + a, g0 + grad)
+
+    def _bounded_with_gradient(self, alpha: FloatArray, grad: FloatArray
+                               ) -> tuple[FloatArray, FloatArray]:
+        """The bound of :meth:`mean` and its gradient (zero where the bound holds alpha)."""
+        b = self.settings.alpha_bound
+        held = np.abs(alpha) > b
+        if not np.any(held):
+            return alpha, grad
+        return (np.asarray(np.clip(alpha, -b, b)),
+                np.where(np.asarray(held)[..., None], 0.0, grad))
 
     def variance(self, z: ArrayLike) -> FloatArray:
         """Latent variance [rad^2]: the base model's, shrunk where r has learnt
@@ -258,18 +325,50 @@ class AdaptiveSideslip:
         vr = self.residual(zz)[1]
         return np.asarray(np.sqrt(v0 * (vr / self._sf2) + self.base.noise_variance))
 
-    def observe(self, z: ArrayLike, target: float) -> bool:
+    @property
+    def estimator_suspect(self) -> bool:
+        """Whether the last ``refused_run_alarm`` labels or more were all refused: the
+        estimator that makes them has most likely failed."""
+        return self.refused_run >= self.settings.refused_run_alarm
+
+    def refusal(self, z: FloatArray, target: float, rate: float | None = None) -> str | None:
+        """Why a label (z (3,) SI, target [rad], rate [rad/s] or None) would be refused
+        (one of :data:`REFUSAL_REASONS`), or None when it is acceptable."""
+        s = self.settings
+        if not (np.all(np.isfinite(z)) and math.isfinite(target)
+                and (rate is None or math.isfinite(rate))):
+            return "non_finite"
+        if abs(target) > s.alpha_bound:
+            return "alpha_bound"
+        if rate is not None and abs(rate) > s.rate_bound:
+            return "rate_bound"
+        if np.any(z < self._accept_box[0]) or np.any(z > self._accept_box[1]):
+            return "domain"
+        return None
+
+    def observe(self, z: ArrayLike, target: float, rate: float | None = None) -> bool:
         """Offer one label: the static map's target g(z) [rad] at z (3,) (phi [rad], omega
-        [rad/s], vx [m/s]). Returns whether it (or a waiting one) was taken into the
-        support: labels wait while the discrepancy gate is closed."""
-        zz = np.asarray(z, dtype=np.float64).reshape(3)
-        y_full = float(target)
-        if not (np.all(np.isfinite(zz)) and math.isfinite(y_full)):
-            return False
+        [rad/s], vx [m/s]), with the estimate's dalpha/dt [rad/s] there when known. Returns
+        whether it (or a waiting one) was taken into the support: labels wait while the
+        discrepancy gate is closed; a refused label (:meth:`refusal`) is counted in
+        :attr:`labels_refused` and never learnt."""
+        try:
+            zz = np.asarray(z, dtype=np.float64).reshape(3)
+            y_full = float(target)
+        except (TypeError, ValueError):
+            zz, y_full = np.full(3, np.nan), math.nan
         self.labels_seen += 1
+        reason = self.refusal(zz, y_full, None if rate is None else float(rate))
+        if reason is not None:
+            self.labels_refused[reason] += 1
+            self.refused_run += 1
+            self.longest_refused_run = max(self.longest_refused_run, self.refused_run)
+            return False
+        self.refused_run = 0
         s = self.settings
         if s.discrepancy_rms > 0.0:
             innovation = y_full - float(self.mean(zz))
+            innovation = max(-s.max_innovation, min(s.max_innovation, innovation))
             self._innov2.append(innovation * innovation)
             self._waiting.append((zz.copy(), y_full))
             rms = math.sqrt(sum(self._innov2) / len(self._innov2))
@@ -292,6 +391,9 @@ class AdaptiveSideslip:
         if (math.sqrt(float(vr[0])) < s.min_std
                 and abs(innovation) < s.agree_sigmas * s.noise_std):
             return False
+        if abs(innovation) > s.max_innovation:  # one label moves g here by at most this
+            self.labels_clipped += 1
+            y_full = g0 + float(r[0]) + math.copysign(s.max_innovation, innovation)
         u = self._scaled(zz[None, :])[0]
         y = y_full - g0
         slot = self._choose_slot(zz)
@@ -304,7 +406,22 @@ class AdaptiveSideslip:
         if self._updates % s.refresh_every == 0:
             self._refresh()
         self._w[: self.n] = self._minv[: self.n, : self.n] @ self._y[: self.n]
+        self._hold_step(u, float(r[0]))
         return True
+
+    def _hold_step(self, u: FloatArray, r_before: float) -> None:
+        """Keep the step of r at the new point's own input within +- ``max_innovation`` of
+        ``r_before`` [rad] (a replaced neighbour can move it further than the clipped label
+        alone): r there is linear in the new label, with slope k(u)^T (K + s^2 I)^-1 e_new
+        in (0, 1], so the new label is moved to give the bound exactly."""
+        n, c = self.n, self.settings.max_innovation
+        k = self._k(u[None, :])[0]
+        step = float(k @ self._w[:n]) - r_before
+        slope = float(k @ self._minv[:n, n - 1])
+        if abs(step) <= c or not slope > 0.0:
+            return
+        self._y[n - 1] -= (step - math.copysign(c, step)) / slope
+        self._w[:n] = self._minv[:n, :n] @ self._y[:n]
 
     def _choose_slot(self, z: FloatArray) -> int | None:
         """The held point a new one at z replaces: the nearest within the radius, else the
@@ -383,6 +500,7 @@ class AdaptiveSideslip:
         if n and self.settings.length_scale_factor != 1.0:
             raise ConfigError("a residual GP with its own length scales is not one kernel: "
                               "export needs length_scale_factor = 1")
+        self._check_export_bound()
         w_r = self._w[:n] * (self._sf2 / b.signal_variance)
         arrays: dict[str, FloatArray] = {
             "support": np.vstack([b.support, self._z[:n]]),
@@ -412,17 +530,40 @@ class AdaptiveSideslip:
         return arrays, meta
 
 
+    def _check_export_bound(self) -> None:
+        """The exported kernel has no output bound: refuse one whose mean leaves +-
+        ``alpha_bound`` (or the base's own extreme, if that is larger) on a 9^3 grid of the
+        box and at every support point."""
+        if self.n == 0:
+            return
+        lo, hi = self.box
+        axes = [np.linspace(lo[i], hi[i], 9) for i in range(3)]
+        grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+        probe = np.vstack([grid, self.base.support, self._z[: self.n]])
+        g0 = np.asarray(self.base.mean(probe), dtype=np.float64)
+        g = g0 + self._k(self._scaled(probe)) @ self._w[: self.n]
+        limit = max(self.settings.alpha_bound, float(np.max(np.abs(g0))))
+        worst = int(np.argmax(np.abs(g)))
+        if not (np.all(np.isfinite(g)) and abs(float(g[worst])) <= limit + 1e-12):
+            phi, omega, vx = probe[worst]
+            raise ConfigError(
+                f"the adapted model's alpha reaches {math.degrees(float(g[worst])):.1f} deg at "
+                f"phi {math.degrees(phi):.1f} deg, omega {math.degrees(omega):.1f} deg/s, vx "
+                f"{vx:.2f} m/s, beyond its bound of {math.degrees(limit):.1f} deg: not exported")
+
+
 class LagLabeller:
     """Fixed-lag labels of the static map from an estimate of alpha.
 
     Feed it either causal samples (t [s], z (3,), alpha [rad]) in time order with
     :meth:`push`, or, from a fixed-lag smoother, the whole re-estimated recent window with
-    :meth:`push_window` (it replaces what was pushed before). It returns the labels (z,
-    target [rad]) for the times ``delay_s`` [s] in the past, one per ``every_s`` [s]: alpha
-    and dalpha/dt there from a least-squares line over +- ``half_window_s`` [s], target =
-    alpha + lag_s dalpha/dt (``lag_s`` = 0: alpha). ``half_window_s`` <= ``delay_s`` <= 2 s
-    (labels at most 2 s old: issue 15's bound on the smoother's lag); a smoother's window
-    must reach ``delay_s + half_window_s`` back, or the labels are skipped.
+    :meth:`push_window` (it replaces what was pushed before). It returns the labels
+    (:class:`Label`: z, target [rad], rate dalpha/dt [rad/s]) for the times ``delay_s`` [s]
+    in the past, one per ``every_s`` [s]: alpha and dalpha/dt there from a least-squares
+    line over +- ``half_window_s`` [s], target = alpha + lag_s dalpha/dt (``lag_s`` = 0:
+    alpha). ``half_window_s`` <= ``delay_s`` <= 2 s (labels at most 2 s old: issue 15's
+    bound on the smoother's lag); a smoother's window must reach ``delay_s +
+    half_window_s`` back, or the labels are skipped.
     """
 
     def __init__(self, lag_s: float, delay_s: float = 1.7, half_window_s: float = 0.3,
@@ -440,8 +581,8 @@ class LagLabeller:
         """Whether a label falls due by time ``t`` [s] (for a smoother: whether to smooth)."""
         return self._next is None or self._next <= t - self.delay_s
 
-    def push(self, t: float, z: ArrayLike, alpha: float) -> list[tuple[FloatArray, float]]:
-        """Add one sample; the labels (z (3,), target [rad]) that became due."""
+    def push(self, t: float, z: ArrayLike, alpha: float) -> list[Label]:
+        """Add one sample; the labels that became due."""
         zz = np.array(z, dtype=np.float64).reshape(3)
         self._buf.append((float(t), zz, float(alpha)))
         self._window = None
@@ -449,10 +590,9 @@ class LagLabeller:
             self._buf.popleft()
         return self._emit(float(t))
 
-    def push_window(self, t: ArrayLike, z: ArrayLike, alpha: ArrayLike
-                    ) -> list[tuple[FloatArray, float]]:
+    def push_window(self, t: ArrayLike, z: ArrayLike, alpha: ArrayLike) -> list[Label]:
         """Replace the samples by a smoother's window: t (n,) [s] increasing, z (n, 3),
-        alpha (n,) [rad]; the labels (z (3,), target [rad]) that became due."""
+        alpha (n,) [rad]; the labels that became due."""
         tt = np.asarray(t, dtype=np.float64).reshape(-1)
         zz = np.asarray(z, dtype=np.float64).reshape(-1, 3)
         aa = np.asarray(alpha, dtype=np.float64).reshape(-1)
@@ -464,11 +604,11 @@ class LagLabeller:
         self._window = (tt, zz, aa)
         return self._emit(float(tt[-1]))
 
-    def _emit(self, t: float) -> list[tuple[FloatArray, float]]:
+    def _emit(self, t: float) -> list[Label]:
         if self._next is None:
             start = self._window[0][0] if self._window is not None else self._buf[0][0]
             self._next = float(start) + self.half
-        out: list[tuple[FloatArray, float]] = []
+        out: list[Label] = []
         while self._next <= t - self.delay_s:
             lab = self._label(self._next)
             if lab is not None:
@@ -476,7 +616,7 @@ class LagLabeller:
             self._next += self.every_s
         return out
 
-    def _label(self, tc: float) -> tuple[FloatArray, float] | None:
+    def _label(self, tc: float) -> Label | None:
         if self._window is not None:
             tt, zz, aa = self._window
         else:
@@ -498,4 +638,4 @@ class LagLabeller:
         slope = float(np.dot(dt - dm, a - am)) / sxx if sxx > 0.0 else 0.0
         icept = am - slope * dm
         i = lo + int(np.argmin(np.abs(dt)))
-        return zz[i].copy(), float(icept + self.lag_s * slope)
+        return Label(zz[i].copy(), float(icept + self.lag_s * slope), slope)

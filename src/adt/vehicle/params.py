@@ -1,6 +1,9 @@
 """Vehicle parameters: the paper's Table I plus the dynamic truck's physical values.
 
-All values are SI. Physical values carry their source in the field description.
+All values are SI. Physical values carry their source in the field description. Every value
+has a range that keeps the physics defined and the simulation's work bounded (masses of a
+1-t to a 400-t unit, friction 0.05-1.5, cornering stiffness 0.1-100 per rad, lags 0.01-60 s):
+a site file beyond it is refused when it is read.
 """
 
 from __future__ import annotations
@@ -21,13 +24,14 @@ class KinematicParams(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    l1: float = Field(1.36, gt=0, description="front axle ahead of the joint [m] (Table I)")
-    l2: float = Field(3.65, gt=0, description="rear axle behind the joint [m] (Table I)")
-    T_v: float = Field(1.25, gt=0, description="speed lag time constant [s] (Table I)")
-    k_v: float = Field(1.0, gt=0, description="speed gain [-] (Table I)")
-    T_omega: float = Field(0.5, gt=0, description="articulation-rate lag [s] (Table I)")
-    k_omega: float = Field(1.0, gt=0, description="articulation-rate gain [-] (Table I)")
-    T_d: float = Field(0.5, ge=0, description="actuator dead time before both lags [s] (Table I)")
+    l1: float = Field(1.36, gt=0, le=20, description="front axle ahead of the joint [m] (Table I)")
+    l2: float = Field(3.65, gt=0, le=20, description="rear axle behind the joint [m] (Table I)")
+    T_v: float = Field(1.25, ge=0.01, le=60, description="speed lag time constant [s] (Table I)")
+    k_v: float = Field(1.0, gt=0, le=10, description="speed gain [-] (Table I)")
+    T_omega: float = Field(0.5, ge=0.01, le=60, description="articulation-rate lag [s] (Table I)")
+    k_omega: float = Field(1.0, gt=0, le=10, description="articulation-rate gain [-] (Table I)")
+    T_d: float = Field(0.5, ge=0, le=5,
+        description="actuator dead time before both lags [s] (Table I)")
 
 
 class GroundParams(BaseModel):
@@ -46,9 +50,10 @@ class GroundParams(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    mu: float = Field(0.55, gt=0, le=1.5, description="tyre-road friction coefficient [-]")
-    c_front: float = Field(2.5, gt=0, description="front cornering stiffness / Fz [1/rad]")
-    c_rear: float = Field(10.0, gt=0, description="rear cornering stiffness / Fz [1/rad]")
+    mu: float = Field(0.55, ge=0.05, le=1.5, description="tyre-road friction coefficient [-]")
+    c_front: float = Field(2.5, ge=0.1, le=100,
+        description="front cornering stiffness / Fz [1/rad]")
+    c_rear: float = Field(10.0, ge=0.1, le=100, description="rear cornering stiffness / Fz [1/rad]")
     rolling_resistance: float = Field(
         0.03, ge=0, lt=0.5,
         description="rolling resistance coefficient [-] (2-4 % on maintained haul roads, "
@@ -71,21 +76,25 @@ class VehicleParams(KinematicParams):
     no vertical load), so the tyre loads are fixed.
     """
 
-    m1: float = Field(15000.0, gt=0, description="front unit mass [kg] (A30G loaded front axle)")
-    m2: float = Field(35000.0, gt=0, description="rear unit mass [kg] (A30G loaded tandem)")
-    J1: float = Field(34000.0, gt=0, description="front unit yaw inertia [kg m^2] (k = 1.5 m)")
-    J2: float = Field(170000.0, gt=0, description="rear unit yaw inertia [kg m^2] (k = 2.2 m)")
-    a1: float = Field(1.2, ge=0, description="front unit CoM ahead of the joint [m]")
-    a2: float = Field(3.3, ge=0, description="rear unit CoM behind the joint [m]")
+    m1: float = Field(15000.0, ge=1000, le=200000,
+        description="front unit mass [kg] (A30G loaded front axle)")
+    m2: float = Field(35000.0, ge=1000, le=400000,
+        description="rear unit mass [kg] (A30G loaded tandem)")
+    J1: float = Field(34000.0, ge=100, le=1e8,
+        description="front unit yaw inertia [kg m^2] (k = 1.5 m)")
+    J2: float = Field(170000.0, ge=100, le=1e8,
+        description="rear unit yaw inertia [kg m^2] (k = 2.2 m)")
+    a1: float = Field(1.2, ge=0, le=20, description="front unit CoM ahead of the joint [m]")
+    a2: float = Field(3.3, ge=0, le=20, description="rear unit CoM behind the joint [m]")
     phi_max: float = Field(
         math.radians(45.0), gt=0, lt=math.pi / 2,
         description="mechanical articulation stop [rad] (+-45 deg, typical for ADTs)",
     )
     drive_force_max: float = Field(
-        0.6 * 50000.0 * GRAVITY, gt=0, description="traction limit of the driveline [N]"
+        0.6 * 50000.0 * GRAVITY, gt=0, le=1e7, description="traction limit of the driveline [N]"
     )
     brake_force_max: float = Field(
-        0.5 * 50000.0 * GRAVITY, gt=0, description="service brake limit [N]"
+        0.5 * 50000.0 * GRAVITY, gt=0, le=1e7, description="service brake limit [N]"
     )
     ground: GroundParams = Field(default_factory=GroundParams)
 
