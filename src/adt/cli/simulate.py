@@ -19,6 +19,7 @@ from adt.cli._common import (
     stdout,
 )
 from adt.cli._common import first_line as _first_line
+from adt.cli._track_options import TRACK_HELP
 
 _EXAMPLE = """
 Example:
@@ -35,7 +36,7 @@ _MAX_DURATION_S = 86_400.0  # a day of driving; longer runs are a loop of calls
 
 
 def simulate(
-    track: Annotated[str, typer.Option(help="haul-road, test, or a CSV file with x,y[,v]")]
+    track: Annotated[str, typer.Option(help=TRACK_HELP)]
     = "haul-road",
     duration: Annotated[
         float, typer.Option(help="seconds of driving", min=0.1, max=_MAX_DURATION_S)] = 120.0,
