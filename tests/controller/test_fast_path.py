@@ -9,8 +9,11 @@ reference's numbers to rounding.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
+import scipy.linalg
 
 from adt.controller.closed_loop import run_closed_loop
 from adt.controller.delay import predict_over_delay
@@ -26,9 +29,29 @@ from adt.vehicle.kinematic_kernels import slip_linearise_batch, slip_rhs_batch
 from adt.vehicle.params import KinematicParams, VehicleParams
 from adt.vehicle.tracks import Track
 from adt.vehicle.truck import DynamicTruck
+from numerics import assert_within, expm_bounds, gamma
 
 P = KinematicParams()
 VP = VehicleParams()
+
+pytestmark = pytest.mark.numerics
+
+
+def _eq2_scale(x: np.ndarray, u: np.ndarray, grad: np.ndarray | None) -> np.ndarray:
+    """Per row of eq. (2)'s rhs and Jacobian (n, 6): the total size of the terms of every
+    element of that row (the row's formulas evaluated on absolute values, cos/sin <= 1).
+    Each element is <= 16 roundings deep (a sin or cos counts 2: numerics.FN), so one
+    evaluation errs by <= gamma_16 times its row's scale, whatever the order or library."""
+    g = np.zeros((x.shape[0], 3)) if grad is None else np.abs(grad)
+    vx, om = np.abs(x[:, 5]), np.abs(x[:, 4])
+    den = P.l2 + P.l1 * np.cos(x[:, 3])
+    s = np.zeros((x.shape[0], 6))
+    s[:, 0] = s[:, 1] = vx * (1.0 + g.sum(1)) + 1.0
+    s[:, 2] = ((1.0 + g.sum(1)) * vx + 1.0 + P.l2 + (vx + P.l2 * om) * (1 + P.l1 / den)) / den
+    s[:, 3] = np.abs(om)
+    s[:, 4] = (om + P.k_omega * np.abs(u[:, 1]) + 1.0) / P.T_omega
+    s[:, 5] = (vx + P.k_v * np.abs(u[:, 0]) + 1.0) / P.T_v
+    return s
 
 
 def _points(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -73,14 +96,14 @@ def test_compiled_eq2_matches_the_numpy_reference(case: str) -> None:
     A_ref, B_ref = slip_jacobians(P, x, ss.alpha, ss.grad, a_yaw)
     pars = (P.l1, P.l2, P.k_omega, P.T_omega, P.k_v, P.T_v)
     yaw = ss.alpha if ss.yaw_same else ss.alpha_yaw
-    np.testing.assert_allclose(slip_rhs_batch(x, u, ss.alpha, yaw, *pars), f_ref,
-                               rtol=1e-14, atol=1e-14)
+    bound = 2 * gamma(16) * _eq2_scale(x, u, ss.grad)  # two evaluations: 2 x one's bound
+    assert_within(slip_rhs_batch(x, u, ss.alpha, yaw, *pars), f_ref, bound, "rhs")
     grad = ss.grad if ss.grad is not None else np.zeros((1, 3))
     f, A, B = slip_linearise_batch(x, u, ss.alpha, ss.alpha_yaw, grad, ss.grad is not None,
                                    ss.yaw_same, *pars)
-    np.testing.assert_allclose(f, f_ref, rtol=1e-14, atol=1e-14)
-    np.testing.assert_allclose(A, A_ref, rtol=1e-14, atol=1e-14)
-    np.testing.assert_array_equal(B, B_ref)
+    assert_within(f, f_ref, bound, "linearise's rhs")
+    assert_within(A, A_ref, bound[:, :, None], "A")
+    np.testing.assert_array_equal(B, B_ref)  # exact: k / T, one division in both
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -94,8 +117,49 @@ def test_compiled_linearise_discretise_matches_numpy(case: str) -> None:
     got = linearise_discretise(x, u, ss.alpha, ss.alpha_yaw, grad, ss.grad is not None,
                                ss.yaw_same, P.l1, P.l2, P.k_omega, P.T_omega, P.k_v, P.T_v,
                                0.3, float(origin[0]), float(origin[1]))
-    for want, have in zip(ref, got, strict=True):
-        np.testing.assert_allclose(have, want, rtol=1e-13, atol=1e-12)
+    for name, want, have, bound in zip(("Ad", "Bd", "cd"), ref, got,
+                                       _zoh_bounds(ss, x, u, 0.3, origin), strict=True):
+        assert_within(have, want, bound, name)
+
+
+def _zoh_bounds(ss: Sideslip, x: np.ndarray, u: np.ndarray, dt: float, origin: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """How far the compiled linearisation + ZOH may lie from the numpy one: bounds (n, 6, 6),
+    (n, 6, 2), (n, 6) on every element of Ad, Bd, cd.
+
+    Both run the same algorithm (same column scaling, same squarings, Taylor 9): they differ
+    by rounding only. The augmented M = [[A, [B c] / scale] dt; 0] enters with
+    dM = 2 gamma_16 eq2-scale dt in A and, in c = f - A x - B u, 2 (gamma_16 scale (1 + |x|)
+    + gamma_8 (|f| + |A||x| + |B||u|)); then |e^(M+dM) - e^M| <= the Frechet derivative of
+    exp at |M| in the direction |dM| (elementwise, first order: the series of |M| bounds
+    M's). Each exponential's own rounding is numerics.expm_bounds's (first order, relative
+    to ||e^M||). cd = Gd_c scale_c - shift + Ad shift adds |dAd| |shift| + gamma_3 (|cd| +
+    |shift| + |Ad| |shift|)."""
+    f, A, B = linearise(P, ss, x, u)
+    c = f - np.einsum("nij,nj->ni", A, x) - np.einsum("nij,nj->ni", B, u)
+    sc = _eq2_scale(x, u, ss.grad)
+    dc = 2 * (gamma(16) * sc * (1 + np.abs(x).sum(1))[:, None]
+              + gamma(8) * (np.abs(f) + np.einsum("nij,nj->ni", np.abs(A), np.abs(x))
+                            + np.einsum("nij,nj->ni", np.abs(B), np.abs(u))))
+    G = np.concatenate([B, c[:, :, None]], axis=2)
+    scale = np.maximum(np.max(np.abs(G), axis=1), 1e-300)  # (n, 3)
+    M = np.zeros((x.shape[0], 9, 9))
+    M[:, :6, :6], M[:, :6, 6:] = A * dt, G / scale[:, None, :] * dt
+    dM = np.zeros_like(M)
+    dM[:, :6, :6] = 2 * gamma(16) * sc[:, :, None] * dt
+    dM[:, :6, 8] = dc / scale[:, 2:3] * dt
+    norm = float(np.max(np.abs(M).sum(-1)))
+    squarings = max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
+    e_b = np.empty((x.shape[0], 6, 9))
+    for k in range(x.shape[0]):
+        e_n = np.linalg.norm(scipy.linalg.expm(M[k]), np.inf)
+        sens = scipy.linalg.expm_frechet(np.abs(M[k]), dM[k], compute_expm=False)
+        e_b[k] = 2 * expm_bounds(M[k], squarings)[1] * e_n + sens[:6]
+    Ad, _, cd = zoh_affine(A, B, c, dt)
+    shift = np.abs(origin)
+    cd_b = (e_b[:, :, 8] * scale[:, 2:3] + e_b[:, :, :2] @ shift
+            + gamma(3) * (np.abs(cd) + shift.sum() + np.abs(Ad[:, :, :2]) @ shift))
+    return e_b[:, :, :6], e_b[:, :, 6:8] * scale[:, None, :2], cd_b
 
 
 def test_compiled_delay_prediction_matches_numpy() -> None:
@@ -105,7 +169,17 @@ def test_compiled_delay_prediction_matches_numpy() -> None:
     a, ay = r.normal(0, 0.05, 3), r.normal(0, 0.05, 3)
     want = predict_over_delay(P, x[0], steps, a, ay, compiled=False)
     got = predict_over_delay(P, x[0], steps, a, ay)
-    np.testing.assert_allclose(got, want, rtol=1e-14, atol=1e-12)
+    # RK4 in both, eq. (2) by another library: per step the stages differ by 2 gamma_16 of
+    # eq. (2)'s scale (_eq2_scale), the update s + h/6 (...) by 2 gamma_8 (|s| + h |k|);
+    # over the 3 steps an error grows by at most e^(L sum h), L = ||A||_inf (first order)
+    xs = np.repeat(x[:1], 3, axis=0)
+    us = np.array([[v, w] for _, v, w, _ in steps])
+    A, _ = slip_jacobians(P, xs, a)
+    growth = math.exp(float(np.abs(A).sum(2).max()) * sum(h for h, *_ in steps))
+    sc = _eq2_scale(xs, us, None)
+    per_step = 2 * (gamma(16) * sc * np.array([h for h, *_ in steps])[:, None]
+                    + gamma(8) * (np.abs(x[:1]) + sc * 2))
+    assert_within(got, want, per_step.sum(0) * growth, "RK4 over the dead time")
     assert not np.array_equal(got, x[0])
     np.testing.assert_array_equal(predict_over_delay(P, x[0], [], a[:0], ay[:0]), x[0])
 
