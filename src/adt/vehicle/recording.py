@@ -78,6 +78,8 @@ def simulate_drive(
     wander (``variation``; ``DriverVariation()`` drives every lap alike)."""
     if not duration > 0:
         raise ConfigError(f"duration must be > 0 s, got {duration}")
+    if seed < 0:
+        raise ConfigError(f"seed must be >= 0, got {seed}")
     params = params or VehicleParams()
     sensors = sensors or SensorSettings()
     truck = DynamicTruck(params, dt=dt)

@@ -254,6 +254,11 @@ def haul_road() -> Track:
 def test_track(seed: int = 0, length: float = 1500.0) -> Track:
     """A random open road (seeded): straights and curves of 5-35 m radius in both
     directions, 4-5 m/s. A longer ``length`` extends the same road (stable prefix)."""
+    if seed < 0:
+        raise TrackError(f"the test track's seed must be >= 0, got {seed}")
+    if not 0 < length <= MAX_TEST_LENGTH:
+        raise TrackError(f"the test track's length must be in (0, {MAX_TEST_LENGTH:g}] m, "
+                         f"got {length:g}")
     rng = np.random.default_rng(seed)
     pieces: list[tuple[float, float]] = [(30.0, 0.0)]
     total = 30.0
@@ -281,6 +286,11 @@ def test_track(seed: int = 0, length: float = 1500.0) -> Track:
 
 
 MAX_COORDINATE = 1e7
+MAX_TEST_LENGTH = 2e5
+"""The longest random test road [m] (10 h of driving at 5 m/s)."""
+MAX_SPEED = 20.0
+"""The fastest reference speed a route may ask for [m/s] (72 km/h; a loaded ADT tops out
+near 55 km/h)."""
 """Largest |x|, |y| of a CSV track point [m] (beyond it the path is surely not metres)."""
 MAX_TRACK_LENGTH = 1e6
 """Longest CSV track [m] (4 M samples at ``SPACING``)."""
@@ -330,8 +340,9 @@ def track_from_csv(path: Path, default_speed: float = 4.5, closed: bool | None =
                 if max(abs(vals[0]), abs(vals[1])) > MAX_COORDINATE:
                     raise TrackError(f"{path} (line {line_no}): coordinate beyond "
                                      f"{MAX_COORDINATE:g} m")
-                if vals[2] <= 0:
-                    raise TrackError(f"{path} (line {line_no}): speed must be > 0 m/s")
+                if not 0 < vals[2] <= MAX_SPEED:
+                    raise TrackError(f"{path} (line {line_no}): speed must be in (0, "
+                                     f"{MAX_SPEED:g}] m/s, got {vals[2]:g}")
                 rows.append(vals)
     except OSError as exc:
         raise TrackError(f"{path}: cannot read track file: {exc.strerror}") from exc
@@ -370,6 +381,11 @@ def track_from_points(name: str, x_in: FloatArray, y_in: FloatArray, v_in: Float
         raise TrackError(f"{where}: NaN or infinite coordinate")
     if np.abs(pts[:, :2]).max() > MAX_COORDINATE:
         raise TrackError(f"{where}: coordinate beyond {MAX_COORDINATE:g} m")
+    bad_v = np.flatnonzero(~((pts[:, 2] > 0) & (pts[:, 2] <= MAX_SPEED)))
+    if bad_v.size:
+        i = int(bad_v[0])
+        raise TrackError(f"{where} ({at(i)}): speed must be in (0, {MAX_SPEED:g}] m/s, got "
+                         f"{pts[i, 2]:g}")
     seg_v = np.diff(pts[:, :2], axis=0)
     seg = np.hypot(seg_v[:, 0], seg_v[:, 1])
     if np.any(seg < 1e-6):

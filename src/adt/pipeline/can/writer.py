@@ -26,6 +26,8 @@ from adt.pipeline.can.streams import MessageSamples, SensorStreamLike, stream_to
 
 SIM_START_TIME = 1767225600.0
 """2026-01-01T00:00:00Z [s since the epoch], the start of simulated recordings."""
+MAX_BUS_LOAD = 4000.0
+"""Frames per second a 500 kbit/s bus carries at full load with 8-byte 29-bit frames."""
 
 
 class _FixedDateASCWriter(can.ASCWriter):
@@ -120,6 +122,12 @@ def write_can_log(
     Frames are extended (29-bit), on channel 0, sorted by time (stable), values clamped to
     their DBC range before encoding (cantools rounds to the nearest step).
     """
+    if not 0.0 <= bus_load <= MAX_BUS_LOAD:
+        raise ConfigError(f"{path}: a bus load of {bus_load:g} frames/s is beyond what a CAN "
+                          f"bus carries (0-{MAX_BUS_LOAD:g} frames/s: 500 kbit/s, all 29-bit "
+                          "8-byte frames)")
+    if seed < 0:
+        raise ConfigError(f"{path}: the background traffic's seed must be >= 0, got {seed}")
     out = Path(path)
     db = load_dbc(dbc_path)
     times, ids, payloads = _sensor_frames(db, streams, source_addresses or {})
