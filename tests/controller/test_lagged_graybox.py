@@ -5,11 +5,41 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from adt.controller.evaluate import evaluate
 from adt.controller.models import GrayBoxPrediction
 from adt.sideslip import follow_lag
 from adt.vehicle.tracks import Track
+from numerics import FN, U, assert_within, gamma
+
+pytestmark = pytest.mark.numerics
+LAG = 0.3
+
+
+def _lag_bound(g: np.ndarray, tau: np.ndarray, start: float) -> np.ndarray:
+    """follow_lag's rounding bound (n,) at each point: its closed form e^-s_i (start +
+    sum_{j<=i} gain_j g_j e^s_j), s = cumsum(dt) / lag, is i + 8 roundings and two library
+    calls deep over terms of total size S_i = |start| e^-s_i + sum gain_j |g_j| e^(s_j - s_i);
+    s_i itself errs by gamma_{i+1} s_i, so e^(s_j - s_i) by 2 gamma_{i+1} s_i relative."""
+    dt = np.diff(tau, prepend=0.0)
+    s = np.cumsum(dt) / LAG
+    gain = -np.expm1(-dt / LAG)
+    i = np.arange(g.size)
+    S = abs(start) * np.exp(-s) + np.array(
+        [np.sum(gain[: k + 1] * np.abs(g[: k + 1]) * np.exp(s[: k + 1] - s[k])) for k in i])
+    return np.array([gamma(k + 8) + 2 * FN + 2 * gamma(k + 1) * s[k] for k in i]) * S
+
+
+def _analytic_bound(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The analytic sideslip's rounding bound on (alpha (n,), gradient (n, 3)): each element
+    <= 6 roundings and one sin or cos (2) over its terms c1 |v|^2 + c2 |omega v| (and the
+    gradient's: c1 v^2, c2 v, 2 c1 |v| + c2 |omega|)."""
+    om, v = np.abs(x[:, 4]), np.abs(x[:, 5])
+    c1, c2 = 0.01, 0.02
+    a = gamma(8) * (c1 * v**2 + c2 * om * v)
+    g = gamma(8) * np.column_stack([c1 * v**2, c2 * v, 2 * c1 * v + c2 * om])
+    return a, g
 
 
 def _points(n: int) -> np.ndarray:
@@ -34,10 +64,17 @@ def test_lagged_alpha_starts_at_the_measurement_and_follows_g(analytic_sideslip:
     assert ss.grad is not None and g.grad is not None
     assert ss.alpha[0] == 0.02 and np.all(ss.grad[0] == 0.0)  # no time has passed yet
     k = 1.0 - math.exp(-0.1 / 0.3)
-    assert math.isclose(ss.alpha[1], 0.02 + k * (g.alpha[1] - 0.02), rel_tol=1e-12)
-    np.testing.assert_allclose(ss.grad[1], k * g.grad[1], rtol=1e-12)
-    assert abs(ss.alpha[3] - g.alpha[3]) < 1e-9  # long after: the static map
-    # the static model ignores the measurement
+    # k (1 - exp) errs by dk <= (FN + U / 3) e^(-1/3) + U, follow_lag's gain (-expm1) by
+    # FN gain + U / 3; then each path's own rounding (_lag_bound, 3 roundings here)
+    dk = (FN + U / 3) * math.exp(-1 / 3) + U + FN * k + U / 3
+    want = 0.02 + k * (g.alpha[1] - 0.02)
+    assert_within(ss.alpha[1], want, dk * abs(g.alpha[1] - 0.02) + gamma(3) * (0.02 + abs(want))
+                  + _lag_bound(g.alpha, tau, 0.02)[1], "alpha")
+    assert_within(ss.grad[1], k * g.grad[1], (dk + gamma(2)) * np.abs(g.grad[1]), "gradient")
+    # long after: the static map, within e^(-7.8 / 0.3) of the distance it had to go
+    assert_within(ss.alpha[3], g.alpha[3], math.exp(-7.8 / LAG) * abs(ss.alpha[2] - g.alpha[3])
+                  + _lag_bound(g.alpha, tau, 0.02)[3] + gamma(2) * abs(g.alpha[3]), "long after")
+    # exact: the static model ignores the measurement, the same call gives the same numbers
     static.measure(x[0], 0.02)
     np.testing.assert_array_equal(static.sideslip(x, tau).alpha, g.alpha)
 
@@ -55,7 +92,9 @@ def test_no_points_and_no_dead_time_are_fine(analytic_sideslip: object) -> None:
     static = GrayBoxPrediction(analytic_sideslip).sideslip(x, tau)  # type: ignore[arg-type]
     assert ss.grad is not None and static.grad is not None
     gain = follow_lag(np.zeros(3), np.diff(tau, prepend=0.0), 0.3, 0.0)[1]
-    np.testing.assert_allclose(ss.grad[1:], static.grad[1:] * gain[1:, None], rtol=1e-12)
+    # exact: the same gradient (g queried once for all points, as the static model does)
+    # times the same gain (follow_lag's, from the same steps)
+    np.testing.assert_array_equal(ss.grad[1:], static.grad[1:] * gain[1:, None])
 
 
 def test_the_lag_comes_from_the_model(analytic_sideslip: object, s_track: Track) -> None:
@@ -77,6 +116,12 @@ def test_repeated_dead_time_points_give_the_same_as_one_query_each(analytic_side
     static = GrayBoxPrediction(analytic_sideslip).sideslip(x, tau)  # type: ignore[arg-type]
     assert static.grad is not None and ss.grad is not None
     want, gain = follow_lag(static.alpha, np.diff(tau, prepend=0.0), 0.3, -0.01)
-    np.testing.assert_allclose(ss.alpha, want, rtol=1e-12)
-    np.testing.assert_allclose(ss.grad, static.grad * gain[:, None], rtol=1e-12)
+    # g is queried on fewer rows here than by the static model: the two g differ by the
+    # analytic model's rounding (2 x _analytic_bound), which the lag carries on with gains
+    # <= 1; then each path's own lag rounding
+    ba, bg = _analytic_bound(x)
+    assert_within(ss.alpha, want, 2 * ba.max() + 2 * _lag_bound(static.alpha, tau, -0.01),
+                  "alpha")
+    assert_within(ss.grad, static.grad * gain[:, None],
+                  2 * bg * gain[:, None] + gamma(1) * np.abs(static.grad), "gradient")
     assert ss.out_of_domain == static.out_of_domain == 4
