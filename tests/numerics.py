@@ -117,3 +117,46 @@ def assert_within(actual: ArrayLike, desired: ArrayLike, bound: ArrayLike,
         f" of {ratio.size} elements; worst at {tuple(int(j) for j in i)}: actual "
         f"{a[i]!r}, desired {d[i]!r}, difference "
         f"{diff[i]:.3e}, bound {b[i]:.3e} ({ratio[i]:.3g} x)")
+
+
+def rts_bound(x_prior: NDArray[np.float64], P_prior: NDArray[np.float64],
+              x_post: NDArray[np.float64], P_post: NDArray[np.float64],
+              F: NDArray[np.float64], dF: ArrayLike = 0.0
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """How far two implementations of the RTS smoother over the same filter steps (n, d) /
+    (n, d, d), F (n - 1, d, d), may differ: bounds (n, d) on the smoothed means and
+    standard deviations.
+
+    Step k: C = P_post F^T P_prior[k+1]^-1 (a d-term product, then a solve:
+    solve_rel_bound), x_s = x_post + C (x_s[k+1] - x_prior[k+1]) and P_s = P_post + C (P_s[k+1]
+    - P_prior[k+1]) C^T (d + 2 and 2d + 2 roundings over their terms); each path errs by
+    that much, and the later step's difference comes back through |C| (and |C| . |C^T|).
+    ``dF`` bounds a difference between the two paths' F. sd = sqrt(var) errs by
+    min(sqrt(dv), dv / (2 sd)) + U sd.
+    """
+    n, d = x_post.shape
+    bx, bv = np.zeros((n, d)), np.zeros((n, d, d))
+    xs, Ps = x_post[-1].copy(), P_post[-1].copy()
+    sd = np.empty((n, d))
+    sd[-1] = np.sqrt(np.diag(Ps))
+    dFa = np.broadcast_to(np.asarray(dF, dtype=np.float64), F.shape)
+    for k in range(n - 2, -1, -1):
+        Pp, Pk = P_prior[k + 1], P_post[k]
+        ipp = np.abs(np.linalg.inv(Pp))
+        C = np.linalg.solve(Pp, F[k] @ Pk).T
+        dC = (solve_rel_bound(Pp) * np.abs(C)
+              + (gamma(d) * np.abs(Pk) @ np.abs(F[k].T) + np.abs(Pk) @ dFa[k].T) @ ipp)
+        r, M = xs - x_prior[k + 1], Ps - Pp
+        own_x = (gamma(d + 2) * (np.abs(x_post[k]) + np.abs(C) @ (np.abs(xs)
+                                                                    + np.abs(x_prior[k + 1])))
+                 + dC @ np.abs(r))
+        own_p = (gamma(2 * d + 2) * (np.abs(Pk) + np.abs(C) @ (np.abs(Ps) + np.abs(Pp))
+                                     @ np.abs(C.T))
+                 + 2 * dC @ np.abs(M) @ np.abs(C.T))
+        bx[k] = 2 * own_x + np.abs(C) @ bx[k + 1]
+        bv[k] = 2 * own_p + np.abs(C) @ bv[k + 1] @ np.abs(C.T)
+        xs, Ps = x_post[k] + C @ r, Pk + C @ M @ C.T
+        sd[k] = np.sqrt(np.clip(np.diag(Ps), 0.0, None))
+    dv = np.diagonal(bv, axis1=1, axis2=2)
+    dsd = np.minimum(np.sqrt(dv), dv / np.maximum(2 * sd, 1e-300)) + U * sd
+    return bx, dsd

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from filterpy.kalman import ExtendedKalmanFilter, KalmanFilter
 
-from adt.estimation.filter import Measurements, run_ekf
+from adt.estimation.filter import EkfTrace, Measurements, run_ekf
 from adt.estimation.models import (
     gnss_position_model,
     gnss_velocity_model,
@@ -19,7 +19,9 @@ from adt.estimation.smoother import rts_backward, rts_smooth
 from adt.pipeline.geodetic import to_local_en
 from adt.vehicle.params import KinematicParams
 from adt.vehicle.recording import Recording
+from numerics import U, assert_within, gamma, rts_bound
 
+pytestmark = pytest.mark.numerics
 P = KinematicParams()
 F_CV = np.array([[1.0, 1.0], [0.0, 1.0]])  # constant velocity, dt = 1 s
 H_CV = np.array([[1.0, 0.0]])
@@ -82,8 +84,11 @@ def test_rts_matches_filterpy_linear_smoother() -> None:
                           np.array(p_post), lambda lo, hi: np.broadcast_to(F_CV, (hi - lo, 2, 2)))
     ref_x, ref_p, _, _ = kf.rts_smoother(np.array(x_post)[:, :, None], np.array(p_post),
                                          Fs=[F_CV] * 30, Qs=[kf.Q] * 30)
-    np.testing.assert_allclose(xs, ref_x[:, :, 0], rtol=1e-10, atol=1e-12)
-    np.testing.assert_allclose(sd, np.sqrt(np.diagonal(ref_p, axis1=1, axis2=2)), rtol=1e-10)
+    # two implementations of one recursion: numerics.rts_bound
+    bx, bsd = rts_bound(np.array(x_prior), np.array(p_prior), np.array(x_post),
+                        np.array(p_post), np.broadcast_to(F_CV, (29, 2, 2)))
+    assert_within(xs, ref_x[:, :, 0], bx, "smoothed means")
+    assert_within(sd, np.sqrt(np.diagonal(ref_p, axis1=1, axis2=2)), bsd, "smoothed sd")
 
 
 def _fd(fun, x: np.ndarray, eps: float = 1e-6) -> np.ndarray:  # type: ignore[no-untyped-def]
@@ -131,14 +136,32 @@ def measurements(rec: Recording, seconds: float) -> Measurements:
     )
 
 
+def _run_bounds(tr: EkfTrace, ref: EkfTrace) -> tuple[float, np.ndarray, np.ndarray]:
+    """How far two backends' runs over the same events may differ: (x, P (7, 7), sd (7,))
+    bounds. Each event (a predict or an update) is <= 40 roundings deep over terms no larger
+    than the run's largest |x| (or, for P_ij, sqrt(P_ii P_jj) of the priors), and the filter
+    is stable: a difference made at one step is not amplified by the later ones (its error
+    dynamics (I - K H) F contract). So n events leave <= n 2 gamma_40 scale; the smoother
+    (gain |C| <= 1 there) adds as much again."""
+    n = tr.t.shape[0] + sum(tr.updates.values())
+    assert ref.P_prior is not None
+    diag = np.diagonal(ref.P_prior, axis1=1, axis2=2).max(0)
+    bx = n * 2 * gamma(40) * float(np.abs(ref.x_post).max())
+    bp = n * 2 * gamma(40) * np.sqrt(np.outer(diag, diag))
+    sd = np.sqrt(np.diagonal(ref.P_post, axis1=1, axis2=2).min(0))
+    dv = 2 * np.diag(bp)
+    return bx, bp, np.minimum(np.sqrt(dv), dv / (2 * sd)) + U * sd
+
+
 def test_fast_backend_equals_filterpy(test_recording: Recording) -> None:
     m = measurements(test_recording, 8.0)
     fast = run_ekf(P, m, EkfSettings(backend="fast"))
     ref = run_ekf(P, m, EkfSettings(backend="filterpy"))
-    np.testing.assert_allclose(fast.t, ref.t)
-    np.testing.assert_allclose(fast.x_prior, ref.x_prior, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(fast.x_post, ref.x_post, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(fast.P_post, ref.P_post, rtol=1e-6, atol=1e-12)
+    np.testing.assert_array_equal(fast.t, ref.t)  # exact: the same event times
+    bx, bp, _ = _run_bounds(fast, ref)
+    assert_within(fast.x_prior, ref.x_prior, bx, "x_prior")
+    assert_within(fast.x_post, ref.x_post, bx, "x_post")
+    assert_within(fast.P_post, ref.P_post, bp, "P_post")
     assert fast.updates == ref.updates
     assert fast.outliers == ref.outliers
 
@@ -149,17 +172,18 @@ def test_fast_backend_equals_the_numpy_reference(rec: str, request: pytest.Fixtu
     m = measurements(request.getfixturevalue(rec), 8.0)
     fast = run_ekf(P, m, EkfSettings(backend="fast"))
     ref = run_ekf(P, m, EkfSettings(backend="numpy"))
-    np.testing.assert_allclose(fast.t, ref.t)
-    np.testing.assert_allclose(fast.x_prior, ref.x_prior, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(fast.x_post, ref.x_post, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(fast.P_post, ref.P_post, rtol=1e-7, atol=1e-13)
-    np.testing.assert_array_equal(fast.q, ref.q)
+    np.testing.assert_array_equal(fast.t, ref.t)  # exact: the same event times
+    bx, bp, bsd = _run_bounds(fast, ref)
+    assert_within(fast.x_prior, ref.x_prior, bx, "x_prior")
+    assert_within(fast.x_post, ref.x_post, bx, "x_post")
+    assert_within(fast.P_post, ref.P_post, bp, "P_post")
+    np.testing.assert_array_equal(fast.q, ref.q)  # exact: the same settings' noise densities
     assert fast.updates == ref.updates
     assert fast.outliers == ref.outliers
     xs_f, sd_f = rts_smooth(P, fast)
     xs_r, sd_r = rts_smooth(P, ref)
-    np.testing.assert_allclose(xs_f, xs_r, rtol=0, atol=1e-8)
-    np.testing.assert_allclose(sd_f, sd_r, rtol=1e-5, atol=1e-10)
+    assert_within(xs_f, xs_r, 2 * bx, "smoothed x")
+    assert_within(sd_f, sd_r, 2 * bsd, "smoothed sd")
 
 
 @pytest.mark.parametrize("backend", ["fast", "numpy"])
@@ -187,5 +211,6 @@ def test_smoother_same_for_both_backends(test_recording: Recording) -> None:
     assert fast.P_prior is None and ref.P_prior is not None
     xs_f, sd_f = rts_smooth(P, fast)
     xs_r, sd_r = rts_smooth(P, ref)
-    np.testing.assert_allclose(xs_f, xs_r, rtol=0, atol=1e-8)
-    np.testing.assert_allclose(sd_f, sd_r, rtol=1e-5, atol=1e-10)
+    bx, _, bsd = _run_bounds(fast, ref)  # the runs' difference, then the smoothers'
+    assert_within(xs_f, xs_r, 2 * bx, "smoothed x")
+    assert_within(sd_f, sd_r, 2 * bsd, "smoothed sd")
