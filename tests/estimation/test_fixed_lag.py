@@ -15,6 +15,7 @@ from adt.estimation.smoother import rts_backward
 from adt.vehicle.params import VehicleParams
 from adt.vehicle.sensors import SensorSampler, SensorSettings
 from adt.vehicle.truck import DynamicTruck
+from numerics import assert_within, gamma, rts_bound
 
 
 def _drive(steps: int, window_s: float) -> tuple[FixedLagEkf, list[tuple], DynamicTruck,
@@ -50,26 +51,41 @@ def _drive(steps: int, window_s: float) -> tuple[FixedLagEkf, list[tuple], Dynam
     return fl, steps_log, truck, truth
 
 
+@pytest.mark.numerics
 def test_smoothed_window_equals_the_generic_rts() -> None:
     fl, log, _, _ = _drive(600, window_s=1.0)
     t, xs = fl.smoothed()
     n = t.shape[0]  # 1 s at 100 Hz, both ends included
     assert n == 101 and xs.shape == (n, 7)
     rows = log[-n:]
-    np.testing.assert_allclose(t, [r[0] for r in rows], atol=1e-9)
+    # exact: FixedLagEkf is an OnlineEkf, so the same additions of dt and the same filter
+    # arithmetic on the same samples as the plain one's
+    np.testing.assert_array_equal(t, [r[0] for r in rows])
     x_prior = np.array([r[2] for r in rows])
     P_prior = np.array([r[3] for r in rows])
     x_post = np.array([r[4] for r in rows])
     P_post = np.array([r[5] for r in rows])
-    np.testing.assert_allclose(x_post[-1], fl.x, atol=1e-12)
+    np.testing.assert_array_equal(x_post[-1], fl.x)
     params = fl.params
 
     def transitions(lo: int, hi: int) -> np.ndarray:
         return transition(params, x_post[lo:hi], np.full(hi - lo, 0.01))
 
     xs_ref, _ = rts_backward(x_prior, P_prior, x_post, P_post, transitions)
-    np.testing.assert_allclose(xs, xs_ref, rtol=1e-9, atol=1e-9)
-    np.testing.assert_array_equal(xs[-1], fl.x)  # the newest row is the filter's
+    # the compiled RTS means against the generic smoother: numerics.rts_bound, with the
+    # compiled F's own rounding (rows 0-2 of eq. (2)'s Jacobian times dt, <= 16 roundings
+    # over the row's terms)
+    F = transitions(0, n - 1)
+    vx, om = np.abs(x_post[:-1, 5]), np.abs(x_post[:-1, 4])
+    den = params.l2 + params.l1 * np.cos(x_post[:-1, 3])
+    row = np.zeros((n - 1, 7))
+    row[:, :2] = (vx + 1.0)[:, None]
+    row[:, 2] = (vx * (1 + params.l1 / den) + params.l2 * om * params.l1 / den + params.l2
+                 + 1.0) / den
+    dF = gamma(16) * 0.01 * row[:, :, None] * (np.eye(7) != F)
+    bx, _ = rts_bound(x_prior, P_prior, x_post, P_post, F, dF)
+    assert_within(xs, xs_ref, bx, "smoothed means")
+    np.testing.assert_array_equal(xs[-1], fl.x)  # exact: the newest row is the filter's
 
 
 def test_smoothed_alpha_beats_the_filtered_one() -> None:
@@ -94,7 +110,7 @@ def test_smoothed_alpha_beats_the_filtered_one() -> None:
         alpha_filt.append(fl.x[ALPHA])
         if k >= 1000 and k % 30 == 0:
             t, xs = fl.smoothed()
-            assert t[-1] - t[0] <= 2.0 + 1e-9
+            assert t[-1] - t[0] <= 2.0 + 1e-9  # the window's cut has 1e-9 s of slack
             i = int(np.argmin(np.abs(t - (t[-1] - 1.5))))
             j = k - (t.shape[0] - 1 - i)
             smoothed.append(xs[i, ALPHA])
