@@ -13,6 +13,7 @@ from adt.controller.models import GrayBoxPrediction
 from adt.controller.mpc import make_model
 from adt.controller.settings import MpcSettings
 from adt.vehicle.tracks import Track
+from numerics import FN, U, assert_within, gamma
 
 
 def _drive(model: CautiousGrayBoxPrediction, sideslip: object, slope: float,
@@ -24,6 +25,16 @@ def _drive(model: CautiousGrayBoxPrediction, sideslip: object, slope: float,
         model.measure(x, g + slope * x[3])
 
 
+def _gain_bound(residual: float, phi_max: float = 0.3, trust: float = 0.5) -> float:
+    """|gain| when every residual alpha - lagged g is at most ``residual`` [rad]: the fit's
+    averages weigh their samples by <= 1 in all, so |sxy| <= phi_max residual (+ gamma_4 of
+    it), and the gain is trust sxy / (sxx + phi_eps^2) with sxx >= 0 (phi_eps = 0.05)."""
+    return trust * phi_max * residual * (1 + gamma(4)) / 0.05**2
+
+
+_G_MAX = 0.01 * 0.3 * 4.0**2 + 0.02 * 0.02 * 4.0  # the analytic g's largest |value| on _drive
+
+
 def _points(n: int = 8) -> tuple[np.ndarray, np.ndarray]:
     x = np.zeros((n, 6))
     x[:, 3] = np.linspace(-0.3, 0.4, n)
@@ -32,6 +43,7 @@ def _points(n: int = 8) -> tuple[np.ndarray, np.ndarray]:
     return x, 0.6 + 0.3 * np.arange(n)
 
 
+@pytest.mark.numerics
 def test_fit_finds_the_trusted_share_of_a_gain_error(analytic_sideslip: object) -> None:
     m = CautiousGrayBoxPrediction(analytic_sideslip, Ts=0.3, trust=0.5)  # type: ignore[arg-type]
     _drive(m, analytic_sideslip, -0.08)
@@ -39,21 +51,28 @@ def test_fit_finds_the_trusted_share_of_a_gain_error(analytic_sideslip: object) 
     assert m.gain == pytest.approx(-0.04 * 0.045 / 0.0475, rel=0.05)
     full = CautiousGrayBoxPrediction(analytic_sideslip, Ts=0.3, trust=1.0)  # type: ignore[arg-type]
     _drive(full, analytic_sideslip, -0.08)
-    assert full.gain == pytest.approx(2 * m.gain, rel=1e-9)
+    # exact: the same fit, times trust 1 and 1/2 (a power of two)
+    assert full.gain == 2 * m.gain
 
 
+@pytest.mark.numerics
 def test_right_model_gets_no_correction_and_predicts_as_the_plain_one(
     analytic_sideslip: object
 ) -> None:
     m = CautiousGrayBoxPrediction(analytic_sideslip, Ts=0.3)  # type: ignore[arg-type]
     _drive(m, analytic_sideslip, 0.0)
-    assert abs(m.gain) < 1e-12
+    # no lag: a_model = a + (g - a) is g to 2 roundings, so each residual <= gamma_2 2 |g|
+    bound = _gain_bound(gamma(2) * 2 * _G_MAX)
+    assert_within(m.gain, 0.0, bound, "gain")
     x, tau = _points()
     plain = GrayBoxPrediction(analytic_sideslip).sideslip(x, tau)  # type: ignore[arg-type]
     ss = m.sideslip(x, tau)
-    np.testing.assert_allclose(ss.alpha, plain.alpha, atol=1e-12)
+    # g + gain phi against the same g: |gain phi| plus the sum's rounding
+    assert_within(ss.alpha, plain.alpha,
+                  bound * np.abs(x[:, 3]) + U * np.abs(plain.alpha), "alpha")
 
 
+@pytest.mark.numerics
 def test_prediction_adds_gain_times_phi_and_its_gradient(analytic_sideslip: object) -> None:
     m = CautiousGrayBoxPrediction(analytic_sideslip, Ts=0.3)  # type: ignore[arg-type]
     _drive(m, analytic_sideslip, 0.1)
@@ -62,9 +81,14 @@ def test_prediction_adds_gain_times_phi_and_its_gradient(analytic_sideslip: obje
     plain = GrayBoxPrediction(analytic_sideslip).sideslip(x, tau)  # type: ignore[arg-type]
     ss = m.sideslip(x, tau)
     assert plain.grad is not None and ss.grad is not None
-    np.testing.assert_allclose(ss.alpha - plain.alpha, m.gain * x[:, 3], atol=1e-12)
-    np.testing.assert_allclose(ss.grad[:, 0] - plain.grad[:, 0], m.gain, atol=1e-12)
-    np.testing.assert_allclose(ss.grad[:, 1:], plain.grad[:, 1:], atol=1e-12)
+    # (g + p) - g against p = gain phi, g the same in both: the sum's and the difference's
+    # rounding, <= gamma_2 (|g| + 2 |p|); likewise for the gradient's phi column
+    p = m.gain * x[:, 3]
+    assert_within(ss.alpha - plain.alpha, p, gamma(2) * (np.abs(plain.alpha) + 2 * np.abs(p)),
+                  "alpha")
+    assert_within(ss.grad[:, 0] - plain.grad[:, 0], m.gain,
+                  gamma(2) * (np.abs(plain.grad[:, 0]) + 2 * abs(m.gain)), "gradient")
+    np.testing.assert_array_equal(ss.grad[:, 1:], plain.grad[:, 1:])  # exact: a copy
 
 
 def test_gain_is_bounded_and_a_nan_alpha_keeps_the_fit(analytic_sideslip: object) -> None:
@@ -78,6 +102,7 @@ def test_gain_is_bounded_and_a_nan_alpha_keeps_the_fit(analytic_sideslip: object
         CautiousGrayBoxPrediction(analytic_sideslip, Ts=0.3, trust=1.5)  # type: ignore[arg-type]
 
 
+@pytest.mark.numerics
 def test_lagged_model_fits_against_its_lagged_alpha(analytic_sideslip: object) -> None:
     """A lagged model's own alpha lags g: a right lagged model gets no correction."""
     m = CautiousGrayBoxPrediction(analytic_sideslip, Ts=0.3, lag_s=0.3)  # type: ignore[arg-type]
@@ -88,7 +113,10 @@ def test_lagged_model_fits_against_its_lagged_alpha(analytic_sideslip: object) -
         g = float(analytic_sideslip.mean_and_gradient(x[None, 3:6])[0][0])  # type: ignore[attr-defined]
         a = g if a is None else a + k * (g - a)
         m.measure(x, a)
-    assert abs(m.gain) < 1e-9
+    # the test's k (1 - exp) and the model's (-expm1) differ by dk <= 2 FN + 2 U; the two
+    # lags a += k (g - a) then by <= (dk 2 |g| + gamma_3 2 |g|) / k (the lag's steady gain)
+    residual = ((2 * FN + 2 * U) * 2 * _G_MAX + gamma(3) * 2 * _G_MAX) / k
+    assert_within(m.gain, 0.0, _gain_bound(residual), "gain")
 
 
 def test_settings_switch_the_graybox_to_cautious(analytic_sideslip: object) -> None:
