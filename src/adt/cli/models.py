@@ -9,7 +9,7 @@ import typer
 from rich.table import Table
 from rich.text import Text
 
-from adt.cli._common import Workspace, emit_json, report_verification, stdout
+from adt.cli._common import Workspace, emit_json, report_verification, stderr, stdout
 from adt.registry import AliasMove, ModelVersion, Registry
 
 models_app = typer.Typer(
@@ -324,9 +324,10 @@ def export(
         again = "already exported: " if result.reused else ""
         aliases = f"; aliases {', '.join(result.aliases)}" if result.aliases else ""
         stdout.print(f"{result.adt_version} -> {again}{result.model_uri} "
-                     f"(run {result.run_id}{aliases})", highlight=False)
+                     f"(run {result.run_id}{aliases})", highlight=False, soft_wrap=True)
         for alias, why in result.aliases_not_set.items():
-            stdout.print(f"alias {alias!r} not set in MLflow: {why}", highlight=False)
+            stderr.print(f"alias {alias!r} not set in MLflow: {why}", highlight=False,
+                         soft_wrap=True)
 
 
 def register(app: typer.Typer) -> None:
