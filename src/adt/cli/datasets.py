@@ -22,8 +22,10 @@ def verify(
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="print nothing but --json")] = False,
 ) -> None:
-    """Check every dataset under <home>/datasets: metadata, id and the data file's sha256
-    (exit 2 on a problem). Stale temporary folders of killed runs are removed.
+    """Check every dataset under <home>/datasets: metadata, id, the data file's sha256, and
+    every field of metadata.json against the data (rows, time span, columns, units, segment
+    table, per-file quality; exit 2 on a problem). Stale temporary folders of killed runs are
+    removed.
 
     Example: adt datasets verify --json
     """

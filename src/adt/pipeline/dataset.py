@@ -48,6 +48,18 @@ class SourceFile(BaseModel):
     kind: str
 
 
+class SegmentEntry(BaseModel):
+    """One row of a dataset's segment table: a segment's source, rows and time span."""
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    segment: int = Field(ge=0)
+    source: str = Field(description="file name (the 'source' column)")
+    rows: int = Field(ge=0)
+    t_start: float = Field(description="[s since the Unix epoch] first row")
+    t_end: float = Field(description="[s since the Unix epoch] last row")
+
+
 class DatasetMetadata(BaseModel):
     """``metadata.json`` of a dataset."""
 
@@ -69,6 +81,10 @@ class DatasetMetadata(BaseModel):
         description="sha256 of data.parquet (set by write_dataset; required to load)")
     units: dict[str, str] = Field(
         default_factory=dict, description="column -> unit (also in the Parquet schema)")
+    time_span: tuple[float, float] | None = Field(
+        None, description="[s since the Unix epoch] first and last row (set by write_dataset)")
+    segment_table: list[SegmentEntry] | None = Field(
+        None, description="per segment: source, rows, time span (set by write_dataset)")
 
 
 def file_sha256(path: str | Path) -> str:
@@ -136,14 +152,118 @@ def verify_dataset(path: str | Path) -> list[str]:
     """The problems of a dataset folder, one line each naming the file (empty: it verifies).
 
     Checks that ``metadata.json`` parses, that its id matches the hash of its sources, site,
-    DBC and code version, and that ``data.parquet`` has the recorded sha256 and row count.
+    DBC and code version, that ``data.parquet`` has the recorded sha256, and then every field
+    of the metadata against the data it describes (:func:`content_problems`).
     """
     folder = Path(path)
     try:
         meta = _read_metadata(folder)
     except DatasetError as exc:
         return [str(exc)]
-    return _problems(folder, meta)
+    out = _problems(folder, meta)
+    if out:  # the data is not what was written: comparing it to the metadata says nothing
+        return out
+    try:
+        table = pq.read_table(folder / DATA_FILE)
+    except (OSError, pa.ArrowException) as exc:
+        return [f"{folder / DATA_FILE}: cannot read: {exc}"]
+    return content_problems(folder, meta, table)
+
+
+def content_problems(folder: Path, meta: DatasetMetadata, table: pa.Table) -> list[str]:
+    """Every field of ``metadata.json`` that disagrees with ``table`` (its ``data.parquet``),
+    one line each naming the field: columns and their order, units (against the Parquet
+    schema), rows (``rows``, ``quality.rows``, per file), segments (``segments``,
+    ``quality.segments``, per file, numbered 0..n-1 without holes), the time span, the
+    segment table, the ``dataset`` and ``source`` columns, the quality totals and status,
+    and the EKF settings against the site's."""
+    where = folder / METADATA_FILE
+    out: list[str] = []
+
+    def bad(field: str, recorded: object, actual: object) -> None:
+        out.append(f"{where}: {field} is {recorded!r} but the data has {actual!r}: "
+                   "the metadata was edited")
+
+    q = meta.quality
+    names = list(table.column_names)
+    if meta.columns != names:
+        bad("columns", meta.columns, names)
+    units = {f.name: f.metadata[b"unit"].decode() for f in table.schema
+             if f.metadata and b"unit" in f.metadata}
+    if meta.units and meta.units != units:
+        bad("units", meta.units, units)
+    n = int(table.num_rows)
+    for field, value in (("rows", meta.rows), ("quality.rows", q.rows)):
+        if value != n:
+            bad(field, value, n)
+    cols = {c: table.column(c).to_numpy(zero_copy_only=False) for c in
+            ("t", "segment", "source", "dataset") if c in names}
+    if "dataset" in cols and n and not bool(np.all(cols["dataset"] == meta.id)):
+        bad("id", meta.id, sorted(set(cols["dataset"].tolist()))[:3])
+    if "segment" in cols:
+        seg = cols["segment"].astype(np.int64)
+        present = np.unique(seg)
+        for field, value in (("segments", meta.segments), ("quality.segments", q.segments)):
+            if value != present.size:
+                bad(field, value, int(present.size))
+        if present.size and not np.array_equal(present, np.arange(present.size)):
+            out.append(f"{folder / DATA_FILE}: segments are not numbered 0..{present.size - 1}")
+    if "t" in cols and n:
+        span = (float(cols["t"].min()), float(cols["t"].max()))
+        if meta.time_span is not None and tuple(meta.time_span) != span:
+            bad("time_span", list(meta.time_span), list(span))
+        if "segment" in cols and "source" in cols and meta.segment_table is not None:
+            table_now = segment_table(cols["t"], cols["segment"], cols["source"])
+            if meta.segment_table != table_now:
+                k = next((i for i, (a, b) in enumerate(zip(meta.segment_table, table_now,
+                                                            strict=False)) if a != b),
+                         min(len(meta.segment_table), len(table_now)))
+                recorded = (meta.segment_table[k].model_dump()
+                            if k < len(meta.segment_table) else None)
+                actual = table_now[k].model_dump() if k < len(table_now) else None
+                bad(f"segment_table[{k}]", recorded, actual)
+    if "source" in cols:
+        src = cols["source"]
+        for i, f in enumerate(q.files):
+            mine = src == Path(f.path).name
+            rows = int(mine.sum())
+            if f.rows != rows:
+                bad(f"quality.files[{i}].rows", f.rows, rows)
+            if "segment" in cols:
+                segs = int(np.unique(cols["segment"][mine]).size)
+                if f.segments != segs:
+                    bad(f"quality.files[{i}].segments", f.segments, segs)
+        named = sorted({Path(f.path).name for f in q.files})
+        present_src = sorted(set(src.tolist()))
+        if named != present_src:
+            bad("quality.files (sources)", named, present_src)
+    gated = sum(sum(f.outliers_gated.values()) for f in q.files)
+    if q.outliers_gated != gated:
+        out.append(f"{where}: quality.outliers_gated is {q.outliers_gated} but its files "
+                   f"sum to {gated}: the metadata was edited")
+    if (q.status == "fail") != bool(q.reasons):
+        out.append(f"{where}: quality.status is '{q.status}' with {len(q.reasons)} "
+                   "reason(s): the metadata was edited")
+    if len(meta.sources) != len(q.files):
+        out.append(f"{where}: {len(meta.sources)} sources but {len(q.files)} quality.files:"
+                   " the metadata was edited")
+    if "ekf" in meta.site and meta.ekf != meta.site["ekf"]:
+        out.append(f"{where}: ekf differs from site.ekf: the metadata was edited")
+    return out
+
+
+def segment_table(t: NDArray[Any], segment: NDArray[Any], source: NDArray[Any]
+                  ) -> list[SegmentEntry]:
+    """The segment table of dataset columns ``t`` [s], ``segment`` and ``source``."""
+    seg = np.asarray(segment).astype(np.int64)
+    out = []
+    for k in np.unique(seg).tolist():
+        rows = np.flatnonzero(seg == k)
+        ts = np.asarray(t)[rows]
+        out.append(SegmentEntry(segment=int(k), source=str(source[rows[0]]),
+                                rows=int(rows.size), t_start=float(ts.min()),
+                                t_end=float(ts.max())))
+    return out
 
 
 def _problems(folder: Path, meta: DatasetMetadata) -> list[str]:
@@ -199,6 +319,9 @@ def load_dataset(path: str | Path) -> Dataset:
         raise DatasetError(f"{folder}/{DATA_FILE}: cannot read: {exc}") from exc
     if table.num_rows != meta.rows:
         raise DatasetError(f"{folder}: {table.num_rows} rows, metadata says {meta.rows}")
+    problems = content_problems(folder, meta, table)
+    if problems:
+        raise DatasetError(problems[0])
     return Dataset(folder, table, meta)
 
 
@@ -226,7 +349,14 @@ def write_dataset(
             f.with_metadata({"unit": metadata.units[f.name]}) if f.name in metadata.units else f
             for f in table.schema]))
         pq.write_table(table, tmp / DATA_FILE, compression="zstd")
-        meta = metadata.model_copy(update={"data_sha256": file_sha256(tmp / DATA_FILE)})
+        t = np.asarray(columns["t"], dtype=np.float64) if "t" in columns else None
+        extra: dict[str, Any] = {"data_sha256": file_sha256(tmp / DATA_FILE)}
+        if t is not None and t.size:
+            extra["time_span"] = (float(t.min()), float(t.max()))
+            if "segment" in columns and "source" in columns:
+                extra["segment_table"] = segment_table(t, columns["segment"],
+                                                       columns["source"])
+        meta = metadata.model_copy(update=extra)
         (tmp / METADATA_FILE).write_text(meta.model_dump_json(indent=2) + "\n",
                                          encoding="utf-8")
         if broken:  # move the broken folder aside, then put the new one in its place
