@@ -31,6 +31,7 @@ from adt.pipeline.dataset import (
     write_dataset,
 )
 from adt.pipeline.estimate import ESTIMATES, TRUTH_COLUMNS, estimate
+from adt.pipeline.inputs import check_regular
 from adt.pipeline.mcap_reader import read_mcap
 from adt.pipeline.plausibility import check_recording, failures
 from adt.pipeline.quality import FileQuality, QualityReport, Rejection
@@ -101,6 +102,10 @@ def input_identity(path: str, sha256: str | None = None) -> tuple[str, int, str]
 def ingest_file(task: FileTask) -> FileResult:
     """Read, clean and estimate one file; bad input becomes a rejection, not an exception."""
     path = task.path
+    try:
+        check_regular(path)  # a FIFO or device is refused before anything opens it
+    except AdtError as exc:
+        return FileResult(path, None, None, None, str(exc))
     try:
         p = Path(path)
         digest, size, kind = input_identity(path, task.sha256)
@@ -307,6 +312,7 @@ def _unique_tasks(
         path = str(p)
         digest: str | None
         try:
+            check_regular(path)  # never hash a FIFO or /dev/zero (ingest_file rejects it)
             root = bag_root(path) if is_sqlite_bag_file(path) else None
             path = str(root) if root is not None else path
             digest = bag_sha256(path)[0] if is_rosbag2(path) else file_sha256(path)

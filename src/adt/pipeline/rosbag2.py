@@ -9,6 +9,8 @@ folder's ``metadata.yaml`` lists it (:func:`bag_root`), else as a bag of one fil
 from __future__ import annotations
 
 import hashlib
+import os
+import stat
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +18,7 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from adt.errors import InputFileError
+from adt.pipeline.inputs import special_kind
 from adt.pipeline.signals import SourceSignals
 from adt.pipeline.site import SiteConfig
 
@@ -80,10 +83,15 @@ def bag_info(path: str | Path) -> BagInfo:
 
 
 def split_files(path: str | Path, info: BagInfo | None = None) -> list[Path]:
-    """The bag's split files in order (each checked to lie inside the folder and exist)."""
+    """The bag's split files in order, the list checked before any file is opened: each
+    lies inside the folder (no absolute path, no ``..``, no symbolic link out of it), is
+    listed once, exists and is a regular file (a FIFO or device is refused: reading it may
+    never end); at most :data:`MAX_SPLIT_FILES` (:class:`BagInfo`)."""
     root = Path(path)
     info = info or bag_info(root)
     meta = str(root / METADATA)
+    base = root.resolve()
+    seen: dict[Path, int] = {}
     out: list[Path] = []
     for k, rel in enumerate(info.relative_file_paths):
         where = f"relative_file_paths[{k}]"
@@ -91,8 +99,22 @@ def split_files(path: str | Path, info: BagInfo | None = None) -> list[Path]:
         if rp.is_absolute() or ".." in rp.parts or not rel.strip():
             raise InputFileError(meta, where, f"'{rel}' is not a file inside the bag folder")
         f = root / rp
-        if not f.is_file():
-            raise InputFileError(meta, where, f"'{rel}' is listed but not in the folder")
+        real = f.resolve()
+        if real == base or base not in real.parents:
+            raise InputFileError(meta, where, f"'{rel}' leads out of the bag folder")
+        if real in seen:
+            raise InputFileError(meta, where, f"'{rel}' is listed twice (first as "
+                                 f"relative_file_paths[{seen[real]}])")
+        seen[real] = k
+        try:
+            mode = os.stat(f).st_mode
+        except OSError:
+            raise InputFileError(meta, where, f"'{rel}' is listed but not in the folder"
+                                 ) from None
+        kind = special_kind(mode)
+        if kind is not None or not stat.S_ISREG(mode):
+            raise InputFileError(meta, where, f"'{rel}' is {kind or 'a folder'}, not a "
+                                 "regular file")
         out.append(f)
     return out
 
