@@ -2,15 +2,49 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+import pytest
 import scipy.linalg
 
 from adt.controller.discretise import expm_batched, zoh_affine
 from adt.controller.models import KinematicPrediction, Sideslip, linearise
 from adt.vehicle.kinematic import slip_rhs
 from adt.vehicle.params import KinematicParams
+from numerics import assert_within, expm_bounds, gamma
 
 P = KinematicParams()
+pytestmark = pytest.mark.numerics
+
+
+def _squarings(M: np.ndarray) -> int:
+    """expm_batched's squarings for the stack M (n, m, m): one number for all (theta 0.5)."""
+    norm = float(np.max(np.abs(M).sum(-1)))
+    return max(0, math.ceil(math.log2(norm / 0.5))) if norm > 0.5 else 0
+
+
+def _expm_bound(Mk: np.ndarray, squarings: int) -> float:
+    """|expm_batched(Mk) - scipy's| per element: ||e^M|| (truncation + 2 rounding) of
+    numerics.expm_bounds (scipy's Pade 13 is accurate to rounding: Al-Mohy and Higham 2009;
+    its rounding is taken as large as ours)."""
+    trunc, rounding = expm_bounds(Mk, squarings)
+    return float(np.linalg.norm(scipy.linalg.expm(Mk), np.inf)) * (trunc + 2 * rounding)
+
+
+def _rk4_error(M: np.ndarray, z0: np.ndarray, t: float, n: int) -> np.ndarray:
+    """|RK4 - exact| (m,) of z' = M z over t in n steps, and the loop's rounding: RK4 of a
+    linear ODE is the matrix power T4(h M)^n, so its truncation error is computed as
+    |T4^n z0 - e^(t M) z0| (the matrices' own rounding, ~ n gamma_m, is far below it), and
+    each step's s + h/6 (...) rounds by gamma_8 (|s| + h |k|) (kept, not amplified:
+    ||T4|| ~ 1 over these steps)."""
+    h = t / n
+    X = h * M
+    T4 = np.eye(M.shape[0]) + X + X @ X / 2 + X @ X @ X / 6 + X @ X @ X @ X / 24
+    want = scipy.linalg.expm(t * M) @ z0
+    got = np.linalg.matrix_power(T4, n) @ z0
+    scale = np.abs(want) + h * np.abs(M) @ np.abs(want)
+    return np.abs(got - want) + n * gamma(8) * scale + n * gamma(M.shape[0]) * np.abs(want)
 
 
 def _rk4(f, x, t, n):  # type: ignore[no-untyped-def]
@@ -38,8 +72,9 @@ def test_expm_batched_matches_scipy_per_stage() -> None:
     rng = np.random.default_rng(1)
     M = rng.normal(size=(20, 9, 9)) * np.linspace(0.01, 3.0, 20)[:, None, None]
     E = expm_batched(M)
+    sq = _squarings(M)
     for k in range(20):
-        np.testing.assert_allclose(E[k], scipy.linalg.expm(M[k]), rtol=1e-9, atol=1e-10)
+        assert_within(E[k], scipy.linalg.expm(M[k]), _expm_bound(M[k], sq), f"stage {k}")
 
 
 def test_zoh_of_linearised_model_matches_scipy_expm() -> None:
@@ -48,13 +83,24 @@ def test_zoh_of_linearised_model_matches_scipy_expm() -> None:
     f, A, B = linearise(P, Sideslip(z, z, None, True), x, u)
     c = f - np.einsum("nij,nj->ni", A, x) - np.einsum("nij,nj->ni", B, u)
     Ad, Bd, cd = zoh_affine(A, B, c, 0.3)
+    # zoh_affine exponentiates M with [B c] scaled to unit columns (exact in the limit: the
+    # columns enter linearly) and scales back; scipy takes M as it is. Each within its
+    # _expm_bound, the scaled one's times the column scale
+    G = np.concatenate([B, c[:, :, None]], axis=2)
+    scale = np.maximum(np.max(np.abs(G), axis=1), 1e-300)  # (n, 3)
+    Ms = np.zeros((20, 9, 9))
+    Ms[:, :6, :6], Ms[:, :6, 6:] = A * 0.3, G / scale[:, None, :] * 0.3
+    sq = _squarings(Ms)
     for k in range(20):
         M = np.zeros((9, 9))
         M[:6, :6], M[:6, 6:8], M[:6, 8] = A[k], B[k], c[k]
         E = scipy.linalg.expm(M * 0.3)
-        np.testing.assert_allclose(Ad[k], E[:6, :6], atol=1e-10)
-        np.testing.assert_allclose(Bd[k], E[:6, 6:8], atol=1e-10)
-        np.testing.assert_allclose(cd[k], E[:6, 8], atol=1e-10)
+        ours = _expm_bound(Ms[k], sq) * (1 + gamma(2))
+        theirs = float(np.linalg.norm(E, np.inf)) * expm_bounds(M * 0.3, _squarings(
+            M[None] * 0.3))[1]
+        assert_within(Ad[k], E[:6, :6], ours + theirs, f"Ad {k}")
+        assert_within(Bd[k], E[:6, 6:8], ours * scale[k, :2] + theirs, f"Bd {k}")
+        assert_within(cd[k], E[:6, 8], ours * scale[k, 2] + theirs, f"cd {k}")
 
 
 def test_zoh_affine_matches_fine_rk4_of_the_affine_ode() -> None:
@@ -68,7 +114,14 @@ def test_zoh_affine_matches_fine_rk4_of_the_affine_ode() -> None:
         x0 = x[k] + rng.normal(scale=0.1, size=6)
         got = Ad[k] @ x0 + Bd[k] @ u[k] + cd[k]
         want = _rk4(lambda s, k=k: A[k] @ s + B[k] @ u[k] + c[k], x0, 0.3, 300)
-        np.testing.assert_allclose(got, want, atol=1e-9)
+        # RK4's error on this linear ODE (_rk4_error), the ZOH's (1e-10 relative above) on
+        # the terms of Ad x0 + Bd u + cd, and that sum's 14 roundings
+        M = np.zeros((9, 9))
+        M[:6, :6], M[:6, 6:8], M[:6, 8] = A[k], B[k], c[k]
+        terms = np.abs(Ad[k]) @ np.abs(x0) + np.abs(Bd[k]) @ np.abs(u[k]) + np.abs(cd[k])
+        bound = (_rk4_error(M, np.concatenate([x0, u[k], [1.0]]), 0.3, 300)[:6]
+                 + (1e-10 + gamma(14)) * terms)
+        assert_within(got, want, bound, f"stage {k}")
 
 
 def test_discrete_model_predicts_the_nonlinear_step_from_its_linearisation_point() -> None:
@@ -82,8 +135,16 @@ def test_discrete_model_predicts_the_nonlinear_step_from_its_linearisation_point
     for k in range(10):
         lin = Ad[k] @ x[k] + Bd[k] @ u[k] + cd[k]
         nonlin = _rk4(lambda s, k=k: slip_rhs(P, s, u[k], 0.0), x[k], 0.3, 100)
-        # phi, omega, vx obey linear ODEs: exact
-        np.testing.assert_allclose(lin[3:], nonlin[3:], atol=1e-9)
+        # phi, omega, vx obey linear ODEs: the ZOH is exact there, so only RK4's error on
+        # them (_rk4_error), the ZOH's rounding and the sum's remain
+        M3 = np.zeros((4, 4))
+        M3[0, 1] = 1.0
+        M3[1, 1], M3[1, 3] = -1 / P.T_omega, P.k_omega * u[k, 1] / P.T_omega
+        M3[2, 2], M3[2, 3] = -1 / P.T_v, P.k_v * u[k, 0] / P.T_v
+        terms = np.abs(Ad[k]) @ np.abs(x[k]) + np.abs(Bd[k]) @ np.abs(u[k]) + np.abs(cd[k])
+        bound = (_rk4_error(M3, np.array([x[k, 3], x[k, 4], x[k, 5], 1.0]), 0.3, 100)[:3]
+                 + (1e-10 + gamma(14)) * terms[3:])
+        assert_within(lin[3:], nonlin[3:], bound, f"stage {k}")
         # position and yaw: only second-order terms in the yaw and speed change remain
         dist = np.hypot(*(nonlin[:2] - x[k, :2]))
         dpsi = abs(nonlin[2] - x[k, 2]) + abs(nonlin[3] - x[k, 3])
