@@ -160,3 +160,36 @@ def rts_bound(x_prior: NDArray[np.float64], P_prior: NDArray[np.float64],
     dv = np.diagonal(bv, axis1=1, axis2=2)
     dsd = np.minimum(np.sqrt(dv), dv / np.maximum(2 * sd, 1e-300)) + U * sd
     return bx, dsd
+
+
+def follow_lag_bound(g: ArrayLike, dt: ArrayLike, lag_s: float, start: float,
+                     closed_form: bool = True) -> NDArray[np.float64]:
+    """One evaluation's rounding bound (n,) on ``adt.sideslip.follow_lag``'s alpha.
+
+    * closed form (short inputs): e^-s_i (start + sum_{j<=i} gain_j g_j e^s_j) with s =
+      cumsum(dt) / lag is i + 8 roundings and two library calls deep over terms of total
+      size S_i = |start| e^-s_i + sum_j gain_j |g_j| e^(s_j - s_i); s_i itself errs by
+      gamma_{i+1} s_i, so e^(s_j - s_i) by 2 gamma_{i+1} s_i relative.
+    * loop (long inputs): a += gain (g - a) rounds by gamma_3 (|a| + gain |g - a|) + FN
+      gain |g - a| (the gain's -expm1) per step, and (1 - gain) <= 1 carries it on.
+    """
+    gg = np.abs(np.asarray(g, dtype=np.float64))
+    steps = np.asarray(dt, dtype=np.float64)
+    s = np.cumsum(steps) / lag_s
+    gain = -np.expm1(-steps / lag_s)
+    n = gg.size
+    if closed_form:
+        out = np.empty(n)
+        for i in range(n):
+            S = abs(start) * math.exp(-s[i]) + float(
+                np.sum(gain[: i + 1] * gg[: i + 1] * np.exp(s[: i + 1] - s[i])))
+            out[i] = (gamma(i + 8) + 2 * FN + 2 * gamma(i + 1) * s[i]) * S
+        return out
+    out = np.empty(n)
+    a, b = abs(start), 0.0
+    for i in range(n):
+        step = gamma(3) * (a + gain[i] * (gg[i] + a)) + FN * gain[i] * (gg[i] + a)
+        b = (1 - gain[i]) * b + step
+        a = max(a, gg[i])
+        out[i] = b
+    return out

@@ -11,24 +11,15 @@ from adt.controller.evaluate import evaluate
 from adt.controller.models import GrayBoxPrediction
 from adt.sideslip import follow_lag
 from adt.vehicle.tracks import Track
-from numerics import FN, U, assert_within, gamma
+from numerics import FN, U, assert_within, follow_lag_bound, gamma
 
 pytestmark = pytest.mark.numerics
 LAG = 0.3
 
 
 def _lag_bound(g: np.ndarray, tau: np.ndarray, start: float) -> np.ndarray:
-    """follow_lag's rounding bound (n,) at each point: its closed form e^-s_i (start +
-    sum_{j<=i} gain_j g_j e^s_j), s = cumsum(dt) / lag, is i + 8 roundings and two library
-    calls deep over terms of total size S_i = |start| e^-s_i + sum gain_j |g_j| e^(s_j - s_i);
-    s_i itself errs by gamma_{i+1} s_i, so e^(s_j - s_i) by 2 gamma_{i+1} s_i relative."""
-    dt = np.diff(tau, prepend=0.0)
-    s = np.cumsum(dt) / LAG
-    gain = -np.expm1(-dt / LAG)
-    i = np.arange(g.size)
-    S = abs(start) * np.exp(-s) + np.array(
-        [np.sum(gain[: k + 1] * np.abs(g[: k + 1]) * np.exp(s[: k + 1] - s[k])) for k in i])
-    return np.array([gamma(k + 8) + 2 * FN + 2 * gamma(k + 1) * s[k] for k in i]) * S
+    """follow_lag's rounding bound at the points ``tau`` (numerics.follow_lag_bound)."""
+    return follow_lag_bound(g, np.diff(tau, prepend=0.0), LAG, start)
 
 
 def _analytic_bound(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -13,20 +13,32 @@ from adt.gp_training.lag import follow_lag_by_group, lag_targets
 from adt.sideslip import SideslipRuntime, follow_lag
 from adt.vehicle.recording import simulate_drive
 from adt.vehicle.tracks import load_track
+from numerics import FN, U, assert_within, follow_lag_bound, gamma
 
 
+@pytest.mark.numerics
 def test_follow_lag_is_the_exact_first_order_response() -> None:
     dt = np.full(50, 0.1)
     t = np.cumsum(dt)
     alpha, gain = follow_lag(np.ones(50), dt, 0.3, start=-1.0)  # a step
-    np.testing.assert_allclose(alpha, 1.0 - 2.0 * np.exp(-t / 0.3), atol=1e-12)
-    np.testing.assert_allclose(gain, 1.0 - math.exp(-0.1 / 0.3))
-    # the closed form (short inputs) and the loop (long ones) agree
+    # the closed form's rounding, and the reference's: 2 e^(-t / 0.3) within FN and the
+    # exponent's gamma_2 t / 0.3 (t a 50-term cumsum, gamma_50 t), then 2 roundings
+    s = t / 0.3
+    ref = 1.0 - 2.0 * np.exp(-s)
+    assert_within(alpha, ref, follow_lag_bound(np.ones(50), dt, 0.3, -1.0)
+                  + 2 * np.exp(-s) * (FN + (gamma(2) + gamma(50)) * s) + gamma(2) * 1.0, "step")
+    # 1 - exp against -expm1: (FN + U / 3) e^(-1/3) + U, and FN of the gain
+    k = 1.0 - math.exp(-0.1 / 0.3)
+    assert_within(gain, k, (FN + U / 3) * math.exp(-1 / 3) + U + FN * k, "gain")
+    # the closed form (short inputs) and the loop (long ones) agree to their two bounds
     rng = np.random.default_rng(0)
     g, d = rng.normal(size=300), rng.uniform(0.0, 0.2, 300)
-    np.testing.assert_allclose(follow_lag(g[:200], d[:200], 0.3, 0.1)[0],
-                               follow_lag(g, d, 0.3, 0.1)[0][:200], atol=1e-12)
+    assert_within(follow_lag(g[:200], d[:200], 0.3, 0.1)[0], follow_lag(g, d, 0.3, 0.1)[0][:200],
+                  follow_lag_bound(g[:200], d[:200], 0.3, 0.1)
+                  + follow_lag_bound(g[:200], d[:200], 0.3, 0.1, closed_form=False),
+                  "closed form against the loop")
     same, ones = follow_lag(np.arange(3.0), np.zeros(3), 0.0, start=5.0)
+    # exact: no lag returns the target itself
     np.testing.assert_array_equal(same, np.arange(3.0))
     np.testing.assert_array_equal(ones, 1.0)
     with pytest.raises(ValueError):
