@@ -1,7 +1,11 @@
 """The ``adt`` application: command registration and the error-to-exit-code path.
 
 Exit codes (docs/architecture.md): 0 success, 2 bad input or usage (one line, no traceback),
-1 internal error. ``--debug`` shows the traceback.
+1 internal error, 130 interrupted (SIGINT, Ctrl-C), 143 terminated (SIGTERM). ``--debug``
+shows the traceback. SIGTERM is raised in the program as :class:`Terminated` (a
+``KeyboardInterrupt``), so it unwinds like Ctrl-C: temporary files are removed, nothing half
+written stays. Once the command has finished, both signals are ignored while the process
+exits, so a stop that comes after the result was printed cannot turn exit 0 into a kill.
 """
 
 from __future__ import annotations
@@ -10,6 +14,8 @@ import contextlib
 import errno
 import json
 import os
+import signal
+import sqlite3
 import sys
 import textwrap
 import traceback
@@ -92,6 +98,40 @@ _tidy_all_help(app)
 
 
 _INTERRUPTED = 130
+_TERMINATED = 143  # 128 + SIGTERM, as a shell reports a process SIGTERM ended
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where the program is, so that it unwinds as Ctrl-C does."""
+
+
+def _on_sigterm(signum: int, frame: object) -> None:
+    raise Terminated()
+
+
+def _install_stop_handlers() -> None:
+    """SIGTERM as :class:`Terminated`; SIGINT stays Python's KeyboardInterrupt."""
+    with contextlib.suppress(ValueError):  # not the main thread (main() called in a thread)
+        signal.signal(signal.SIGTERM, _on_sigterm)
+
+
+def _exit(code: int) -> NoReturn:
+    """Exit with ``code``, ignoring SIGINT and SIGTERM from here on: the result is out (or
+    the error line printed), and a stop during interpreter shutdown must not end the process
+    by the signal instead of this code."""
+    with contextlib.suppress(ValueError):
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    sys.exit(code)
+
+
+def _stopped(exc: BaseException | None) -> tuple[str, int] | None:
+    """("interrupted", 130) or ("terminated", 143) when ``exc`` is a stop, else None."""
+    if isinstance(exc, Terminated):
+        return "terminated", _TERMINATED
+    if isinstance(exc, KeyboardInterrupt):
+        return "interrupted", _INTERRUPTED
+    return None
 _FILE_SYSTEM_REFUSALS = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS, errno.EACCES,
                          errno.EPERM, errno.ENAMETOOLONG}
 
@@ -138,11 +178,18 @@ def _fail(message: str, code: int, json_mode: bool, details: dict[str, object] |
         with contextlib.suppress(OSError):  # stdout went away: the stderr line stands
             print(json.dumps({"error": message, "exit_code": code, **(details or {})},
                              default=str))
-    sys.exit(code)
+    _exit(code)
+
+
+def _disk_full(exc: sqlite3.OperationalError) -> bool:
+    """Whether SQLite failed because the disk is full or refused the write."""
+    text = str(exc).lower()
+    return "disk is full" in text or "disk i/o error" in text or "readonly" in text
 
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point of the ``adt`` console script."""
+    _install_stop_handlers()
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
     if debug:
@@ -154,15 +201,14 @@ def main(argv: list[str] | None = None) -> None:
         code = app(args=args, prog_name="adt", standalone_mode=False)
     except typer.TyperException as exc:  # usage errors: bad option, bad value, no command
         if type(exc).__name__ == "NoArgsIsHelpError":
-            sys.exit(2)
+            _exit(2)
         _fail(f"{exc.format_message()} (see adt --help)", getattr(exc, "exit_code", 2),
               json_mode)
     except typer.Exit as exc:
-        sys.exit(exc.exit_code)
-    except typer.Abort as exc:  # click turns Ctrl-C into Abort
-        interrupted = isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt)
-        _fail("interrupted" if interrupted else "aborted", _INTERRUPTED if interrupted else 1,
-              json_mode)
+        _exit(exc.exit_code)
+    except typer.Abort as exc:  # click turns Ctrl-C (and our SIGTERM) into Abort
+        stop = _stopped(exc.__cause__ or exc.__context__)
+        _fail(*(stop or ("aborted", 1)), json_mode)
     except AdtError as exc:
         if debug:
             traceback.print_exc()
@@ -174,18 +220,22 @@ def main(argv: list[str] | None = None) -> None:
         where = ("writing the output" if exc.filename is None else exc.filename
                  if exc.filename2 is None else f"{exc.filename} -> {exc.filename2}")
         _fail(f"{where}: {exc.strerror or exc}", 2, json_mode)
-    except KeyboardInterrupt:
-        _fail("interrupted", _INTERRUPTED, json_mode)
+    except sqlite3.OperationalError as exc:
+        if debug or not _disk_full(exc):
+            raise
+        _fail(f"SQLite database: {exc} (disk full or not writable)", 2, json_mode)
+    except KeyboardInterrupt as exc:
+        _fail(*(_stopped(exc) or ("interrupted", _INTERRUPTED)), json_mode)
     except Exception as exc:
         if debug:
             traceback.print_exc()
         else:
             print(f"internal error: {type(exc).__name__}: {exc} (run with --debug for the "
                   "traceback)", file=sys.stderr)
-        sys.exit(1)
+        _exit(1)
     if code == _INTERRUPTED:  # typer returns Ctrl-C as exit code 130
         _fail("interrupted", _INTERRUPTED, json_mode)
-    sys.exit(code if isinstance(code, int) else 0)
+    _exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":

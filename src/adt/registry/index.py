@@ -7,6 +7,8 @@ append-only: triggers refuse UPDATE and DELETE on them, so a written version can
 
 from __future__ import annotations
 
+import contextlib
+import errno
 import sqlite3
 import time
 from collections.abc import Iterator
@@ -118,13 +120,31 @@ def transaction(conn: sqlite3.Connection, *, write: bool) -> Iterator[sqlite3.Co
 
     Rolls back on any exception, which is re-raised.
     """
-    conn.execute("BEGIN IMMEDIATE" if write else "BEGIN")
     try:
-        yield conn
-    except BaseException:
-        conn.execute("ROLLBACK")
-        raise
-    conn.execute("COMMIT")
+        conn.execute("BEGIN IMMEDIATE" if write else "BEGIN")
+        try:
+            yield conn
+        except BaseException:
+            conn.execute("ROLLBACK")
+            raise
+        conn.execute("COMMIT")
+    except sqlite3.OperationalError as exc:
+        full = disk_full_error(conn, exc)
+        if full is None:
+            raise
+        raise full from exc
+
+
+def disk_full_error(conn: sqlite3.Connection, exc: sqlite3.OperationalError) -> OSError | None:
+    """The OSError (ENOSPC, naming the index file) that a full disk is, when ``exc`` says
+    SQLite could not write ("database or disk is full", "disk I/O error"); else None."""
+    text = str(exc).lower()
+    if "disk is full" not in text and "disk i/o error" not in text:
+        return None
+    name = "the registry index"
+    with contextlib.suppress(sqlite3.Error, TypeError, IndexError):
+        name = str(conn.execute("PRAGMA database_list").fetchone()[2]) or name
+    return OSError(errno.ENOSPC, f"disk full or not writable (SQLite: {exc})", name)
 
 
 @contextmanager

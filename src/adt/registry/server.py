@@ -27,6 +27,7 @@ bearer token of a sufficient role (401: none or unknown; 403: the role does not 
 
 from __future__ import annotations
 
+import errno
 import os
 import threading
 from collections.abc import Awaitable, Callable
@@ -186,6 +187,14 @@ def create_app(
     async def _adt_error(request: Request, exc: AdtError) -> Response:
         status = next(code for cls, code in _STATUS if isinstance(exc, cls))
         result: Response = _error(status, str(exc).splitlines()[0], type(exc).__name__)
+        return result
+
+    @app.exception_handler(OSError)
+    async def _disk_error(request: Request, exc: OSError) -> Response:
+        if exc.errno not in (errno.ENOSPC, errno.EDQUOT):
+            raise exc  # not a full disk: the server's 500
+        where = f"{exc.filename}: " if exc.filename else ""
+        result: Response = _error(507, f"{where}{exc.strerror or exc}", "InsufficientStorage")
         return result
 
     @app.get("/v1/health")
