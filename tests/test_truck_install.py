@@ -36,6 +36,8 @@ from adt.sideslip.kernel_format import encode
 ROOT = Path(__file__).resolve().parents[1]
 TRUCK = "truck-secret"
 Z = [[0.1, 0.02, 4.0], [-0.3, -0.05, 3.5], [0.0, 0.0, 5.0]]
+# one worker builds the module's fixture once under xdist
+pytestmark = pytest.mark.xdist_group("truck-install")
 
 # Run by the venv's python: load a model as a truck would, print what it got as JSON.
 CHILD = r'''

@@ -22,6 +22,8 @@ from adt.workflows.mlflow_export import INPUTS, OUTPUTS, export_to_mlflow
 
 mlflow = pytest.importorskip("mlflow")
 pd = pytest.importorskip("pandas")
+# one worker builds the module's fixture once under xdist
+pytestmark = pytest.mark.xdist_group("mlflow")
 
 SRC = Path(__file__).resolve().parents[2] / "src"
 Z = np.array([[0.1, 0.0, 0.4], [-0.2, 0.05, -0.3], [0.6, -0.4, 0.9]])  # (phi, omega, vx)
