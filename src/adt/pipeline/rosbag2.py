@@ -160,8 +160,10 @@ def read_rosbag2(path: str | Path, site: SiteConfig, dbc: str | Path | None) -> 
     if storage == "sqlite3":
         from adt.pipeline.rosbag2_sqlite import read_sqlite_bag
 
-        split_files(root, info)  # each listed file inside the folder and there
-        return read_sqlite_bag(root, site, dbc)
+        files = split_files(root, info)  # each listed file inside the folder and there
+        src = read_sqlite_bag(root, site, dbc)
+        src.counts.warnings.extend(count_warnings(root, info, _sqlite_counts(files)))
+        return src
     if storage != "mcap":
         raise InputFileError(meta, "storage_identifier",
                              f"storage '{storage}' is not read (known: mcap, sqlite3)")
@@ -170,5 +172,104 @@ def read_rosbag2(path: str | Path, site: SiteConfig, dbc: str | Path | None) -> 
                              "bags are not read; MCAP's own chunk compression is")
     files = split_files(root, info)
     src = read_mcap_files(files, site, dbc, str(root))
+    src.counts.warnings.extend(count_warnings(root, info, _mcap_counts(files)))
     return SourceSignals(src.path, "rosbag2", src.signals, src.counts, src.truth, src.origin,
                          src.lever_arm)
+
+
+# -- message counts -------------------------------------------------------------------------
+#: What the split files hold: per file name, its messages per topic (None: unknown).
+FileCounts = dict[str, dict[str, int] | None]
+
+
+def count_warnings(root: Path, info: BagInfo, actual: FileCounts) -> list[str]:
+    """Where ``metadata.yaml``'s ``message_count``, ``topics_with_message_count`` and
+    ``files[].message_count`` disagree with what the split files hold (``actual``), one
+    warning each naming the key; counts that are no non-negative integers are warned about
+    too. A file whose counts cannot be known (an MCAP without a summary) skips the totals."""
+    meta = f"{root / METADATA}"
+    extra = info.model_extra or {}
+    out: list[str] = []
+    known = all(c is not None for c in actual.values())
+    topics: dict[str, int] = {}
+    for c in actual.values():
+        for topic, n in (c or {}).items():
+            topics[topic] = topics.get(topic, 0) + n
+    total = sum(topics.values())
+
+    def compare(key: str, listed: object, real: int | None) -> None:
+        if listed is None:
+            return
+        if isinstance(listed, bool) or not isinstance(listed, int) or listed < 0:
+            out.append(f"{meta}: {key} {str(listed)[:40]!r} is not a message count")
+        elif real is not None and listed != real:
+            out.append(f"{meta}: {key} is {listed} but the split files hold {real} messages")
+
+    if known:
+        compare("message_count", extra.get("message_count"), total)
+    listed_topics = extra.get("topics_with_message_count")
+    if isinstance(listed_topics, list) and known:
+        for k, entry in enumerate(listed_topics[:MAX_SPLIT_FILES]):
+            tm = entry.get("topic_metadata") if isinstance(entry, dict) else None
+            name = tm.get("name") if isinstance(tm, dict) else None
+            if not isinstance(name, str):
+                continue
+            compare(f"topics_with_message_count[{k}] ({name})",
+                    entry.get("message_count"), topics.get(name, 0))
+    listed_files = extra.get("files")
+    if isinstance(listed_files, list):
+        for k, entry in enumerate(listed_files[:MAX_SPLIT_FILES]):
+            name = Path(str(entry.get("path", ""))).name if isinstance(entry, dict) else ""
+            if name in actual and actual[name] is not None:
+                compare(f"files[{k}].message_count ({name})", entry.get("message_count"),
+                        sum((actual[name] or {}).values()))
+    return out
+
+
+def _mcap_counts(files: list[Path]) -> FileCounts:
+    """Messages per topic of each MCAP split file from its summary's statistics (None for a
+    file without them: unindexed or cut)."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    out: FileCounts = {}
+    for f in files:
+        try:
+            with open(f, "rb") as fh:
+                summary = make_reader(fh).get_summary()
+        except (OSError, McapError, ValueError, KeyError, IndexError, EOFError) as exc:
+            del exc  # the reader has already judged the file; its counts stay unknown
+            summary = None
+        if summary is None or summary.statistics is None:
+            out[f.name] = None
+            continue
+        per: dict[str, int] = {}
+        for cid, n in summary.statistics.channel_message_counts.items():
+            ch = summary.channels.get(cid)
+            topic = ch.topic if ch is not None else f"<channel {cid}>"
+            per[topic] = per.get(topic, 0) + int(n)
+        out[f.name] = per
+    return out
+
+
+def _sqlite_counts(files: list[Path]) -> FileCounts:
+    """Messages per topic of each ``.db3`` split file, counted in its ``messages`` table
+    (None for a database that cannot be queried)."""
+    import sqlite3
+
+    out: FileCounts = {}
+    for f in files:
+        try:
+            con = sqlite3.connect(f"{f.resolve().as_uri()}?mode=ro", uri=True)
+            try:
+                rows = con.execute("SELECT topics.name, COUNT(*) FROM messages JOIN topics "
+                                   "ON messages.topic_id = topics.id GROUP BY topics.name"
+                                   ).fetchall()
+            finally:
+                con.close()
+        except sqlite3.Error as exc:
+            del exc  # the reader has already judged the file; its counts stay unknown
+            out[f.name] = None
+            continue
+        out[f.name] = {str(name): int(n) for name, n in rows}
+    return out
