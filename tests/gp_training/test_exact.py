@@ -23,6 +23,7 @@ from adt.gp_training.exact import (
     learn_hyperparameters,
     neg_log_marginal_likelihood,
 )
+from numerics import assert_within, gamma, solve_rel_bound
 
 
 def _toy(n: int = 80, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -45,6 +46,7 @@ def test_analytic_gradient_matches_finite_differences() -> None:
     np.testing.assert_allclose(grad, fd, rtol=1e-5, atol=1e-7)
 
 
+@pytest.mark.numerics
 def test_nll_matches_the_closed_form() -> None:
     x, y = _toy(30)
     h = Hyper(np.array([1.0, 2.0, 0.5]), 0.01, 1e-4)
@@ -52,7 +54,16 @@ def test_nll_matches_the_closed_form() -> None:
     K = h.signal_variance * np.exp(-0.5 * d2) + h.noise_variance * np.eye(30)
     ref = 0.5 * y @ np.linalg.solve(K, y) + 0.5 * np.linalg.slogdet(K)[1]
     ref += 15 * math.log(2 * math.pi)
-    assert neg_log_marginal_likelihood(x, y, h) == pytest.approx(ref / 30, rel=1e-10)
+    # torch (Cholesky) against numpy (LU): each path's K errs by dK <= gamma_8 (1 + d2) |K|
+    # (the exponent's sums, exp, the noise), its solve by numerics.solve_rel_bound; so
+    # y^T K^-1 y by |a|^T dK |a| + solve_rel |y| . |a| (a = K^-1 y) and log det K by
+    # sum |K^-1| * (dK + 30 gamma_90 |K|) (the factorisation's backward error, growth 30)
+    a = np.linalg.solve(K, y)
+    dK = gamma(8) * (1 + d2) * np.abs(K)
+    quad = np.abs(a) @ dK @ np.abs(a) + solve_rel_bound(K) * np.abs(y) @ np.abs(a)
+    logdet = float(np.sum(np.abs(np.linalg.inv(K)) * (dK + 30 * gamma(90) * np.abs(K))))
+    one = (0.5 * quad + 0.5 * logdet + gamma(4) * (abs(ref) + 15 * math.log(2 * math.pi))) / 30
+    assert_within(neg_log_marginal_likelihood(x, y, h), ref / 30, 2 * one, "nll")
 
 
 def test_cholesky_adds_jitter_then_gives_advice() -> None:
@@ -69,7 +80,7 @@ def test_learned_noise_respects_the_floor() -> None:
     x, y = _toy(120)
     floor = 0.02
     h = learn_hyperparameters(x, y, noise_std_min=floor, restarts=2, max_iter=40)
-    assert math.sqrt(h.noise_variance) >= floor * (1 - 1e-9)
+    assert math.sqrt(h.noise_variance) >= floor * (1 - 1e-9)  # exp(log floor): a few ulp
     post = exact_posterior(x, y, h)
     assert post.weights.shape == (120,)
 
@@ -90,11 +101,22 @@ def test_value_only_evaluation_above_f_max() -> None:
     assert f2 == f and not g2.any() and g.any()
 
 
+@pytest.mark.numerics
 def test_bfgs_update_meets_the_secant_equation() -> None:
     H = np.diag([2.0, 1.0, 0.5])
     ds, dg = np.array([0.1, -0.2, 0.05]), np.array([0.05, -0.1, 0.04])
     H1 = _bfgs_update(H, ds, dg, first=True)
-    np.testing.assert_allclose(H1 @ ds, dg, rtol=1e-12)
+    # H1 ds = dg holds algebraically; in floats H1's entries err by gamma_12 of their terms
+    # |H| + |Hs||Hs|^T / sHs + |dg||dg|^T / sy, each times the relative error of the
+    # curvatures sy and sHs (3-term sums: cancellation |ds| . |dg| / sy), then the product
+    Hs, sy = H @ ds, float(ds @ dg)
+    sHs = float(ds @ Hs)
+    Hs, sHs, Hsc = Hs * (sy / sHs), sy, H * (sy / sHs)
+    terms = np.abs(Hsc) + np.outer(np.abs(Hs), np.abs(Hs)) / sHs + np.outer(np.abs(dg),
+                                                                          np.abs(dg)) / sy
+    cancel = 1 + float(np.abs(ds) @ np.abs(dg)) / sy + float(np.abs(ds) @ np.abs(H)
+                                                             @ np.abs(ds)) / float(ds @ H @ ds)
+    assert_within(H1 @ ds, dg, gamma(12) * cancel * terms @ np.abs(ds), "secant")
     assert np.all(np.linalg.eigvalsh(H1) > 0)
     assert _bfgs_update(H, ds, -dg, first=False) is H  # negative curvature: unchanged
 

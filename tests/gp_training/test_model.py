@@ -43,7 +43,7 @@ def test_learned_state_and_selection_record(gp: SideslipGP, data: ArrayDataset) 
     assert sel.n_rows == 4000 and sel.n_support == 400 and sel.mirrored
     assert sum(sel.support_per_segment.values()) == 400
     assert set(sel.rows_per_segment) == {f"synthetic/{i}" for i in range(6)}
-    assert math.sqrt(gp.noise_variance) >= math.radians(0.2) * (1 - 1e-9)
+    assert math.sqrt(gp.noise_variance) >= math.radians(0.2) * (1 - 1e-9)  # exp(log): ulps
     # covers the space: the extremes of phi are among the support points
     phi = np.asarray(data.column("truth_phi"), dtype=np.float64)
     assert gp.support_[:, 0].max() > np.percentile(phi, 99)

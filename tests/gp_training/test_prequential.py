@@ -43,6 +43,7 @@ def test_adaptation_beats_frozen_on_a_new_site(runtime: SideslipRuntime) -> None
     assert share is not None and share <= res.frozen.outside_domain_share
 
 
+@pytest.mark.numerics
 def test_rows_are_scored_before_their_labels(runtime: SideslipRuntime) -> None:
     a = _drive(400, 1, 1.4)
     b = SideslipSamples(z=a.z, alpha=a.alpha.copy(), vy=None, t=a.t, group=a.group,
@@ -52,4 +53,5 @@ def test_rows_are_scored_before_their_labels(runtime: SideslipRuntime) -> None:
     pb = prequential_predictions(runtime, b)[0]
     np.testing.assert_array_equal(pa[:300], pb[:300])
     # the first rows (before any label is due) are the frozen model's filtered prediction
-    assert pa[0] == pytest.approx(float(runtime.mean(a.z[0])), abs=1e-12)
+    # exact: before any label the adaptive model's mean is its base's, the same one-point call
+    assert pa[0] == float(runtime.mean(a.z[0]))

@@ -13,6 +13,7 @@ from adt.gp_training import ArrayDataset, GpSettings, gather
 from adt.gp_training.synthetic import synthetic_dataset
 from adt.gp_training.train import train_model
 from adt.gp_training.validation import compute_metrics, split_rows, validate_model
+from numerics import FN, U, assert_within, gamma
 
 FAST = {"restarts": 1, "restart_points": 100, "refine_points": 150, "max_iter": 30}
 
@@ -35,6 +36,7 @@ def test_split_single_segment_by_time_block() -> None:
         split_rows(s, 1.5)
 
 
+@pytest.mark.numerics
 def test_metrics_on_known_numbers() -> None:
     alpha = np.radians(np.array([1.0, 2.0, 12.0, -5.0]))
     pred = alpha + np.radians(np.array([0.5, -1.0, 2.0, 0.0]))
@@ -48,7 +50,9 @@ def test_metrics_on_known_numbers() -> None:
     assert m.vy.n == 2
     assert m.calibration_95 == pytest.approx(0.75)  # 0.5, 1 and 0 deg inside 1.18 deg
     exact = compute_metrics(alpha, alpha, None, vx, vy)  # alpha = atan2(v_y, v_x): tan
-    assert exact.vy.err_max_pct == pytest.approx(0.0, abs=1e-12)
+    # vx tan(alpha) twice, perhaps by another SIMD lane: each within FN + U of |v_y|
+    assert exact.vy.err_max_pct is not None
+    assert_within(exact.vy.err_max_pct, 0.0, 100 * 2 * (FN + U) * (1 + gamma(3)), "v_y error")
     zero = compute_metrics(alpha, np.zeros(4), None, vx, vy)
     assert zero.vy.err_mean_pct == pytest.approx(100.0)
     assert zero.calibration_95 is None
