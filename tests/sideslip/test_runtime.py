@@ -7,12 +7,12 @@ import json
 
 import numpy as np
 import pytest
-from numerics import FN, assert_within, gamma
 
 from adt.errors import KernelDataError
 from adt.gp_training import GpSettings, SideslipGP
 from adt.gp_training.synthetic import synthetic_dataset
 from adt.sideslip import SideslipRuntime
+from numerics import FN, assert_within, gamma
 
 pytestmark = pytest.mark.numerics
 
