@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -95,3 +96,25 @@ def test_real_can_logs_each_read_or_refused(
         assert line.startswith(f"rejected: {f}")
         assert "not found" in line or "(" in line
     assert "every input file was rejected" in err
+
+
+def test_ingest_names_its_stages(
+    sim_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Stamped stage lines (adt.cli._stages) without a terminal too; none under --json."""
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not an mcap file")
+    args = ["ingest", str(sim_files["haul.mcap"]), str(junk), "--home", str(tmp_path)]
+    code, out, err = run(args, capsys)
+    assert code == 0 and out == ""
+    lines = err.splitlines()
+    stamp = r"^\[ {0,6}\d+\.\d s\] ingest: "
+    assert re.match(stamp + r"reading 2 input\(s\) with site 'default' \(local executor\)$",
+                    lines[0])
+    assert re.match(stamp + r"haul\.mcap: \d{3,} rows, 1 segment\(s\)$", lines[1])
+    assert re.match(stamp + r"junk\.mcap: rejected \(reason below\)$", lines[2])
+    assert lines[3].startswith(f"rejected: {junk} (byte 0)")
+    assert lines[4].startswith("wrote ") and len(lines) == 5
+    code, out, err = run([*args, "--json"], capsys)
+    assert code == 0 and json.loads(out)["rows"] > 400
+    assert err.splitlines() == [f"rejected: {junk} (byte 0): not an MCAP file (bad magic)"]

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
@@ -184,35 +183,3 @@ def report_verification(what: str, checked: int, problems: list[str], *, json_ou
     raise AdtError(f"{len(problems)} problem(s) in {checked} {what}; the first: {problems[0]}",
                    details=report)
 
-
-class Stages:
-    """What a long command is doing, on stderr: a live status line on a terminal, one
-    timestamped line per stage otherwise (logs, CI). Silent when ``enabled`` is False.
-
-    Use as a context manager; call it with each stage's description.
-    """
-
-    def __init__(self, command: str, enabled: bool = True) -> None:
-        self.command = command
-        self.enabled = enabled
-        self._t0 = time.perf_counter()
-        self._status: Any = None
-
-    def __enter__(self) -> Stages:
-        if self.enabled and stderr.is_terminal:
-            self._status = stderr.status(f"{self.command}: starting")
-            self._status.start()
-        return self
-
-    def __call__(self, stage: str) -> None:
-        if not self.enabled:
-            return
-        line = f"{self.command} [{time.perf_counter() - self._t0:6.1f} s] {stage}"
-        if self._status is not None:
-            self._status.update(line)
-        else:
-            stderr.print(line, highlight=False, markup=False, soft_wrap=True)
-
-    def __exit__(self, *exc: object) -> None:
-        if self._status is not None:
-            self._status.stop()

@@ -10,8 +10,9 @@ import typer
 from rich.table import Table
 from rich.text import Text
 
-from adt.cli._common import Workspace, emit_json, stderr, stdout
+from adt.cli._common import Workspace, emit_json, stdout
 from adt.cli._common import first_line as _first_line
+from adt.cli._stages import Stages
 
 _EXAMPLE = """
 Example:
@@ -31,7 +32,7 @@ def demo(
     seed: Annotated[int, typer.Option(help="seed of the drives")] = 0,
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", help="no progress output")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="no stage lines")] = False,
 ) -> None:
     """Simulate, ingest, train, validate and evaluate on built-in data; print the results.
 
@@ -41,11 +42,8 @@ def demo(
 
     root = Workspace.resolve(home).home / "demo"
     t0 = time.perf_counter()
-    res = run_demo(
-        root, haul_seconds, test_seconds, seed,
-        say=(lambda _m: None) if (quiet or json_out)
-        else (lambda m: stderr.print(f"[bold]demo[/bold] {m}")),
-    )
+    with Stages("demo", enabled=not (quiet or json_out)) as stages:
+        res = run_demo(root, haul_seconds, test_seconds, seed, say=stages)
     wall = time.perf_counter() - t0
     if json_out:
         emit_json({"report": str(res.report), "version": res.version,

@@ -12,7 +12,6 @@ from rich.table import Table
 from rich.text import Text
 
 from adt.cli._common import (
-    Stages,
     Workspace,
     emit_json,
     load_sideslip_model,
@@ -22,6 +21,7 @@ from adt.cli._common import (
     track_stem,
 )
 from adt.cli._common import first_line as _first_line
+from adt.cli._stages import Stages
 from adt.cli._track_options import TRACK_HELP
 from adt.errors import ConfigError
 from adt.vehicle.tracks import load_track
@@ -65,7 +65,7 @@ def evaluate_command(
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     registry: Annotated[str | None, typer.Option(help="registry folder or http(s) URL")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", help="no table")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="no stage lines or table")] = False,
     adapt: Annotated[bool, typer.Option(
         "--adapt", help="the gray-box model learns while driving (from the estimator's alpha)"
     )] = False,

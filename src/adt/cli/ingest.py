@@ -1,4 +1,4 @@
-"""``adt ingest``: recordings (MCAP, CAN logs) to a clean, versioned dataset."""
+"""``adt ingest``: recordings (MCAP, rosbag2 bags, CAN logs) to a clean, versioned dataset."""
 
 from __future__ import annotations
 
@@ -6,11 +6,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 
 from adt.cli import _executor_options as ex
 from adt.cli._common import Workspace, emit_json, stderr
 from adt.cli._common import first_line as _first_line
+from adt.cli._stages import Stages
 from adt.errors import ConfigError, DatasetError
 
 if TYPE_CHECKING:
@@ -21,6 +21,7 @@ _EXAMPLE = """
 Example:
 
   adt ingest haul.mcap haul.blf --site default --jobs 2 --json
+  adt ingest bags/haul_2026-03-02 bags/old_humble_bag_0.db3 --site-file ros2-truck.toml
   adt ingest day/*.mcap --executor ray --ray-address ray://head:10001
 """
 
@@ -36,8 +37,9 @@ def _site(site: str | None, site_file: Path | None, sites_dir: Path) -> SiteConf
 
 
 def ingest_command(
-    files: Annotated[list[Path], typer.Argument(metavar="FILE",
-                                                help="MCAP files and CAN logs")],
+    files: Annotated[list[Path], typer.Argument(
+        metavar="FILE", help="MCAP files, rosbag2 bag folders (MCAP or SQLite storage), .db3 "
+        "files and CAN logs (.blf .asc .log .trc .csv, optionally .gz)")],
     site: Annotated[str | None, typer.Option(help="site name: <home>/sites/NAME.toml or built in")]
     = None,
     site_file: Annotated[Path | None, typer.Option(help="site TOML file")] = None,
@@ -52,35 +54,39 @@ def ingest_command(
     strict: Annotated[bool, typer.Option("--strict", help="any rejected file fails the run")]
     = False,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar or summary")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="no stage lines or summary")] = False,
     home: Annotated[Path | None, typer.Option(help="workspace (default: $ADT_HOME or .adt)")]
     = None,
 ) -> None:
     """Read recordings, estimate sideslip with an EKF + RTS smoother, write a dataset.
 
-    Each file's warnings (a truncated file, a duplicate input) and rejections are printed
-    on stderr, one line each.
+    Inputs: MCAP files; rosbag2 bag folders (metadata.yaml and its split files, MCAP or SQLite
+    storage); a .db3 file alone (read as its folder's bag when the folder's metadata.yaml
+    lists it); CAN logs decoded with --dbc. The site (--site, --site-file) says which topic
+    field or DBC signal is which quantity. Each file's warnings (a truncated file, a duplicate
+    input) and rejections are printed on stderr, one line each; a file that lacks signals is
+    refused naming all of them and the file's topics.
     """
     from adt.workflows.executor import executor_for  # the command's imports, when it runs
     from adt.workflows.fleet import ingest_files
 
     ws = Workspace.resolve(home)
     cfg = _site(site, site_file, ws.home / "sites")
-    with Progress(
-        TextColumn("ingest"), BarColumn(), MofNCompleteColumn(), TextColumn("{task.description}"),
-        console=stderr, disable=json_out or quiet, transient=True,
-    ) as bar:
-        task = bar.add_task("", total=len(files))
+    stages = Stages("ingest", enabled=not (json_out or quiet))
 
-        def step(res: FileResult) -> None:
-            bar.update(task, advance=1, description=Path(res.path).name)
+    def step(res: FileResult) -> None:
+        q = res.quality
+        stages(f"{Path(res.path).name}: " + (f"{q.rows} rows, {q.segments} segment(s)"
+                                              if q is not None and res.rejection is None
+                                              else "rejected (reason below)"))
 
-        site_dbc = Path(cfg.dbc) if cfg.dbc else None
-        with executor_for(executor, jobs=jobs, ray_address=ray_address) as pool:
-            result = ingest_files([str(f) for f in files], cfg, executor=pool,
-                                  dbc=dbc or site_dbc, out=out,
-                                  datasets_root=ws.home / "datasets", strict=strict,
-                                  progress=step)
+    site_dbc = Path(cfg.dbc) if cfg.dbc else None
+    stages(f"reading {len(files)} input(s) with site '{cfg.name}' ({executor} executor)")
+    with executor_for(executor, jobs=jobs, ray_address=ray_address) as pool:
+        result = ingest_files([str(f) for f in files], cfg, executor=pool,
+                              dbc=dbc or site_dbc, out=out,
+                              datasets_root=ws.home / "datasets", strict=strict,
+                              progress=step)
     for w in result.warnings:
         stderr.print(f"warning: {w}", highlight=False, markup=False, soft_wrap=True)
     for r in result.rejected:

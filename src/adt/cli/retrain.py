@@ -10,7 +10,6 @@ import typer
 from adt.cli import _executor_options as ex
 from adt.cli import _gp_options as gp
 from adt.cli._common import (
-    Stages,
     Workspace,
     emit_json,
     resolve_datasets,
@@ -19,6 +18,7 @@ from adt.cli._common import (
     stdout,
 )
 from adt.cli._common import first_line as _first_line
+from adt.cli._stages import Stages
 from adt.errors import ConfigError
 
 _EXAMPLE = """

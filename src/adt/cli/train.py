@@ -14,7 +14,6 @@ import typer
 
 from adt.cli import _gp_options as gp
 from adt.cli._common import (
-    Stages,
     Workspace,
     emit_json,
     print_metrics,
@@ -22,6 +21,7 @@ from adt.cli._common import (
     settings_from,
 )
 from adt.cli._common import first_line as _first_line
+from adt.cli._stages import Stages
 
 _EXAMPLE = """
 Example:
@@ -51,7 +51,7 @@ def train(
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     registry: Annotated[str | None, typer.Option(help="registry folder or http(s) URL")] = None,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
-    quiet: Annotated[bool, typer.Option("--quiet", help="no progress output")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", help="no stage lines or table")] = False,
 ) -> None:
     """Fit alpha = g(phi, omega, vx), validate on held-out segments, register a version."""
     from adt.gp_training.settings import GpSettings
