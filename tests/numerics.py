@@ -17,6 +17,7 @@ the tests keep exact equality and say so; ``make test`` reruns the tests marked
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -193,3 +194,51 @@ def follow_lag_bound(g: ArrayLike, dt: ArrayLike, lag_s: float, start: float,
         a = max(a, gg[i])
         out[i] = b
     return out
+
+
+def runtime_bounds(arrays: Mapping[str, NDArray[np.float64]], z: NDArray[np.float64],
+                   solve_vs_inverse: bool = False
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """One evaluation's rounding bounds on a GP sideslip model's mean (b,), gradient (b, 3)
+    and latent variance (b,) at z (b, 3), from its kernel data (``kernel.npz``'s arrays; the
+    variance needs ``var_neg`` and ``var_pos``): whichever path computes them (the numpy
+    runtime's batch or one-point path, torch's posterior).
+
+    Every path builds k_i = sf^2 exp(xu_i . u - |u|^2 / 2 - |xu_i|^2 / 2) (u = z scaled by
+    input scale and length scales, xu_i the support's) from a few-term dot product: its
+    exponent errs by <= gamma_12 S_i, S_i = |xu_i| |u| + |u|^2 / 2 + |xu_i|^2 / 2 + |log sf^2|
+    (the scaling's own roundings included), so k_i by r_i = gamma_12 S_i + 2 FN relative.
+    The mean is an n-term dot product: gamma_{n+1} (|m0| + sum |k_i w_i|) + sum r_i |k_i w_i|
+    (sum |k_i w_i| can be 1e4 x |mean|: the weights cancel). The gradient g_j = (sum k_i w_i
+    xu_ij - u_j sum k_i w_i) / c_j likewise, with 3 more roundings. The variance sf^2 - |V k|^2
+    (+ |V+ k|^2): (V k)_r errs by D_r = gamma_n (|V| |k|)_r + (|V| (r k))_r, and by
+    gamma_n (|V| |L| |V| |k|)_r more where one path solves L v = k and another multiplies by
+    V = L^-1 (``solve_vs_inverse``); |v|^2 then by 2 sum |v_r| D_r + gamma_n |v|^2.
+    """
+    a = {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items()}
+    c = a["input_scale"] * a["length_scales"]
+    xu = (a["support"] - a["input_offset"]) / c
+    u = (np.atleast_2d(z) - a["input_offset"]) / c
+    n = xu.shape[0]
+    sf2 = float(a["signal_variance"])
+    s = (np.abs(u) @ np.abs(xu).T + 0.5 * (u**2).sum(1)[:, None]
+         + 0.5 * (xu**2).sum(1)[None, :] + abs(math.log(sf2)))
+    k = sf2 * np.exp(-0.5 * ((u[:, None, :] - xu[None, :, :]) ** 2).sum(-1))
+    r = gamma(12) * s + 2 * FN
+    kw = np.abs(k * a["weights"])
+    mean = gamma(n + 1) * (abs(float(a["mean"])) + kw.sum(1)) + (r * kw).sum(1)
+    rj = gamma(n) * (kw @ np.abs(xu)) + (r * kw) @ np.abs(xu)
+    r3 = (gamma(n) * kw.sum(1) + (r * kw).sum(1))[:, None]
+    grad = (rj + np.abs(u) * r3
+            + gamma(3) * (kw @ np.abs(xu) + np.abs(u) * kw.sum(1)[:, None])) / c
+    var = np.full(u.shape[0], gamma(2) * sf2)
+    for name in ("var_neg", "var_pos"):
+        v = a.get(name)
+        if v is None or not v.size:
+            continue
+        vk = k @ v.T
+        d = gamma(n) * (k @ np.abs(v).T) + (r * k) @ np.abs(v).T
+        if solve_vs_inverse and name == "var_neg":
+            d += gamma(n) * (((k @ np.abs(v).T) @ np.abs(np.linalg.inv(v)).T) @ np.abs(v).T)
+        var = var + 2 * (np.abs(vk) * d).sum(1) + (gamma(n) + gamma(2)) * (vk**2).sum(1)
+    return mean, grad, var

@@ -12,7 +12,7 @@ from adt.errors import KernelDataError
 from adt.gp_training import GpSettings, SideslipGP
 from adt.gp_training.synthetic import synthetic_dataset
 from adt.sideslip import SideslipRuntime
-from numerics import FN, assert_within, gamma
+from numerics import assert_within, runtime_bounds
 
 pytestmark = pytest.mark.numerics
 
@@ -33,47 +33,10 @@ def _points(rt: SideslipRuntime, n: int, seed: int = 0) -> np.ndarray:
 
 
 def _bounds(fitted: SideslipGP, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Rounding bounds of one evaluation path (runtime batch or one-point, or torch) on the
-    mean (b,), the gradient (b, 3) and the variance (b,) at z (b, 3).
-
-    Every path builds k_i = sf^2 exp(xu_i . u - |u|^2 / 2 - |xu_i|^2 / 2) (u = z scaled by
-    input scale and length scales, xu_i the support's) from a few-term dot product: its
-    exponent errs by <= gamma_12 S_i, S_i = |xu_i| |u| + |u|^2 / 2 + |xu_i|^2 / 2 + log-terms
-    (the scaling's own roundings included), so k_i by r_i = gamma_12 S_i + 2 FN relative.
-    The mean is an n-term dot product: gamma_{n+1} (|m0| + sum |k_i w_i|) + sum r_i |k_i w_i|
-    (sum |k_i w_i| is ~1e4 x |mean| here: the weights cancel). The gradient g_j = (sum k_i
-    w_i xu_ij - u_j sum k_i w_i) / c_j likewise, with 3 more roundings. The variance
-    sf^2 - |V k|^2 (+ |V+ k|^2): (V k)_r errs by D_r = gamma_n (|V| |k|)_r + (|V| (r k))_r,
-    and by gamma_n (|V| |L| |V| |k|)_r more for the exact fit, where torch solves L v = k
-    and the runtime multiplies by V = L^-1; |v|^2 then by 2 sum |v_r| D_r + gamma_n |v|^2.
-    """
-    kd = fitted.export()
-    a = kd.arrays
-    c = a["input_scale"] * a["length_scales"]
-    xu = (a["support"] - a["input_offset"]) / c
-    u = (z - a["input_offset"]) / c
-    n = xu.shape[0]
-    s = (np.abs(u) @ np.abs(xu).T + 0.5 * (u**2).sum(1)[:, None]
-         + 0.5 * (xu**2).sum(1)[None, :] + abs(np.log(float(a["signal_variance"]))))
-    k = kd.runtime().kernel_vector(z)
-    r = gamma(12) * s + 2 * FN
-    kw = np.abs(k * a["weights"])
-    mean = gamma(n + 1) * (abs(float(a["mean"])) + kw.sum(1)) + (r * kw).sum(1)
-    rj = gamma(n) * (kw @ np.abs(xu)) + (r * kw) @ np.abs(xu)
-    r3 = (gamma(n) * kw.sum(1) + (r * kw).sum(1))[:, None]
-    grad = (rj + np.abs(u) * r3
-            + gamma(3) * (kw @ np.abs(xu) + np.abs(u) * kw.sum(1)[:, None])) / c
-    var = np.full(z.shape[0], gamma(2) * float(a["signal_variance"]))
-    for v in (a["var_neg"], a["var_pos"]):
-        if not v.size:
-            continue
-        vk = k @ v.T
-        d = gamma(n) * (k @ np.abs(v).T) + (r * k) @ np.abs(v).T
-        if fitted.settings.method == "exact" and v is a["var_neg"]:
-            d += gamma(n) * (((k @ np.abs(v).T) @ np.abs(np.linalg.inv(v)).T) @ np.abs(v).T)
-        var = var + 2 * (np.abs(vk) * d).sum(1) + gamma(n) * (vk**2).sum(1)
-        var = var + gamma(2) * (vk**2).sum(1)
-    return mean, grad, var
+    """One evaluation path's (runtime batch or one-point, or torch) rounding bounds on the
+    mean (b,), gradient (b, 3) and variance (b,) at z (b, 3): numerics.runtime_bounds (torch
+    solves with the Cholesky factor where the runtime multiplies by its inverse)."""
+    return runtime_bounds(fitted.export().arrays, z, fitted.settings.method == "exact")
 
 
 def test_equals_torch_posterior(fitted: SideslipGP) -> None:
