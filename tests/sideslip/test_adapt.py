@@ -10,6 +10,7 @@ from adt.gp_training import GpSettings, SideslipGP
 from adt.gp_training.synthetic import sideslip, synthetic_dataset
 from adt.sideslip import SideslipRuntime
 from adt.sideslip.adapt import AdaptiveSideslip, AdaptSettings, LagLabeller
+from numerics import U, assert_within, gamma, runtime_bounds, solve_rel_bound
 
 
 @pytest.fixture(scope="module")
@@ -28,6 +29,7 @@ def _shifted(z: np.ndarray) -> np.ndarray:
     return 1.3 * sideslip(z[:, 0], z[:, 1], z[:, 2])
 
 
+@pytest.mark.numerics
 def test_incremental_inverse_is_exact_after_replacements(base: SideslipRuntime) -> None:
     s = AdaptSettings(budget=25, replace_radius=0.3, min_std=0.0, refresh_every=10_000,
                       discrepancy_rms=0.0)
@@ -42,10 +44,20 @@ def test_incremental_inverse_is_exact_after_replacements(base: SideslipRuntime) 
     # the mean equals an exact GP on the held points (residual labels) over the base mean
     q = _points(base, 50, 2)
     w = np.linalg.solve(k, ad._y[:n])
-    exact = base.mean(q) + ad._k(ad._scaled(q)) @ w
-    np.testing.assert_allclose(ad.mean(q), exact, atol=1e-9)
+    kq = ad._k(ad._scaled(q))
+    exact = base.mean(q) + kq @ w
+    # the same base mean and k(q) in both: they differ by k(q) . (w_ad - w), w_ad = minv y.
+    # With the measured residual E = minv K - I, w_ad - K^-1 y = E K^-1 y; then the matvec's
+    # and the solve's rounding, and the two final n-term sums
+    minv = ad._minv[:n, :n]
+    E = np.abs(minv @ k - np.eye(n)) + gamma(n) * np.abs(minv) @ np.abs(k)
+    dw = (E @ np.abs(w) + gamma(n) * np.abs(minv) @ np.abs(ad._y[:n])
+          + solve_rel_bound(k) * np.abs(w).max())
+    bound = kq @ dw + 2 * gamma(n + 1) * (kq @ np.abs(w) + np.abs(base.mean(q)))
+    assert_within(ad.mean(q), exact, bound, "incremental against exact")
 
 
+@pytest.mark.numerics
 def test_learns_a_new_site_deterministically(base: SideslipRuntime) -> None:
     def run() -> AdaptiveSideslip:
         ad = AdaptiveSideslip(base, AdaptSettings(budget=120))
@@ -57,15 +69,20 @@ def test_learns_a_new_site_deterministically(base: SideslipRuntime) -> None:
 
     a, b = run(), run()
     q = _points(base, 300, 7)
-    np.testing.assert_array_equal(a.mean(q), b.mean(q))
+    np.testing.assert_array_equal(a.mean(q), b.mean(q))  # exact: the same run twice
     err_frozen = np.abs(base.mean(q) - _shifted(q)).mean()
     err_adapted = np.abs(a.mean(q) - _shifted(q)).mean()
     assert a.n <= 120  # the budget holds
     assert err_adapted < 0.5 * err_frozen
-    # the model is surer where it learnt than the base model
-    assert np.all(a.variance(q) <= base.variance(q) + 1e-15)
+    # the model is surer where it learnt than the base model: v0 vr / sf^2 <= v0 up to the
+    # rounding of vr = sf^2 - k^T minv k (gamma_{n+2} |k|^T |minv| |k|) and of the product
+    kq = a._k(a._scaled(q))
+    quad = np.einsum("ij,ij->i", kq @ np.abs(a._minv[: a.n, : a.n]), kq)
+    v0 = base.variance(q)
+    assert np.all(a.variance(q) <= v0 + v0 * (gamma(a.n + 2) * quad / a._sf2 + U))
 
 
+@pytest.mark.numerics
 def test_gradient_matches_finite_differences(base: SideslipRuntime) -> None:
     ad = AdaptiveSideslip(base)
     z = _points(base, 80, 8)
@@ -79,10 +96,14 @@ def test_gradient_matches_finite_differences(base: SideslipRuntime) -> None:
         fd = (ad.mean(q + d) - ad.mean(q - d)) / 2e-6
         np.testing.assert_allclose(g[:, j], fd, atol=1e-6)
     a1, g1 = ad.mean_and_gradient(q[0])
-    assert float(a1) == pytest.approx(float(ad.mean(q[0])), abs=1e-12)
-    np.testing.assert_allclose(g1, g[0], atol=1e-12)
+    # two paths over the base's and the residual's support points: each within the bound of
+    # their union as one kernel (the export's; numerics.runtime_bounds)
+    bm, bg, _ = runtime_bounds(ad.export({})[0], q[:1])
+    assert_within(a1, ad.mean(q[0]), 2 * bm[0], "one-point mean")
+    assert_within(g1, g[0], 2 * bg[0], "one-point gradient")
 
 
+@pytest.mark.numerics
 def test_export_is_ordinary_kernel_data(base: SideslipRuntime) -> None:
     ad = AdaptiveSideslip(base)
     z = _points(base, 60, 10)
@@ -91,9 +112,11 @@ def test_export_is_ordinary_kernel_data(base: SideslipRuntime) -> None:
     arrays, meta = ad.export({"parent": "v1", "drive": {"track": "t"}})
     rt = SideslipRuntime(arrays, {"format": "adt.sideslip-kernel", "format_version": 1, **meta})
     q = _points(base, 40, 11)
-    np.testing.assert_allclose(rt.mean(q), ad.mean(q), atol=1e-10)
-    np.testing.assert_allclose(rt.mean_and_gradient(q)[1], ad.mean_and_gradient(q)[1],
-                               atol=1e-9)
+    # the exported runtime and the adaptive model sum the same terms (r's weights rescaled to
+    # g0's kernel: U of each more): each path within numerics.runtime_bounds, 3 x covers all
+    bm, bg, _ = runtime_bounds(arrays, q)
+    assert_within(rt.mean(q), ad.mean(q), 3 * bm, "mean")
+    assert_within(rt.mean_and_gradient(q)[1], ad.mean_and_gradient(q)[1], 3 * bg, "gradient")
     assert rt.n_support == base.n_support + ad.n
     assert meta["adaptation"]["parent"] == "v1"
 
@@ -106,6 +129,7 @@ def test_calibration_scale_follows_the_errors(base: SideslipRuntime) -> None:
     assert ad.calibration_scale() == pytest.approx(2.0, rel=0.15)
 
 
+@pytest.mark.numerics
 def test_lag_labeller_recovers_the_static_target() -> None:
     lab = LagLabeller(lag_s=0.3, delay_s=1.0, half_window_s=1.0, every_s=0.3)
     out = []
@@ -113,13 +137,21 @@ def test_lag_labeller_recovers_the_static_target() -> None:
         t = 0.1 * i
         out += lab.push(t, [t, 0.0, 4.0], 0.01 * t)
     assert len(out) > 20
+    # the least-squares line over m = 21 samples (+- 1 s at 10 Hz) of |alpha| <= 0.1 rad:
+    # slope within (gamma_{2m+2} + U) m 0.1 / sxx (sxx = sum dt^2 = 7.7 s^2, the data's own
+    # rounding U included), intercept within gamma_{m+3} 0.1 + 1 s x that; the label's time
+    # is a sample's to the times' sums (gamma_100 10 s), worth 0.01 rad/s of it
+    m, amax = 21, 0.1
+    slope_b = (gamma(2 * m + 2) + U) * m * amax / 7.7
+    target_b = gamma(m + 3) * amax + (1.0 + 0.3) * slope_b + 0.01 * gamma(100) * 10.0
     for z, target, rate in out:
-        assert target == pytest.approx(0.01 * z[0] + 0.003, abs=1e-9)
-        assert rate == pytest.approx(0.01, abs=1e-9)
+        assert_within(target, 0.01 * z[0] + 0.003, target_b + gamma(3) * 0.1, "target")
+        assert_within(rate, 0.01, slope_b, "rate")
     with pytest.raises(ConfigError):
         LagLabeller(0.3, delay_s=3.0)
 
 
+@pytest.mark.numerics
 def test_the_gate_keeps_a_right_model_as_it_is(base: SideslipRuntime) -> None:
     """Labels that agree with the base model within the label noise teach nothing; labels
     of a new ground open the gate after ``gate_window`` labels, and the waiting ones are
@@ -132,7 +164,7 @@ def test_the_gate_keeps_a_right_model_as_it_is(base: SideslipRuntime) -> None:
         right.observe(zi, float(base.mean(zi)) + rng.normal(0.0, np.radians(0.3)))
     assert right.labels_seen == 200 and right.labels_taken == 0 and right.n == 0
     assert not right.learning
-    np.testing.assert_array_equal(right.mean(z), base.mean(z))
+    np.testing.assert_array_equal(right.mean(z), base.mean(z))  # exact: nothing learnt
 
     wrong = AdaptiveSideslip(base, s)
     taken, gate = [], []
@@ -145,6 +177,7 @@ def test_the_gate_keeps_a_right_model_as_it_is(base: SideslipRuntime) -> None:
     assert err < np.radians(0.3)
 
 
+@pytest.mark.numerics
 def test_lag_labeller_takes_a_smoothers_window() -> None:
     """push_window replaces the samples by the smoother's revised ones: the labels follow
     the window, not what was pushed before."""
@@ -156,9 +189,14 @@ def test_lag_labeller_takes_a_smoothers_window() -> None:
     w = t > 0.5
     out = lab.push_window(t[w], z[w], 0.02 * t[w])
     assert len(out) >= 2
+    # as above: m = 61 samples (+- 0.3 s at 100 Hz), |alpha| <= 0.06 rad, sxx = 1.89 s^2;
+    # the time column is np.arange's (k 0.01: U 3 s)
+    m, amax = 61, 0.06
+    slope_b = (gamma(2 * m + 2) + U) * m * amax / 1.89
+    target_b = gamma(m + 3) * amax + (0.3 + 0.3) * slope_b + 0.02 * U * 3.0
     for zi, target, _ in out:  # alpha = 0.02 t: target 0.02 t + 0.3 * 0.02
-        assert zi[0] <= 3.0 - 1.7 + 1e-9
-        assert target == pytest.approx(0.02 * zi[0] + 0.006, abs=1e-9)
+        assert zi[0] <= 3.0 - 1.7 + 1e-9  # the labeller's window search has 1e-9 s slack
+        assert_within(target, 0.02 * zi[0] + 0.006, target_b + gamma(3) * 0.06, "target")
     assert lab.push_window(t[:0], z[:0], t[:0]) == []
     with pytest.raises(ValueError):
         lab.push_window(t, z[:-1], t)
