@@ -12,6 +12,7 @@ from adt.errors import ConfigError
 from adt.pipeline.segments import find_segments
 from adt.pipeline.signals import Series, to_si
 from adt.pipeline.site import QUANTITIES, load_site, load_site_file, parse_site
+from numerics import assert_within, gamma
 
 
 def test_default_site_matches_the_simulator() -> None:
@@ -38,12 +39,14 @@ def test_site_file_errors(tmp_path: Path) -> None:
         load_site("mars")
 
 
+@pytest.mark.numerics
 def test_units_and_heading_convention() -> None:
     np.testing.assert_allclose(to_si("wheel_speed", np.array([36.0]), "km/h"), [10.0])
     np.testing.assert_allclose(to_si("yaw_rate", np.array([180.0]), "deg/s"), [math.pi])
     # compass 90 deg (east) is ENU yaw 0; compass 0 (north) is ENU pi/2
-    np.testing.assert_allclose(to_si("heading", np.array([90.0, 0.0]), "deg", "compass"),
-                               [0.0, math.pi / 2], atol=1e-12)
+    # pi/2 - radians(compass), wrapped: <= 4 roundings of terms <= pi
+    assert_within(to_si("heading", np.array([90.0, 0.0]), "deg", "compass"),
+                  [0.0, math.pi / 2], gamma(4) * math.pi, "compass to ENU")
     with pytest.raises(ConfigError, match="does not fit"):
         to_si("wheel_speed", np.array([1.0]), "deg")
 

@@ -42,6 +42,7 @@ def _reference(path: Path) -> CanFrames:
 
 
 def _assert_same(a: CanDecodeResult, b: CanDecodeResult) -> None:
+    """Exact: a chunk decodes its frames with the same operations as the whole file."""
     assert a.quality == b.quality
     assert set(a.signals) == set(b.signals)
     for key, s in a.signals.items():
@@ -64,6 +65,7 @@ def test_blocks_equal_python_can(mixed_blf: Path, chunk: int) -> None:
     assert read_blf_fast(mixed_blf, chunk_bytes=chunk).same_as(_reference(mixed_blf))
 
 
+@pytest.mark.numerics
 @pytest.mark.parametrize("chunk", CHUNKS)
 def test_chunked_decode_equals_whole_file(mixed_blf: Path, chunk: int) -> None:
     db = load_dbc()

@@ -53,8 +53,9 @@ def test_contract_messages(name: str, frame_id: int, signals: list[tuple]) -> No
         sig = msg.get_signal_by_name(sig_name)
         assert (sig.start, sig.length, sig.is_signed) == (start, length, signed)
         assert sig.byte_order == "little_endian"
-        assert sig.scale == pytest.approx(scale, rel=1e-15)
-        assert sig.offset == pytest.approx(offset, rel=1e-15)
+        # exact: the DBC's decimal text and the literal here (or 1 / 2^k) round to one double
+        assert sig.scale == scale
+        assert sig.offset == offset
 
 
 def test_background_messages() -> None:

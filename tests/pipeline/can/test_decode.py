@@ -20,6 +20,7 @@ from adt.pipeline.can import (
 from adt.pipeline.can.frames import frames_from_messages
 
 
+@pytest.mark.numerics
 def test_every_frame_equals_cantools(mixed_blf: Path) -> None:
     db = load_dbc()
     frames = read_can_file(mixed_blf)
@@ -43,7 +44,8 @@ def test_every_frame_equals_cantools(mixed_blf: Path) -> None:
     assert set(expected) == set(result.signals)
     assert len(result.quality.messages) == len(db.messages)
     for key, series in result.signals.items():
-        np.testing.assert_allclose(series.values, expected[key], rtol=1e-12, atol=0, err_msg=key)
+        # exact: raw -> float64, times scale, plus offset, the same IEEE operations as cantools'
+        np.testing.assert_array_equal(series.values, expected[key], err_msg=key)
         assert series.frame_index.tolist() == positions[key]
         np.testing.assert_array_equal(series.t, frames.timestamp[positions[key]])
     q = result.quality

@@ -39,6 +39,7 @@ def db() -> cantools.database.can.Database:
     return cantools.database.load_string(DBC, database_format="dbc", strict=False)
 
 
+@pytest.mark.numerics
 @pytest.mark.parametrize("name", ["LAYOUTS", "WIDE", "BIGWIDE", "FLOATS", "FD"])
 def test_layouts_equal_cantools(db: cantools.database.can.Database, name: str) -> None:
     msg = db.get_message_by_name(name)
@@ -52,7 +53,9 @@ def test_layouts_equal_cantools(db: cantools.database.can.Database, name: str) -
         ref = np.array(
             [msg.decode(bytes(row), decode_choices=False)[sig.name] for row in data], float
         )
-        np.testing.assert_allclose(ours, ref, rtol=1e-15, atol=0, err_msg=sig.name)
+        # exact: raw -> float64 (or the float's bits), times scale, plus offset, the same
+        # IEEE operations as cantools'
+        np.testing.assert_array_equal(ours, ref, err_msg=sig.name)
 
 
 def test_bytes_needed() -> None:
