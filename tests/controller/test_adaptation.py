@@ -39,7 +39,7 @@ def test_adapting_closed_loop_learns_and_repeats(runtime: SideslipRuntime,
 
     e1, m1, learn_s = run()
     e2, m2, _ = run()
-    np.testing.assert_array_equal(e1, e2)
+    np.testing.assert_array_equal(e1, e2)  # exact: the same closed loop twice
     assert m1.n == m2.n and learn_s > 0.0
     assert np.all(np.isfinite(e1))
 
@@ -69,7 +69,7 @@ def test_ekf_feedback_labels_from_its_fixed_lag_smoother(runtime: SideslipRuntim
     t, xs, alpha = ekf.smoothed()
     assert t[-1] == pytest.approx(3.0) and t[-1] - t[0] == pytest.approx(2.0)
     x_now, a_now = ekf.estimate()
-    np.testing.assert_array_equal(xs[-1], x_now)
+    np.testing.assert_array_equal(xs[-1], x_now)  # exact: the newest row is the estimate
     assert alpha[-1] == a_now and xs.shape == (t.shape[0], 6)
     model = AdaptiveSideslip(runtime)
     assert AdaptingFeedback(ekf, model)._smoother is ekf

@@ -89,7 +89,7 @@ def test_an_adapted_model_counts_what_it_learnt_as_its_domain(trained) -> None: 
     far = grid[base.outside(grid) & ~base.clamp(grid)[1]]  # in the box, off the support
     assert far.shape[0] > 0
     ad = AdaptiveSideslip(base, AdaptSettings(discrepancy_rms=0.0, min_std=0.0))
-    assert np.array_equal(ad.outside(far), base.outside(far))
+    assert np.array_equal(ad.outside(far), base.outside(far))  # exact: nothing learnt yet
     ad.observe(far[0], 0.01)
     assert not ad.outside(far[0]) and base.outside(far[0])
     assert bool(ad.outside(hi + 1.0))  # outside the box stays outside

@@ -112,7 +112,7 @@ def test_export_metadata_and_roundtrip(gp: SideslipGP) -> None:
     files = kd.to_bytes()
     assert set(files) == {"kernel.npz", "kernel.json"}
     back = KernelData.from_bytes(files)
-    np.testing.assert_array_equal(back.arrays["weights"], gp.weights_)
+    np.testing.assert_array_equal(back.arrays["weights"], gp.weights_)  # exact: npz keeps bits
     with pytest.raises(KernelDataError):
         KernelData.from_bytes({"kernel.npz": files["kernel.npz"]})
 

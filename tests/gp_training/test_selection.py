@@ -25,6 +25,7 @@ def test_k_center_covers_better_than_the_first_rows() -> None:
 
 def test_k_center_is_deterministic_and_nested() -> None:
     x = np.random.default_rng(1).normal(size=(500, 3))
+    # exact: the same selection (indices) each time, and its first 20 are the 20-point one
     np.testing.assert_array_equal(k_center(x, 40), k_center(x, 40))
     np.testing.assert_array_equal(k_center(x, 40)[:20], k_center(x, 20))
 

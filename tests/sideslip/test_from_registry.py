@@ -47,6 +47,8 @@ def fleet(tmp_path: Path) -> Iterator[tuple[LocalRegistry, BackgroundServer]]:
 
 
 def _mean(local: LocalRegistry, ref: str) -> np.ndarray:
+    """The version's mean at Z, loaded from the folder: the tests compare it exactly with
+    the served or cached copy (the same bytes, the same arithmetic)."""
     return SideslipRuntime.from_registry(local, ref).mean(Z)
 
 

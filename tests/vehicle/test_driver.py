@@ -58,14 +58,14 @@ def test_human_variation_widens_what_a_drive_covers() -> None:
 def test_variation_is_seeded() -> None:
     track = load_track("haul-road")
     a, b, c = (simulate_drive(track, 40.0, seed=s, variation=HUMAN_VARIATION) for s in (5, 5, 6))
-    np.testing.assert_array_equal(a.trace.phi, b.trace.phi)
+    np.testing.assert_array_equal(a.trace.phi, b.trace.phi)  # exact: a rerun, same seed
     assert np.abs(a.trace.phi - c.trace.phi).max() > np.radians(1.0)
 
 
 def test_steady_driver_ignores_the_seed() -> None:
     track = load_track("haul-road")
     a, b = (simulate_drive(track, 30.0, seed=s, variation=DriverVariation()) for s in (5, 6))
-    np.testing.assert_array_equal(a.trace.phi, b.trace.phi)
+    np.testing.assert_array_equal(a.trace.phi, b.trace.phi)  # exact: the seed is not used
 
 
 @pytest.mark.parametrize("bad", [{"speed": 1.0}, {"briskness": -0.1}, {"line": -1.0},

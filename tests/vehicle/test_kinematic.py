@@ -130,7 +130,7 @@ def test_kinematic_matches_eq1() -> None:
     assert np.allclose(f[:2], [4 * np.cos(0.3), 4 * np.sin(0.3)])
     assert np.isclose(f[2], (np.sin(0.4) * 4 + P.l2 * 0.05) / den)
     assert np.allclose(f[3:], [0.05, (-0.05 + 0.1) / 0.5, (-4 + 5) / 1.25])
-    np.testing.assert_array_equal(f, slip_rhs(P, x, u, 0.0))
+    np.testing.assert_array_equal(f, slip_rhs(P, x, u, 0.0))  # exact: the same call inside
 
 
 def test_slip_rotates_velocity_and_turns_more() -> None:
@@ -155,6 +155,7 @@ def test_yaw_sideslip_replaces_alpha_in_the_yaw_row_only() -> None:
     f_a, f_y = slip_rhs(P, x, u, a), slip_rhs(P, x, u, ay)
     (A_a, _), (A_y, _) = slip_jacobians(P, x, a, d), slip_jacobians(P, x, ay, None)
     rows = [0, 1, 3, 4, 5]
+    # exact: the rows that do not see alpha_yaw are the same formulas on the same numbers
     np.testing.assert_array_equal(f[:, rows], f_a[:, rows])
     np.testing.assert_array_equal(f[:, 2], f_y[:, 2])
     np.testing.assert_array_equal(A[:, rows], A_a[:, rows])

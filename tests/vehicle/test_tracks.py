@@ -30,6 +30,7 @@ def test_test_track_is_seeded_extensible_and_harder() -> None:
     b = load_track("test", seed=4, length=1600.0)
     c = load_track("test", seed=5, length=800.0)
     n = a.s.size
+    # exact: a longer track extends the same draws and the same cumulative sums
     assert np.array_equal(a.x, b.x[:n]) and np.array_equal(a.y, b.y[:n])
     assert not np.array_equal(a.x, c.x[:n])
     phi = np.degrees(articulation_for_curvature(KinematicParams(), np.abs(b.curvature)))

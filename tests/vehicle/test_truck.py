@@ -127,7 +127,7 @@ def test_deterministic() -> None:
         for k in range(500):
             t.step(4.5, 0.1 * math.sin(k * 0.01))
         runs.append(t.state.copy())
-    assert np.array_equal(runs[0], runs[1])
+    assert np.array_equal(runs[0], runs[1])  # exact: the same steps in the same order
 
 
 def test_rejects_coarse_step() -> None:

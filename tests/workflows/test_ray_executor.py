@@ -61,6 +61,7 @@ def test_ingest_is_the_same_on_ray_and_in_a_pool(
     a, b = load_dataset(local.dataset), load_dataset(on_ray.dataset)
     assert a.metadata == b.metadata  # sources, quality report, id
     assert a.metadata.data_sha256 == b.metadata.data_sha256  # the Parquet file, byte for byte
+    # exact: the same per-file work in another process (the Parquet's hash above too)
     assert np.array_equal(a.column("alpha"), b.column("alpha"), equal_nan=True)
     code, out = _run_cli(capsys, "ingest", *files, "--executor", "ray", "--home",
                          str(tmp_path / "home"))
@@ -79,37 +80,45 @@ def _datasets(site_drives: dict[str, Path], root: Path) -> dict[str, str]:
     return out
 
 
-def test_two_sites_retrain_alike_on_ray_and_locally(
-    site_drives: dict[str, Path], tmp_path: Path
+@pytest.mark.parametrize("order", [("soft-ground", "default"), ("default", "soft-ground")])
+def test_two_sites_retrain_alike_in_this_process_in_a_pool_and_on_ray(
+    site_drives: dict[str, Path], tmp_path: Path, order: tuple[str, str]
 ) -> None:
+    """jobs 1 (this process), jobs 2 (a process pool) and Ray: the same metrics (==), the same
+    kernel.json and kernel.npz bytes, the same version numbers, in the order the sites were
+    given. The default max_points keeps every row of these drives (572 support points), big
+    enough for a BLAS product to split over threads: without one thread per task the
+    calibration differed at 1e-13 and var_neg at 3e-15 between this process and Ray."""
     from adt.gp_training.settings import GpSettings
     from adt.registry import Registry
     from adt.workflows.fleet import SiteRetrainTask, data_by_site, retrain_sites
 
     ds = _datasets(site_drives, tmp_path)
-    by_site = data_by_site(["default", "soft-ground"], [ds["soft-ground"], ds["default"]])
+    by_site = data_by_site(list(order), [ds["soft-ground"], ds["default"]])
+    assert list(by_site) == list(order)
     assert by_site == {"default": [ds["default"]], "soft-ground": [ds["soft-ground"]]}
     results = {}
-    for name, ex in (("local", LocalExecutor(2)), ("ray", RayExecutor())):
+    for name, ex in (("jobs-1", LocalExecutor(1)), ("jobs-2", LocalExecutor(2)),
+                     ("ray", RayExecutor())):
         reg = tmp_path / f"registry-{name}"
         tasks = [SiteRetrainTask(site=s, data=d, registry=str(reg),
-                                 settings=GpSettings(max_points=200), laps=0.1)
+                                 settings=GpSettings(), laps=0.1)
                  for s, d in by_site.items()]
         outs = retrain_sites(tasks, ex)
         assert all(o.result is not None for o in outs), [o.error for o in outs]
         registry = Registry(reg)
-        aliases = registry.aliases()
         kernels = {}
         for o in outs:
             assert o.result is not None and o.result.promoted  # no incumbent: promoted
             version = registry.resolve(o.result.alias)
             assert version.name == o.result.version  # each site's own alias move
             kernels[o.site] = {f: registry.read(version, f) for f in version.files}
-        assert set(aliases) == {"site-default", "site-soft-ground"}
-        # version numbers follow which site finished first: compare all but them
-        results[name] = ([o.result.model_dump(exclude={"version"}) for o in outs if o.result],
-                         kernels)
-    assert results["ray"] == results["local"]
+        assert [o.result.version for o in outs if o.result] == ["v1", "v2"], name
+        assert set(registry.aliases()) == {"site-default", "site-soft-ground"}
+        results[name] = ([o.result.model_dump() for o in outs if o.result], kernels)
+    assert set(results["ray"][1][order[0]]) == {"kernel.json", "kernel.npz"}
+    assert results["jobs-2"] == results["jobs-1"]
+    assert results["ray"] == results["jobs-1"]
 
 
 def test_sweep_is_the_same_on_ray_and_serially(
