@@ -32,6 +32,19 @@ def _expm_bound(Mk: np.ndarray, squarings: int) -> float:
     return float(np.linalg.norm(scipy.linalg.expm(Mk), np.inf)) * (trunc + 2 * rounding)
 
 
+def _zoh_errors(A: np.ndarray, B: np.ndarray, c: np.ndarray, dt: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """zoh_affine's error against the exact discretisation: per stage (n,) a bound on every
+    element of its scaled exponential (_expm_bound on M = [[A, [B c] / scale] dt; 0]), and
+    the column scales (n, 3) it multiplies [Bd cd] by."""
+    G = np.concatenate([B, c[:, :, None]], axis=2)
+    scale = np.maximum(np.max(np.abs(G), axis=1), 1e-300)
+    Ms = np.zeros((A.shape[0], 9, 9))
+    Ms[:, :6, :6], Ms[:, :6, 6:] = A * dt, G / scale[:, None, :] * dt
+    sq = _squarings(Ms)
+    return np.array([_expm_bound(Ms[k], sq) for k in range(A.shape[0])]), scale
+
+
 def _rk4_error(M: np.ndarray, z0: np.ndarray, t: float, n: int) -> np.ndarray:
     """|RK4 - exact| (m,) of z' = M z over t in n steps, and the loop's rounding: RK4 of a
     linear ODE is the matrix power T4(h M)^n, so its truncation error is computed as
@@ -109,18 +122,20 @@ def test_zoh_affine_matches_fine_rk4_of_the_affine_ode() -> None:
     f, A, B = linearise(P, Sideslip(z, z, None, True), x, u)
     c = f - np.einsum("nij,nj->ni", A, x) - np.einsum("nij,nj->ni", B, u)
     Ad, Bd, cd = zoh_affine(A, B, c, 0.3)
+    e_b, scale = _zoh_errors(A, B, c, 0.3)
     rng = np.random.default_rng(3)
     for k in range(5):
         x0 = x[k] + rng.normal(scale=0.1, size=6)
         got = Ad[k] @ x0 + Bd[k] @ u[k] + cd[k]
         want = _rk4(lambda s, k=k: A[k] @ s + B[k] @ u[k] + c[k], x0, 0.3, 300)
-        # RK4's error on this linear ODE (_rk4_error), the ZOH's (1e-10 relative above) on
-        # the terms of Ad x0 + Bd u + cd, and that sum's 14 roundings
+        # RK4's error on this linear ODE (_rk4_error), the ZOH's (_zoh_errors) times the
+        # inputs (x0, u / scale_B, 1 / scale_c), and the sum Ad x0 + Bd u + cd's 14 roundings
         M = np.zeros((9, 9))
         M[:6, :6], M[:6, 6:8], M[:6, 8] = A[k], B[k], c[k]
         terms = np.abs(Ad[k]) @ np.abs(x0) + np.abs(Bd[k]) @ np.abs(u[k]) + np.abs(cd[k])
+        zoh = e_b[k] * (np.abs(x0).sum() + scale[k, :2] @ np.abs(u[k]) + scale[k, 2])
         bound = (_rk4_error(M, np.concatenate([x0, u[k], [1.0]]), 0.3, 300)[:6]
-                 + (1e-10 + gamma(14)) * terms)
+                 + zoh + gamma(14) * terms)
         assert_within(got, want, bound, f"stage {k}")
 
 
@@ -132,18 +147,20 @@ def test_discrete_model_predicts_the_nonlinear_step_from_its_linearisation_point
     f, A, B = linearise(P, ss, x, u)
     c = f - np.einsum("nij,nj->ni", A, x) - np.einsum("nij,nj->ni", B, u)
     Ad, Bd, cd = zoh_affine(A, B, c, 0.3)
+    e_b, scale = _zoh_errors(A, B, c, 0.3)
     for k in range(10):
         lin = Ad[k] @ x[k] + Bd[k] @ u[k] + cd[k]
         nonlin = _rk4(lambda s, k=k: slip_rhs(P, s, u[k], 0.0), x[k], 0.3, 100)
-        # phi, omega, vx obey linear ODEs: the ZOH is exact there, so only RK4's error on
-        # them (_rk4_error), the ZOH's rounding and the sum's remain
+        # phi, omega, vx obey linear ODEs: the ZOH is exact there in reals, so only RK4's
+        # error on them (_rk4_error), the ZOH's own (_zoh_errors) and the sum's remain
         M3 = np.zeros((4, 4))
         M3[0, 1] = 1.0
         M3[1, 1], M3[1, 3] = -1 / P.T_omega, P.k_omega * u[k, 1] / P.T_omega
         M3[2, 2], M3[2, 3] = -1 / P.T_v, P.k_v * u[k, 0] / P.T_v
         terms = np.abs(Ad[k]) @ np.abs(x[k]) + np.abs(Bd[k]) @ np.abs(u[k]) + np.abs(cd[k])
+        zoh = e_b[k] * (np.abs(x[k]).sum() + scale[k, :2] @ np.abs(u[k]) + scale[k, 2])
         bound = (_rk4_error(M3, np.array([x[k, 3], x[k, 4], x[k, 5], 1.0]), 0.3, 100)[:3]
-                 + (1e-10 + gamma(14)) * terms[3:])
+                 + zoh + gamma(14) * terms[3:])
         assert_within(lin[3:], nonlin[3:], bound, f"stage {k}")
         # position and yaw: only second-order terms in the yaw and speed change remain
         dist = np.hypot(*(nonlin[:2] - x[k, :2]))
