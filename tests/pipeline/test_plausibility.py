@@ -22,7 +22,7 @@ PARAMS = SITE.vehicle_params()
 def _check(src: SourceSignals) -> list[str]:
     w = src.signals["wheel_speed"].t
     return failures(check_recording(src, [(w[0], w[-1])], PARAMS.kinematic(), PARAMS.phi_max,
-                                    (0.0, 0.0), src.origin))
+                                    src.lever_arm or (0.0, 0.0), src.origin))
 
 
 def _with(src: SourceSignals, **change: Callable[[np.ndarray], np.ndarray]) -> SourceSignals:

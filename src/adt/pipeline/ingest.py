@@ -4,7 +4,9 @@ Each file is an independent, picklable task (:func:`ingest_file` on a :class:`Fi
 returning arrays and counts, so a process pool (or Ray, unchanged) can run them; the
 results are combined in input order into one dataset. One bad file never takes the others
 down: whatever reading it raises becomes its rejection. Inputs with the same content (sha256)
-are ingested once, with a warning.
+are ingested once, with a warning; the same drive in two formats (its MCAP and its CAN log:
+overlapping time, matching speed and articulation) keeps the first, the other is rejected
+with the cause (:func:`~adt.pipeline.plausibility.duplicate_drives`).
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from adt.pipeline.dataset import (
 from adt.pipeline.estimate import ESTIMATES, TRUTH_COLUMNS, estimate
 from adt.pipeline.inputs import check_regular
 from adt.pipeline.mcap_reader import read_mcap
-from adt.pipeline.plausibility import check_recording, failures
+from adt.pipeline.plausibility import check_recording, duplicate_drives, failures
 from adt.pipeline.quality import FileQuality, QualityReport, Rejection
 from adt.pipeline.rosbag2 import bag_root, bag_sha256, is_rosbag2, read_rosbag2
 from adt.pipeline.rosbag2_sqlite import is_sqlite_bag_file, read_sqlite_bag
@@ -253,6 +255,11 @@ def ingest(
             results.append(res)
             if progress:
                 progress(res)
+    for i, (j, why) in duplicate_drives([r.columns for r in results]).items():
+        line = (f"{results[i].path}: the same drive as {results[j].path}: {why}; its rows "
+                "are not counted twice")  # the same drive in two formats: the first is kept
+        results[i] = FileResult(results[i].path, results[i].source, None, None, line)
+        notes.append(line)
     rejected = [Rejection(path=r.path, reason=r.rejection, details=r.rejection_details or {})
                 for r in results if r.rejection]
     accepted = [r for r in results if r.rejection is None]

@@ -36,6 +36,10 @@ VELOCITY_SLOPE = (0.8, 1.25)  # GNSS velocity against the change of position
 MIN_SIGN_AGREEMENT = 0.8  # share of samples where two yaw rates have the same sign
 MIN_CORRELATION = 0.5
 RATE_SPAN = 1.0  # [s] rates are differences over this span
+ARTICULATION_SLOPE = (0.95, 1.15)  # gyro against eq. (2c) with the GNSS-measured sideslip
+HEADING_OFFSET = math.radians(3.0)  # [rad] course over ground minus heading, straight driving
+HEADING_OFFSET_CURVING = math.radians(6.0)  # [rad] the same when too few samples are straight
+STRAIGHT = math.radians(5.0)  # [rad] |articulation| below this counts as driving straight
 _EARTH_RADIUS = 6_378_137.0  # [m] WGS84 equatorial
 
 
@@ -67,7 +71,7 @@ def check_recording(
     for k, (lo, hi) in enumerate(segments):
         sig = {q: _window(s, lo, hi) for q, s in src.signals.items()}
         out += _range_checks(k, sig, phi_max)
-        out += _consistency_checks(k, sig, params)
+        out += _consistency_checks(k, sig, params, lever_arm)
     return out
 
 
@@ -130,7 +134,8 @@ def _range_checks(k: int, sig: dict[str, Series], phi_max: float) -> list[Check]
 
 
 # -- consistency --------------------------------------------------------------------------
-def _consistency_checks(k: int, sig: dict[str, Series], p: KinematicParams) -> list[Check]:
+def _consistency_checks(k: int, sig: dict[str, Series], p: KinematicParams,
+                        lever: tuple[float, float] = (0.0, 0.0)) -> list[Check]:
     need = ("wheel_speed", "vel_east", "vel_north", "yaw_rate", "heading", "articulation",
             "latitude", "longitude")
     if any(q not in sig or len(sig[q]) < MIN_SAMPLES for q in need):
@@ -144,8 +149,97 @@ def _consistency_checks(k: int, sig: dict[str, Series], p: KinematicParams) -> l
     speed = _speed_ratio(k, wheel[moving], gnss_speed[moving])
     # eq. (1c) needs a speed: the wheel's unless it just failed, then the GNSS one
     v = sig["wheel_speed"] if speed.status != "fail" else Series(t, gnss_speed)
-    return [speed, _heading_rate(k, sig, moving), _kinematic_rate(k, sig, v, p),
-            _velocity_vs_position(k, sig)]
+    velocity = _velocity_vs_position(k, sig)
+    rate = _heading_rate(k, sig, moving)
+    out = [speed, rate, _kinematic_rate(k, sig, v, p), velocity]
+    if velocity.status == "fail" or not all(math.isfinite(a) for a in lever):
+        return out  # the GNSS velocity (or where it is measured) is not to be trusted
+    body = _axle_velocity(sig, lever)
+    offset = _heading_offset(k, sig, body)
+    out.append(offset)
+    if offset.status == "ok" and rate.status != "fail":
+        out.append(_articulation_scale(k, sig, body, p, offset.value or 0.0))
+    return out
+
+
+def _axle_velocity(sig: dict[str, Series], lever: tuple[float, float]
+                   ) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(t [s], vx [m/s], vy [m/s]) of the front axle in the front unit's frame at the GNSS
+    epochs: the antenna's velocity turned by the heading, less the yaw rate times the lever
+    arm ``lever`` (x, y [m], antenna relative to the front axle)."""
+    t = sig["vel_east"].t
+    ve, vn = sig["vel_east"].values, _at(sig["vel_north"], t)
+    h = sig["heading"]
+    psi = np.interp(t, h.t, np.unwrap(h.values))
+    r = _at(sig["yaw_rate"], t)
+    c, s = np.cos(psi), np.sin(psi)
+    return t, c * ve + s * vn + r * lever[1], -s * ve + c * vn - r * lever[0]
+
+
+def _heading_offset(k: int, sig: dict[str, Series],
+                    body: tuple[FloatArray, FloatArray, FloatArray]) -> Check:
+    """The heading against the GNSS course over ground, moving: their difference at the
+    front axle is the front sideslip alpha (eq. 2a,b), a few degrees in curves (up to 15 on
+    soft ground) but near zero when driving straight, so its circular mean over straight
+    samples (|articulation| < 5 deg, where alpha stays below about 0.5 deg) is what a heading
+    offset adds. Simulated drives give 0.03-0.13 deg there on firm and soft ground, hence the
+    3 deg bound. With too few straight samples the mean over all moving ones is used, whose
+    sideslip part reached 1.7 deg (soft ground, haul-road): there the bound is 6 deg."""
+    name = "heading_vs_course"
+    t, bx, by = body
+    moving = np.hypot(bx, by) > MOVING
+    straight = moving & (np.abs(_at(sig["articulation"], t)) < STRAIGHT)
+    use, bound, where = straight, HEADING_OFFSET, "driving straight"
+    if int(use.sum()) < MIN_SAMPLES:
+        use, bound, where = moving, HEADING_OFFSET_CURVING, "moving"
+    if int(use.sum()) < MIN_SAMPLES:
+        return Check(name=name, segment=k, status="skipped")
+    diff = np.arctan2(by[use], bx[use])
+    mean = math.atan2(float(np.mean(np.sin(diff))), float(np.mean(np.cos(diff))))
+    if abs(mean) <= bound:
+        return Check(name=name, segment=k, status="ok", value=mean)
+    return Check(name=name, segment=k, status="fail", value=mean,
+                 reason=f"segment {k}: the GNSS course over ground differs from the heading "
+                 f"by {math.degrees(mean):.1f} deg on average ({where}; more than "
+                 f"{math.degrees(bound):.0f} deg): check the heading's offset and "
+                 "convention, or the antenna's mounting")
+
+
+def _articulation_scale(k: int, sig: dict[str, Series],
+                        body: tuple[FloatArray, FloatArray, FloatArray], p: KinematicParams,
+                        offset: float = 0.0) -> Check:
+    """The gyro against eq. (2c) with the front sideslip the GNSS measures (course over
+    ground minus heading at the front axle): psi1' = (v sin(phi + alpha) + l2 phi') /
+    (l1 cos(phi) + l2). Without alpha (eq. 1c) the gyro reads 0.80-0.95x the model depending
+    on the ground, too wide to see a 10 % factor; with it 1.035-1.045x on firm and soft
+    ground (the rear axle's slip, which eq. 2 leaves out; 1.09x with a rear stiffness of 4
+    per rad). A factor k on the articulation moves the slope to about 1.04 / k, so the band
+    0.95-1.15 catches k >= 1.1 and k <= 0.9 on firm ground (docs/decisions/0003). The
+    heading's offset [rad] that :func:`_heading_offset` measured (within its bound) is taken
+    out of alpha first: 2 deg of it would otherwise move the slope by about 0.1."""
+    name = "articulation_scale"
+    t, bx, by = body
+    alpha = np.arctan2(by, bx) - offset
+    v = np.hypot(bx, by)
+    art = sig["articulation"]
+    phi = _at(art, t)
+    phi_dot = _at(Series(art.t, _rate(art.t, art.values)), t)
+    model = (v * np.sin(phi + alpha) + p.l2 * phi_dot) / (p.l1 * np.cos(phi) + p.l2)
+    gyro = _at(sig["yaw_rate"], t)
+    use = (v > MOVING) & (np.abs(model) > TURNING) & (np.abs(alpha) < math.radians(30.0))
+    if int(use.sum()) < MIN_SAMPLES:
+        return Check(name=name, segment=k, status="skipped")
+    g, m = gyro[use], model[use]
+    slope = float(np.dot(g, m) / np.dot(m, m))
+    lo, hi = ARTICULATION_SLOPE
+    if lo <= slope <= hi:
+        return Check(name=name, segment=k, status="ok", value=slope)
+    factor = 0.5 * (lo + hi) / slope
+    return Check(name=name, segment=k, status="fail", value=slope,
+                 reason=f"segment {k}: the gyro yaw rate is {slope:.3g}x eq. (2c) with the "
+                 f"measured sideslip (expected {lo:g}-{hi:g}): the articulation reads about "
+                 f"{factor:.2f}x what the yaw rate implies: check the articulation's factor "
+                 "and unit in the DBC or site file (or the GNSS lever arm)")
 
 
 def _speed_ratio(k: int, wheel: FloatArray, gnss: FloatArray) -> Check:
@@ -273,3 +367,59 @@ def _rate(t: FloatArray, v: FloatArray, span: float = RATE_SPAN) -> FloatArray:
         return np.zeros_like(v)
     half = 0.5 * span
     return (np.interp(t + half, t, v) - np.interp(t - half, t, v)) / span
+
+
+# -- the same drive twice -------------------------------------------------------------------
+SAME_DRIVE_OVERLAP = 0.8  # share of the shorter file's time span the other covers
+SAME_DRIVE_SPEED = 0.02  # [m/s] median |vx difference| at common times
+SAME_DRIVE_ARTICULATION = math.radians(0.1)  # [rad] median |phi difference| at common times
+
+
+def same_drive(a: dict[str, FloatArray], b: dict[str, FloatArray]) -> str | None:
+    """Why two files' dataset columns (``t`` [s], ``vx`` [m/s], ``phi`` [rad]) are one drive
+    recorded twice (e.g. its MCAP and its own CAN log), or None. They are when the time spans
+    overlap by at least 80 % of the shorter one and, at common times, speed agrees within
+    0.02 m/s and articulation within 0.1 deg (medians). One 60 s drive as MCAP and as its CAN
+    log agrees within 0.000 m/s and 0.001 deg; two drives of the same track at the same time
+    with other seeds (the driver's wander) differ by 0.23 m/s and 0.63 deg: 10x margins."""
+    ta, tb = a["t"], b["t"]
+    if ta.size < MIN_SAMPLES or tb.size < MIN_SAMPLES:
+        return None
+    lo, hi = max(ta[0], tb[0]), min(ta[-1], tb[-1])
+    shorter = min(ta[-1] - ta[0], tb[-1] - tb[0])
+    if not hi > lo or not shorter > 0 or (hi - lo) < SAME_DRIVE_OVERLAP * shorter:
+        return None
+    common = ta[(ta >= lo) & (ta <= hi)]
+    if common.size < MIN_SAMPLES:
+        return None
+    d_v = float(np.median(np.abs(np.interp(common, ta, a["vx"])
+                                 - np.interp(common, tb, b["vx"]))))
+    d_phi = float(np.median(np.abs(np.interp(common, ta, a["phi"])
+                                   - np.interp(common, tb, b["phi"]))))
+    if not (d_v <= SAME_DRIVE_SPEED and d_phi <= SAME_DRIVE_ARTICULATION):
+        return None
+    return (f"overlap {100 * (hi - lo) / shorter:.0f} % in time and agree in speed within "
+            f"{d_v:.3f} m/s and in articulation within {math.degrees(d_phi):.3f} deg "
+            "(medians)")
+
+
+def duplicate_drives(columns: Sequence[dict[str, FloatArray] | None]) -> dict[int, tuple[int, str]]:
+    """Which files (by index; None: a rejected one) repeat an earlier file's drive
+    (:func:`same_drive`): index -> (the earlier index, why). The earlier one in input order
+    is kept."""
+    spans = [(c["t"][0], c["t"][-1]) if c is not None and c["t"].size else None
+             for c in columns]
+    out: dict[int, tuple[int, str]] = {}
+    for i, ci in enumerate(columns):
+        si = spans[i]
+        if ci is None or si is None:
+            continue
+        for j in range(i):
+            cj, sj = columns[j], spans[j]
+            if cj is None or sj is None or j in out or sj[1] < si[0] or si[1] < sj[0]:
+                continue
+            why = same_drive(cj, ci)
+            if why is not None:
+                out[i] = (j, why)
+                break
+    return out
