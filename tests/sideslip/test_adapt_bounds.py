@@ -15,6 +15,7 @@ from adt.gp_training import GpSettings, SideslipGP
 from adt.gp_training.synthetic import synthetic_dataset
 from adt.sideslip import SideslipRuntime
 from adt.sideslip.adapt import AdaptiveSideslip, AdaptSettings
+from numerics import assert_within, runtime_bounds
 
 
 @pytest.fixture(scope="module")
@@ -128,8 +129,16 @@ def test_no_sequence_of_labels_takes_the_mean_beyond_the_bound(
     a, grad = ad.mean_and_gradient(q)
     assert np.all(np.isfinite(mean)) and np.all(np.isfinite(grad))
     assert np.max(np.abs(mean)) <= s.alpha_bound
-    # two summation orders over n <= 160 terms of size <= 0.3 rad: n eps 0.3 ~ 1e-14
-    np.testing.assert_allclose(a, mean, rtol=0.0, atol=1e-12)
+    # two paths over the base's and the learnt support points (where the base's weights
+    # cancel): each within numerics.runtime_bounds of their union as one kernel, r's weights
+    # rescaled to its kernel (U each more): 3 x that covers both
+    n = ad.n
+    union = {"support": np.vstack([base.support, ad._z[:n]]),
+             "weights": np.concatenate([base._w, ad._w[:n] * (ad._sf2 / base.signal_variance)]),
+             "mean": np.asarray(base.prior_mean), "length_scales": base.length_scales,
+             "signal_variance": np.asarray(base.signal_variance),
+             "input_offset": base._offset, "input_scale": base.input_scale}
+    assert_within(a, mean, 3 * runtime_bounds(union, q)[0], "mean_and_gradient against mean")
     assert sum(ad.labels_refused.values()) + ad.labels_taken <= ad.labels_seen == len(labels)
 
 
