@@ -301,6 +301,9 @@ def write_markdown(doc: dict[str, Any], benchmarks: list[dict[str, Any]]) -> str
         f"numpy {m['numpy']}",
         f"- commit: {doc['commit']['hash']}"
         + (" (src or benchmarks modified)" if doc["commit"]["src_or_benchmarks_modified"]
+           else "")
+        + (f"; {doc['commit']['hash_at_end']} when it ended (the tree moved during the run)"
+           if doc["commit"].get("hash_at_end", doc["commit"]["hash"]) != doc["commit"]["hash"]
            else ""),
         f"- run time: {doc['run_s']:.0f} s",
         "- tolerance: relative, closed loop (lateral errors and their ratios) "
@@ -399,7 +402,8 @@ def check_quick(figures: dict[str, float | None]) -> int:
             e["value"] is not None and now is not None
             and abs(now - e["value"]) <= e["tolerance"])
         bad += not ok
-        print(f"{key:48} {e['value']!s:>10.8} {now!s:>10.8} {e['tolerance']!s:>10.4}"
+        tol = "-" if e["tolerance"] is None else f"{e['tolerance']:.2g}"
+        print(f"{key:48} {e['value']!s:>10.8} {now!s:>10.8} {tol:>10}"
               f"{'' if ok else '  MOVED'}")
     return 1 if bad else 0
 
@@ -417,6 +421,7 @@ def main() -> None:
         update_readme(json.loads(RESULTS_JSON.read_text(encoding="utf-8"))["figures"])
         return
     t0 = time.perf_counter()
+    start = _commit()
     print("quick subset (adt.workflows.headline)", flush=True)
     quick = quick_figures()
     if a.quick:
@@ -436,7 +441,8 @@ def main() -> None:
         output, seconds = run_benchmark(args)
         benchmarks.append({"command": shlex.join(args), "seconds": seconds, "output": output})
     doc = {"date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
-           "machine": _machine(), "commit": _commit(), "run_s": time.perf_counter() - t0,
+           "machine": _machine(), "commit": {**start, "hash_at_end": _commit()["hash"]},
+           "run_s": time.perf_counter() - t0,
            "commands": commands, "skipped": a.skip,
            "readme_blocks": README_BLOCKS, "figures": figures}
     RESULTS_JSON.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
