@@ -41,7 +41,8 @@ def simulate(
     duration: Annotated[
         float, typer.Option(help="seconds of driving", min=0.1, max=_MAX_DURATION_S)] = 120.0,
     seed: Annotated[
-        int, typer.Option(help="seed for the random track, the driver's wander and sensor noise")
+        int, typer.Option(help="seed for the random track, the driver's wander and sensor noise",
+                          min=0)
     ] = 0,
     out: Annotated[Path, typer.Option(help="MCAP file to write")] = Path("sim.mcap"),
     can_log: Annotated[
@@ -49,7 +50,8 @@ def simulate(
     ] = None,
     bus_load: Annotated[
         float,
-        typer.Option(help="background J1939 traffic up to this many frames/s in all", min=0.0),
+        typer.Option(help="background J1939 traffic up to this many frames/s in all",
+                     min=0.0, max=4000.0),  # MAX_BUS_LOAD: a 500 kbit/s bus at full load
     ] = 0.0,
     site: Annotated[str, typer.Option(help="site whose ground to drive on")] = "default",
     driver: Annotated[
