@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from adt.gp_training.selection import cover, k_center
 
@@ -23,6 +24,7 @@ def test_k_center_covers_better_than_the_first_rows() -> None:
     assert (idx >= 1800).sum() > 50  # most picks where the data is spread out
 
 
+@pytest.mark.numerics
 def test_k_center_is_deterministic_and_nested() -> None:
     x = np.random.default_rng(1).normal(size=(500, 3))
     # exact: the same selection (indices) each time, and its first 20 are the 20-point one

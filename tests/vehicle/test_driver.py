@@ -55,6 +55,7 @@ def test_human_variation_widens_what_a_drive_covers() -> None:
     assert np.std(dev) > 0.15 and np.abs(dev).max() < 1.5
 
 
+@pytest.mark.numerics
 def test_variation_is_seeded() -> None:
     track = load_track("haul-road")
     a, b, c = (simulate_drive(track, 40.0, seed=s, variation=HUMAN_VARIATION) for s in (5, 5, 6))

@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -122,6 +123,7 @@ def test_reference_jacobians_match_finite_differences(xs: tuple, us: tuple) -> N
         assert _rel(B, _fd(lambda uu, yaw=yaw: slip_rhs(P, x, uu, a, yaw), u)) < 1e-6
 
 
+@pytest.mark.numerics
 def test_kinematic_matches_eq1() -> None:
     x = np.array([1.0, 2.0, 0.3, 0.4, 0.05, 4.0])
     u = np.array([5.0, 0.1])
@@ -144,6 +146,7 @@ def test_slip_rotates_velocity_and_turns_more() -> None:
     assert f1[2] > f0[2]
 
 
+@pytest.mark.numerics
 def test_yaw_sideslip_replaces_alpha_in_the_yaw_row_only() -> None:
     rng = np.random.default_rng(1)
     x = rng.normal(size=(5, 6)) * [10, 10, 1, 0.4, 0.1, 1] + [0, 0, 0, 0, 0, 4]

@@ -25,6 +25,7 @@ def test_haul_road_is_a_closed_loop_of_several_radii() -> None:
     assert 38.0 < phi.max() < 45.0
 
 
+@pytest.mark.numerics
 def test_test_track_is_seeded_extensible_and_harder() -> None:
     a = load_track("test", seed=4, length=800.0)
     b = load_track("test", seed=4, length=1600.0)

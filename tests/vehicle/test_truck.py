@@ -119,6 +119,7 @@ def test_dead_time_then_lag() -> None:
     )
 
 
+@pytest.mark.numerics
 def test_deterministic() -> None:
     runs = []
     for _ in range(2):
