@@ -24,7 +24,9 @@ def _square_or_fail(x: int) -> int:
 def test_outcomes_in_order_and_failures_are_the_items_own(jobs: int) -> None:
     items = [0, 1, 2, 3, 4] if jobs == 1 else [0, 1, 2, 3, 4, 5, 6, 7]
     seen: list[int] = []
-    outs = LocalExecutor(jobs).map(_square_or_fail, items, on_done=lambda i, o: seen.append(i))
+    # fork: a fork server's workers cannot import this test module (not on sys.path)
+    ex = LocalExecutor(jobs, start_method="fork")
+    outs = ex.map(_square_or_fail, items, on_done=lambda i, o: seen.append(i))
     assert sorted(seen) == list(range(len(items)))
     assert [o.value for o in outs if o.ok] == [x * x for x in items if x not in (3, 5)]
     assert outs[3].failure is not None and outs[3].failure.reason == (
@@ -50,9 +52,10 @@ def test_a_worker_dying_on_a_file_is_that_files_rejection(
             os._exit(3)  # as a segfault in a reader would: the process is gone
         return real(path, *args)  # type: ignore[arg-type]
 
-    monkeypatch.setattr(ingest_mod, "read_source", dying)  # the forked workers inherit it
+    monkeypatch.setattr(ingest_mod, "read_source", dying)  # forked workers inherit it
     res = ingest_files([str(site_drives["default"]), str(crash), str(site_drives["test"])],
-                       load_site(), executor=LocalExecutor(2), out=tmp_path / "ds")
+                       load_site(), executor=LocalExecutor(2, start_method="fork"),
+                       out=tmp_path / "ds")
     assert res.files == [str(site_drives["default"]), str(site_drives["test"])]
     assert [r.path for r in res.rejected] == [str(crash)]
     assert "worker died" in res.rejected[0].reason

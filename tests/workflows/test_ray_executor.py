@@ -80,9 +80,8 @@ def _datasets(site_drives: dict[str, Path], root: Path) -> dict[str, str]:
     return out
 
 
-@pytest.mark.parametrize("order", [("soft-ground", "default"), ("default", "soft-ground")])
 def test_two_sites_retrain_alike_in_this_process_in_a_pool_and_on_ray(
-    site_drives: dict[str, Path], tmp_path: Path, order: tuple[str, str]
+    site_drives: dict[str, Path], tmp_path: Path
 ) -> None:
     """jobs 1 (this process), jobs 2 (a process pool) and Ray: the same metrics (==), the same
     kernel.json and kernel.npz bytes, the same version numbers, in the order the sites were
@@ -93,6 +92,7 @@ def test_two_sites_retrain_alike_in_this_process_in_a_pool_and_on_ray(
     from adt.registry import Registry
     from adt.workflows.fleet import SiteRetrainTask, data_by_site, retrain_sites
 
+    order = ("soft-ground", "default")  # not by name: the order given
     ds = _datasets(site_drives, tmp_path)
     by_site = data_by_site(list(order), [ds["soft-ground"], ds["default"]])
     assert list(by_site) == list(order)

@@ -4,13 +4,18 @@ process pool (``local``, the default) or by Ray (``ray``: a cluster at ``--ray-a
 
 Both run the same wrapper (:func:`run_one`) around the same function, so a task's outcome is
 the same on either: its value, or a :class:`TaskFailure` when it raised or its worker died.
-A failure is that item's, never the whole map's; the caller decides what it means.
+A failure is that item's, never the whole map's; the caller decides what it means. The wrapper
+also runs every task's numeric libraries on one thread (:func:`task_threads`), in this process,
+in a pool worker and in a Ray worker alike, so their sums run in one order and a task's
+numbers are the same bit for bit on either executor.
 """
 
 from __future__ import annotations
 
 import logging
+import multiprocessing
 import os
+import sys
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -27,6 +32,9 @@ R = TypeVar("R")
 ExecutorName = Literal["local", "ray"]
 EXECUTORS: tuple[ExecutorName, ...] = ("local", "ray")
 RAY_ADDRESS_ENV = "RAY_ADDRESS"
+#: Threads of a task's numeric libraries (numpy's BLAS, OpenMP, torch) on every executor.
+TASK_THREADS = 1
+_THREAD_ENV = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 @dataclass(frozen=True)
@@ -53,7 +61,7 @@ class Outcome(Generic[R]):
 OnDone = Callable[[int, "Outcome[Any]"], None]
 
 
-def _one_line(exc: BaseException) -> str:
+def one_line(exc: BaseException) -> str:
     """The exception's first line (an :class:`AdtError` speaks for itself; others are named
     with their type)."""
     text = str(exc).splitlines()[0] if str(exc) else ""
@@ -63,12 +71,46 @@ def _one_line(exc: BaseException) -> str:
     return f"{type(exc).__name__}{': ' + text if text else ''}"
 
 
-def run_one(fn: Callable[[T], R], item: T) -> Outcome[R]:
-    """Call ``fn(item)``; an exception becomes the outcome's failure (what workers run)."""
+@contextmanager
+def task_threads(n: int = TASK_THREADS) -> Iterator[None]:
+    """Run numpy's BLAS, OpenMP and torch on ``n`` threads inside the block, then restore them.
+
+    A BLAS product or a torch reduction split over another number of threads adds in
+    another order (measured: ``kernel.npz``'s ``var_neg`` 3e-15 and the std calibration 1e-13
+    apart between a run here and one in a Ray worker, which Ray starts with
+    ``OMP_NUM_THREADS=1``). Libraries already loaded are limited (threadpoolctl, torch's own
+    setting); the environment variables cover those that a task loads first (torch imported
+    inside the task initialises on ``n`` threads and keeps them in this process).
+    """
+    from threadpoolctl import threadpool_limits
+
+    saved = {k: os.environ.get(k) for k in _THREAD_ENV}
+    os.environ.update({k: str(n) for k in _THREAD_ENV})
+    torch = sys.modules.get("torch")
+    torch_before = torch.get_num_threads() if torch is not None else None
     try:
-        return Outcome(fn(item))
+        with threadpool_limits(limits=n):
+            if torch is not None:
+                torch.set_num_threads(n)
+            yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+        if torch is not None and torch_before is not None:
+            torch.set_num_threads(torch_before)
+
+
+def run_one(fn: Callable[[T], R], item: T) -> Outcome[R]:
+    """Call ``fn(item)`` on :data:`TASK_THREADS` threads (:func:`task_threads`); an exception
+    becomes the outcome's failure (what workers run)."""
+    try:
+        with task_threads():
+            return Outcome(fn(item))
     except Exception as exc:
-        return Outcome(None, TaskFailure(_one_line(exc), exc))
+        return Outcome(None, TaskFailure(one_line(exc), exc))
 
 
 class Executor(ABC):
@@ -93,16 +135,27 @@ class Executor(ABC):
         self.close()
 
 
+StartMethod = Literal["forkserver", "spawn", "fork"]
+
+
 class LocalExecutor(Executor):
     """``jobs`` 1: in this process, one item after another; more: a process pool. A worker
-    that dies fails the items it may have held; the rest run on in a fresh pool."""
+    that dies fails the items it may have held; the rest run on in a fresh pool.
+
+    The pool's workers start from a fork server (``start_method``) rather than by forking
+    this process: a process that has run torch on several threads holds an OpenMP thread
+    team that a forked child waits on forever (seen: ``gomp_team_barrier_wait_end`` in both
+    workers after a fit in the parent). ``"fork"`` is there for tests that patch this
+    process and want the workers to inherit the patch.
+    """
 
     name: ExecutorName = "local"
 
-    def __init__(self, jobs: int = 1) -> None:
+    def __init__(self, jobs: int = 1, *, start_method: StartMethod = "forkserver") -> None:
         if jobs < 1:
             raise ConfigError(f"--jobs must be at least 1, got {jobs}")
         self.workers = jobs
+        self.start_method = start_method
 
     def map(self, fn: Callable[[T], R], items: Sequence[T],
             on_done: OnDone | None = None) -> list[Outcome[R]]:
@@ -122,18 +175,20 @@ class LocalExecutor(Executor):
         width = min(self.workers, len(items), os.cpu_count() or 1)
         workers = width
         while pending:
-            pending, culprit = self._pool_round(fn, items, pending, workers, done)
+            pending, culprit = self._pool_round(fn, items, pending, workers, done,
+                                                self.start_method)
             # a worker died: one item per pool until the culprit is known, then wide again
             workers = width if culprit or not pending else 1
         return [out[i] for i in range(len(items))]
 
     @staticmethod
     def _pool_round(fn: Callable[[T], R], items: Sequence[T], pending: list[int],
-                    workers: int, done: Callable[[int, Outcome[R]], None]
-                    ) -> tuple[list[int], bool]:
+                    workers: int, done: Callable[[int, Outcome[R]], None],
+                    start_method: StartMethod) -> tuple[list[int], bool]:
         """Run ``pending`` in one pool; returns the indices left when a worker died and
         whether the culprit was found (in a pool of one worker: the first item it broke)."""
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        context = multiprocessing.get_context(start_method)
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
             futures: dict[Future[Outcome[R]], int] = {
                 pool.submit(run_one, fn, items[i]): i for i in pending}
             order = list(futures) if workers == 1 else as_completed(futures)
@@ -146,11 +201,11 @@ class LocalExecutor(Executor):
                 except BrokenProcessPool as exc:
                     if workers == 1 and not culprit:
                         culprit = True
-                        done(i, Outcome(None, TaskFailure(f"worker died ({_one_line(exc)})")))
+                        done(i, Outcome(None, TaskFailure(f"worker died ({one_line(exc)})")))
                     else:
                         left.append(i)
                 except Exception as exc:  # the result could not be sent back (pickling)
-                    done(i, Outcome(None, TaskFailure(_one_line(exc), exc)))
+                    done(i, Outcome(None, TaskFailure(one_line(exc), exc)))
         return sorted(left), culprit
 
 
@@ -185,9 +240,9 @@ class RayExecutor(Executor):
                     ray.init(address="local", num_cpus=jobs or os.cpu_count() or 1, **kwargs)
             except ConnectionError as exc:
                 raise ConfigError(f"cannot reach the Ray cluster at {address}: "
-                                  f"{_one_line(exc)}") from exc
+                                  f"{one_line(exc)}") from exc
             except ValueError as exc:
-                raise ConfigError(f"Ray: {_one_line(exc)}") from exc
+                raise ConfigError(f"Ray: {one_line(exc)}") from exc
             self._started = True
         cpus = int(ray.cluster_resources().get("CPU", 1))
         self.workers = max(1, min(jobs, cpus) if jobs else cpus)
@@ -213,7 +268,7 @@ class RayExecutor(Executor):
                 try:
                     o: Outcome[R] = ray.get(ref)
                 except RayTaskError as exc:  # run_one itself failed: a deserialisation error
-                    o = Outcome(None, TaskFailure(_one_line(exc.cause), exc.cause))
+                    o = Outcome(None, TaskFailure(one_line(exc.cause), exc.cause))
                 except RayError as exc:  # the worker died (killed, out of memory, node lost)
                     o = Outcome(None, TaskFailure(f"worker died ({type(exc).__name__})"))
                 out[i] = o

@@ -2,7 +2,9 @@
 retrain one task per site. Each task is a plain function of serialisable inputs (paths,
 pydantic models) returning a serialisable result, so ``local`` and ``ray`` run the same code
 and give the same results; on a cluster the paths must be visible to the workers (a shared
-file system) and the registry a shared folder or an ``adt serve`` URL.
+file system) and the registry a shared folder or an ``adt serve`` URL. What a task writes
+(a dataset, a model version) is written by this process after the tasks, in the order the
+items were given, so names and version numbers do not depend on which task finished first.
 """
 
 from __future__ import annotations
@@ -17,8 +19,14 @@ from adt.errors import AdtError, ConfigError, DatasetError
 from adt.gp_training.settings import GpSettings
 from adt.pipeline.ingest import FileResult, FileTask, IngestResult, TaskRunner, ingest, ingest_file
 from adt.pipeline.site import SiteConfig
-from adt.workflows.executor import Executor, Outcome
-from adt.workflows.retrain import RetrainResult, incumbent_for, retrain
+from adt.workflows.executor import Executor, Outcome, one_line
+from adt.workflows.retrain import (
+    RetrainPlan,
+    RetrainResult,
+    finish_retrain,
+    incumbent_for,
+    prepare_retrain,
+)
 
 
 def _rejection(task: FileTask, outcome: Outcome[FileResult]) -> FileResult:
@@ -91,9 +99,9 @@ class SiteOutcome(BaseModel):
     """what the site's task raised (not in the JSON)"""
 
 
-def retrain_site(task: SiteRetrainTask) -> RetrainResult:
-    """Retrain one site (:func:`adt.workflows.retrain.retrain`): its own gate, its own
-    ``site-<name>`` alias move (compare-and-set, so concurrent sites never clash)."""
+def retrain_site(task: SiteRetrainTask) -> RetrainPlan:
+    """One site's training and gate (:func:`adt.workflows.retrain.prepare_retrain`), what a
+    worker runs; it writes nothing (:func:`retrain_sites` registers)."""
     from adt.pipeline.dataset import load_dataset
     from adt.pipeline.site import load_site
     from adt.registry import open_registry
@@ -108,34 +116,42 @@ def retrain_site(task: SiteRetrainTask) -> RetrainResult:
         if inc is not None:
             root = Path(task.datasets_dir or ".")
             parent = [load_dataset(root / ds) for ds in inc.metadata.dataset_ids]
-    return retrain(reg, task.site, data, params=cfg.vehicle_params(),
-                   track=load_track(task.track), settings=task.settings,
-                   from_ref=task.from_ref, parent_data=parent, margin_pct=task.margin_pct,
-                   laps=task.laps, accept_quality_warnings=task.accept_quality_warnings,
-                   candidate=task.candidate)
+    return prepare_retrain(
+        reg, task.site, data, params=cfg.vehicle_params(), track=load_track(task.track),
+        settings=task.settings, from_ref=task.from_ref, parent_data=parent,
+        margin_pct=task.margin_pct, laps=task.laps,
+        accept_quality_warnings=task.accept_quality_warnings, candidate=task.candidate)
 
 
 def retrain_sites(tasks: Sequence[SiteRetrainTask], executor: Executor,
                   on_done: Callable[[SiteOutcome], None] | None = None) -> list[SiteOutcome]:
-    """Retrain each site on ``executor``, in parallel; outcomes in the order of ``tasks``."""
+    """Retrain each site on ``executor``, in parallel; then, in the order of ``tasks``,
+    register each site's version and move its alias (:func:`finish_retrain`), so version
+    numbers follow the order the sites were given on any executor and any ``jobs``.
+    Outcomes in the order of ``tasks``; ``on_done`` as each is registered."""
+    from adt.registry import open_registry
+
     names = [t.site for t in tasks]
     if len(set(names)) != len(names):
         raise ConfigError(f"a site is named twice: {', '.join(names)}")
-
-    def outcome(i: int, o: Outcome[Any]) -> SiteOutcome:
+    plans = executor.map(retrain_site, list(tasks))
+    outs = []
+    for task, o in zip(tasks, plans, strict=True):
         if o.value is not None:
-            return SiteOutcome(site=tasks[i].site, result=o.value)
-        f = o.failure
-        exc = f.error if f is not None and isinstance(f.error, Exception) else None
-        return SiteOutcome(site=tasks[i].site, error=f.reason if f else "no result",
-                           exception=exc)
-
-    def done(i: int, o: Outcome[Any]) -> None:
+            try:
+                out = SiteOutcome(site=task.site,
+                                  result=finish_retrain(open_registry(task.registry), o.value))
+            except Exception as exc:  # this site's failure (reported), the others go on
+                out = SiteOutcome(site=task.site, error=one_line(exc), exception=exc)
+        else:
+            f = o.failure
+            raised = f.error if f is not None and isinstance(f.error, Exception) else None
+            out = SiteOutcome(site=task.site, error=f.reason if f else "no result",
+                              exception=raised)
+        outs.append(out)
         if on_done:
-            on_done(outcome(i, o))
-
-    outs = executor.map(retrain_site, list(tasks), on_done=done)
-    return [outcome(i, o) for i, o in enumerate(outs)]
+            on_done(out)
+    return outs
 
 
 def data_by_site(sites: Sequence[str], data: Sequence[str]) -> dict[str, list[str]]:

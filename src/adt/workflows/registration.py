@@ -8,6 +8,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
+from pydantic import BaseModel, ConfigDict
+
 import adt
 from adt.gp_training.data import SideslipData
 from adt.gp_training.settings import GpSettings
@@ -24,6 +26,63 @@ def training_key(dataset_ids: Sequence[str], settings: GpSettings, *, site: str 
                       "site": site, "validated_on": validated_on,
                       "code": adt.__version__}, sort_keys=True, default=str)
     return hashlib.sha256(doc.encode("utf-8")).hexdigest()
+
+
+class TrainedVersion(BaseModel):
+    """A trained model ready to register, by value (a worker hands it to the process that
+    registers): its files, its metadata and the key that finds it if already registered."""
+
+    model_config = ConfigDict(frozen=True)
+
+    files: dict[str, bytes]
+    metadata: ModelMetadata
+    training_key: str
+
+
+def trained_version(
+    result: TrainResult,
+    settings: GpSettings,
+    dataset_ids: Sequence[str],
+    *,
+    site: str | None = None,
+    parent_version: int | None = None,
+    extra: dict[str, Any] | None = None,
+    description: str = "",
+    tags: dict[str, str] | None = None,
+) -> TrainedVersion:
+    """The files and metadata :func:`register_trained` stores for ``result``; a model whose
+    held-out validation is absurd (see :func:`require_sane_validation`) is refused here."""
+    require_sane_validation(result.test_metrics, "the trained model")
+    key = training_key(dataset_ids, settings, site=site,
+                       validated_on=(extra or {}).get("validated_on"))
+    h = result.model.hyper_
+    meta = ModelMetadata(
+        dataset_ids=list(dataset_ids),
+        site=site,
+        method=settings.method,
+        hyperparameters={
+            "preset": settings.hyperparameters,
+            "length_scales_standardised": [float(a) for a in h.length_scales],
+            "signal_variance": float(h.signal_variance),
+            "noise_variance": float(h.noise_variance),
+        },
+        labels=result.test_metrics.label_source,
+        validation_metrics={
+            k: v for k, v in result.test_metrics.headline().items() if v is not None
+        },
+        parent_version=parent_version, description=description, tags=dict(tags or {}),
+        extra={"settings": settings.model_dump(), "training_key": key,
+               **_calibration(result.kernel.metadata), **(extra or {})},
+    )
+    return TrainedVersion(files=result.kernel.to_bytes(), metadata=meta, training_key=key)
+
+
+def register_version(registry: Registry, trained: TrainedVersion) -> ModelVersion:
+    """Register ``trained``, or give back the version already registered with its key."""
+    for existing in registry.list():
+        if existing.metadata.extra.get("training_key") == trained.training_key:
+            return existing
+    return registry.register(trained.files, trained.metadata)
 
 
 def register_trained(
@@ -45,33 +104,9 @@ def register_trained(
     already registered for them (its ``extra.training_key``), so re-running a command never stores
     an identical model twice.
     """
-    require_sane_validation(result.test_metrics, "the trained model")
-    key = training_key(dataset_ids, settings, site=site,
-                       validated_on=(extra or {}).get("validated_on"))
-    for existing in registry.list():
-        if existing.metadata.extra.get("training_key") == key:
-            return existing
-    files = result.kernel.to_bytes()
-    h = result.model.hyper_
-    meta = ModelMetadata(
-        dataset_ids=list(dataset_ids),
-        site=site,
-        method=settings.method,
-        hyperparameters={
-            "preset": settings.hyperparameters,
-            "length_scales_standardised": [float(a) for a in h.length_scales],
-            "signal_variance": float(h.signal_variance),
-            "noise_variance": float(h.noise_variance),
-        },
-        labels=result.test_metrics.label_source,
-        validation_metrics={
-            k: v for k, v in result.test_metrics.headline().items() if v is not None
-        },
-        parent_version=parent_version, description=description, tags=dict(tags or {}),
-        extra={"settings": settings.model_dump(), "training_key": key,
-               **_calibration(result.kernel.metadata), **(extra or {})},
-    )
-    return registry.register(files, meta)
+    return register_version(registry, trained_version(
+        result, settings, dataset_ids, site=site, parent_version=parent_version, extra=extra,
+        description=description, tags=tags))
 
 
 def _calibration(kernel_meta: dict[str, Any]) -> dict[str, Any]:

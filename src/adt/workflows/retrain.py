@@ -21,7 +21,7 @@ from adt.gp_training.validation import split_rows, validate_samples
 from adt.registry import ModelVersion, Registry
 from adt.sideslip import SideslipRuntime
 from adt.vehicle.params import VehicleParams
-from adt.workflows.registration import register_trained
+from adt.workflows.registration import TrainedVersion, register_version, trained_version
 from adt.workflows.trust import quality_failures
 
 
@@ -105,6 +105,27 @@ def _better(candidate: float, incumbent: float, margin_pct: float) -> bool:
     return candidate < incumbent * (1.0 - margin_pct / 100.0)
 
 
+class RetrainPlan(BaseModel):
+    """A site's retraining up to its decision, by value (what a worker hands back): the
+    figures, the decision, and the version to register (or the registered ``candidate``).
+    :func:`finish_retrain` registers it and moves the alias, so the process that runs the
+    sites can number their versions in the order the sites were given."""
+
+    model_config = ConfigDict(frozen=True)
+
+    site: str
+    alias: str
+    alias_before: int | None
+    """where the alias pointed when the figures were made (the move is compare-and-set)"""
+    baseline: str | None
+    baseline_number: int | None
+    promoted: bool
+    reason: str
+    metrics: dict[str, Any]
+    trained: TrainedVersion | None = None
+    candidate: str | None = None
+
+
 def retrain(
     registry: Registry,
     site: str,
@@ -120,13 +141,39 @@ def retrain(
     accept_quality_warnings: bool = False,
     candidate: str | None = None,
 ) -> RetrainResult:
+    """Train on the site's ``data``, gate the candidate, register it in every case and move
+    ``site-<site>`` to it if it passed: :func:`prepare_retrain` (the arguments are its own)
+    then :func:`finish_retrain`."""
+    plan = prepare_retrain(
+        registry, site, data, params=params, track=track, settings=settings,
+        from_ref=from_ref, parent_data=parent_data, margin_pct=margin_pct, laps=laps,
+        accept_quality_warnings=accept_quality_warnings, candidate=candidate)
+    return finish_retrain(registry, plan)
+
+
+def prepare_retrain(
+    registry: Registry,
+    site: str,
+    data: Sequence[SideslipData],
+    *,
+    params: VehicleParams,
+    track: Any,
+    settings: GpSettings | None = None,
+    from_ref: str | None = None,
+    parent_data: Sequence[SideslipData] = (),
+    margin_pct: float = 2.0,
+    laps: float = 1.0,
+    accept_quality_warnings: bool = False,
+    candidate: str | None = None,
+) -> RetrainPlan:
     """Train on the site's ``data`` (plus ``parent_data``), compare with the incumbent on the
     site's held-out segments (alpha MAE) and on its track (gray-box MPC lateral RMS error),
-    register the candidate in every case, and move ``site-<site>`` to it only when it beats
-    the incumbent by ``margin_pct`` percent on both. Datasets whose quality failed are refused
-    unless ``accept_quality_warnings``. With ``candidate`` (a registered version, such as a
-    model adapted while driving, ``adt evaluate --adapt --register``) nothing is trained:
-    that version goes through the same gate on the same held-out rows."""
+    and decide: promote only when the candidate beats the incumbent by ``margin_pct`` percent
+    on both. Nothing is written (:func:`finish_retrain` registers the candidate in every case).
+    Datasets whose quality failed are refused unless ``accept_quality_warnings``. With
+    ``candidate`` (a registered version, such as a model adapted while driving, ``adt evaluate
+    --adapt --register``) nothing is trained: that version goes through the same gate on the
+    same held-out rows."""
     if not 0.0 <= margin_pct < 100.0:
         raise ConfigError(f"margin must be in [0, 100) %, got {margin_pct}")
     if candidate is not None and parent_data:
@@ -182,11 +229,10 @@ def retrain(
             + ")",
         ]
         reason = ("promoted: " if promoted else "not promoted: ") + "; ".join(why)
-    if result is None:  # a registered candidate: the decision is the alias move alone
-        version = cand_version
-    else:
-        version = register_trained(
-            registry, result, s, [d.id for d in [*data, *parent_data]], site=site,
+    trained = None
+    if result is not None:
+        trained = trained_version(
+            result, s, [d.id for d in [*data, *parent_data]], site=site,
             parent_version=incumbent.number if incumbent else None,
             extra={"retrain": {"promoted": promoted, "reason": reason,
                                "margin_pct": margin_pct,
@@ -194,11 +240,30 @@ def retrain(
                                "comparison": metrics},
                    **({"accepted_quality_warnings": accepted} if accepted else {})},
         )
-    if incumbent is not None and version.number == incumbent.number:
+    return RetrainPlan(site=site, alias=alias, alias_before=alias_before,
+                       baseline=incumbent.name if incumbent else None,
+                       baseline_number=incumbent.number if incumbent else None,
+                       promoted=promoted, reason=reason, metrics=metrics, trained=trained,
+                       candidate=None if candidate is None else cand_version.name)
+
+
+def finish_retrain(registry: Registry, plan: RetrainPlan) -> RetrainResult:
+    """Register the plan's trained version (the one already registered for the same data and
+    settings if there is one) and move ``site-<site>`` to it if the plan promotes it, unless
+    the alias moved since the plan was made (compare-and-set)."""
+    if plan.trained is not None:
+        version = register_version(registry, plan.trained)
+    elif plan.candidate is not None:  # a registered candidate: the decision is the alias move
+        version = registry.resolve(plan.candidate)
+    else:
+        raise ConfigError(f"the retrain plan of site {plan.site} names no version")
+    promoted, reason = plan.promoted, plan.reason
+    if plan.baseline_number is not None and version.number == plan.baseline_number:
         promoted = False
         reason = (f"not promoted: the same data and settings gave {version.name}, which is "
                   f"already the incumbent")
     if promoted:
-        registry.set_alias(version.name, alias, who="adt retrain", only_if_at=alias_before)
-    return RetrainResult(version=version.name, promoted=promoted, reason=reason, alias=alias,
-                         baseline=incumbent.name if incumbent else None, metrics=metrics)
+        registry.set_alias(version.name, plan.alias, who="adt retrain",
+                           only_if_at=plan.alias_before)
+    return RetrainResult(version=version.name, promoted=promoted, reason=reason,
+                         alias=plan.alias, baseline=plan.baseline, metrics=plan.metrics)
