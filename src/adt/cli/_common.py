@@ -7,7 +7,7 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import IO, Any, TypeVar
 
 import numpy as np
 from pydantic import BaseModel, ValidationError
@@ -66,10 +66,17 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
+JSON_STREAMS: list[IO[str]] = []
+"""Where ``--json`` output goes, when set (the last one): :func:`adt.cli.main.main` keeps
+the real stdout here and points ``sys.stdout`` at stderr while a command runs, so that
+nothing else (Ray's ``(raylet)`` lines, a library's print) lands among the JSON."""
+
+
 def emit_json(payload: dict[str, Any]) -> None:
     """Print one JSON object on stdout, nothing else."""
-    sys.stdout.write(json.dumps(_jsonable(payload), indent=2, sort_keys=False) + "\n")
-    sys.stdout.flush()
+    out = JSON_STREAMS[-1] if JSON_STREAMS else sys.stdout
+    out.write(json.dumps(_jsonable(payload), indent=2, sort_keys=False) + "\n")
+    out.flush()
 
 
 def resolve_datasets(refs: list[str], home: Path) -> list[Any]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import shutil
 import time
 from pathlib import Path
 from typing import Annotated, Any
@@ -116,14 +117,22 @@ def evaluate_command(
             progress=stages,
         )
     wall = time.perf_counter() - t0
-    report = write_report(result, out_dir, trk)
     if mcap is not None:
         from adt.controller.foxglove_log import write_closed_loop_mcap
-
-        try:
+    old_report = out_dir.stat().st_ino if out_dir.exists() else None
+    writing = out_dir
+    try:
+        report = write_report(result, out_dir, trk)
+        if mcap is not None:
+            writing = mcap
             write_closed_loop_mcap(result, trk, mcap)
-        except OSError as exc:
-            raise ConfigError(f"{mcap}: cannot write the MCAP: {exc.strerror or exc}") from exc
+    except BaseException as exc:  # Ctrl-C, SIGTERM, a full disk: no half run stays
+        if mcap is not None and out_dir.exists() and out_dir.stat().st_ino != old_report:
+            shutil.rmtree(out_dir, ignore_errors=True)  # the report this run wrote
+        if isinstance(exc, OSError) and writing == mcap:
+            raise ConfigError(f"{mcap}: cannot write the MCAP: {exc.strerror or exc}; "
+                              "the report was removed") from exc
+        raise
     payload: dict[str, Any] = {
         "track": trk.name, "model": version_name, "feedback": feedback, "site": site,
         "linearisation": mpc.linearisation, "cautious": mpc.cautious, "report": str(report),

@@ -37,6 +37,7 @@ from adt.cli import (
     train,
     validate,
 )
+from adt.cli._common import JSON_STREAMS
 from adt.errors import AdtError
 
 app = typer.Typer(
@@ -105,7 +106,11 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM, raised where the program is, so that it unwinds as Ctrl-C does."""
 
 
+_terminated = [False]  # set once SIGTERM came (typer may hand back only "130")
+
+
 def _on_sigterm(signum: int, frame: object) -> None:
+    _terminated[0] = True
     raise Terminated()
 
 
@@ -127,7 +132,7 @@ def _exit(code: int) -> NoReturn:
 
 def _stopped(exc: BaseException | None) -> tuple[str, int] | None:
     """("interrupted", 130) or ("terminated", 143) when ``exc`` is a stop, else None."""
-    if isinstance(exc, Terminated):
+    if isinstance(exc, Terminated) or (_terminated[0] and isinstance(exc, KeyboardInterrupt)):
         return "terminated", _TERMINATED
     if isinstance(exc, KeyboardInterrupt):
         return "interrupted", _INTERRUPTED
@@ -175,9 +180,10 @@ def _fail(message: str, code: int, json_mode: bool, details: dict[str, object] |
     """``error: message`` on stderr; under ``--json`` also a JSON error object on stdout."""
     print(f"error: {message}", file=sys.stderr)
     if json_mode:
+        out = JSON_STREAMS[-1] if JSON_STREAMS else sys.stdout
         with contextlib.suppress(OSError):  # stdout went away: the stderr line stands
             print(json.dumps({"error": message, "exit_code": code, **(details or {})},
-                             default=str))
+                             default=str), file=out, flush=True)
     _exit(code)
 
 
@@ -196,8 +202,26 @@ def main(argv: list[str] | None = None) -> None:
         args.remove("--debug")
     json_mode = "--json" in args
     args = _expand_repeated(args)
+    if json_mode:  # stdout holds the one JSON object: anything else printed goes to stderr
+        with contextlib.suppress(OSError, AdtError):
+            _check_stdout()  # (a closed stdout is refused below, with the usual line)
+            JSON_STREAMS.append(sys.stdout)
+            sys.stdout = sys.stderr
     try:
-        _check_stdout()
+        _run(args, debug, json_mode)
+    finally:
+        # called as a function (tests, a caller in-process): its stdout back. As the console
+        # script (argv None) stdout stays on stderr while the process exits, so that Ray's
+        # shutdown lines do not follow the JSON either.
+        if json_mode and JSON_STREAMS and argv is not None:
+            sys.stdout = JSON_STREAMS.pop()
+
+
+def _run(args: list[str], debug: bool, json_mode: bool) -> NoReturn:
+    """Run the command ``args``; every way out is an exit with the documented code."""
+    try:
+        if not JSON_STREAMS:
+            _check_stdout()
         code = app(args=args, prog_name="adt", standalone_mode=False)
     except typer.TyperException as exc:  # usage errors: bad option, bad value, no command
         if type(exc).__name__ == "NoArgsIsHelpError":
@@ -233,8 +257,9 @@ def main(argv: list[str] | None = None) -> None:
             print(f"internal error: {type(exc).__name__}: {exc} (run with --debug for the "
                   "traceback)", file=sys.stderr)
         _exit(1)
-    if code == _INTERRUPTED:  # typer returns Ctrl-C as exit code 130
-        _fail("interrupted", _INTERRUPTED, json_mode)
+    if code == _INTERRUPTED:  # typer returns Ctrl-C (and our SIGTERM) as exit code 130
+        _fail(*(("terminated", _TERMINATED) if _terminated[0] else ("interrupted", code)),
+              json_mode)
     _exit(code if isinstance(code, int) else 0)
 
 
