@@ -5,7 +5,7 @@ returning arrays and counts, so a process pool (or Ray, unchanged) can run them;
 results are combined in input order into one dataset. One bad file never takes the others
 down: whatever reading it raises becomes its rejection. Inputs with the same content (sha256)
 are ingested once, with a warning; the same drive in two formats (its MCAP and its CAN log:
-overlapping time, matching speed and articulation) keeps the first, the other is rejected
+overlapping time, matching speed and articulation) keeps the longer, the other is rejected
 with the cause (:func:`~adt.pipeline.plausibility.duplicate_drives`).
 """
 
@@ -257,7 +257,9 @@ def ingest(
                 progress(res)
     for i, (j, why) in duplicate_drives([r.columns for r in results]).items():
         line = (f"{results[i].path}: the same drive as {results[j].path}: {why}; its rows "
-                "are not counted twice")  # the same drive in two formats: the first is kept
+                "are not counted twice")  # the same drive in two formats: the longer is kept
+        dup = results[i].quality
+        notes += [f"{results[i].path}: {w}" for w in (dup.warnings if dup else [])]
         results[i] = FileResult(results[i].path, results[i].source, None, None, line)
         notes.append(line)
     rejected = [Rejection(path=r.path, reason=r.rejection, details=r.rejection_details or {})

@@ -404,22 +404,27 @@ def same_drive(a: dict[str, FloatArray], b: dict[str, FloatArray]) -> str | None
 
 
 def duplicate_drives(columns: Sequence[dict[str, FloatArray] | None]) -> dict[int, tuple[int, str]]:
-    """Which files (by index; None: a rejected one) repeat an earlier file's drive
-    (:func:`same_drive`): index -> (the earlier index, why). The earlier one in input order
-    is kept."""
+    """Which files (by index; None: a rejected one) repeat another file's drive
+    (:func:`same_drive`): index -> (the index kept, why). The file with more rows is kept
+    (the first in input order when equal): a part of a drive gives way to the whole."""
     spans = [(c["t"][0], c["t"][-1]) if c is not None and c["t"].size else None
              for c in columns]
+    order = sorted((i for i, c in enumerate(columns) if c is not None and spans[i]),
+                   key=lambda i: -int(columns[i]["t"].size))  # type: ignore[index]
+    kept: list[int] = []
     out: dict[int, tuple[int, str]] = {}
-    for i, ci in enumerate(columns):
-        si = spans[i]
-        if ci is None or si is None:
-            continue
-        for j in range(i):
+    for i in order:
+        ci, si = columns[i], spans[i]
+        assert ci is not None and si is not None
+        for j in kept:
             cj, sj = columns[j], spans[j]
-            if cj is None or sj is None or j in out or sj[1] < si[0] or si[1] < sj[0]:
+            assert cj is not None and sj is not None
+            if sj[1] < si[0] or si[1] < sj[0]:
                 continue
             why = same_drive(cj, ci)
             if why is not None:
                 out[i] = (j, why)
                 break
+        else:
+            kept.append(i)
     return out
