@@ -209,6 +209,39 @@ class LocalExecutor(Executor):
         return sorted(left), culprit
 
 
+#: How long :func:`check_ray_address` waits for a Ray head to accept a connection [s].
+RAY_CONNECT_TIMEOUT_S = 15.0
+_RAY_DEFAULT_PORTS = {"ray": 10001, "": 6379}  # Ray Client (ray://), the GCS
+
+
+def check_ray_address(address: str, timeout_s: float = RAY_CONNECT_TIMEOUT_S) -> None:
+    """Refuse a Ray address where nothing accepts a TCP connection within ``timeout_s`` [s]
+    (``ray.init`` would retry for minutes): ``host:port``, ``ray://host:port`` or a bare
+    host (ports 6379 and 10001); ``auto`` and ``local`` are Ray's to resolve."""
+    import socket
+    from urllib.parse import urlsplit
+
+    if address in ("auto", "local"):
+        return
+    scheme = address.split("://", 1)[0] if "://" in address else ""
+    try:
+        parts = urlsplit(address if scheme else f"//{address}")
+        host, port = parts.hostname, parts.port
+    except ValueError as exc:
+        raise ConfigError(f"Ray address {address!r}: not host:port ({exc})") from None
+    if not host:
+        raise ConfigError(f"Ray address {address!r}: not host:port")
+    port = port or _RAY_DEFAULT_PORTS.get(scheme, 6379)
+    try:
+        with socket.create_connection((host, port), timeout=timeout_s):
+            pass
+    except OSError as exc:
+        why = (f"nothing answered at {host}:{port} within {timeout_s:g} s"
+               if isinstance(exc, TimeoutError)
+               else f"{(exc.strerror or type(exc).__name__).lower()} at {host}:{port}")
+        raise ConfigError(f"cannot reach the Ray cluster at {address}: {why}") from None
+
+
 class RayExecutor(Executor):
     """Ray tasks, at most ``jobs`` in flight (default: the cluster's CPUs). Connects to
     ``address`` (or ``$RAY_ADDRESS``), or to the Ray this process has already started, else
@@ -225,6 +258,8 @@ class RayExecutor(Executor):
         if jobs is not None and jobs < 1:
             raise ConfigError(f"--jobs must be at least 1, got {jobs}")
         address = address or os.environ.get(RAY_ADDRESS_ENV) or None
+        if address:
+            check_ray_address(address)
         self._started = False
         if not ray.is_initialized():
             kwargs: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False,
