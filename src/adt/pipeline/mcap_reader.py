@@ -51,7 +51,7 @@ from adt.pipeline.fieldpath import (
     resolve,
     stamp_ns,
 )
-from adt.pipeline.mcap_stream import mcap_records
+from adt.pipeline.mcap_stream import DamagedChunkError, mcap_records
 from adt.pipeline.signals import ReadCounts, Series, SourceSignals, to_si
 from adt.pipeline.site import SiteConfig
 
@@ -184,6 +184,7 @@ class _Collector:
         self._protobuf: Any = None
         self.stamp_checked: set[str] = set()
         self.topic_types: dict[str, str] = {}  # every topic of the recording -> its type
+        self.damaged: list[DamagedChunkError] = []  # chunks skipped as damaged
 
     def next_file(self, path: str) -> None:
         """The next split file of one recording: its own schema and channel ids."""
@@ -332,8 +333,8 @@ class _Collector:
         buf = np.frombuffer(data, dtype=np.uint8)
         n, overrun, ops, body, length, cid, t = walk_records(buf)
         if overrun:
-            raise InputFileError(self.path, f"record {self.record} (chunk)",
-                                 "a record overruns its chunk")
+            raise DamagedChunkError(self.path, f"record {self.record} (chunk)",
+                                    "a record overruns its chunk")
         ops, body, length, cid, t = ops[:n], body[:n], length[:n], cid[:n], t[:n]
         for k in np.flatnonzero(ops != _OP_MESSAGE).tolist():
             rec = data[body[k]:body[k] + length[k]]
@@ -507,12 +508,12 @@ def _chunk_data(path: str, record: int, c: Chunk) -> bytes:
     except InputFileError:
         raise
     except Exception as exc:  # zstandard.ZstdError, lz4's RuntimeError
-        raise InputFileError(path, where, f"chunk does not decompress: {exc}") from exc
+        raise DamagedChunkError(path, where, f"chunk does not decompress: {exc}") from exc
     if len(data) != c.uncompressed_size:
-        raise InputFileError(path, where, f"chunk holds {len(data)} bytes, header says "
-                             f"{c.uncompressed_size}")
+        raise DamagedChunkError(path, where, f"chunk holds {len(data)} bytes, header says "
+                                f"{c.uncompressed_size}")
     if c.uncompressed_crc != 0 and zlib.crc32(data) != c.uncompressed_crc:
-        raise InputFileError(path, where, "chunk CRC mismatch (corrupt chunk)")
+        raise DamagedChunkError(path, where, "chunk CRC mismatch (corrupt chunk)")
     return data
 
 
@@ -561,12 +562,15 @@ def read_mcap_files(paths: list[Path], site: SiteConfig, dbc: str | Path | None,
                 raise InputFileError(p, "byte 0", "not an MCAP file (bad magic)")
             fh.seek(0)
             _pump(col, fh, p)
+    if col.damaged and col.counts.read == 0:  # nothing but damaged chunks: say so
+        raise col.damaged[0]
     col.path = name
     return _assemble(col, site, dbc)
 
 
 def _pump(col: _Collector, fh: Any, p: str) -> None:
-    it = iter(mcap_records(fh))
+    records = mcap_records(fh, col._warn)  # damage in the middle: skipped, warned about
+    it = iter(records)
     while True:
         try:
             rec = next(it)
@@ -578,7 +582,13 @@ def _pump(col: _Collector, fh: Any, p: str) -> None:
                       "kept what came before")
             return
         if isinstance(rec, Chunk):
-            col.chunk(rec)
+            try:
+                col.chunk(rec)
+            except DamagedChunkError as exc:  # its messages are lost, the others kept
+                col.damaged.append(exc)
+                col._warn(f"damaged chunk at byte {records.offset} ({records.length} bytes, "
+                          f"record {col.record}): {exc.reason}; skipped, records before and "
+                          "after kept")
         elif isinstance(rec, Message):
             col.messages(rec.channel_id, [rec.log_time], [bytes(rec.data)])
         elif isinstance(rec, Schema):
