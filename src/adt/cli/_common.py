@@ -7,9 +7,10 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO, Any, TypeVar
+from typing import IO, Annotated, Any, TypeVar
 
 import numpy as np
+import typer
 from pydantic import BaseModel, ValidationError
 from rich.console import Console
 from rich.table import Table
@@ -48,6 +49,36 @@ class Workspace:
         from adt.registry import open_registry
 
         return open_registry(self.registry, create=create)
+
+    @property
+    def is_default_registry(self) -> bool:
+        """True if the registry is the home's own folder, ``<home>/registry``."""
+        return (not self.registry_is_url
+                and Path(self.registry).resolve() == (self.home / "registry").resolve())
+
+    def check_registry(self, *, create: bool) -> None:
+        """Refuse, before any work, a registry folder where there is none (a mistyped
+        ``--registry`` or ``$ADT_REGISTRY``): a write there would start a new registry
+        unnoticed. The home's own registry and ``--create`` (``create``) may start one; a
+        served registry always exists."""
+        from adt.errors import RegistryNotFoundError
+        from adt.registry import open_registry
+
+        if create or self.registry_is_url or self.is_default_registry:
+            return
+        path = Path(self.registry)
+        if path.is_dir() and open_registry(path, create=True).exists():
+            return
+        what = ("no such folder" if not path.exists() else "a file, not a folder"
+                if not path.is_dir() else "the folder holds no registry index")
+        raise RegistryNotFoundError(f"{path}: no model registry there ({what}); check "
+                                    "--registry, or give --create to start a new one")
+
+
+#: ``--create`` of the commands that write to a registry (see :meth:`Workspace.check_registry`).
+CreateRegistry = Annotated[bool, typer.Option(
+    "--create", help="start a new registry at --registry if there is none (the home's own "
+    "registry is started without it)")]
 
 
 def _jsonable(obj: Any) -> Any:

@@ -10,6 +10,7 @@ import typer
 from adt.cli import _executor_options as ex
 from adt.cli import _gp_options as gp
 from adt.cli._common import (
+    CreateRegistry,
     Workspace,
     emit_json,
     resolve_datasets,
@@ -59,6 +60,7 @@ def retrain_command(
     sideslip_lag: gp.SideslipLag = None,
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     registry: Annotated[str | None, typer.Option(help="registry folder or http(s) URL")] = None,
+    create: CreateRegistry = False,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress output")] = False,
     jobs: Annotated[int | None, typer.Option(
@@ -75,6 +77,7 @@ def retrain_command(
     from adt.workflows.retrain import site_alias
 
     ws = Workspace.resolve(home, registry)
+    ws.check_registry(create=create)
     for name in site:
         validate_alias(site_alias(name))
     if candidate is not None and len(site) != 1:

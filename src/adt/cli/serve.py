@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from adt.cli._common import emit_json, first_line, stderr, stdout
+from adt.cli._common import CreateRegistry, emit_json, first_line, stderr, stdout
 from adt.errors import ConfigError
 
 _SERVE_EXAMPLE = """
@@ -43,11 +44,13 @@ def serve(
     ssl_keyfile: Annotated[Path | None, typer.Option(help="TLS private key (PEM)")] = None,
     max_upload_mb: Annotated[float, typer.Option(help="largest artifact upload [MiB]", min=0.001)]
     = 1024.0,
+    create: CreateRegistry = False,
     json_out: JsonOption = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no start-up line")] = False,
 ) -> None:
     """Serve a registry folder over HTTP: list, show, resolve, history, download; with
-    --tokens also register and move aliases (OpenAPI at /docs)."""
+    --tokens also register and move aliases (API docs at /docs, offline too; endpoints in
+    docs/http-api.md). Ctrl-C or SIGTERM stops it, exit 0."""
     import os
 
     from adt.cli._common import Workspace
@@ -60,6 +63,7 @@ def serve(
     ws = Workspace.resolve(home, registry)
     if not isinstance(ws.registry, Path):
         raise ConfigError("adt serve serves a folder: give --registry DIR")
+    ws.check_registry(create=create)
     if (ssl_certfile is None) != (ssl_keyfile is None):
         raise ConfigError("give both --ssl-certfile and --ssl-keyfile, or neither")
     for tls_file in (ssl_certfile, ssl_keyfile):
@@ -80,10 +84,16 @@ def serve(
     mode = "read-only, open" if store is None else f"{len(store.entries)} token(s)"
     if json_out:
         emit_json({"url": url, "registry": str(reg.root), "read_only": store is None})
-    elif not quiet:
+    elif not quiet:  # one line, never wrapped (logs read it as one)
         stderr.print(f"serving {reg.root} at {url} ({mode}); Ctrl-C stops", highlight=False,
-                     markup=False)
-    server.run(sockets=[sock])
+                     markup=False, soft_wrap=True)
+    # uvicorn stops on SIGINT and SIGTERM, then raises the signal again: here a
+    # KeyboardInterrupt (SIGTERM too: adt.cli.main raises it as one). A server's normal end.
+    with contextlib.suppress(KeyboardInterrupt):
+        server.run(sockets=[sock])
+    if not (json_out or quiet):
+        stderr.print(f"stopped serving {reg.root}", highlight=False, markup=False,
+                     soft_wrap=True)
 
 
 @tokens_app.command("add")

@@ -14,6 +14,7 @@ import typer
 
 from adt.cli import _gp_options as gp
 from adt.cli._common import (
+    CreateRegistry,
     Workspace,
     emit_json,
     print_metrics,
@@ -50,6 +51,7 @@ def train(
         help="train on datasets whose quality checks failed (recorded in the model)")] = False,
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     registry: Annotated[str | None, typer.Option(help="registry folder or http(s) URL")] = None,
+    create: CreateRegistry = False,
     json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no stage lines or table")] = False,
 ) -> None:
@@ -59,6 +61,7 @@ def train(
     from adt.workflows.registration import train_and_register
 
     ws = Workspace.resolve(home, registry)
+    ws.check_registry(create=create)
     if alias is not None:
         validate_alias(alias)
     settings = settings_from(
