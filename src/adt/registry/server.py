@@ -3,7 +3,9 @@
 Every write goes through :class:`~adt.registry.store.LocalRegistry`, so the server keeps its
 guarantees: consecutive numbers under concurrent writers, no half version after a crash.
 
-API (JSON unless said; OpenAPI at ``/openapi.json``, docs at ``/docs``):
+API (JSON unless said; OpenAPI at ``/openapi.json``; Swagger UI at ``/docs`` and ReDoc at
+``/redoc``, their scripts served from the installed ``fastapi-offline`` package, so they work
+on a site without internet; every endpoint with its errors: ``docs/http-api.md``):
 
 ======  ===============================  =====  ==========================================
 method  path                             role   does
@@ -61,6 +63,8 @@ MAX_JSON_BYTES = 1 << 20
 MAX_OBJECT_BYTES = 1 << 30
 #: How the server names its registry in messages (the client puts its URL there).
 SERVED_NAME = "<served registry>"
+#: Where the Swagger UI and ReDoc scripts and styles are served (from ``fastapi-offline``).
+DOCS_ASSETS_URL = "/docs-assets"
 #: Cache lifetime of artifact downloads [s] (they never change: named by their hash).
 IMMUTABLE_MAX_AGE_S = 31_536_000
 
@@ -171,10 +175,14 @@ def create_app(
     """The ASGI app serving ``registry``; ``tokens`` None: read-only and open."""
     registry.display_name = SERVED_NAME
     verified = _VerifiedObjects(registry)
-    app = FastAPI(
+    from fastapi_offline import FastAPIOffline
+
+    app = FastAPIOffline(  # /docs and /redoc with their scripts from the package, no CDN
         title="adt model registry",
         version="1",
         description="Immutable model versions, audited aliases, content-addressed artifacts.",
+        static_url=DOCS_ASSETS_URL,
+        swagger_ui_parameters={"validatorUrl": None},  # the online validator badge: none
     )
     app.state.tokens = tokens
 
