@@ -85,9 +85,9 @@ def test_two_sites_retrain_alike_in_this_process_in_a_pool_and_on_ray(
 ) -> None:
     """jobs 1 (this process), jobs 2 (a process pool) and Ray: the same metrics (==), the same
     kernel.json and kernel.npz bytes, the same version numbers, in the order the sites were
-    given. The default max_points keeps every row of these drives (572 support points), big
-    enough for a BLAS product to split over threads: without one thread per task the
-    calibration differed at 1e-13 and var_neg at 3e-15 between this process and Ray."""
+    given. The default max_points keeps every row of these drives, enough for a BLAS product
+    to split over threads: without one thread per task (decision 0007) the kernel bytes
+    differed between this process and Ray (with max_points=200 they happened to agree)."""
     from adt.gp_training.settings import GpSettings
     from adt.registry import Registry
     from adt.workflows.fleet import SiteRetrainTask, data_by_site, retrain_sites

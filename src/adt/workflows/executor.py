@@ -76,11 +76,12 @@ def task_threads(n: int = TASK_THREADS) -> Iterator[None]:
     """Run numpy's BLAS, OpenMP and torch on ``n`` threads inside the block, then restore them.
 
     A BLAS product or a torch reduction split over another number of threads adds in
-    another order (measured: ``kernel.npz``'s ``var_neg`` 3e-15 and the std calibration 1e-13
-    apart between a run here and one in a Ray worker, which Ray starts with
-    ``OMP_NUM_THREADS=1``). Libraries already loaded are limited (threadpoolctl, torch's own
-    setting); the environment variables cover those that a task loads first (torch imported
-    inside the task initialises on ``n`` threads and keeps them in this process).
+    another order: without this, a site retrained here and in a Ray worker (which Ray starts
+    with ``OMP_NUM_THREADS=1``) differed in the last digits of ``kernel.npz``'s ``var_neg``
+    and of the std calibration (``tests/workflows/test_ray_executor.py`` fails; decision
+    0007). Libraries already loaded are limited (threadpoolctl, torch's own setting); the
+    environment variables cover those that a task loads first (torch imported inside the
+    task initialises on ``n`` threads and keeps them in this process).
     """
     from threadpoolctl import threadpool_limits
 
