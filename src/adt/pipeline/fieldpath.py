@@ -107,12 +107,12 @@ def field_names(obj: Any) -> list[str]:
     desc = getattr(obj, "DESCRIPTOR", None)
     if desc is not None and hasattr(desc, "fields"):
         return [f.name for f in desc.fields]
-    fields = getattr(type(obj), "__dataclass_fields__", None)  # rosbags' decoded messages
-    if fields is not None:
-        return list(fields)
     slots = getattr(type(obj), "__slots__", None)
     if slots:
         return [s for s in slots if not s.startswith("_")]
+    fields = getattr(type(obj), "__dataclass_fields__", None)  # rosbags' decoded messages
+    if fields is not None:
+        return list(fields)
     return sorted(k for k in getattr(obj, "__dict__", {}) if not k.startswith("_"))
 
 
