@@ -40,18 +40,25 @@ def test_header_only_has_no_frames(tmp_path: Path) -> None:
         read_can_file(_asc(tmp_path, ""))
 
 
-def test_asc_garbage_line(tmp_path: Path) -> None:
-    body = ASC_LINE.format(t=0.1, data=GOOD) + "this is not an ASC line\n"
-    with pytest.raises(InputFileError, match=r"bad\.asc \(line 7\): unrecognised ASC line"):
-        read_can_file(_asc(tmp_path, body))
+def test_asc_garbage_line_is_skipped_with_a_warning(tmp_path: Path) -> None:
+    body = (ASC_LINE.format(t=0.1, data=GOOD) + "this is not an ASC line\n"
+            + ASC_LINE.format(t=0.2, data=GOOD))
+    warnings: list[str] = []
+    frames = read_can_file(_asc(tmp_path, body), warnings=warnings)
+    assert frames.timestamp.tolist() == [0.1, 0.2]
+    assert warnings == ["1 unparsable line(s) skipped (line 7: unrecognised ASC line "
+                        "'this is not an ASC line'); frames before and after kept"]
 
 
-def test_asc_bad_hex(tmp_path: Path) -> None:
-    body = ASC_LINE.format(t=0.1, data=GOOD) + ASC_LINE.format(
-        t=0.2, data="FF 00 ZZ FF FF FF FF FF"
-    )
-    with pytest.raises(InputFileError, match=r"\(line 7\): cannot parse"):
-        read_can_file(_asc(tmp_path, body))
+def test_asc_bad_hex_is_skipped_with_a_warning(tmp_path: Path) -> None:
+    body = (ASC_LINE.format(t=0.1, data=GOOD)
+            + ASC_LINE.format(t=0.2, data="FF 00 ZZ FF FF FF FF FF")
+            + ASC_LINE.format(t=0.3, data=GOOD))
+    warnings: list[str] = []
+    frames = read_can_file(_asc(tmp_path, body), warnings=warnings)
+    assert frames.timestamp.tolist() == [0.1, 0.3]
+    assert warnings == ["1 unparsable line(s) skipped (line 7: a CAN frame line with its data "
+                        "bytes cut or malformed); frames before and after kept"]
 
 
 def test_candump_line_that_does_not_parse(tmp_path: Path) -> None:

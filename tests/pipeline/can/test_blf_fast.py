@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import gzip
+import re
 from pathlib import Path
 
 import can
+import numpy as np
 import pytest
 
 from adt.errors import InputFileError
@@ -131,8 +133,12 @@ def test_corrupt_container_names_object(tmp_path: Path, mixed_blf: Path) -> None
     raw[144 + 32 + 40 : 144 + 32 + 60] = bytes(20)  # inside the first container's zlib data
     path = tmp_path / "corrupt.blf"
     path.write_bytes(bytes(raw))
-    with pytest.raises(InputFileError, match=r"object 0.*zlib"):
-        read_blf_fast(path)
+    warnings: list[str] = []
+    ours = read_blf_fast(path, warnings=warnings)  # salvaged: the containers after it kept
+    full = read_blf_fast(mixed_blf)
+    assert re.match(r"damaged container \(object 0, byte 144, \d+ bytes\): .*zlib", warnings[0])
+    assert 0.8 * len(full) < len(ours) < len(full)
+    assert np.array_equal(ours.timestamp, full.timestamp[len(full) - len(ours):])
 
 
 def test_truncated_blf_reads_what_it_holds(tmp_path: Path, mixed_blf: Path) -> None:

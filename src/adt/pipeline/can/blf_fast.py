@@ -84,6 +84,13 @@ def iter_blf_fast(
             if warnings is not None:
                 warnings.append(text)
 
+    damaged: list[str] = []
+
+    def damage(text: str) -> None:  # each skip of a damaged part: its own line
+        damaged.append(text)
+        if warnings is not None and len(warnings) < 50:
+            warnings.append(text)
+
     with _open(p) as fh:
         start_timestamp, first_object, file_size = _file_header(name, fh)
         parts: list[bytes] = []
@@ -91,12 +98,22 @@ def iter_blf_fast(
         carry = 0  # bytes at the head of ``parts`` that an earlier parse left over
         done = 0  # objects parsed so far (for error messages)
         first = True
-        for data in _containers(name, fh, first_object, file_size, warn):
+        after_gap = False  # the data starts inside an object (a damaged container before)
+        for data in _containers(name, fh, first_object, file_size, warn, damage):
+            if data is None:  # a gap: what came before is a stream of its own
+                stream = _from_first_object(b"".join(parts), after_gap)
+                offsets, _ = _object_offsets(name, stream, final=True, first=first, done=done,
+                                             tolerant=True)
+                yield _parse_objects(stream, offsets, start_timestamp)
+                done += int(offsets.shape[0])
+                parts, pending, carry, first, after_gap = [], 0, 0, True, True
+                continue
             parts.append(data)
             pending += len(data)
             if pending < limit or pending < 2 * carry:
                 continue
-            stream = b"".join(parts)
+            stream = _from_first_object(b"".join(parts), after_gap)
+            after_gap = False
             offsets, consumed = _object_offsets(name, stream, final=False, first=first, done=done)
             yield _parse_objects(stream, offsets, start_timestamp)
             first = False
@@ -104,13 +121,34 @@ def iter_blf_fast(
             rest = stream[consumed:]
             del stream
             parts, pending, carry = [rest], len(rest), len(rest)
-        stream = b"".join(parts)
+        stream = _from_first_object(b"".join(parts), after_gap)
         del parts
         offsets, _ = _object_offsets(name, stream, final=True, first=first, done=done)
         if _cut_tail(stream, offsets):
             warn(f"the last object (object {done + int(offsets.shape[0])} of the log "
                  "containers) is cut: file truncated; frames before it kept")
+        if damaged and done + int(offsets.shape[0]) == 0:  # nothing but damage: say so
+            raise InputFileError(name, "", damaged[0])
         yield _parse_objects(stream, offsets, start_timestamp)
+
+
+def _from_first_object(stream: bytes, after_gap: bool) -> bytes:
+    """``stream`` from its first whole object on when it follows a skipped container (it
+    starts inside an object whose head was lost): the first ``LOBJ`` whose size leads to
+    another ``LOBJ`` within python-can's search distance, or to the end; else empty."""
+    if not after_gap or not stream:
+        return stream
+    n = len(stream)
+    k = stream.find(b"LOBJ")
+    checked = 0
+    while k >= 0 and k + _BASE <= n and checked < 65536:
+        checked += 1
+        size = int.from_bytes(stream[k + 8:k + 12], "little")
+        end = k + size
+        if size >= _BASE and (end >= n or stream.find(b"LOBJ", end, end + _SEARCH + 4) >= 0):
+            return stream[k:]
+        k = stream.find(b"LOBJ", k + 1)
+    return b""
 
 
 def _cut_tail(stream: bytes, offsets: NDArray[np.intp]) -> bool:
@@ -172,17 +210,62 @@ def _read(fh: BinaryIO, n: int, cut: list[bool]) -> bytes:
     return parts[0] if len(parts) == 1 else b"".join(parts)
 
 
+MAX_RESYNC_BYTES = 64 << 20
+"""Most bytes searched for the next container after a damaged one [bytes]."""
+_CONTAINER_MIN = _BASE + _blf.LOG_CONTAINER_STRUCT.size  # the headers of an empty container
+
+
 def _containers(
-    name: str, fh: BinaryIO, pos: int, file_size: int, warn: Callable[[str], None]
-) -> Iterator[bytes]:
+    name: str, fh: BinaryIO, pos: int, file_size: int, warn: Callable[[str], None],
+    damage: Callable[[str], None] | None = None,
+) -> Iterator[bytes | None]:
     """The decompressed payloads of the file's LOG_CONTAINER objects, one at a time
-    (``fh`` is at byte ``pos``, the first object); a cut is reported to ``warn``."""
+    (``fh`` is at byte ``pos``, the first object); a cut is reported to ``warn``.
+
+    A damaged container (no ``LOBJ`` signature, an impossible size, zlib data that does not
+    decompress or check) is skipped: ``None`` is yielded in its place (the object stream has
+    a gap there), the reading resumes at the next ``LOBJ`` container header, and the skip is
+    reported to ``damage`` (with its byte offset). Without ``damage`` it raises, as before."""
     count = 0
     unpack_base = _blf.OBJ_HEADER_BASE_STRUCT.unpack_from
     unpack_container = _blf.LOG_CONTAINER_STRUCT.unpack_from
     gz_cut = [False, isinstance(fh, gzip.GzipFile)]  # [cut seen, gzip stream]
+    back = bytearray()  # bytes read ahead while resynchronising, served first
+
+    def take(n: int) -> bytes:
+        if not back:
+            return _read(fh, n, gz_cut)
+        head = bytes(back[:n])
+        del back[:n]
+        return head + (_read(fh, n - len(head), gz_cut) if len(head) < n else b"")
+
+    def resync(at: int, why: str) -> int | None:
+        """Skip to the next container header after byte ``at``; its offset, or None."""
+        if damage is None:
+            raise InputFileError(name, f"object {count}", f"{why} at byte {at}")
+        data = bytearray()  # the bytes from ``at + 1`` on
+        while len(data) < MAX_RESYNC_BYTES:
+            more = take(1 << 16)
+            if not more:
+                break
+            seen = len(data)
+            data += more
+            k = data.find(b"LOBJ", max(seen - _BASE, 0))  # a header the window had cut
+            while k >= 0 and k + _BASE <= len(data):
+                _, _, _, size, kind = unpack_base(bytes(data[k:k + _BASE]), 0)
+                if kind == _blf.LOG_CONTAINER and size >= _CONTAINER_MIN:
+                    back[:0] = data[k:]
+                    damage(f"damaged object {count} at byte {at} ({why}): {k + 1} bytes "
+                           f"skipped to the next container at byte {at + 1 + k}; frames "
+                           "before and after kept")
+                    return at + 1 + k
+                k = data.find(b"LOBJ", k + 1)
+        damage(f"damaged object {count} at byte {at} ({why}): nothing readable after it; "
+               "frames before it kept")
+        return None
+
     while True:
-        base = _read(fh, _BASE, gz_cut)
+        base = take(_BASE)
         if len(base) < _BASE:
             # trailing bytes too short for an object header (python-can stops too)
             if gz_cut[0]:
@@ -195,15 +278,23 @@ def _containers(
                 warn(f"file ends at byte {pos}, its header says {file_size}: file truncated")
             break
         signature, _, _, obj_size, obj_type = unpack_base(base, 0)
-        if signature != b"LOBJ":
-            raise InputFileError(name, f"object {count}", f"no LOBJ signature at byte {pos}")
-        if obj_size < _BASE:
-            raise InputFileError(name, f"object {count}", f"object size {obj_size} < {_BASE}")
-        body = _read(fh, obj_size - _BASE, gz_cut)
+        why = ("no LOBJ signature" if signature != b"LOBJ" else
+               f"object size {obj_size} < {_BASE}" if obj_size < _BASE else None)
+        if why is not None:
+            back[:0] = base[1:]  # search from the byte after the bad header's start
+            nxt = resync(pos, why)
+            yield None
+            if nxt is None:
+                break
+            pos = nxt
+            count += 1
+            continue
+        body = take(obj_size - _BASE)
         if len(body) < obj_size - _BASE:
             warn(f"object {count} (byte {pos}) is cut after {_BASE + len(body)} of {obj_size} "
                  "bytes: file truncated; frames before the cut kept")
-        pad = _read(fh, obj_size % 4, gz_cut) if obj_size % 4 else b""
+        pad = take(obj_size % 4) if obj_size % 4 else b""
+        at = pos
         pos += _BASE + len(body) + len(pad)
         if obj_type == _blf.LOG_CONTAINER:
             try:
@@ -215,12 +306,22 @@ def _containers(
             payload = body[_blf.LOG_CONTAINER_STRUCT.size :]
             del body
             if method == _blf.ZLIB_DEFLATE:
+                inflate = zlib.decompressobj()
+                data = b""
                 try:
-                    yield zlib.decompressobj().decompress(payload)
+                    data = inflate.decompress(payload)
+                    broken = None if inflate.eof and not inflate.unused_data else (
+                        "zlib data ends early" if not inflate.eof else "bytes after zlib data")
                 except zlib.error as exc:
-                    raise InputFileError(
-                        name, f"object {count}", f"corrupt zlib container: {exc}"
-                    ) from exc
+                    broken = f"corrupt zlib container: {exc}"
+                if broken is not None and len(payload) == obj_size - _CONTAINER_MIN:
+                    if damage is None:
+                        raise InputFileError(name, f"object {count}", broken)
+                    damage(f"damaged container (object {count}, byte {at}, {obj_size} bytes): "
+                           f"{broken}; skipped, frames before and after kept")
+                    yield None
+                elif broken is None or data:
+                    yield data
             elif method == _blf.NO_COMPRESSION:
                 yield payload
         count += 1
@@ -329,7 +430,8 @@ _U32 = np.dtype("<u4")
 
 
 def _object_offsets(
-    name: str, stream: bytes, *, final: bool = True, first: bool = True, done: int = 0
+    name: str, stream: bytes, *, final: bool = True, first: bool = True, done: int = 0,
+    tolerant: bool = False,
 ) -> tuple[NDArray[np.intp], int]:
     """Offsets of the objects in (a block of) the joined container stream, as python-can
     walks them, and the byte where the next block must start.
@@ -344,13 +446,15 @@ def _object_offsets(
     empty = np.zeros(0, dtype=np.intp)
     buf = np.frombuffer(stream, dtype=np.uint8)
     n = buf.shape[0]
-    if n < 8:
+    if n < 8 or (tolerant and n < _BASE):
         return empty, n if final else 0
     cand = np.flatnonzero(buf[: n - 3] == _SIGNATURE[0])
     for k in (1, 2, 3):
         cand = cand[buf[cand + k] == _SIGNATURE[k]]
     cand = cand[cand + _BASE <= n]
     if cand.shape[0] == 0 or cand[0] > _SEARCH:
+        if tolerant:
+            return empty, n
         if not first:
             raise InputFileError(
                 name, f"object {done}", "could not find the next object in a container"
@@ -382,7 +486,7 @@ def _object_offsets(
     if not linked[last]:
         # in a block that is not the last, the successor may lie past the block's end
         broken = ends[last] + 8 <= n if final else ends[last] + _SEARCH + _BASE <= n
-        if inside[last] and broken:
+        if inside[last] and broken and not tolerant:  # (tolerant: a gap follows)
             raise InputFileError(
                 name,
                 f"object {done + kept.shape[0]}",

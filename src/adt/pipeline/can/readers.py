@@ -69,18 +69,57 @@ def _check_asc_line(line: str) -> str | None:
     """Reason an ASC line is garbage, or None: every ASC line is a header keyword, a
     comment or an event that starts with its timestamp."""
     text = line.strip()
-    if not text or _ASC_KEYWORDS.match(text) or _NUMBER.match(text):
+    if not text or _ASC_KEYWORDS.match(text):
         return None
+    if _NUMBER.match(text):
+        return _check_asc_frame(text)
     shown = text if len(text) <= 40 else text[:37] + "..."
     return f"unrecognised ASC line {shown!r}"
+
+
+_HEX_ID = re.compile(r"^[0-9A-Fa-f]{1,8}x?$")
+_HEX_BYTE = re.compile(r"^[0-9A-Fa-f]{1,2}$")
+
+
+def _check_asc_frame(text: str) -> str | None:
+    """Reason a line that starts like a classic CAN frame (time, channel, id) is not one
+    (a cut line, one run into the next, bytes missing), or None. Other events (error
+    frames, statistics, CAN FD, J1939 TP) pass to python-can, which skips what it does not
+    read."""
+    toks = text.split()
+    if len(toks) < 3 or not toks[1].isdigit() or not _HEX_ID.match(toks[2]):
+        return None
+    if len(toks) < 5 or toks[3].lower() not in ("rx", "tx") or toks[4].lower() not in ("d", "r"):
+        return "a CAN frame line cut or run into the next"
+    if toks[4].lower() == "r":
+        return None
+    try:
+        dlc = int(toks[5], 16) if len(toks) > 5 else -1
+    except ValueError:
+        dlc = -1
+    data = toks[6:6 + min(max(dlc, 0), 8)]
+    if dlc < 0 or len(data) < min(dlc, 8) or not all(_HEX_BYTE.match(b) for b in data):
+        return "a CAN frame line with its data bytes cut or malformed"
+    return None
 
 
 _ASC_END = re.compile(r"^\s*end\s+triggerblock", re.IGNORECASE)
 
 
+MAX_SKIPPED_LINES = 10_000
+"""Most unparsable lines an ASC log may have skipped before it is refused."""
+_ASC_CONTEXT = re.compile(r"^\s*(date\b|base\b|begin\s+triggerblock|"
+                          r"(no\s+)?internal events logged)", re.IGNORECASE)
+
+
 class _LineCounter:
     """A text file wrapper that counts the lines python-can's reader has taken, and ends
-    the file early (noting why in ``cut``) at a cut last line or a cut ``.gz`` stream."""
+    the file early (noting why in ``cut``) at a cut last line or a cut ``.gz`` stream.
+
+    With a ``check`` (ASC), garbage lines are skipped (each noted in ``skipped`` with its
+    line number) instead of reaching the reader, and the header lines that set the reader's
+    state (date, base, trigger block) are kept so a new reader can be started after a line
+    python-can cannot parse (:meth:`restart`)."""
 
     def __init__(self, file: IO[str], check: Callable[[str], str | None] | None) -> None:
         self._file = file
@@ -89,28 +128,48 @@ class _LineCounter:
         self.problem: str | None = None
         self.cut: str | None = None
         self.asc_end = False
+        self.skipped: list[tuple[int, str]] = []
+        self._context: list[str] = []
+        self._replay: list[str] = []
 
     def __iter__(self) -> _LineCounter:
         return self
 
     def __next__(self) -> str:
-        try:
-            text = next(self._file)
-        except EOFError:  # gzip: "Compressed file ended before the end-of-stream marker"
-            self.cut = f"compressed stream ends early after line {self.line}: file truncated"
-            raise StopIteration from None
-        self.line += 1
-        if not text.endswith("\n") and _is_data_line(text):
-            self.cut = (f"line {self.line} has no line end (file truncated?); "
-                        "that line is dropped")
-            raise StopIteration
-        if _ASC_END.match(text):
-            self.asc_end = True
-        if self._check is not None and self.problem is None:
-            self.problem = self._check(text)
-            if self.problem is not None:
-                raise _GarbageLineError(self.problem)
-        return text
+        if self._replay:
+            return self._replay.pop(0)
+        while True:
+            try:
+                text = next(self._file)
+            except EOFError:  # gzip: "Compressed file ended before the end-of-stream marker"
+                self.cut = f"compressed stream ends early after line {self.line}: file truncated"
+                raise StopIteration from None
+            self.line += 1
+            if not text.endswith("\n") and _is_data_line(text):
+                self.cut = (f"line {self.line} has no line end (file truncated?); "
+                            "that line is dropped")
+                raise StopIteration
+            if _ASC_END.match(text):
+                self.asc_end = True
+            if self._check is None:
+                return text
+            problem = self._check(text)
+            if problem is None:
+                if _ASC_CONTEXT.match(text):
+                    self._context.append(text)
+                return text
+            self.skip(problem)
+
+    def skip(self, why: str) -> None:
+        """Note the current line as skipped; refuse the file past :data:`MAX_SKIPPED_LINES`."""
+        self.skipped.append((self.line, why))
+        if len(self.skipped) > MAX_SKIPPED_LINES:
+            self.problem = f"more than {MAX_SKIPPED_LINES} unparsable lines ({why})"
+            raise _GarbageLineError(self.problem)
+
+    def restart(self) -> None:
+        """Replay the header lines, so that a new reader continues after the current line."""
+        self._replay = list(self._context)
 
     def readline(self) -> str:
         try:
@@ -129,7 +188,28 @@ def _is_data_line(text: str) -> bool:
 
 
 class _GarbageLineError(Exception):
-    """Raised inside the line counter to stop python-can's reader on a garbage line."""
+    """Raised inside the line counter to stop python-can's reader on too many bad lines."""
+
+
+def _salvaged_asc(counter: _LineCounter) -> Iterator[can.Message]:
+    """python-can's ASC messages; a line it cannot parse is skipped (noted in the counter)
+    and a new reader carries on after it with the header's state replayed."""
+    while True:
+        try:
+            yield from can.ASCReader(counter)
+            return
+        except _PARSE_ERRORS as exc:
+            reason = str(exc).splitlines()[0][:80] if str(exc) else type(exc).__name__
+            counter.skip(f"cannot parse ({reason})")
+            counter.restart()
+
+
+def _skipped_note(skipped: list[tuple[int, str]]) -> str:
+    """One warning line for the skipped lines of a log."""
+    shown = "; ".join(f"line {k}: {why}" for k, why in skipped[:3])
+    more = f"; and {len(skipped) - 3} more" if len(skipped) > 3 else ""
+    return (f"{len(skipped)} unparsable line(s) skipped ({shown}{more}); frames before and "
+            "after kept")
 
 
 def _format_of(path: Path) -> tuple[str, bool]:
@@ -158,7 +238,9 @@ def _read_text(
     with _open_text(path, compressed) as raw:
         counter = _LineCounter(raw, _check_asc_line if fmt == ".asc" else None)
         try:
-            frames = frames_from_messages(_TEXT_READERS[fmt](counter))
+            messages = (_salvaged_asc(counter) if fmt == ".asc"
+                        else _TEXT_READERS[fmt](counter))
+            frames = frames_from_messages(messages)
         except _GarbageLineError as exc:
             raise InputFileError(name, f"line {counter.line}", str(exc)) from exc
         except _PARSE_ERRORS as exc:
@@ -168,6 +250,8 @@ def _read_text(
     cut = counter.cut
     if cut is None and fmt == ".asc" and len(frames) and not counter.asc_end:
         cut = "no 'End TriggerBlock' line: file truncated?"
+    if counter.skipped and warnings is not None:
+        warnings.append(_skipped_note(counter.skipped))
     if cut is not None and warnings is not None:
         warnings.append(cut)
     return frames
