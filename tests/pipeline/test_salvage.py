@@ -132,7 +132,7 @@ def blf_read(sim_files: dict[str, Path]) -> tuple[Path, Any]:
     return path, read_can_file(path)
 
 
-@pytest.mark.parametrize("where", ["zlib data", "signature", "size"])
+@pytest.mark.parametrize("where", ["zlib data", "signature", "size", "huge size"])
 def test_a_damaged_blf_container_in_the_middle(blf_read: tuple[Path, Any], tmp_path: Path,
                                                where: str) -> None:
     from adt.pipeline.can import read_can_file
@@ -142,7 +142,8 @@ def test_a_damaged_blf_container_in_the_middle(blf_read: tuple[Path, Any], tmp_p
     assert len(conts) >= 5
     at, size = conts[len(conts) // 2]
     junk = {"zlib data": (at + 32 + size // 2, b"\x00" * 24),
-            "signature": (at, b"XOBJ"), "size": (at + 8, b"\x03\x00\x00\x00")}[where]
+            "signature": (at, b"XOBJ"), "size": (at + 8, b"\x03\x00\x00\x00"),
+            "huge size": (at + 8, b"\xff\xff\xff\x00")}[where]
     bad = _damage(good, tmp_path / "bad.blf", *junk)
     warnings: list[str] = []
     part = read_can_file(bad, warnings=warnings)

@@ -15,7 +15,7 @@ damaged (CRC, compression) is the caller's to skip: :class:`DamagedChunkError`, 
 
 Work is bounded per byte: every step consumes at least one record header or, while
 resynchronising, is a numpy scan of a window plus at most :data:`MAX_CANDIDATES` candidate
-checks per damage.
+checks (:data:`MAX_PARSED_WHILE_SCANNING` bytes parsed) per damage.
 """
 
 from __future__ import annotations
@@ -63,6 +63,8 @@ _RESYNC_OPS[[0x02, 0x03, 0x04, 0x05, 0x06, 0x07, 0x08, 0x09, 0x0A, 0x0B, 0x0C, 0
              0x0F]] = True
 MAX_CANDIDATES = 4096
 """Most candidate record starts checked while resynchronising after one damage."""
+MAX_PARSED_WHILE_SCANNING = 64 << 20
+"""Most candidate record bytes parsed while resynchronising after one damage [bytes]."""
 SCAN_WINDOW = 1 << 20
 """Bytes scanned for candidates at a time [bytes]."""
 _PARSE_ERRORS: tuple[type[BaseException], ...] = (
@@ -182,7 +184,7 @@ class McapRecords:
         op, n = got
         return bool(_RESYNC_OPS[op]) and at + 9 + n <= size
 
-    def _candidate_ok(self, at: int, size: int) -> bool:
+    def _candidate_ok(self, at: int, size: int, budget: list[int]) -> bool:
         got = self._header(at)
         if got is None:
             return False
@@ -194,6 +196,9 @@ class McapRecords:
             return False
         if op == OP_MESSAGE_INDEX:
             return True
+        budget[0] -= n
+        if budget[0] < 0:  # bounded work: one damage never costs more than this to parse
+            return False
         self._fh.seek(at + 9)
         try:
             _parse(op, self._fh.read(n))
@@ -206,6 +211,7 @@ class McapRecords:
         length inside the file, a body that parses, and a record or the end after it)."""
         size = self._size
         checked = 0
+        budget = [MAX_PARSED_WHILE_SCANNING]
         at = start
         while at + 9 <= size and checked < MAX_CANDIDATES:
             self._fh.seek(at)
@@ -220,7 +226,7 @@ class McapRecords:
             cand = np.flatnonzero(_RESYNC_OPS[buf[:count]] & (lengths <= room))
             for k in cand.tolist():
                 checked += 1
-                if self._candidate_ok(at + k, size):
+                if self._candidate_ok(at + k, size, budget):
                     return at + k
                 if checked >= MAX_CANDIDATES:
                     return None

@@ -17,7 +17,9 @@ frames before the cut; unlike it, the cut is reported (the ``warnings`` list of
 
 from __future__ import annotations
 
+import contextlib
 import gzip
+import os
 import struct
 import zlib
 from collections.abc import Callable, Iterator
@@ -231,6 +233,10 @@ def _containers(
     unpack_container = _blf.LOG_CONTAINER_STRUCT.unpack_from
     gz_cut = [False, isinstance(fh, gzip.GzipFile)]  # [cut seen, gzip stream]
     back = bytearray()  # bytes read ahead while resynchronising, served first
+    real_size: int | None = None  # the file's size on disk (not known for a .gz)
+    if not gz_cut[1]:
+        with contextlib.suppress(OSError, AttributeError, ValueError):
+            real_size = os.fstat(fh.fileno()).st_size
 
     def take(n: int) -> bytes:
         if not back:
@@ -239,9 +245,12 @@ def _containers(
         del back[:n]
         return head + (_read(fh, n - len(head), gz_cut) if len(head) < n else b"")
 
-    def resync(at: int, why: str) -> int | None:
-        """Skip to the next container header after byte ``at``; its offset, or None."""
+    def resync(at: int, why: str, cut_if_none: bool = False) -> int | None:
+        """Skip to the next container header after byte ``at``; its offset, or None
+        (``cut_if_none``: then the bytes read are put back, for the cut file's path)."""
         if damage is None:
+            if cut_if_none:
+                return None
             raise InputFileError(name, f"object {count}", f"{why} at byte {at}")
         data = bytearray()  # the bytes from ``at + 1`` on
         while len(data) < MAX_RESYNC_BYTES:
@@ -260,6 +269,9 @@ def _containers(
                            "before and after kept")
                     return at + 1 + k
                 k = data.find(b"LOBJ", k + 1)
+        if cut_if_none:
+            back[:0] = data
+            return None
         damage(f"damaged object {count} at byte {at} ({why}): nothing readable after it; "
                "frames before it kept")
         return None
@@ -280,6 +292,18 @@ def _containers(
         signature, _, _, obj_size, obj_type = unpack_base(base, 0)
         why = ("no LOBJ signature" if signature != b"LOBJ" else
                f"object size {obj_size} < {_BASE}" if obj_size < _BASE else None)
+        past_end = real_size is not None and pos + obj_size > real_size
+        if why is None and past_end:  # damage, or a cut file: damage if a container follows
+            back[:0] = base[1:]
+            nxt = resync(pos, f"object size {obj_size} runs past the file's end",
+                         cut_if_none=True)
+            if nxt is None:
+                del back[:_BASE - 1]  # (put back by resync) the header was read already
+            else:
+                yield None
+                pos = nxt
+                count += 1
+                continue
         if why is not None:
             back[:0] = base[1:]  # search from the byte after the bad header's start
             nxt = resync(pos, why)
