@@ -258,8 +258,9 @@ def _run(args: list[str], debug: bool, json_mode: bool) -> NoReturn:
                   "traceback)", file=sys.stderr)
         _exit(1)
     if code == _INTERRUPTED:  # typer returns Ctrl-C (and our SIGTERM) as exit code 130
-        _fail(*(("terminated", _TERMINATED) if _terminated[0] else ("interrupted", code)),
-              json_mode)
+        message, status = ("terminated", _TERMINATED) if _terminated[0] else (
+            "interrupted", _INTERRUPTED)
+        _fail(message, status, json_mode)
     _exit(code if isinstance(code, int) else 0)
 
 
