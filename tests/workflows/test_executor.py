@@ -4,6 +4,8 @@ its item, a dying worker during ingest is that file's rejection; bad executor in
 from __future__ import annotations
 
 import os
+import signal
+import time
 from pathlib import Path
 
 import pytest
@@ -68,3 +70,30 @@ def test_bad_executor_input_is_a_config_error() -> None:
         make_executor("local", ray_address="ray://head:10001")
     with pytest.raises(ConfigError, match="at least 1"):
         make_executor("local", jobs=0)
+
+
+def _die_or_wait(item: tuple[str, str]) -> str:
+    what, flag = item
+    if what == "die":
+        time.sleep(0.5)  # the other worker is asleep by then
+        os._exit(1)
+    if not os.path.exists(flag):  # the first time: asleep when the pool breaks
+        Path(flag).touch()
+        time.sleep(60)
+    return what
+
+
+def test_a_dying_worker_does_not_leave_the_pool_waiting_on_another(tmp_path: Path) -> None:
+    """The pool terminates the other workers when one dies; a SIGTERM handler they inherited
+    (as Ray's driver installs one) must not keep them alive: the map ends in seconds."""
+    old = signal.signal(signal.SIGTERM, lambda *_: None)  # inherited by the forked workers
+    try:
+        t0 = time.monotonic()
+        flag = str(tmp_path / "slept")
+        outs = LocalExecutor(2, start_method="fork").map(
+            _die_or_wait, [("die", flag), ("wait", flag)])
+    finally:
+        signal.signal(signal.SIGTERM, old)
+    assert time.monotonic() - t0 < 30.0
+    assert outs[0].failure is not None and "worker died" in outs[0].failure.reason
+    assert outs[1].value == "wait"  # run again in a fresh pool

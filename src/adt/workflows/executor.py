@@ -15,6 +15,7 @@ from __future__ import annotations
 import logging
 import multiprocessing
 import os
+import signal
 import sys
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
@@ -139,6 +140,13 @@ class Executor(ABC):
 StartMethod = Literal["forkserver", "spawn", "fork"]
 
 
+def _default_sigterm() -> None:
+    """A pool worker dies on SIGTERM: when a worker dies the pool terminates the others, and
+    a handler a forked worker inherited (Ray's driver, ``adt``'s own) would keep one alive,
+    blocked, and the pool waiting for it forever."""
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
 class LocalExecutor(Executor):
     """``jobs`` 1: in this process, one item after another; more: a process pool. A worker
     that dies fails the items it may have held; the rest run on in a fresh pool.
@@ -189,7 +197,8 @@ class LocalExecutor(Executor):
         """Run ``pending`` in one pool; returns the indices left when a worker died and
         whether the culprit was found (in a pool of one worker: the first item it broke)."""
         context = multiprocessing.get_context(start_method)
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context,
+                                 initializer=_default_sigterm) as pool:
             futures: dict[Future[Outcome[R]], int] = {
                 pool.submit(run_one, fn, items[i]): i for i in pending}
             order = list(futures) if workers == 1 else as_completed(futures)
