@@ -95,7 +95,8 @@ def exported(store: tuple[Path, str], tmp_path_factory: pytest.TempPathFactory
 
 
 def test_export_registers_a_pyfunc_model(
-    exported: tuple[LocalRegistry, str, dict[str, Any], list[str]], tmp_path: Path
+    exported: tuple[LocalRegistry, str, dict[str, Any], list[str]], tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch
 ) -> None:
     local, uri, out, user_warnings = exported
     version = local.resolve("v1")
@@ -131,6 +132,9 @@ def test_export_registers_a_pyfunc_model(
     assert sorted(p.name for p in (local_model / "code" / "adt").iterdir()) == [
         "__init__.py", "atomic.py", "errors.py", "sideslip"]
 
+    # loading puts the model's code folder (a partial adt) first on sys.path: undone after
+    # the test, or processes this worker spawns later import that adt
+    monkeypatch.setattr(sys, "path", list(sys.path))
     model = mlflow.pyfunc.load_model("models:/pit3-sideslip@production")
     expected = _expected(local, "v1")
     got = model.predict(_frame())
