@@ -173,7 +173,7 @@ def main() -> None:
     from adt.pipeline.site import load_site
     from adt.registry import Registry
     from adt.workflows.executor import LocalExecutor, RayExecutor
-    from adt.workflows.fleet import ingest_files
+    from adt.workflows.ingest_jobs import ingest_files
     from adt.workflows.registration import train_and_register
     from adt.workflows.sweep import plan_sweep, sweep
 

@@ -46,7 +46,7 @@ def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from adt.vehicle.recording import simulate_drive
     from adt.vehicle.tracks import load_track
     from adt.workflows.executor import LocalExecutor
-    from adt.workflows.fleet import ingest_files
+    from adt.workflows.ingest_jobs import ingest_files
 
     root = tmp_path_factory.mktemp("drive")
     rec = simulate_drive(load_track("haul-road", seed=1, length=400.0), 40.0, seed=1)

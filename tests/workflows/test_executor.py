@@ -43,7 +43,7 @@ def test_a_worker_dying_on_a_file_is_that_files_rejection(
 ) -> None:
     import adt.pipeline.ingest as ingest_mod
     from adt.pipeline.site import load_site
-    from adt.workflows.fleet import ingest_files
+    from adt.workflows.ingest_jobs import ingest_files
 
     crash = tmp_path / "crash.mcap"
     crash.write_bytes(site_drives["test"].read_bytes() + b"\0")  # another sha256

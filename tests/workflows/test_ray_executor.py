@@ -49,7 +49,7 @@ def test_ingest_is_the_same_on_ray_and_in_a_pool(
 ) -> None:
     from adt.pipeline.dataset import load_dataset
     from adt.pipeline.site import load_site
-    from adt.workflows.fleet import ingest_files
+    from adt.workflows.ingest_jobs import ingest_files
 
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"not an mcap")
@@ -70,7 +70,7 @@ def test_ingest_is_the_same_on_ray_and_in_a_pool(
 
 def _datasets(site_drives: dict[str, Path], root: Path) -> dict[str, str]:
     from adt.pipeline.site import load_site
-    from adt.workflows.fleet import ingest_files
+    from adt.workflows.ingest_jobs import ingest_files
 
     out = {}
     for name, site in (("default", "default"), ("soft", "soft-ground")):

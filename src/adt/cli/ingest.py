@@ -68,7 +68,7 @@ def ingest_command(
     refused naming all of them and the file's topics.
     """
     from adt.workflows.executor import executor_for  # the command's imports, when it runs
-    from adt.workflows.fleet import ingest_files
+    from adt.workflows.ingest_jobs import ingest_files
 
     ws = Workspace.resolve(home)
     cfg = _site(site, site_file, ws.home / "sites")

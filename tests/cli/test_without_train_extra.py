@@ -1,0 +1,45 @@
+"""The depot side without the ``train`` extra: simulate and ingest run where torch is not
+installed (torch is refused by an import hook in a real subprocess)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+NO_TORCH = """
+import importlib.abc, sys
+class _NoTorch(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name == "torch" or name.startswith("torch."):
+            raise ModuleNotFoundError("No module named 'torch'", name="torch")
+        return None
+sys.meta_path.insert(0, _NoTorch())
+try:
+    import torch  # noqa: F401
+except ModuleNotFoundError:
+    pass
+else:
+    raise SystemExit("the hook did not block torch")
+from adt.cli.main import main
+sys.argv = ["adt", *sys.argv[1:]]
+main()
+"""
+
+
+def _adt(*args: str, home: Path) -> dict[str, object]:
+    env = {**os.environ, "ADT_HOME": str(home)}
+    proc = subprocess.run([sys.executable, "-c", NO_TORCH, *args, "--json"], env=env,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out: dict[str, object] = json.loads(proc.stdout)
+    return out
+
+
+def test_simulate_and_ingest_run_without_torch(tmp_path: Path) -> None:
+    mcap = tmp_path / "d.mcap"
+    _adt("simulate", "--duration", "30", "--out", str(mcap), home=tmp_path)
+    ing = _adt("ingest", str(mcap), home=tmp_path)
+    assert isinstance(ing["rows"], int) and ing["rows"] > 0
