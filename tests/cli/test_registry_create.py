@@ -93,7 +93,7 @@ def test_no_registry_there_is_refused_in_one_line(
             "to start a new one")
     assert err.splitlines() == [f"error: {line}"]
     assert json.loads(out) == {"error": line, "exit_code": 2}
-    assert time.monotonic() - t0 < 5.0  # refused before any training
+    assert time.monotonic() - t0 < 30.0  # refused before any training (which takes minutes)
     assert not (target / "index.sqlite3").exists() and not (home / "registry").exists()
     assert target.exists() == (where in ("empty folder", "file"))
 

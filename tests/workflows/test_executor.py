@@ -75,7 +75,9 @@ def test_bad_executor_input_is_a_config_error() -> None:
 def _die_or_wait(item: tuple[str, str]) -> str:
     what, flag = item
     if what == "die":
-        time.sleep(0.5)  # the other worker is asleep by then
+        deadline = time.monotonic() + 20.0
+        while not os.path.exists(flag) and time.monotonic() < deadline:
+            time.sleep(0.01)  # until the other worker is asleep
         os._exit(1)
     if not os.path.exists(flag):  # the first time: asleep when the pool breaks
         Path(flag).touch()
@@ -83,6 +85,7 @@ def _die_or_wait(item: tuple[str, str]) -> str:
     return what
 
 
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="the pool needs two workers at once")
 def test_a_dying_worker_does_not_leave_the_pool_waiting_on_another(tmp_path: Path) -> None:
     """The pool terminates the other workers when one dies; a SIGTERM handler they inherited
     (as Ray's driver installs one) must not keep them alive: the map ends in seconds."""

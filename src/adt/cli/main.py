@@ -19,7 +19,7 @@ import sqlite3
 import sys
 import textwrap
 import traceback
-from typing import Annotated, NoReturn
+from typing import Annotated, Any, NoReturn
 
 import typer
 
@@ -114,19 +114,26 @@ def _on_sigterm(signum: int, frame: object) -> None:
     raise Terminated()
 
 
-def _install_stop_handlers() -> None:
-    """SIGTERM as :class:`Terminated`; SIGINT stays Python's KeyboardInterrupt."""
+_as_script = [False]  # main() runs as the console script (argv None), not as a function
+
+
+def _install_stop_handlers() -> Any:
+    """SIGTERM as :class:`Terminated`; SIGINT stays Python's KeyboardInterrupt. Returns the
+    SIGTERM handler it replaced (None when not on the main thread)."""
     with contextlib.suppress(ValueError):  # not the main thread (main() called in a thread)
-        signal.signal(signal.SIGTERM, _on_sigterm)
+        return signal.signal(signal.SIGTERM, _on_sigterm)
+    return None
 
 
 def _exit(code: int) -> NoReturn:
-    """Exit with ``code``, ignoring SIGINT and SIGTERM from here on: the result is out (or
-    the error line printed), and a stop during interpreter shutdown must not end the process
-    by the signal instead of this code."""
-    with contextlib.suppress(ValueError):
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    """Exit with ``code``. As the console script, SIGINT and SIGTERM are ignored from here
+    on: the result is out (or the error line printed), and a stop during interpreter
+    shutdown must not end the process by the signal instead of this code. Called as a
+    function, the caller's signal handling is left alone."""
+    if _as_script[0]:
+        with contextlib.suppress(ValueError):
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
     sys.exit(code)
 
 
@@ -194,8 +201,10 @@ def _disk_full(exc: sqlite3.OperationalError) -> bool:
 
 
 def main(argv: list[str] | None = None) -> None:
-    """Entry point of the ``adt`` console script."""
-    _install_stop_handlers()
+    """Entry point of the ``adt`` console script (``argv`` None), or the CLI called as a
+    function with ``argv``: then the caller's SIGTERM handler is restored afterwards."""
+    _as_script[0] = argv is None
+    previous_sigterm = _install_stop_handlers()
     args = list(sys.argv[1:] if argv is None else argv)
     debug = "--debug" in args
     if debug:
@@ -215,6 +224,9 @@ def main(argv: list[str] | None = None) -> None:
         # shutdown lines do not follow the JSON either.
         if json_mode and JSON_STREAMS and argv is not None:
             sys.stdout = JSON_STREAMS.pop()
+        if argv is not None and previous_sigterm is not None:
+            signal.signal(signal.SIGTERM, previous_sigterm)
+            _terminated[0] = False
 
 
 def _run(args: list[str], debug: bool, json_mode: bool) -> NoReturn:
