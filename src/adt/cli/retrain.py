@@ -20,6 +20,7 @@ from adt.cli._common import (
 )
 from adt.cli._common import first_line as _first_line
 from adt.cli._stages import Stages
+from adt.cli._track_options import TRACK_HELP
 from adt.errors import ConfigError
 
 _EXAMPLE = """
@@ -47,8 +48,9 @@ def retrain_command(
     with_parent_data: Annotated[
         bool, typer.Option("--with-parent-data", help="also train on the incumbent's datasets")
     ] = False,
-    track: Annotated[str, typer.Option(help="the site's track for the closed-loop check")]
-    = "haul-road",
+    track: Annotated[
+        str, typer.Option(help=f"the site's track for the closed-loop check: {TRACK_HELP}")
+    ] = "haul-road",
     laps: Annotated[float, typer.Option(help="laps of the closed-loop check", min=0.05)] = 1.0,
     accept_quality_warnings: Annotated[bool, typer.Option(
         "--accept-quality-warnings",

@@ -14,6 +14,7 @@ from rich.text import Text
 from adt.cli import _executor_options as ex
 from adt.cli._common import Workspace, emit_json, stderr, stdout
 from adt.cli._common import first_line as _first_line
+from adt.cli._track_options import TRACK_HELP
 from adt.errors import AdtError, ConfigError
 
 _EXAMPLE = """
@@ -27,7 +28,7 @@ Example:
 def sweep_command(
     model: Annotated[list[str], typer.Option(help="model for graybox: v3, 3 or an alias "
                                              "(repeat)")] = [],  # noqa: B006 - typer's list
-    track: Annotated[list[str], typer.Option(help="haul-road, test or a CSV (repeat)")]
+    track: Annotated[list[str], typer.Option(help=f"{TRACK_HELP} (repeat)")]
     = ["haul-road"],  # noqa: B006
     seed: Annotated[list[int], typer.Option(help="seed of a random track and of the sensors "
                                             "(repeat)")] = [0],  # noqa: B006
