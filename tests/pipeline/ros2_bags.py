@@ -213,3 +213,27 @@ def write_rosbag2(folder: Path, rec: Recording, *, splits: int = 2,
     }}
     (folder / "metadata.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
     return folder
+
+
+def mcap_to_sqlite(mcap_bag: Path, out: Path) -> Path:
+    """The bag's messages, CDR bytes unchanged, into a rosbag2 SQLite bag (what
+    ``rosbags-convert --dst-storage sqlite3`` does), definitions from the MCAP schemas."""
+    from mcap.reader import make_reader
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.EMPTY)
+    with Writer(out, version=8, storage_plugin=StoragePlugin.SQLITE3) as w:
+        conns = {}
+        for f in sorted(mcap_bag.glob("*.mcap")):
+            with open(f, "rb") as fh:
+                for schema, channel, message in make_reader(fh).iter_messages():
+                    assert schema is not None
+                    if channel.topic not in conns:
+                        if schema.name not in store.types:
+                            store.register(get_types_from_msg(schema.data.decode(),
+                                                              schema.name))
+                        conns[channel.topic] = w.add_connection(channel.topic, schema.name,
+                                                                typestore=store)
+                    w.write(conns[channel.topic], message.log_time, message.data)
+    return out

@@ -18,8 +18,7 @@ from adt.pipeline.site import parse_site
 from adt.vehicle.recording import Recording
 
 sys.path.insert(0, str(Path(__file__).parent))
-from ros2_bags import ros2_site_text, write_rosbag2
-from test_rosbag2_sqlite import mcap_to_sqlite
+from ros2_bags import mcap_to_sqlite, ros2_site_text, write_rosbag2
 
 SITE = parse_site(ros2_site_text(), "ros2.toml")
 Info = dict[str, Any]

@@ -22,33 +22,9 @@ from adt.pipeline.site import parse_site
 from adt.vehicle.recording import Recording
 
 sys.path.insert(0, str(Path(__file__).parent))
-from ros2_bags import ros2_site_text, write_rosbag2
+from ros2_bags import mcap_to_sqlite, ros2_site_text, write_rosbag2
 
 SITE = parse_site(ros2_site_text(), "ros2.toml")
-
-
-def mcap_to_sqlite(mcap_bag: Path, out: Path) -> Path:
-    """The bag's messages, CDR bytes unchanged, into a rosbag2 SQLite bag (what
-    ``rosbags-convert --dst-storage sqlite3`` does), definitions from the MCAP schemas."""
-    from mcap.reader import make_reader
-    from rosbags.rosbag2 import StoragePlugin, Writer
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
-    store = get_typestore(Stores.EMPTY)
-    with Writer(out, version=8, storage_plugin=StoragePlugin.SQLITE3) as w:
-        conns = {}
-        for f in sorted(mcap_bag.glob("*.mcap")):
-            with open(f, "rb") as fh:
-                for schema, channel, message in make_reader(fh).iter_messages():
-                    assert schema is not None
-                    if channel.topic not in conns:
-                        if schema.name not in store.types:
-                            store.register(get_types_from_msg(schema.data.decode(),
-                                                              schema.name))
-                        conns[channel.topic] = w.add_connection(channel.topic, schema.name,
-                                                                typestore=store)
-                    w.write(conns[channel.topic], message.log_time, message.data)
-    return out
 
 
 @pytest.fixture(scope="module")
