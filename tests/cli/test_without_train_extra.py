@@ -1,5 +1,6 @@
 """The depot side without the ``train`` extra: simulate and ingest run where torch is not
-installed (torch is refused by an import hook in a real subprocess)."""
+installed (torch is refused by an import hook in a real subprocess); train says which extra
+it needs."""
 
 from __future__ import annotations
 
@@ -29,11 +30,13 @@ main()
 """
 
 
-def _adt(*args: str, home: Path) -> dict[str, object]:
+def _adt(*args: str, home: Path, expect: int = 0) -> dict[str, object]:
     env = {**os.environ, "ADT_HOME": str(home)}
     proc = subprocess.run([sys.executable, "-c", NO_TORCH, *args, "--json"], env=env,
                           capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.returncode == expect, proc.stderr[-2000:]
+    if expect:
+        assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
     out: dict[str, object] = json.loads(proc.stdout)
     return out
 
@@ -43,3 +46,7 @@ def test_simulate_and_ingest_run_without_torch(tmp_path: Path) -> None:
     _adt("simulate", "--duration", "30", "--out", str(mcap), home=tmp_path)
     ing = _adt("ingest", str(mcap), home=tmp_path)
     assert isinstance(ing["rows"], int) and ing["rows"] > 0
+    # training needs torch: one line saying which extra installs it, exit 2
+    train = _adt("train", "--data", str(ing["id"]), home=tmp_path, expect=2)
+    assert train["error"] == ("this command needs the train extra (module 'torch' is not "
+                              "installed): pip install 'adt-graybox[train]'")

@@ -101,6 +101,12 @@ _tidy_all_help(app)
 _INTERRUPTED = 130
 _TERMINATED = 143  # 128 + SIGTERM, as a shell reports a process SIGTERM ended
 
+_EXTRA_OF = {  # a dependency a command imports when it runs -> the extra that installs it
+    "torch": "train", "fastapi": "serve", "uvicorn": "serve", "fastapi_offline": "serve",
+    "ray": "ray", "mlflow": "mlflow", "sqlalchemy": "mlflow", "alembic": "mlflow",
+    "pandas": "mlflow",
+}
+
 
 class Terminated(KeyboardInterrupt):
     """SIGTERM, raised where the program is, so that it unwinds as Ctrl-C does."""
@@ -263,6 +269,11 @@ def _run(args: list[str], debug: bool, json_mode: bool) -> NoReturn:
     except KeyboardInterrupt as exc:
         _fail(*(_stopped(exc) or ("interrupted", _INTERRUPTED)), json_mode)
     except Exception as exc:
+        missing = (exc.name or "") if isinstance(exc, ModuleNotFoundError) else ""
+        extra = _EXTRA_OF.get(missing.split(".")[0])
+        if extra is not None and not debug:  # an extra not installed: how to install it
+            _fail(f"this command needs the {extra} extra (module '{missing}' is not "
+                  f"installed): pip install 'adt-graybox[{extra}]'", 2, json_mode)
         if debug:
             traceback.print_exc()
         else:
