@@ -109,3 +109,22 @@ def test_hostile_payloads_on_a_wanted_channel(seeds: Any, mutate: Any, data: Any
         msgs[i] = (topic, ns, data.draw(_payload(good)))
     path = mutate.write_mcap(seeds.scratch / "p.mcap", msgs, chunked=chunked)
     _check(path)
+
+
+def test_a_log_time_past_2262_in_an_unchunked_message_is_damage_not_a_crash(
+        seeds: Any) -> None:
+    """Found by `make fuzz` (2000 examples): a flipped top bit of an unchunked message's
+    log time (uint64 >= 2**63) raised OverflowError; it reads as the chunks read it."""
+    raw = bytearray(seeds.mcap_unchunked)
+    pos, flipped = 8, 0
+    while pos + 9 <= len(raw) and flipped < 3:
+        op = raw[pos]
+        (n,) = struct.unpack_from("<Q", raw, pos + 1)
+        if op == 0x05:  # Message: channel id (2), sequence (4), log time (8), ...
+            raw[pos + 9 + 2 + 4 + 7] |= 0x80
+            flipped += 1
+        pos += 9 + n
+    assert flipped == 3
+    path = seeds.scratch / "late.mcap"
+    path.write_bytes(bytes(raw))
+    _check(path)

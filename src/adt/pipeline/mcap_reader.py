@@ -590,7 +590,10 @@ def _pump(col: _Collector, fh: Any, p: str) -> None:
                           f"record {col.record}): {exc.reason}; skipped, records before and "
                           "after kept")
         elif isinstance(rec, Message):
-            col.messages(rec.channel_id, [rec.log_time], [bytes(rec.data)])
+            # as the chunks' arrays read it: uint64 as int64 (a time past 2262 is damage
+            # that the time checks downstream see as negative, not an OverflowError here)
+            t = rec.log_time - (1 << 64) if rec.log_time >= 1 << 63 else rec.log_time
+            col.messages(rec.channel_id, [t], [bytes(rec.data)])
         elif isinstance(rec, Schema):
             col.schema(rec)
         elif isinstance(rec, Channel):
@@ -606,11 +609,11 @@ def _check_values(p: str, source: str, t_ns: NDArray[np.int64], v: FloatArray) -
         k = int(np.argmax(bad))
         raise InputFileError(p, f"'{source}' message {k}",
                              f"{int(bad.sum())} value(s) NaN, infinite or absent")
-    back = np.diff(t_ns) < 0
+    back = t_ns[1:] < t_ns[:-1]  # compared, not subtracted: no int64 overflow on damage
     if back.any():
         k = int(np.argmax(back)) + 1
-        raise InputFileError(p, f"'{source}' message {k}",
-                             f"time goes backwards by {(t_ns[k - 1] - t_ns[k]) / 1e9:.6f} s")
+        step = (float(t_ns[k - 1]) - float(t_ns[k])) / 1e9
+        raise InputFileError(p, f"'{source}' message {k}", f"time goes backwards by {step:.6f} s")
 
 
 def _field_problem(col: _Collector, f: Any) -> str | None:
