@@ -210,7 +210,8 @@ class AdaptiveSideslip:
 
     # ---- evaluation (the controller's interface) -------------------------------------------
     def mean(self, z: ArrayLike) -> FloatArray:
-        """alpha [rad] = g0(z) + r(z): () for z (3,), (b,) for z (b, 3)."""
+        """alpha [rad] = g0(z) + r(z), held within +- ``alpha_bound``: () for z (3,), (b,)
+        for z (b, 3)."""
         zz = np.asarray(z, dtype=np.float64)
         g0 = np.asarray(self.base.mean(zz), dtype=np.float64)
         if self.n == 0:
@@ -226,7 +227,8 @@ class AdaptiveSideslip:
         return np.asarray(np.clip(alpha, -b, b))
 
     def mean_and_gradient(self, z: ArrayLike) -> tuple[FloatArray, FloatArray]:
-        """(alpha, d alpha / dz) [rad, per (phi, omega, vx)]: ((), (3,)) or ((b,), (b, 3))."""
+        """(alpha, d alpha / dz) [rad, per (phi, omega, vx)]: ((), (3,)) or ((b,), (b, 3));
+        where the bound holds alpha (:meth:`mean`), its gradient is zero."""
         zz = np.asarray(z, dtype=np.float64)
         a0, g0 = self.base.mean_and_gradient(zz)
         if self.n == 0:
