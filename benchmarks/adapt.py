@@ -29,20 +29,20 @@ from pathlib import Path
 
 import numpy as np
 
-from adt.controller.ekf_feedback import EkfFeedback
-from adt.controller.evaluate import evaluate
-from adt.controller.settings import ClosedLoopSettings
+from adt.evaluation.ekf_feedback import EkfFeedback
+from adt.evaluation.evaluate import evaluate
+from adt.evaluation.settings import ClosedLoopSettings
 from adt.gp_training.data import gather
 from adt.gp_training.settings import GpSettings
 from adt.gp_training.train import train_model
 from adt.gp_training.validation import validate_prequential, validate_samples
 from adt.pipeline.dataset import load_dataset
 from adt.pipeline.ingest import ingest
-from adt.pipeline.mcap_writer import write_recording_mcap
 from adt.pipeline.site import load_site
 from adt.sideslip.adapt import AdaptSettings
-from adt.vehicle.recording import simulate_drive
-from adt.vehicle.tracks import load_track
+from adt.simulator.mcap_writer import write_recording_mcap
+from adt.simulator.recording import simulate_drive
+from adt.tracks.files import load_track
 
 
 def _dataset(root: Path, track: str, seconds: float, seed: int, site: str):  # type: ignore[no-untyped-def]

@@ -36,10 +36,10 @@ from adt.gp_training.validation import (
 )
 from adt.pipeline.dataset import load_dataset
 from adt.pipeline.ingest import ingest
-from adt.pipeline.mcap_writer import write_recording_mcap
 from adt.pipeline.site import load_site
-from adt.vehicle.recording import simulate_drive
-from adt.vehicle.tracks import load_track
+from adt.simulator.mcap_writer import write_recording_mcap
+from adt.simulator.recording import simulate_drive
+from adt.tracks.files import load_track
 
 
 def _dataset(root: Path, track: str, seconds: float, seed: int) -> Any:

@@ -22,14 +22,15 @@ from pathlib import Path
 
 from adapt import _dataset, _laps  # benchmarks/adapt.py: the same models and metrics
 
-from adt.controller.ekf_feedback import EkfFeedback
-from adt.controller.evaluate import evaluate
-from adt.controller.settings import ClosedLoopSettings, MpcSettings
+from adt.controller.settings import MpcSettings
+from adt.evaluation.ekf_feedback import EkfFeedback
+from adt.evaluation.evaluate import evaluate
+from adt.evaluation.settings import ClosedLoopSettings
 from adt.gp_training.settings import GpSettings
 from adt.gp_training.train import train_model
 from adt.pipeline.site import load_site
 from adt.sideslip.adapt import AdaptSettings
-from adt.vehicle.tracks import load_track
+from adt.tracks.files import load_track
 
 
 def main() -> None:

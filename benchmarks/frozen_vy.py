@@ -23,15 +23,15 @@ from pathlib import Path
 
 from adapt import _dataset  # benchmarks/adapt.py: the same drives
 
-from adt.controller.ekf_feedback import EkfFeedback
-from adt.controller.evaluate import evaluate
-from adt.controller.settings import ClosedLoopSettings
+from adt.evaluation.ekf_feedback import EkfFeedback
+from adt.evaluation.evaluate import evaluate
+from adt.evaluation.settings import ClosedLoopSettings
 from adt.gp_training.data import gather
 from adt.gp_training.settings import GpSettings
 from adt.gp_training.train import train_model
 from adt.gp_training.validation import validate_samples
+from adt.tracks.files import load_track
 from adt.vehicle.params import VehicleParams
-from adt.vehicle.tracks import load_track
 
 CANDIDATES: tuple[tuple[str, GpSettings], ...] = (
     ("default (lag 0.3 s, paper)", GpSettings()),

@@ -30,8 +30,8 @@ import numpy as np
 from adt.gp_training import GpSettings, SideslipGP
 from adt.gp_training.lag import follow_lag_by_group
 from adt.gp_training.validation import compute_metrics
-from adt.vehicle.recording import simulate_drive
-from adt.vehicle.tracks import load_track
+from adt.simulator.recording import simulate_drive
+from adt.tracks.files import load_track
 
 RATE_STEP = 10  # plant steps (10 ms) per sample: 10 Hz like the datasets
 PLANT_DT = 0.01  # s, the simulator's step

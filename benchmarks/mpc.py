@@ -28,15 +28,16 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np
 from numpy.typing import NDArray
 
-from adt.controller.closed_loop import RunLog, run_closed_loop
 from adt.controller.delay import CommandBuffer, predict_with_model
-from adt.controller.evaluate import evaluate
-from adt.controller.metrics import compute_metrics
 from adt.controller.models import KinematicPrediction
 from adt.controller.mpc import LtvMpc, MpcStep, make_model
-from adt.controller.settings import ClosedLoopSettings, MpcSettings
+from adt.controller.settings import MpcSettings
+from adt.evaluation.closed_loop import RunLog, run_closed_loop
+from adt.evaluation.evaluate import evaluate
+from adt.evaluation.metrics import compute_metrics
+from adt.evaluation.settings import ClosedLoopSettings
+from adt.tracks.files import load_track
 from adt.vehicle.params import KinematicParams, VehicleParams
-from adt.vehicle.tracks import load_track
 from adt.vehicle.truck import DynamicTruck
 
 FloatArray = NDArray[np.float64]
@@ -317,7 +318,7 @@ def main(argv: list[str] | None = None) -> int:
             **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms)}
         # --adapt (EKF feedback, the gate open throughout: the residual GP fills its budget,
         # the worst case of the cost) and --cautious, on the same lagged model
-        from adt.controller.ekf_feedback import EkfFeedback
+        from adt.evaluation.ekf_feedback import EkfFeedback
         from adt.sideslip.adapt import AdaptSettings
 
         vp = VehicleParams()

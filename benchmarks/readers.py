@@ -13,7 +13,7 @@ import argparse
 import time
 
 from adt.pipeline.can import read_can_file
-from adt.pipeline.mcap_reader import read_mcap
+from adt.pipeline.mcap.reader import read_mcap
 from adt.pipeline.site import load_site
 
 

@@ -14,10 +14,10 @@ import time
 from pathlib import Path
 from tempfile import TemporaryDirectory
 
-from adt.pipeline.mcap_writer import write_recording_mcap
+from adt.simulator.mcap_writer import write_recording_mcap
+from adt.simulator.recording import simulate_drive
+from adt.tracks.files import load_track
 from adt.vehicle import truck as truck_module
-from adt.vehicle.recording import simulate_drive
-from adt.vehicle.tracks import load_track
 
 
 def _drive(seconds: float) -> tuple[float, object]:

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from adt.vehicle.recording import Recording, simulate_drive
-from adt.vehicle.tracks import load_track
+from adt.simulator.recording import Recording, simulate_drive
+from adt.tracks.files import load_track
 
 SIM_SECONDS = 50.0
 

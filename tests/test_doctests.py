@@ -8,7 +8,7 @@ import importlib
 import pytest
 
 MODULES = ["adt.sideslip.runtime", "adt.registry.store", "adt.pipeline.dataset",
-           "adt.gp_training.train", "adt.controller.evaluate"]
+           "adt.gp_training.train", "adt.evaluation.evaluate"]
 
 
 @pytest.mark.parametrize("name", MODULES)

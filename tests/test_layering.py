@@ -105,9 +105,9 @@ class _Block:
 sys.meta_path.insert(0, _Block())
 import numpy as np
 from adt.sideslip import SideslipRuntime
-from adt.controller.evaluate import evaluate
-from adt.vehicle.tracks import load_track
-from adt.controller.settings import ClosedLoopSettings
+from adt.evaluation.evaluate import evaluate
+from adt.tracks.files import load_track
+from adt.evaluation.settings import ClosedLoopSettings
 """
     # build kernel data with the training side in a separate process, then load without torch
     build = f"""

@@ -41,10 +41,10 @@ def adt(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A dataset of 40 s of haul-road on the default site."""
-    from adt.pipeline.mcap_writer import write_recording_mcap
     from adt.pipeline.site import load_site
-    from adt.vehicle.recording import simulate_drive
-    from adt.vehicle.tracks import load_track
+    from adt.simulator.mcap_writer import write_recording_mcap
+    from adt.simulator.recording import simulate_drive
+    from adt.tracks.files import load_track
     from adt.workflows.executor import LocalExecutor
     from adt.workflows.ingest_jobs import ingest_files
 

@@ -8,11 +8,11 @@ import pytest
 from pydantic import ValidationError
 
 from adt.controller.cautious import CautiousGrayBoxPrediction
-from adt.controller.evaluate import evaluate
 from adt.controller.models import GrayBoxPrediction
 from adt.controller.mpc import make_model
 from adt.controller.settings import MpcSettings
-from adt.vehicle.tracks import Track
+from adt.evaluation.evaluate import evaluate
+from adt.tracks.track import Track
 from numerics import FN, U, assert_within, gamma
 
 

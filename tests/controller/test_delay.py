@@ -7,7 +7,7 @@ import pytest
 
 from adt.controller.delay import CommandBuffer, predict_with_model
 from adt.controller.models import KinematicPrediction, KinematicSlipPrediction
-from adt.controller.plant import KinematicPlant
+from adt.evaluation.plant import KinematicPlant
 from adt.vehicle.params import KinematicParams
 
 

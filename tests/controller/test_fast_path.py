@@ -2,7 +2,7 @@
 
 Compiled eq. (2) and its Jacobians (adt.vehicle.kinematic_kernels, the twin of
 adt.vehicle.kinematic), compiled linearisation + discretisation + dead-time prediction
-(adt.controller.kernels), the QP's structural pattern of Ad/Bd, the once-only sideslip query
+(adt.controller.compiled), the QP's structural pattern of Ad/Bd, the once-only sideslip query
 of the dead-time steps and the closed loop's batched heading lookup: each gives the
 reference's numbers to rounding.
 """
@@ -15,19 +15,20 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from adt.controller.closed_loop import run_closed_loop
+from adt.controller.compiled import linearise_discretise
 from adt.controller.delay import predict_over_delay
 from adt.controller.discretise import zoh_affine
-from adt.controller.kernels import linearise_discretise
-from adt.controller.metrics import compute_metrics
 from adt.controller.models import GrayBoxPrediction, Sideslip, linearise
 from adt.controller.mpc import LtvMpc, make_model
 from adt.controller.qp import AD_PATTERN, BD_PATTERN, TrackingQp
-from adt.controller.settings import ClosedLoopSettings, MpcSettings
+from adt.controller.settings import MpcSettings
+from adt.evaluation.closed_loop import run_closed_loop
+from adt.evaluation.metrics import compute_metrics
+from adt.evaluation.settings import ClosedLoopSettings
+from adt.tracks.track import Track
 from adt.vehicle.kinematic import slip_jacobians, slip_rhs
 from adt.vehicle.kinematic_kernels import slip_linearise_batch, slip_rhs_batch
 from adt.vehicle.params import KinematicParams, VehicleParams
-from adt.vehicle.tracks import Track
 from adt.vehicle.truck import DynamicTruck
 from numerics import assert_within, expm_bounds, gamma
 

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from adt.controller.evaluate import evaluate
 from adt.controller.models import GrayBoxPrediction
+from adt.evaluation.evaluate import evaluate
 from adt.sideslip import follow_lag
-from adt.vehicle.tracks import Track
+from adt.tracks.track import Track
 from numerics import FN, U, assert_within, follow_lag_bound, gamma
 
 pytestmark = pytest.mark.numerics

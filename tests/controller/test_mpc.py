@@ -4,14 +4,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from adt.controller.closed_loop import run_closed_loop
-from adt.controller.metrics import compute_metrics
 from adt.controller.models import KinematicSlipPrediction
 from adt.controller.mpc import LtvMpc, make_model
-from adt.controller.plant import KinematicPlant
-from adt.controller.settings import ClosedLoopSettings, MpcSettings
+from adt.controller.settings import MpcSettings
+from adt.evaluation.closed_loop import run_closed_loop
+from adt.evaluation.metrics import compute_metrics
+from adt.evaluation.plant import KinematicPlant
+from adt.evaluation.settings import ClosedLoopSettings
+from adt.tracks.track import Track
 from adt.vehicle.params import KinematicParams
-from adt.vehicle.tracks import Track
 
 P = KinematicParams()
 

@@ -16,9 +16,9 @@ from adt.estimation.models import (
 )
 from adt.estimation.settings import EkfSettings
 from adt.estimation.smoother import rts_backward, rts_smooth
-from adt.pipeline.geodetic import to_local_en
+from adt.geodetic import to_local_en
+from adt.simulator.recording import Recording
 from adt.vehicle.params import KinematicParams
-from adt.vehicle.recording import Recording
 from numerics import U, assert_within, gamma, rts_bound
 
 pytestmark = pytest.mark.numerics

@@ -12,8 +12,8 @@ from adt.estimation.models import ALPHA, transition
 from adt.estimation.online import OnlineEkf
 from adt.estimation.settings import EkfSettings
 from adt.estimation.smoother import rts_backward
+from adt.simulator.sensors import SensorSampler, SensorSettings
 from adt.vehicle.params import VehicleParams
-from adt.vehicle.sensors import SensorSampler, SensorSettings
 from adt.vehicle.truck import DynamicTruck
 from numerics import assert_within, gamma, rts_bound
 

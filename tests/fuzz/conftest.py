@@ -83,12 +83,12 @@ def _messages(path: Path) -> list[tuple[str, int, bytes]]:
 @pytest.fixture(scope="session")
 def seeds(tmp_path_factory: pytest.TempPathFactory) -> Seeds:
     """Seed files of a short simulated drive."""
-    from adt.pipeline.can import write_can_log
     from adt.pipeline.ingest import ingest
-    from adt.pipeline.mcap_writer import write_recording_mcap
     from adt.pipeline.site import load_site
-    from adt.vehicle.recording import simulate_drive
-    from adt.vehicle.tracks import load_track
+    from adt.simulator.can_writer import write_can_log
+    from adt.simulator.mcap_writer import write_recording_mcap
+    from adt.simulator.recording import simulate_drive
+    from adt.tracks.files import load_track
 
     root = tmp_path_factory.mktemp("fuzz-seeds")
     rec = simulate_drive(load_track("haul-road"), SECONDS, seed=4)

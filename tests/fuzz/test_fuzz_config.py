@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from adt.errors import AdtError
 from adt.pipeline.site import load_site, load_site_file
-from adt.vehicle.tracks import load_track
+from adt.tracks.files import load_track
 
 FUZZ = settings.get_profile("adt-fuzz")
 

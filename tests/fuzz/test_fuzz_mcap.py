@@ -11,7 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from adt.errors import AdtError
-from adt.pipeline.mcap_reader import read_mcap
+from adt.pipeline.mcap.reader import read_mcap
 from adt.pipeline.site import load_site
 
 FUZZ = settings.get_profile("adt-fuzz")

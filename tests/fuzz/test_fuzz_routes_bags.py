@@ -17,7 +17,7 @@ from adt.errors import AdtError, ConfigError
 from adt.pipeline.fieldpath import extract, parse_path
 from adt.pipeline.ingest import read_source
 from adt.pipeline.site import SignalMap, load_site
-from adt.vehicle.tracks import load_track
+from adt.tracks.files import load_track
 
 FUZZ = settings.get_profile("adt-fuzz")
 

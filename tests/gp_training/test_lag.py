@@ -11,8 +11,8 @@ from adt.errors import FitError, KernelDataError
 from adt.gp_training import GpSettings, SideslipGP
 from adt.gp_training.lag import follow_lag_by_group, lag_targets
 from adt.sideslip import SideslipRuntime, follow_lag
-from adt.vehicle.recording import simulate_drive
-from adt.vehicle.tracks import load_track
+from adt.simulator.recording import simulate_drive
+from adt.tracks.files import load_track
 from numerics import FN, U, assert_within, follow_lag_bound, gamma
 
 

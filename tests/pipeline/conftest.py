@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from mcap.writer import CompressionType, Writer
 
-from adt.pipeline.mcap_writer import write_recording_mcap
-from adt.vehicle.recording import Recording
+from adt.simulator.mcap_writer import write_recording_mcap
+from adt.simulator.recording import Recording
 
 EPOCH_NS = 1_767_225_600 * 10**9
 
@@ -24,7 +24,7 @@ def sim_files(
     test_recording: Recording,
 ) -> dict[str, Path]:
     """``haul.mcap``, ``test.mcap``, ``haul.blf``, ``test.blf`` of the two drives."""
-    from adt.pipeline.can import write_can_log
+    from adt.simulator.can_writer import write_can_log
 
     root = tmp_path_factory.mktemp("sim")
     out = {}

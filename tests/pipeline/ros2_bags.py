@@ -12,7 +12,7 @@ import numpy as np
 import yaml
 from mcap_ros2.writer import Writer as Ros2Writer
 
-from adt.vehicle.recording import Recording
+from adt.simulator.recording import Recording
 
 EPOCH_NS = 1_767_225_600 * 10**9
 SEP = "=" * 80 + "\n"

@@ -14,8 +14,8 @@ import pytest
 from adt.pipeline.estimate import estimate
 from adt.pipeline.ingest import read_source
 from adt.pipeline.site import load_site
+from adt.simulator.recording import Recording
 from adt.vehicle.params import KinematicParams
-from adt.vehicle.recording import Recording
 
 SITE = load_site()
 

@@ -14,10 +14,10 @@ import pytest
 
 from adt.pipeline.can import default_dbc_path
 from adt.pipeline.ingest import ingest
-from adt.pipeline.mcap_reader import read_mcap
+from adt.pipeline.mcap.reader import read_mcap
 from adt.pipeline.plausibility import Check, check_recording, failures
-from adt.pipeline.signals import Series, SourceSignals
 from adt.pipeline.site import load_site
+from adt.pipeline.source_signals import Series, SourceSignals
 
 SITE = load_site("default")
 PARAMS = SITE.vehicle_params()
@@ -133,9 +133,9 @@ def test_the_same_drive_in_two_formats_is_counted_once(
 
 def test_two_drives_at_the_same_time_are_not_one(tmp_path: Path) -> None:
     """The same track at the same time by another driver (seed): both kept."""
-    from adt.pipeline.mcap_writer import write_recording_mcap
-    from adt.vehicle.recording import simulate_drive
-    from adt.vehicle.tracks import load_track
+    from adt.simulator.mcap_writer import write_recording_mcap
+    from adt.simulator.recording import simulate_drive
+    from adt.tracks.files import load_track
 
     paths = []
     for seed in (3, 4):

@@ -10,7 +10,7 @@ import pytest
 from mcap.writer import CompressionType
 
 from adt.errors import InputFileError, SignalMissingError
-from adt.pipeline.mcap_reader import read_mcap
+from adt.pipeline.mcap.reader import read_mcap
 from adt.pipeline.site import load_site
 
 SITE = load_site()

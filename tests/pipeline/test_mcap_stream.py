@@ -11,12 +11,12 @@ from mcap.records import MessageIndex
 from mcap.stream_reader import StreamReader
 from mcap.writer import Writer
 
-from adt.pipeline.mcap_stream import KNOWN_VERSIONS, mcap_records, mcap_version
+from adt.pipeline.mcap.stream import KNOWN_VERSIONS, mcap_records, mcap_version
 
 
 def test_installed_mcap_is_a_known_version() -> None:
     assert mcap_version() in KNOWN_VERSIONS, (
-        f"mcap {mcap.__version__} is not tested with adt.pipeline.mcap_stream: check "
+        f"mcap {mcap.__version__} is not tested with adt.pipeline.mcap.stream: check "
         "StreamReader._read_record, then extend KNOWN_VERSIONS and pyproject's bound")
 
 

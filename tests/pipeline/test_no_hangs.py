@@ -16,7 +16,7 @@ import yaml
 from adt.errors import InputFileError
 from adt.pipeline.ingest import ingest
 from adt.pipeline.inputs import check_regular
-from adt.pipeline.rosbag2 import bag_sha256, split_files
+from adt.pipeline.mcap.rosbag2 import bag_sha256, split_files
 from adt.pipeline.site import load_site
 
 

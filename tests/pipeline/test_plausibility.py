@@ -10,10 +10,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adt.pipeline.mcap_reader import read_mcap
+from adt.pipeline.mcap.reader import read_mcap
 from adt.pipeline.plausibility import check_recording, failures
-from adt.pipeline.signals import Series, SourceSignals
 from adt.pipeline.site import load_site
+from adt.pipeline.source_signals import Series, SourceSignals
 
 SITE = load_site("default")
 PARAMS = SITE.vehicle_params()

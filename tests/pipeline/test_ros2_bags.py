@@ -20,8 +20,8 @@ from adt.errors import ConfigError, InputFileError, SignalMissingError
 from adt.pipeline.estimate import estimate
 from adt.pipeline.ingest import ingest, read_source
 from adt.pipeline.site import SignalMap, SiteConfig, load_site, parse_site
+from adt.simulator.recording import Recording
 from adt.vehicle.params import KinematicParams
-from adt.vehicle.recording import Recording
 
 sys.path.insert(0, str(Path(__file__).parent))
 from ros2_bags import MSGDEFS, ros2_site_text, write_rosbag2
@@ -71,7 +71,8 @@ def test_header_stamps_time_the_messages(bag: Path) -> None:
 def test_bag_with_gnss_and_can_frames(
     tmp_path: Path, haul_recording: Recording
 ) -> None:
-    from adt.pipeline.can import read_can_file, write_can_log
+    from adt.pipeline.can import read_can_file
+    from adt.simulator.can_writer import write_can_log
 
     blf = tmp_path / "bus.blf"
     write_can_log(blf, haul_recording.streams, seed=1)

@@ -15,7 +15,7 @@ import yaml
 
 from adt.pipeline.ingest import ingest
 from adt.pipeline.site import parse_site
-from adt.vehicle.recording import Recording
+from adt.simulator.recording import Recording
 
 sys.path.insert(0, str(Path(__file__).parent))
 from ros2_bags import mcap_to_sqlite, ros2_site_text, write_rosbag2

@@ -13,10 +13,10 @@ import pytest
 from mcap.records import Chunk
 
 from adt.pipeline.ingest import ingest
-from adt.pipeline.mcap_reader import read_mcap
-from adt.pipeline.mcap_stream import mcap_records
+from adt.pipeline.mcap.reader import read_mcap
+from adt.pipeline.mcap.stream import mcap_records
 from adt.pipeline.site import load_site
-from adt.vehicle.recording import Recording
+from adt.simulator.recording import Recording
 
 from .conftest import recording_channels, write_json_mcap
 
@@ -172,7 +172,7 @@ def test_ingest_of_a_damaged_blf_keeps_both_sides(sim_files: dict[str, Path],
 # -- ASC -------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def asc_log(tmp_path_factory: pytest.TempPathFactory, haul_recording: Recording) -> Path:
-    from adt.pipeline.can import write_can_log
+    from adt.simulator.can_writer import write_can_log
 
     path = tmp_path_factory.mktemp("asc") / "haul.asc"
     write_can_log(path, haul_recording.streams, seed=1)

@@ -10,8 +10,8 @@ import pytest
 
 from adt.errors import ConfigError
 from adt.pipeline.segments import find_segments
-from adt.pipeline.signals import Series, to_si
 from adt.pipeline.site import QUANTITIES, load_site, load_site_file, parse_site
+from adt.pipeline.source_signals import Series, to_si
 from numerics import assert_within, gamma
 
 

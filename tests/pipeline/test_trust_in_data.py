@@ -14,7 +14,7 @@ from adt.cli.main import main
 from adt.pipeline import ingest as ingest_mod
 from adt.pipeline.can import read_can_file
 from adt.pipeline.ingest import FileTask, ingest, ingest_file
-from adt.pipeline.mcap_reader import read_mcap
+from adt.pipeline.mcap.reader import read_mcap
 from adt.pipeline.site import load_site
 from adt.vehicle.params import KinematicParams
 
@@ -115,7 +115,7 @@ def test_truncated_mcap_warns_on_stderr(
 def test_text_log_cut_inside_a_line_warns(
     haul_recording: Any, tmp_path: Path, suffix: str
 ) -> None:
-    from adt.pipeline.can import write_can_log
+    from adt.simulator.can_writer import write_can_log
 
     path = tmp_path / f"drive{suffix}"
     write_can_log(path, haul_recording.streams, seed=1)
@@ -129,7 +129,7 @@ def test_text_log_cut_inside_a_line_warns(
 
 
 def test_asc_without_end_triggerblock_warns(haul_recording: Any, tmp_path: Path) -> None:
-    from adt.pipeline.can import write_can_log
+    from adt.simulator.can_writer import write_can_log
 
     path = tmp_path / "drive.asc"
     write_can_log(path, haul_recording.streams, seed=1)

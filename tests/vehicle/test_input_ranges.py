@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from adt.errors import ConfigError, TrackError
-from adt.pipeline.can import write_can_log
 from adt.pipeline.site import load_site_file
+from adt.simulator.can_writer import write_can_log
+from adt.simulator.recording import simulate_drive
+from adt.tracks.files import load_track
+from adt.tracks.track import MAX_SPEED, haul_road, track_from_points
 from adt.vehicle.params import GroundParams, VehicleParams
-from adt.vehicle.recording import simulate_drive
-from adt.vehicle.tracks import MAX_SPEED, haul_road, load_track, track_from_points
 
 
 def _site(tmp_path: Path, body: str) -> Path:

@@ -27,10 +27,10 @@ def ray_session() -> Iterator[None]:
 @pytest.fixture(scope="session")
 def site_drives(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """40 s of haul-road on the default site and on soft ground, and a test-track drive."""
-    from adt.pipeline.mcap_writer import write_recording_mcap
     from adt.pipeline.site import load_site
-    from adt.vehicle.recording import simulate_drive
-    from adt.vehicle.tracks import load_track
+    from adt.simulator.mcap_writer import write_recording_mcap
+    from adt.simulator.recording import simulate_drive
+    from adt.tracks.files import load_track
 
     root = tmp_path_factory.mktemp("drives")
     out = {}

@@ -1,4 +1,4 @@
-"""The ``--track`` option's help: every kind of track :func:`adt.vehicle.tracks.load_track`
+"""The ``--track`` option's help: every kind of track :func:`adt.tracks.files.load_track`
 accepts, said once for the commands that drive one."""
 
 from __future__ import annotations

@@ -25,7 +25,7 @@ from adt.cli._common import first_line as _first_line
 from adt.cli._stages import Stages
 from adt.cli._track_options import TRACK_HELP
 from adt.errors import ConfigError
-from adt.vehicle.tracks import load_track
+from adt.tracks.files import load_track
 
 _EXAMPLE = """
 Example:
@@ -80,9 +80,10 @@ def evaluate_command(
     )] = False,
 ) -> None:
     """Run the kinematic, kinematic-slip and gray-box MPCs on the same truck and track."""
-    from adt.controller.evaluate import evaluate
-    from adt.controller.report import LEGEND, check_report_dir, write_report
-    from adt.controller.settings import ClosedLoopSettings, MpcSettings
+    from adt.controller.settings import MpcSettings
+    from adt.evaluation.evaluate import evaluate
+    from adt.evaluation.report import LEGEND, check_report_dir, write_report
+    from adt.evaluation.settings import ClosedLoopSettings
 
     ws = Workspace.resolve(home, registry)
     stamp = time.strftime("%Y%m%dT%H%M%S")
@@ -118,7 +119,7 @@ def evaluate_command(
         )
     wall = time.perf_counter() - t0
     if mcap is not None:
-        from adt.controller.foxglove_log import write_closed_loop_mcap
+        from adt.evaluation.foxglove_log import write_closed_loop_mcap
     old_report = out_dir.stat().st_ino if out_dir.exists() else None
     writing = out_dir
     try:
@@ -170,7 +171,7 @@ def _adaptation_lines(payload: dict[str, Any]) -> list[str]:
 
 def _terminal_table(result: Any) -> Table:
     """The summary as a rich table, units in the headers (printed as text, not markup)."""
-    from adt.controller.report import SUMMARY_COLUMNS, summary_rows
+    from adt.evaluation.report import SUMMARY_COLUMNS, summary_rows
 
     table = Table(title=f"closed loop on {result.track} ({result.feedback} feedback)")
     table.add_column("controller")
@@ -201,8 +202,8 @@ def _adaptation_payload(result: Any, ws: Workspace, parent: str | None, track: s
     out: dict[str, Any] = {"adaptation": {n: asdict(a) for n, a in result.adaptation.items()}}
     if not register_adapted:
         return out
-    from adt.workflows.adaptation import not_registrable
-    from adt.workflows.adaptation import register_adapted as _register
+    from adt.workflows.adapted_registration import not_registrable
+    from adt.workflows.adapted_registration import register_adapted as _register
 
     model, metrics = result.adapted["graybox"], result.metrics["graybox"]
     why = not_registrable(model, completed=metrics.completed, diverged=metrics.diverged)
@@ -223,7 +224,7 @@ def _estimator_factory(feedback: str, params: Any) -> Any:
     if feedback == "truth":
         return "truth"
     if feedback == "ekf":
-        from adt.controller.ekf_feedback import EkfFeedback
+        from adt.evaluation.ekf_feedback import EkfFeedback
 
         return lambda: EkfFeedback(params)
     raise ConfigError(f"unknown feedback '{feedback}': use truth or ekf")

@@ -15,7 +15,7 @@ from collections import deque
 import numpy as np
 from numpy.typing import NDArray
 
-from adt.controller.kernels import rk4_delay
+from adt.controller.compiled import rk4_delay
 from adt.controller.models import PredictionModel
 from adt.vehicle.kinematic import slip_rhs
 from adt.vehicle.params import KinematicParams
@@ -97,7 +97,7 @@ def predict_over_delay(
     ``alpha``, ``alpha_yaw`` (n_steps,) [rad]: the sideslip in the velocity direction and in
     the yaw equation, held over each step (the model's values at the step's start time,
     queried by the caller in one batch with the horizon's points). ``compiled``: eq. (2) by
-    the compiled :func:`adt.controller.kernels.rk4_delay` (default), else by the numpy
+    the compiled :func:`adt.controller.compiled.rk4_delay` (default), else by the numpy
     reference :func:`adt.vehicle.kinematic.slip_rhs` (same result to rounding).
     """
     if compiled:

@@ -8,7 +8,7 @@ non-equilibrium linearisation point), update the fixed-structure OSQP problem an
 warm-started. A QP that is not solved falls back to the previous plan, shifted.
 
 Speed: the linearisation, discretisation and dead-time prediction run as compiled kernels
-(:mod:`adt.controller.kernels`, no Python loop over stages; the numpy implementations are
+(:mod:`adt.controller.compiled`, no Python loop over stages; the numpy implementations are
 the reference, ``LtvMpc(..., compiled=False)``); a model whose sideslip ignores tau is
 queried once for the dead-time steps; the QP writes its new values in place.
 """
@@ -22,9 +22,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from adt.controller.cautious import CautiousGrayBoxPrediction
+from adt.controller.compiled import linearise_discretise
 from adt.controller.delay import CommandBuffer, predict_over_delay, substeps
 from adt.controller.discretise import zoh_affine
-from adt.controller.kernels import linearise_discretise
 from adt.controller.models import (
     GrayBoxPrediction,
     KinematicPrediction,
@@ -102,7 +102,7 @@ class LtvMpc:
     ``settings``: :class:`MpcSettings`. Call :meth:`reset` before a run, then :meth:`step`
     every ``settings.Ts`` seconds with the reference from :meth:`horizon_times`.
     ``compiled``: the linearisation, discretisation and dead-time prediction run as the
-    compiled kernels of :mod:`adt.controller.kernels` (default) or as the numpy reference
+    compiled kernels of :mod:`adt.controller.compiled` (default) or as the numpy reference
     (same results to rounding).
     """
 

@@ -21,7 +21,7 @@ FloatArray = NDArray[np.float64]
 
 
 class TrackLike(Protocol):
-    """What the controller needs of a track (``adt.vehicle.tracks.Track`` has it)."""
+    """What the controller needs of a track (``adt.tracks.track.Track`` has it)."""
 
     @property
     def name(self) -> str:

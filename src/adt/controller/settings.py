@@ -1,4 +1,4 @@
-"""Settings of the LTV-MPC and the closed-loop evaluation (frozen pydantic models).
+"""Settings of the LTV-MPC (frozen pydantic models).
 
 Defaults are the paper's Table I (Shahirpour et al., "Gray-Box MPC for ADTs via GP learning
 of sideslip"); angles are stored in radians, the degree values of Table I in the comments.
@@ -110,26 +110,3 @@ class MpcSettings(BaseModel):
         if self.v_d_min < -self.v_d_max:
             raise ValueError(f"v_d_min ({self.v_d_min}) must be >= -v_d_max ({-self.v_d_max})")
         return self
-
-
-class ClosedLoopSettings(BaseModel):
-    """How the closed loop is run and judged."""
-
-    model_config = ConfigDict(frozen=True, extra="forbid")
-
-    plant_dt: float = Field(0.01, gt=0, le=0.01, description="plant integration step [s]")
-    log_every: int = Field(5, ge=1, description="record the plant every n plant steps")
-    duration: float | None = Field(
-        None, gt=0, description="simulated time [s]; None: one lap / the whole open track"
-    )
-    laps: float = Field(1.0, gt=0, description="laps of a closed track when duration is None")
-    diverged_lateral_error: float = Field(
-        15.0, gt=0, description="a run stops as diverged beyond this lateral error [m]"
-    )
-    diverged_heading_error: float = Field(
-        math.radians(90.0), gt=0,
-        description="a run stops as diverged (spun out) beyond this heading error [rad]",
-    )
-    safe_deceleration: float = Field(
-        1.0, gt=0, description="speed-command ramp-down on a NaN state [m/s^2]"
-    )

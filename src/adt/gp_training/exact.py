@@ -19,8 +19,8 @@ import torch
 from torch import Tensor
 
 from adt.errors import FitError
+from adt.gp_training.covariance import se_ard
 from adt.gp_training.data import FloatArray
-from adt.gp_training.kernel import se_ard
 
 DTYPE = torch.float64
 SMALL = 6000  # rows up to which torch runs on one thread (the search and the posterior)

@@ -13,10 +13,10 @@ from numpy.typing import ArrayLike
 from pydantic import BaseModel, ConfigDict
 
 from adt.errors import FitError
+from adt.gp_training.covariance import se_ard
 from adt.gp_training.data import FloatArray, SideslipData, SideslipSamples, gather
 from adt.gp_training.exact import DTYPE, Hyper, exact_posterior, learn_hyperparameters
 from adt.gp_training.export import KernelData
-from adt.gp_training.kernel import se_ard
 from adt.gp_training.lag import lag_targets
 from adt.gp_training.selection import cover, k_center
 from adt.gp_training.settings import (

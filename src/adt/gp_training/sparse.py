@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from adt.gp_training.covariance import se_ard
 from adt.gp_training.data import FloatArray
 from adt.gp_training.exact import DTYPE, Hyper, cholesky
-from adt.gp_training.kernel import se_ard
 
 
 @dataclass(frozen=True)

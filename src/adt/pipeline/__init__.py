@@ -1,6 +1,6 @@
 """adt.pipeline: recordings (MCAP, CAN logs) to clean, versioned datasets.
 
-Readers are adapters at the edge (:mod:`~adt.pipeline.mcap_reader`,
+Readers are adapters at the edge (:mod:`~adt.pipeline.mcap.reader`,
 :mod:`~adt.pipeline.can_source` over :mod:`adt.pipeline.can`); the site map
 (:mod:`~adt.pipeline.site`) says which field is which quantity; cleaning
 (:mod:`~adt.pipeline.segments`, :mod:`~adt.pipeline.estimate`, with the EKF and RTS
@@ -23,7 +23,7 @@ _EXPORTS = {
     "SiteConfig": "adt.pipeline.site",
     "load_site": "adt.pipeline.site",
     "load_site_file": "adt.pipeline.site",
-    "read_mcap": "adt.pipeline.mcap_reader",
+    "read_mcap": "adt.pipeline.mcap.reader",
     "read_can_source": "adt.pipeline.can_source",
     "estimate": "adt.pipeline.estimate",
     "ingest": "adt.pipeline.ingest",

@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from adt.errors import ConfigError
-from adt.pipeline.signals import ReadCounts, Series, SourceSignals, to_si
 from adt.pipeline.site import SiteConfig
+from adt.pipeline.source_signals import ReadCounts, Series, SourceSignals, to_si
 
 #: File suffixes read as CAN logs (optionally gzip-compressed).
 CAN_SUFFIXES = (".blf", ".asc", ".log", ".trc", ".csv")

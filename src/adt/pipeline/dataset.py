@@ -294,10 +294,10 @@ def load_dataset(path: str | Path) -> Dataset:
     >>> import tempfile
     >>> from pathlib import Path
     >>> from adt.pipeline.ingest import ingest
-    >>> from adt.pipeline.mcap_writer import write_recording_mcap
+    >>> from adt.simulator.mcap_writer import write_recording_mcap
     >>> from adt.pipeline.site import load_site
-    >>> from adt.vehicle.recording import simulate_drive
-    >>> from adt.vehicle.tracks import load_track
+    >>> from adt.simulator.recording import simulate_drive
+    >>> from adt.tracks.files import load_track
     >>> tmp = Path(tempfile.mkdtemp())
     >>> messages = write_recording_mcap(simulate_drive(load_track("haul-road"), 20.0),
     ...                                 tmp / "drive.mcap")

@@ -14,10 +14,10 @@ from numpy.typing import NDArray
 from adt.estimation.filter import Measurements, run_ekf
 from adt.estimation.models import PSI, SENSORS, STATE_NAMES
 from adt.estimation.smoother import rts_smooth
-from adt.pipeline.geodetic import to_local_en
+from adt.geodetic import to_local_en
 from adt.pipeline.segments import find_segments
-from adt.pipeline.signals import Series, SourceSignals
 from adt.pipeline.site import Origin, SiteConfig
+from adt.pipeline.source_signals import Series, SourceSignals
 from adt.vehicle.params import KinematicParams
 
 FloatArray = NDArray[np.float64]

@@ -34,13 +34,13 @@ from adt.pipeline.dataset import (
 )
 from adt.pipeline.estimate import ESTIMATES, TRUTH_COLUMNS, estimate
 from adt.pipeline.inputs import check_regular
-from adt.pipeline.mcap_reader import read_mcap
+from adt.pipeline.mcap.reader import read_mcap
+from adt.pipeline.mcap.rosbag2 import bag_root, bag_sha256, is_rosbag2, read_rosbag2
+from adt.pipeline.mcap.rosbag2_sqlite import is_sqlite_bag_file, read_sqlite_bag
 from adt.pipeline.plausibility import check_recording, duplicate_drives, failures
 from adt.pipeline.quality import FileQuality, QualityReport, Rejection
-from adt.pipeline.rosbag2 import bag_root, bag_sha256, is_rosbag2, read_rosbag2
-from adt.pipeline.rosbag2_sqlite import is_sqlite_bag_file, read_sqlite_bag
-from adt.pipeline.signals import SourceSignals
 from adt.pipeline.site import SiteConfig
+from adt.pipeline.source_signals import SourceSignals
 from adt.vehicle.params import KinematicParams
 
 #: Runs the file tasks (calling ``progress`` as each ends); one result per task, in order.
@@ -77,7 +77,7 @@ class FileResult:
 
 def read_source(path: str, site: SiteConfig, dbc: str | None) -> SourceSignals:
     """Read one input with the adapter it needs: a folder as a rosbag2 bag, a ``.db3`` as its
-    folder's bag (or alone, see :func:`~adt.pipeline.rosbag2.bag_root`), a CAN log by its
+    folder's bag (or alone, see :func:`~adt.pipeline.mcap.rosbag2.bag_root`), a CAN log by its
     suffix, anything else as MCAP (``dbc`` decodes CAN logs and CAN frames inside bags)."""
     if is_rosbag2(path):
         return read_rosbag2(path, site, dbc)

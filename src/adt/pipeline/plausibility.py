@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict
 
-from adt.pipeline.signals import Series, SourceSignals
+from adt.pipeline.source_signals import Series, SourceSignals
 from adt.vehicle.params import KinematicParams
 
 FloatArray = NDArray[np.float64]

@@ -8,7 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from adt.pipeline.signals import Series
+from adt.pipeline.source_signals import Series
 
 FloatArray = NDArray[np.float64]
 

@@ -9,7 +9,7 @@ sideslip in the velocity direction (x1', y1'), ``a_yaw`` the one in the yaw equa
 The ``*_into`` functions are the per-point kernels other compiled code calls; the batched
 ones are for numpy callers and for ``tests/controller/test_fast_path.py``, which checks the
 twin against the numpy reference. numba's disk cache does not notice an edit of this file in
-the kernels that call it (:mod:`adt.controller.kernels`): after changing a formula here,
+the kernels that call it (:mod:`adt.controller.compiled`): after changing a formula here,
 delete ``src/adt/controller/__pycache__/kernels.*.nbi``/``.nbc`` (the fast-path tests catch
 a stale cache).
 """

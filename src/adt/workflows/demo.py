@@ -32,18 +32,18 @@ def run_demo(
     say: Callable[[str], None] = lambda _msg: None,
 ) -> DemoResult:
     """Run the chain under ``root``; ``say`` gets one line per step."""
-    from adt.controller.evaluate import evaluate
-    from adt.controller.report import write_report
+    from adt.evaluation.evaluate import evaluate
+    from adt.evaluation.report import write_report
     from adt.gp_training.settings import GpSettings
     from adt.gp_training.train import train_model
     from adt.gp_training.validation import validate_model
     from adt.pipeline.dataset import load_dataset
     from adt.pipeline.ingest import ingest
-    from adt.pipeline.mcap_writer import write_recording_mcap
     from adt.pipeline.site import load_site
     from adt.registry import Registry
-    from adt.vehicle.recording import simulate_drive
-    from adt.vehicle.tracks import load_track
+    from adt.simulator.mcap_writer import write_recording_mcap
+    from adt.simulator.recording import simulate_drive
+    from adt.tracks.files import load_track
     from adt.workflows.registration import register_trained
 
     if haul_seconds < 60.0 or test_seconds < 20.0:

@@ -69,7 +69,7 @@ def retrain_site(task: SiteRetrainTask) -> RetrainPlan:
     from adt.pipeline.dataset import load_dataset
     from adt.pipeline.site import load_site
     from adt.registry import open_registry
-    from adt.vehicle.tracks import load_track
+    from adt.tracks.files import load_track
 
     cfg = load_site(task.site, Path(task.sites_dir) if task.sites_dir else None)
     reg = open_registry(task.registry)

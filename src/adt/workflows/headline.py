@@ -52,12 +52,12 @@ def headline_figures(root: Path, say: Callable[[str], None] = lambda _msg: None
     from adt.gp_training.validation import validate_prequential
     from adt.pipeline.dataset import load_dataset
     from adt.pipeline.ingest import ingest
-    from adt.pipeline.mcap_writer import write_recording_mcap
     from adt.pipeline.site import load_site
     from adt.registry import Registry
     from adt.sideslip import SideslipRuntime
-    from adt.vehicle.recording import simulate_drive
-    from adt.vehicle.tracks import load_track
+    from adt.simulator.mcap_writer import write_recording_mcap
+    from adt.simulator.recording import simulate_drive
+    from adt.tracks.files import load_track
     from adt.workflows.demo import run_demo
 
     demo = run_demo(root, say=say)

@@ -9,9 +9,9 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict
 
-from adt.controller.evaluate import evaluate
-from adt.controller.settings import ClosedLoopSettings
 from adt.errors import ConfigError, ModelNotFoundError
+from adt.evaluation.evaluate import evaluate
+from adt.evaluation.settings import ClosedLoopSettings
 from adt.gp_training.calibration import calibrate_kernel
 from adt.gp_training.data import SideslipData, SideslipSamples, gather
 from adt.gp_training.model import SideslipGP

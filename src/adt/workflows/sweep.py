@@ -102,12 +102,12 @@ def plan_sweep(models: Sequence[str | None], tracks: Sequence[str], seeds: Seque
 
 def evaluate_case(case: SweepCase) -> CaseResult:
     """Run one case's closed loops (what a worker runs)."""
-    from adt.controller.ekf_feedback import EkfFeedback
-    from adt.controller.evaluate import evaluate
-    from adt.controller.settings import ClosedLoopSettings
+    from adt.evaluation.ekf_feedback import EkfFeedback
+    from adt.evaluation.evaluate import evaluate
+    from adt.evaluation.settings import ClosedLoopSettings
     from adt.pipeline.site import load_site
     from adt.sideslip import SideslipRuntime
-    from adt.vehicle.tracks import load_track
+    from adt.tracks.files import load_track
 
     t0 = time.perf_counter()
     params = load_site(case.site, Path(case.sites_dir) if case.sites_dir else None

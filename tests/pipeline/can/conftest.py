@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from adt.pipeline.can import write_can_log
+from adt.simulator.can_writer import write_can_log
 
 
 @dataclass(frozen=True)
 class Stream:
-    """Minimal sensor stream (the shape of adt.vehicle.sensors.SensorStream)."""
+    """Minimal sensor stream (the shape of adt.simulator.sensors.SensorStream)."""
 
     topic: str
     t: NDArray[np.float64]

@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 
 from adt.errors import InputFileError, SignalMissingError
-from adt.pipeline.can import decode_can_log, read_can_file, write_can_log
+from adt.pipeline.can import decode_can_log, read_can_file
+from adt.simulator.can_writer import write_can_log
 
 ASC_HEAD = (
     "date Thu Jan 01 00:00:00.000 2026\nbase hex  timestamps absolute\n"

@@ -1,6 +1,5 @@
-"""The CAN side of the pipeline: J1939 logs in and out, vectorised decoding, quality counts.
+"""The CAN side of the pipeline: J1939 logs read, vectorised decoding, quality counts.
 
-- :func:`write_can_log` writes sensor streams as a CAN log (cantools + python-can).
 - :func:`read_can_file` / :func:`read_can_files` read logs into :class:`CanFrames`
   (vectorised BLF reader, python-can for the text formats).
 - :func:`decode_frames` / :func:`decode_can_log` decode signals by PGN with numpy;
@@ -23,19 +22,15 @@ from adt.pipeline.can.matcher import MessageMatcher
 from adt.pipeline.can.pgn import pgn_of, pgns_of
 from adt.pipeline.can.quality import CanFileCounts, CanQuality
 from adt.pipeline.can.readers import CanFileResult, iter_can_file, read_can_file, read_can_files
-from adt.pipeline.can.streams import SensorStreamLike
-from adt.pipeline.can.writer import SIM_START_TIME, write_can_log
 
 __all__ = [
     "DEFAULT_CHUNK_BYTES",
-    "SIM_START_TIME",
     "CanDecodeResult",
     "CanFileCounts",
     "CanFileResult",
     "CanFrames",
     "CanQuality",
     "MessageMatcher",
-    "SensorStreamLike",
     "SignalDecoder",
     "SignalSeries",
     "concat_frames",
@@ -54,5 +49,4 @@ __all__ = [
     "read_blf_fast",
     "read_can_file",
     "read_can_files",
-    "write_can_log",
 ]
