@@ -45,7 +45,7 @@ def test_adapting_closed_loop_learns_and_repeats(runtime: SideslipRuntime,
 
 
 def test_adaptation_needs_a_runtime(s_track: Track) -> None:
-    from tests.controller.conftest import AnalyticSideslip
+    from tests.mpc_fixtures import AnalyticSideslip
 
     with pytest.raises(ConfigError):
         evaluate(s_track, ["graybox"], sideslip_model=AnalyticSideslip(),

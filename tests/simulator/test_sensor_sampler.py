@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from adt.simulator.sensors import SensorSampler, SensorSettings
 from adt.simulator import sensors as sn
+from adt.simulator.sensors import SensorSampler, SensorSettings
 
 STATE = np.array([10.0, -4.0, 0.6, 0.2, 0.05, 5.0])
 

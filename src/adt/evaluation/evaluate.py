@@ -86,7 +86,7 @@ def evaluate(
     ``progress`` gets one line per controller, with an estimate of the time left.
 
     >>> from adt.evaluation.evaluate import evaluate
-    >>> from adt.controller.settings import ClosedLoopSettings
+    >>> from adt.evaluation.settings import ClosedLoopSettings
     >>> from adt.tracks.files import load_track
     >>> res = evaluate(load_track("haul-road"), ["kinematic"],
     ...                closed_loop=ClosedLoopSettings(duration=6.0))
