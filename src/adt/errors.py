@@ -123,3 +123,22 @@ class FitError(AdtError, RuntimeError):
 
 class KernelDataError(AdtError, ValueError):
     """Kernel data (``kernel.npz`` / ``kernel.json``) is missing, malformed or of another format."""
+
+
+def first_line(exc: BaseException, limit: int = 200) -> str:
+    """The first line of ``exc``'s message, at most ``limit`` characters ("..." marks a cut);
+    the exception's type name when the message is empty."""
+    lines = str(exc).strip().splitlines()
+    text = lines[0].strip() if lines else ""
+    if not text:
+        return type(exc).__name__
+    return text if len(text) <= limit else text[: max(limit - 3, 1)] + "..."
+
+
+def one_line(exc: BaseException, limit: int = 300) -> str:
+    """``exc`` as one line for a user: an :class:`AdtError` speaks for itself, any other
+    exception is named with its type (``"ValueError: bad value"``, or ``"ValueError"``)."""
+    text = first_line(exc, limit)
+    if isinstance(exc, AdtError) or text == type(exc).__name__:
+        return text
+    return f"{type(exc).__name__}: {text}"

@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import adt
-from adt.errors import AdtError, ConfigError, DatasetError
+from adt.errors import AdtError, ConfigError, DatasetError, one_line
 from adt.pipeline.can.dbc import default_dbc_path
 from adt.pipeline.can_source import is_can_log, read_can_source
 from adt.pipeline.dataset import (
@@ -151,9 +151,7 @@ def ingest_file(task: FileTask) -> FileResult:
 
 def _unexpected(path: str, exc: BaseException) -> str:
     """One-line rejection reason for an exception that is not an AdtError."""
-    text = str(exc).splitlines()[0] if str(exc) else ""
-    text = text if len(text) <= 200 else text[:197] + "..."
-    return f"{path}: cannot read ({type(exc).__name__}{': ' + text if text else ''})"
+    return f"{path}: cannot read ({one_line(exc, 200)})"
 
 
 @dataclass(frozen=True)

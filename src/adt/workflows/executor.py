@@ -25,7 +25,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, Generic, Literal, TypeVar
 
-from adt.errors import AdtError, ConfigError
+from adt.errors import ConfigError, one_line
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -60,16 +60,6 @@ class Outcome(Generic[R]):
 
 
 OnDone = Callable[[int, "Outcome[Any]"], None]
-
-
-def one_line(exc: BaseException) -> str:
-    """The exception's first line (an :class:`AdtError` speaks for itself; others are named
-    with their type)."""
-    text = str(exc).splitlines()[0] if str(exc) else ""
-    text = text if len(text) <= 300 else text[:297] + "..."
-    if isinstance(exc, AdtError) and text:
-        return text
-    return f"{type(exc).__name__}{': ' + text if text else ''}"
 
 
 @contextmanager

@@ -15,9 +15,9 @@ from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from adt.errors import AdtError, ConfigError, DatasetError
+from adt.errors import AdtError, ConfigError, DatasetError, one_line
 from adt.gp_training.settings import GpSettings
-from adt.workflows.executor import Executor, one_line
+from adt.workflows.executor import Executor
 from adt.workflows.retrain import (
     RetrainPlan,
     RetrainResult,

@@ -28,7 +28,7 @@ from typing import Any
 
 from pydantic import BaseModel
 
-from adt.errors import AdtError, ConfigError
+from adt.errors import AdtError, ConfigError, first_line
 from adt.registry import ModelVersion, Registry
 from adt.sideslip import JSON_NAME, NPZ_NAME, SideslipRuntime
 
@@ -214,8 +214,8 @@ def export_to_mlflow(registry: Registry, ref: str, tracking_uri: str,
             client.delete_registered_model_alias(name, alias)
         aliases = sorted(set(current.aliases) - set(removed))
     except MlflowException as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise AdtError(f"MLflow at {tracking_uri} refused the export: {first}") from None
+        raise AdtError(f"MLflow at {tracking_uri} refused the export: "
+                       f"{first_line(exc)}") from None
     finally:
         mlflow.set_tracking_uri(previous)
         sys.path[:] = saved_path  # loading the model to check the example put its code there

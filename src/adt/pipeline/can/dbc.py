@@ -8,7 +8,7 @@ from pathlib import Path
 import cantools.database
 from cantools.database.can import Database
 
-from adt.errors import InputFileError
+from adt.errors import InputFileError, first_line
 
 DEFAULT_DBC_NAME = "adt_j1939.dbc"
 
@@ -28,8 +28,7 @@ def load_dbc(dbc: str | Path | Database | None = None) -> Database:
     except OSError as exc:
         raise InputFileError(str(path), "", f"cannot open DBC: {exc.strerror or exc}") from exc
     except (cantools.database.UnsupportedDatabaseFormatError, ValueError) as exc:
-        reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        raise InputFileError(str(path), "", f"not a valid DBC: {reason}") from exc
+        raise InputFileError(str(path), "", f"not a valid DBC: {first_line(exc)}") from exc
     if not isinstance(db, Database):
         raise InputFileError(str(path), "", "not a CAN database")
     return db

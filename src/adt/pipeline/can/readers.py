@@ -25,7 +25,7 @@ import can
 import numpy as np
 from can.io.blf import BLFParseError
 
-from adt.errors import AdtError, InputFileError
+from adt.errors import AdtError, InputFileError, first_line
 from adt.pipeline.can.blf_fast import DEFAULT_CHUNK_BYTES, iter_blf_fast
 from adt.pipeline.can.frames import CanFrames, concat_frames, frames_from_messages
 from adt.pipeline.can.quality import CanFileCounts
@@ -199,8 +199,7 @@ def _salvaged_asc(counter: _LineCounter) -> Iterator[can.Message]:
             yield from can.ASCReader(counter)
             return
         except _PARSE_ERRORS as exc:
-            reason = str(exc).splitlines()[0][:80] if str(exc) else type(exc).__name__
-            counter.skip(f"cannot parse ({reason})")
+            counter.skip(f"cannot parse ({first_line(exc, 80)})")
             counter.restart()
 
 
@@ -244,9 +243,8 @@ def _read_text(
         except _GarbageLineError as exc:
             raise InputFileError(name, f"line {counter.line}", str(exc)) from exc
         except _PARSE_ERRORS as exc:
-            reason = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
             where = f"line {counter.line}" if counter.line else ""
-            raise InputFileError(name, where, f"cannot parse ({reason})") from exc
+            raise InputFileError(name, where, f"cannot parse ({first_line(exc)})") from exc
     cut = counter.cut
     if cut is None and fmt == ".asc" and len(frames) and not counter.asc_end:
         cut = "no 'End TriggerBlock' line: file truncated?"

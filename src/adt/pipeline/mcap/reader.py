@@ -33,7 +33,7 @@ from mcap.exceptions import McapError
 from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from numpy.typing import NDArray
 
-from adt.errors import ConfigError, InputFileError, SignalsMissingError
+from adt.errors import ConfigError, InputFileError, SignalsMissingError, first_line, one_line
 from adt.pipeline.fieldpath import (
     Attr,
     Step,
@@ -267,9 +267,8 @@ class _Collector:
         try:
             fn = self._protobuf.decoder_for("protobuf", schema)
         except Exception as exc:  # descriptor parsing raises DecodeError, TypeError, ...
-            why = str(exc).splitlines()[0][:160] if str(exc) else type(exc).__name__
-            raise InputFileError(self.path, where,
-                                 f"cannot build a protobuf decoder: {why}") from exc
+            raise InputFileError(self.path, where, "cannot build a protobuf decoder: "
+                                 f"{first_line(exc, 160)}") from exc
         if fn is None:
             raise InputFileError(self.path, where, "protobuf channel without a protobuf schema")
         from google.protobuf.message import DecodeError
@@ -314,9 +313,8 @@ class _Collector:
                 kept.append(t)
             except _DECODE_ERRORS as exc:
                 self.counts.malformed += 1
-                why = str(exc).splitlines()[0][:120] if str(exc) else ""
                 self._warn(f"record {self.record}: message on '{ch.topic}' not decodable: "
-                           f"{type(exc).__name__}" + (f": {why}" if why else ""))
+                           f"{one_line(exc, 120)}")
         return good, kept
 
     def _warn(self, text: str) -> None:
@@ -577,8 +575,8 @@ def _pump(col: _Collector, fh: Any, p: str) -> None:
         except StopIteration:
             return
         except _RECORD_ERRORS as exc:
-            why = type(exc).__name__ + (f": {str(exc).splitlines()[0][:120]}" if str(exc) else "")
-            col._warn(f"file truncated or unreadable after record {col.record} ({why}); "
+            col._warn(f"file truncated or unreadable after record {col.record} "
+                      f"({one_line(exc, 120)}); "
                       "kept what came before")
             return
         if isinstance(rec, Chunk):
