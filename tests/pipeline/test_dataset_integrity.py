@@ -14,14 +14,9 @@ from pathlib import Path
 
 import pytest
 
+from adt.atomic import remove_stale_temp_folders
 from adt.errors import DatasetError
-from adt.pipeline.dataset import (
-    DATA_FILE,
-    METADATA_FILE,
-    load_dataset,
-    remove_stale_temp_folders,
-    verify_dataset,
-)
+from adt.pipeline.dataset import DATA_FILE, METADATA_FILE, load_dataset, verify_dataset
 from adt.pipeline.ingest import ingest
 from adt.pipeline.site import load_site
 

@@ -14,14 +14,12 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import shutil
-import tempfile
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from adt.atomic import atomic_folder
 from adt.controller.reference import TrackLike
 from adt.errors import ConfigError
 from adt.evaluation.evaluate import EvaluationResult
@@ -108,30 +106,9 @@ def write_report(result: EvaluationResult, out: Path, track: TrackLike | None = 
     """Write the report folder ``out`` atomically (built beside it, then renamed into place,
     replacing an older adt report there, never other files); returns it."""
     final = check_report_dir(out)
-    final.parent.mkdir(parents=True, exist_ok=True)
-    work = Path(tempfile.mkdtemp(prefix=f".{final.name}.", dir=final.parent))
-    old: Path | None = None
-    try:
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(work, 0o777 & ~umask)
+    with atomic_folder(final, replace=True) as work:
         _write_report_files(result, work, track)
         (work / REPORT_MARKER).write_text("written by adt evaluate\n")
-        if final.exists():
-            old = final.with_name(f".{final.name}.old-{os.getpid()}")
-            os.replace(final, old)
-        try:
-            os.replace(work, final)
-        except OSError:
-            if old is not None:
-                os.replace(old, final)
-                old = None
-            raise
-    finally:
-        if work.exists():
-            shutil.rmtree(work)
-        if old is not None and old.exists():
-            shutil.rmtree(old)
     return final
 
 

@@ -12,12 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import re
-import shutil
-import socket
-import tempfile
-import time
 from pathlib import Path
 from typing import Any
 
@@ -27,6 +22,7 @@ import pyarrow.parquet as pq
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from adt.atomic import atomic_folder, remove_stale_temp_folders
 from adt.errors import DatasetError
 from adt.pipeline.quality import QualityReport
 
@@ -341,41 +337,31 @@ def write_dataset(
         return target, False
     target.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temp_folders(target.parent)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.tmp-", dir=target.parent))
     try:
-        (tmp / _OWNER_FILE).write_text(_owner(), encoding="utf-8")
-        table = pa.table({k: pa.array(np.asarray(v)) for k, v in columns.items()})
-        table = table.cast(pa.schema([
-            f.with_metadata({"unit": metadata.units[f.name]}) if f.name in metadata.units else f
-            for f in table.schema]))
-        pq.write_table(table, tmp / DATA_FILE, compression="zstd")
-        t = np.asarray(columns["t"], dtype=np.float64) if "t" in columns else None
-        extra: dict[str, Any] = {"data_sha256": file_sha256(tmp / DATA_FILE)}
-        if t is not None and t.size:
-            extra["time_span"] = (float(t.min()), float(t.max()))
-            if "segment" in columns and "source" in columns:
-                extra["segment_table"] = segment_table(t, columns["segment"],
-                                                       columns["source"])
-        meta = metadata.model_copy(update=extra)
-        (tmp / METADATA_FILE).write_text(meta.model_dump_json(indent=2) + "\n",
-                                         encoding="utf-8")
-        if broken:  # move the broken folder aside, then put the new one in its place
-            aside = Path(tempfile.mkdtemp(prefix=f".{target.name}.broken-", dir=target.parent))
-            os.rename(target, aside / target.name)
-        try:
-            os.rename(tmp, target)
-        except OSError:
-            if target.exists() and _reusable(target, metadata):  # another process won
-                shutil.rmtree(tmp, ignore_errors=True)
-                return target, False
-            raise
-        (target / _OWNER_FILE).unlink()
-        if broken:
-            shutil.rmtree(aside, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        with atomic_folder(target, replace=broken) as tmp:
+            _write_files(tmp, columns, metadata)
+    except OSError:
+        if target.exists() and _reusable(target, metadata):  # another process won
+            return target, False
         raise
     return target, True
+
+
+def _write_files(folder: Path, columns: dict[str, NDArray[Any]], metadata: DatasetMetadata
+                 ) -> None:
+    table = pa.table({k: pa.array(np.asarray(v)) for k, v in columns.items()})
+    table = table.cast(pa.schema([
+        f.with_metadata({"unit": metadata.units[f.name]}) if f.name in metadata.units else f
+        for f in table.schema]))
+    pq.write_table(table, folder / DATA_FILE, compression="zstd")
+    t = np.asarray(columns["t"], dtype=np.float64) if "t" in columns else None
+    extra: dict[str, Any] = {"data_sha256": file_sha256(folder / DATA_FILE)}
+    if t is not None and t.size:
+        extra["time_span"] = (float(t.min()), float(t.max()))
+        if "segment" in columns and "source" in columns:
+            extra["segment_table"] = segment_table(t, columns["segment"], columns["source"])
+    meta = metadata.model_copy(update=extra)
+    (folder / METADATA_FILE).write_text(meta.model_dump_json(indent=2) + "\n", encoding="utf-8")
 
 
 def _reusable(target: Path, metadata: DatasetMetadata) -> bool:
@@ -391,48 +377,3 @@ def _reusable(target: Path, metadata: DatasetMetadata) -> bool:
         raise DatasetError(f"{target}: holds dataset {old.id}, not {metadata.id}; "
                            "not overwriting it")
     return not _problems(target, old)
-
-
-_OWNER_FILE = ".owner"
-
-
-def _owner() -> str:
-    return f"{socket.gethostname()} {os.getpid()}\n"
-
-
-def remove_stale_temp_folders(parent: Path) -> list[Path]:
-    """Remove the temporary folders in ``parent`` that a killed writer on this host left
-    (its process is gone); returns what was removed."""
-    removed = []
-    for tmp in sorted(parent.glob(".*.tmp-*")) + sorted(parent.glob(".*.broken-*")):
-        owner = tmp / _OWNER_FILE
-        try:
-            host, pid = owner.read_text(encoding="utf-8").split()
-        except (OSError, ValueError):  # no owner yet (just made) or a folder set aside
-            host, pid = "", ""
-            if _age_s(tmp) < 60.0:
-                continue
-        if host == socket.gethostname() and pid.isdigit() and _alive(int(pid)):
-            continue
-        if host and host != socket.gethostname():
-            continue
-        shutil.rmtree(tmp, ignore_errors=True)
-        removed.append(tmp)
-    return removed
-
-
-def _age_s(path: Path) -> float:
-    try:
-        return time.time() - path.stat().st_mtime
-    except OSError:
-        return 0.0
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
