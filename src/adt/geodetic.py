@@ -6,9 +6,8 @@ from __future__ import annotations
 
 import numpy as np
 import pymap3d
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from adt.numeric import FloatArray
 
 
 def to_local_en(

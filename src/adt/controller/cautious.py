@@ -16,12 +16,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import NDArray
 
 from adt.controller.models import GrayBoxPrediction, SideslipModel
 from adt.controller.settings import MpcSettings
-
-FloatArray = NDArray[np.float64]
+from adt.numeric import FloatArray
 
 
 class CautiousGrayBoxPrediction(GrayBoxPrediction):

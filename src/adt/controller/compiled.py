@@ -21,11 +21,9 @@ import math
 
 import numba
 import numpy as np
-from numpy.typing import NDArray
 
+from adt.numeric import FloatArray
 from adt.vehicle.kinematic_kernels import slip_linearise_into, slip_rhs_into
-
-FloatArray = NDArray[np.float64]
 
 _THETA = 0.5
 _ORDER = 9

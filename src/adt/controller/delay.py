@@ -13,14 +13,13 @@ import math
 from collections import deque
 
 import numpy as np
-from numpy.typing import NDArray
 
 from adt.controller.compiled import rk4_delay
 from adt.controller.models import PredictionModel
+from adt.numeric import FloatArray
 from adt.vehicle.kinematic import slip_rhs
 from adt.vehicle.params import KinematicParams
 
-FloatArray = NDArray[np.float64]
 _EPS = 1e-9
 
 

@@ -11,9 +11,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from adt.numeric import FloatArray
 
 _THETA = 0.5  # scale until the inf-norm is below this; Taylor order 9 then errs < 3e-10
 _ORDER = 9

@@ -23,11 +23,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from adt.controller.settings import MpcSettings, SlipHold
+from adt.numeric import FloatArray
 from adt.sideslip import follow_lag
 from adt.vehicle.kinematic import slip_jacobians, slip_rhs
 from adt.vehicle.params import KinematicParams
 
-FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 

@@ -19,7 +19,6 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 from adt.controller.cautious import CautiousGrayBoxPrediction
 from adt.controller.compiled import linearise_discretise
@@ -37,9 +36,9 @@ from adt.controller.models import (
 from adt.controller.qp import QpSolution, TrackingQp
 from adt.controller.settings import ControllerName, MpcSettings
 from adt.errors import ConfigError
+from adt.numeric import FloatArray
 from adt.vehicle.params import KinematicParams
 
-FloatArray = NDArray[np.float64]
 NX, NU = 6, 2
 _NO_GRAD = np.zeros((1, 3))
 

@@ -27,8 +27,8 @@ from numpy.typing import NDArray
 
 from adt.controller.osqp_native import native_solver
 from adt.controller.settings import MpcSettings
+from adt.numeric import FloatArray
 
-FloatArray = NDArray[np.float64]
 NX, NU = 6, 2
 _PHI = 3  # index of the articulation in the state
 _INF = np.inf

@@ -12,12 +12,10 @@ from dataclasses import dataclass
 from typing import Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
+from adt.numeric import FloatArray, wrap_angle
 from adt.vehicle.kinematic import articulation_for_curvature
 from adt.vehicle.params import KinematicParams
-
-FloatArray = NDArray[np.float64]
 
 
 class TrackLike(Protocol):
@@ -67,11 +65,6 @@ class TrackLike(Protocol):
                 window: float = 30.0) -> tuple[float, float]:
         """(arc length [m], signed lateral error [m], left positive) of a point."""
         ...
-
-
-def wrap_angle(a: FloatArray | float) -> FloatArray:
-    """Angle(s) wrapped to [-pi, pi)."""
-    return np.mod(np.asarray(a, dtype=float) + np.pi, 2.0 * np.pi) - np.pi
 
 
 @dataclass(frozen=True)

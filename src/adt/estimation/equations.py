@@ -9,14 +9,12 @@ use these; :mod:`adt.estimation.kernel` holds their compiled twins (tested equal
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 from scipy.stats import chi2
 
 from adt.estimation.models import process_rhs, transition
 from adt.estimation.settings import EkfSettings
+from adt.numeric import FloatArray
 from adt.vehicle.params import KinematicParams
-
-FloatArray = NDArray[np.float64]
 
 
 def gates(st: EkfSettings) -> tuple[float, float]:

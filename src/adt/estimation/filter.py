@@ -51,9 +51,8 @@ from adt.estimation.models import (
 )
 from adt.estimation.online import OnlineEkf
 from adt.estimation.settings import EkfSettings
+from adt.numeric import FloatArray
 from adt.vehicle.params import KinematicParams
-
-FloatArray = NDArray[np.float64]
 
 _TWO_PI = 2.0 * math.pi
 

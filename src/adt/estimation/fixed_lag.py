@@ -13,16 +13,15 @@ labels drops from ~0.86 deg (filtered) to ~0.23 deg at 1.5 s
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from adt.errors import ConfigError
 from adt.estimation.kernel import rts_means
 from adt.estimation.models import NS
 from adt.estimation.online import OnlineEkf
 from adt.estimation.settings import EkfSettings
+from adt.numeric import FloatArray
 from adt.vehicle.params import KinematicParams
-
-FloatArray = NDArray[np.float64]
 
 
 class FixedLagEkf(OnlineEkf):

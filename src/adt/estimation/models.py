@@ -13,14 +13,12 @@ The batched functions here are the reference the compiled kernel
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
 from adt.estimation.settings import EkfSettings
+from adt.numeric import FloatArray, wrap_angle
 from adt.vehicle.kinematic import STATE_NAMES as KINEMATIC_STATE_NAMES
 from adt.vehicle.kinematic import slip_jacobians, slip_rhs
 from adt.vehicle.params import KinematicParams
-
-FloatArray = NDArray[np.float64]
 
 NS = 7
 X1, Y1, PSI, PHI, OMEGA, VX, ALPHA = range(NS)
@@ -133,11 +131,6 @@ def gnss_velocity_model(
     H[..., 0, ALPHA] = -s * vx * sec2
     H[..., 1, ALPHA] = c * vx * sec2
     return np.stack([ve, vn], axis=-1), H
-
-
-def wrap_angle(a: FloatArray | float) -> FloatArray:
-    """``a`` [rad] wrapped into [-pi, pi)."""
-    return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def innovation(

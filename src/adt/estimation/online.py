@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from adt.estimation.equations import gated_update, gates, predict
 from adt.estimation.models import (
@@ -24,9 +24,9 @@ from adt.estimation.models import (
     process_noise,
 )
 from adt.estimation.settings import EkfSettings
+from adt.numeric import FloatArray
 from adt.vehicle.params import KinematicParams
 
-FloatArray = NDArray[np.float64]
 _CODE = {name: code for code, name in enumerate(SENSORS)}
 
 

@@ -16,14 +16,12 @@ from __future__ import annotations
 from collections.abc import Callable
 
 import numpy as np
-from numpy.typing import NDArray
 
 from adt.estimation.filter import EkfTrace
 from adt.estimation.kernel import rts_model, rts_recursion
 from adt.estimation.models import NS, transition
+from adt.numeric import FloatArray
 from adt.vehicle.params import KinematicParams
-
-FloatArray = NDArray[np.float64]
 
 _BLOCK = 8192
 

@@ -16,14 +16,12 @@ from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
-from numpy.typing import NDArray
 
 from adt.errors import ConfigError
 from adt.evaluation.closed_loop import StateEstimator
 from adt.evaluation.plant import Plant
+from adt.numeric import FloatArray
 from adt.sideslip.adapt import AdaptiveSideslip, LagLabeller
-
-FloatArray = NDArray[np.float64]
 
 
 @runtime_checkable

@@ -18,14 +18,12 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
 from adt.controller.mpc import LtvMpc
-from adt.controller.reference import TrackLike, TrackReference, wrap_angle
+from adt.controller.reference import TrackLike, TrackReference
 from adt.evaluation.plant import Plant
 from adt.evaluation.settings import ClosedLoopSettings
-
-FloatArray = NDArray[np.float64]
+from adt.numeric import FloatArray, wrap_angle
 
 
 class StateEstimator(Protocol):

@@ -11,18 +11,16 @@ state; :meth:`EkfFeedback.smoothed` gives the fixed-lag smoothed recent past (wh
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
 from adt.errors import ConfigError
 from adt.estimation.fixed_lag import FixedLagEkf
 from adt.estimation.models import ALPHA
 from adt.estimation.settings import EkfSettings
 from adt.evaluation.plant import Plant
+from adt.numeric import FloatArray
 from adt.simulator.sensors import SensorSampler, SensorSettings
 from adt.vehicle.params import KinematicParams
 from adt.vehicle.truck import DynamicTruck
-
-FloatArray = NDArray[np.float64]
 
 
 class EkfFeedback:

@@ -13,12 +13,10 @@ from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
-from numpy.typing import NDArray
 
+from adt.numeric import FloatArray
 from adt.vehicle.kinematic import slip_rhs
 from adt.vehicle.params import KinematicParams
-
-FloatArray = NDArray[np.float64]
 
 
 class Plant(Protocol):

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from adt.errors import DatasetError
-from adt.gp_training.data import FloatArray, SideslipSamples
+from adt.gp_training.data import SideslipSamples
 from adt.gp_training.export import KernelData
 from adt.gp_training.validation import (
     Z95,
@@ -25,6 +25,7 @@ from adt.gp_training.validation import (
     predicted_std,
     validate_samples,
 )
+from adt.numeric import FloatArray
 from adt.sideslip import SideslipRuntime
 from adt.sideslip.kernel_format import Domain, StdCalibration
 

@@ -15,8 +15,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from adt.errors import DatasetError
-
-FloatArray = NDArray[np.float64]
+from adt.numeric import FloatArray
 
 #: Columns of each label source: inputs (phi, omega, vx) and the label alpha.
 SOURCES: dict[str, tuple[str, str, str, str]] = {

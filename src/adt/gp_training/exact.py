@@ -20,7 +20,7 @@ from torch import Tensor
 
 from adt.errors import FitError
 from adt.gp_training.covariance import se_ard
-from adt.gp_training.data import FloatArray
+from adt.numeric import FloatArray
 
 DTYPE = torch.float64
 SMALL = 6000  # rows up to which torch runs on one thread (the search and the posterior)

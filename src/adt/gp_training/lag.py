@@ -10,9 +10,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from adt.numeric import FloatArray
 from adt.sideslip import follow_lag
-
-FloatArray = NDArray[np.float64]
 
 
 def _runs(t: FloatArray, group: NDArray[np.int64]) -> list[NDArray[np.int64]]:

@@ -14,7 +14,7 @@ from pydantic import BaseModel, ConfigDict
 
 from adt.errors import FitError
 from adt.gp_training.covariance import se_ard
-from adt.gp_training.data import FloatArray, SideslipData, SideslipSamples, gather
+from adt.gp_training.data import SideslipData, SideslipSamples, gather
 from adt.gp_training.exact import DTYPE, Hyper, exact_posterior, learn_hyperparameters
 from adt.gp_training.export import KernelData
 from adt.gp_training.lag import lag_targets
@@ -26,6 +26,7 @@ from adt.gp_training.settings import (
     GpSettings,
 )
 from adt.gp_training.sparse import sgpr_posterior
+from adt.numeric import FloatArray
 
 
 class SelectionRecord(BaseModel):

@@ -11,7 +11,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
-from adt.gp_training.data import FloatArray
+from adt.numeric import FloatArray
 
 SMALL_ALPHA_DEG = 10.0
 VY_MIN = 0.3

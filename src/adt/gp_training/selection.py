@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from adt.gp_training.data import FloatArray
+from adt.numeric import FloatArray
 
 
 def k_center(x: FloatArray, k: int) -> NDArray[np.int64]:

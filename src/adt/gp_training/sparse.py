@@ -15,8 +15,8 @@ import torch
 from torch import Tensor
 
 from adt.gp_training.covariance import se_ard
-from adt.gp_training.data import FloatArray
 from adt.gp_training.exact import DTYPE, Hyper, cholesky
+from adt.numeric import FloatArray
 
 
 @dataclass(frozen=True)

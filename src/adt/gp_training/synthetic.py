@@ -12,7 +12,8 @@ import math
 
 import numpy as np
 
-from adt.gp_training.data import ArrayDataset, FloatArray
+from adt.gp_training.data import ArrayDataset
+from adt.numeric import FloatArray
 
 L1, L2, G = 1.36, 3.65, 9.81
 STIFFNESS = 3.0  # c in the steady-state term [-]

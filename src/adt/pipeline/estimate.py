@@ -9,18 +9,16 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
 from adt.estimation.filter import Measurements, run_ekf
 from adt.estimation.models import PSI, SENSORS, STATE_NAMES
 from adt.estimation.smoother import rts_smooth
 from adt.geodetic import to_local_en
+from adt.numeric import FloatArray, wrap_angle
 from adt.pipeline.segments import find_segments
 from adt.pipeline.site import Origin, SiteConfig
 from adt.pipeline.source_signals import Series, SourceSignals
 from adt.vehicle.params import KinematicParams
-
-FloatArray = NDArray[np.float64]
 
 #: Estimate columns in dataset order; each has a ``<name>_std`` partner.
 ESTIMATES = STATE_NAMES
@@ -145,7 +143,7 @@ def _segment(
     for j, name in enumerate(ESTIMATES):
         v = np.interp(grid, t_steps, xs[:, j])
         if j == PSI:
-            v = (v + np.pi) % (2 * np.pi) - np.pi
+            v = wrap_angle(v)
         cols[name] = v
     for j, name in enumerate(ESTIMATES):
         cols[f"{name}_std"] = np.interp(grid, t_steps, sd[:, j])

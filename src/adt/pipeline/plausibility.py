@@ -17,10 +17,9 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict
 
+from adt.numeric import FloatArray
 from adt.pipeline.source_signals import Series, SourceSignals
 from adt.vehicle.params import KinematicParams
-
-FloatArray = NDArray[np.float64]
 
 MAX_SPEED = 25.0  # [m/s] 90 km/h: far above any ADT (about 55 km/h loaded)
 MAX_YAW_RATE = 1.5  # [rad/s]

@@ -6,11 +6,9 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
+from adt.numeric import FloatArray
 from adt.pipeline.source_signals import Series
-
-FloatArray = NDArray[np.float64]
 
 
 @dataclass(frozen=True)

@@ -8,11 +8,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from numpy.typing import NDArray
 
 from adt.errors import ConfigError
-
-FloatArray = NDArray[np.float64]
+from adt.numeric import FloatArray
 
 _TO_SI: dict[str, float] = {
     "rad": 1.0,

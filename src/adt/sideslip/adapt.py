@@ -47,9 +47,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from adt.errors import ConfigError
+from adt.numeric import FloatArray
 from adt.sideslip.runtime import SideslipRuntime
 
-FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 Z95 = 1.959963984540054

@@ -8,9 +8,9 @@ zero-order hold: ``docs/decisions/0003-lagged-sideslip.md``.
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
-FloatArray = NDArray[np.float64]
+from adt.numeric import FloatArray
 
 LAG_CLOSED_FORM_ROWS = 256  # follow_lag without a loop up to this many points
 

@@ -28,6 +28,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from adt.errors import KernelDataError
+from adt.numeric import FloatArray
 from adt.sideslip.fetch import fetch_kernel
 from adt.sideslip.kernel_format import (
     ARRAYS,
@@ -41,8 +42,6 @@ from adt.sideslip.kernel_format import (
     read_calibration,
     read_variance_scale,
 )
-
-FloatArray = NDArray[np.float64]
 
 CACHED_ROWS = 256  # batches up to this size reuse preallocated work arrays
 

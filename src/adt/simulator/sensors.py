@@ -15,8 +15,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
 from adt.geodetic import from_local_enu
-
-FloatArray = NDArray[np.float64]
+from adt.numeric import FloatArray
 
 
 @dataclass(frozen=True)

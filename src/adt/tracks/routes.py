@@ -17,13 +17,11 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
 
 from adt.errors import TrackError
 from adt.geodetic import to_local_en
+from adt.numeric import FloatArray
 from adt.tracks.track import Track, track_from_points
-
-FloatArray = NDArray[np.float64]
 
 MAX_ROUTE_BYTES = 64 << 20
 """Largest route file read [bytes]."""

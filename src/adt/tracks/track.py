@@ -18,11 +18,10 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numpy.typing import NDArray
 
 from adt.errors import TrackError
+from adt.numeric import FloatArray
 
-FloatArray = NDArray[np.float64]
 SPACING = 0.25  # m between path samples
 _TRANSITION = 6.0  # m: shortest clothoid between constant-curvature pieces
 _TRANSITION_MAX = 16.0  # m: longest clothoid

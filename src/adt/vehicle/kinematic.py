@@ -15,11 +15,9 @@ All functions broadcast over leading axes: ``x`` (..., 6), ``u`` (..., 2), ``alp
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
+from adt.numeric import FloatArray
 from adt.vehicle.params import KinematicParams
-
-FloatArray = NDArray[np.float64]
 
 STATE_NAMES = ("x1", "y1", "psi1", "phi", "omega", "vx")
 STATE_UNITS = ("m", "m", "rad", "rad", "rad/s", "m/s")

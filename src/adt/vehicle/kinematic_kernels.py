@@ -20,9 +20,8 @@ import math
 
 import numba
 import numpy as np
-from numpy.typing import NDArray
 
-FloatArray = NDArray[np.float64]
+from adt.numeric import FloatArray
 
 
 @numba.njit(cache=True)

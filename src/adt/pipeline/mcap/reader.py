@@ -34,6 +34,7 @@ from mcap.records import Channel, Chunk, Message, Metadata, Schema
 from numpy.typing import NDArray
 
 from adt.errors import ConfigError, InputFileError, SignalsMissingError, first_line, one_line
+from adt.numeric import FloatArray
 from adt.pipeline.fieldpath import (
     Attr,
     Step,
@@ -75,7 +76,6 @@ JSON_MAX_DIGITS = 300
 JSON_MAX_EXPONENT = 308
 """JSON numbers of magnitude 10**308 or more are refused (a float64 would overflow)."""
 
-FloatArray = NDArray[np.float64]
 
 _MAGIC = b"\x89MCAP0\r\n"
 _OP_SCHEMA, _OP_CHANNEL, _OP_MESSAGE = 0x03, 0x04, 0x05
