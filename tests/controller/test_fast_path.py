@@ -1,6 +1,6 @@
 """The fast path of the MPC step agrees with the numpy reference it replaces.
 
-Compiled eq. (2) and its Jacobians (adt.vehicle.kinematic_kernels, the twin of
+Compiled eq. (2) and its Jacobians (adt.vehicle.kinematic_compiled, the twin of
 adt.vehicle.kinematic), compiled linearisation + discretisation + dead-time prediction
 (adt.controller.kernels), the QP's structural pattern of Ad/Bd, the once-only sideslip query
 of the dead-time steps and the closed loop's batched heading lookup: each gives the
@@ -25,7 +25,7 @@ from adt.controller.mpc import LtvMpc, make_model
 from adt.controller.qp import AD_PATTERN, BD_PATTERN, TrackingQp
 from adt.controller.settings import ClosedLoopSettings, MpcSettings
 from adt.vehicle.kinematic import slip_jacobians, slip_rhs
-from adt.vehicle.kinematic_kernels import slip_linearise_batch, slip_rhs_batch
+from adt.vehicle.kinematic_compiled import slip_linearise_batch, slip_rhs_batch
 from adt.vehicle.params import KinematicParams, VehicleParams
 from adt.vehicle.tracks import Track
 from adt.vehicle.truck import DynamicTruck

@@ -1,11 +1,11 @@
-"""The numpy predict / update equations and their compiled twins in the kernel, tested equal."""
+"""The numpy predict / update equations and their compiled twins (estimation.compiled), equal."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from adt.estimation import kernel
+from adt.estimation import compiled
 from adt.estimation.equations import gated_update, gates, predict
 from adt.estimation.models import (
     GNSS_POSITION,
@@ -29,7 +29,7 @@ LEVER = (-0.8, 0.4)
 
 pytestmark = pytest.mark.numerics
 
-# The kernel's twins do the numpy equations' operations in another order (and sin/cos from
+# The compiled twins do the numpy equations' operations in another order (and sin/cos from
 # another library), so each agrees with the exact step only to a rounding bound, computed
 # below from the step's actual terms (first order). A chain of steps carries an earlier
 # step's difference on through the later steps' Jacobian: B_k = sum_i |J_(i+1..k)| 2 b_i,
@@ -144,24 +144,24 @@ def _case(seed: int) -> tuple[np.ndarray, np.ndarray]:
     return x, a @ a.T + 0.05 * np.eye(NS)
 
 
-def _kernel_run(x: np.ndarray, cov: np.ndarray, t_ev: np.ndarray, c_ev: np.ndarray,
+def _compiled_run(x: np.ndarray, cov: np.ndarray, t_ev: np.ndarray, c_ev: np.ndarray,
                 v_ev: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """ekf_loop over the events, every sample forced in: (x_prior, x_post, P_post)."""
     n = np.unique(t_ev).size
     q, r = process_noise(ST), measurement_variances(ST)
     xs_prior, xs_post, ps_post = np.empty((n, NS)), np.empty((n, NS)), np.empty((n, NS, NS))
     upd, out = np.zeros(6, dtype=np.int64), np.zeros(6, dtype=np.int64)
-    kernel.ekf_loop(t_ev, c_ev, v_ev, x, cov, q, r, *gates(ST), P.l1, P.l2, *LEVER, 0,
+    compiled.ekf_loop(t_ev, c_ev, v_ev, x, cov, q, r, *gates(ST), P.l1, P.l2, *LEVER, 0,
                     xs_prior, xs_post, ps_post, upd, out)
     return xs_prior, xs_post, ps_post
 
 
 @pytest.mark.parametrize("seed", range(4))
-def test_predict_matches_kernel(seed: int) -> None:
-    """The kernel's predict step: two wheel-speed samples dt apart, the second forced in."""
+def test_predict_matches_compiled(seed: int) -> None:
+    """The compiled predict step: two wheel-speed samples dt apart, the second forced in."""
     x, cov = _case(seed)
     dt = 0.013
-    xs_prior, xs_post, ps_post = _kernel_run(
+    xs_prior, xs_post, ps_post = _compiled_run(
         x, cov, np.array([0.0, dt]), np.array([2, 2], dtype=np.int64),
         np.array([[4.6, 0.0], [4.4, 0.0]]))
     r = float(measurement_variances(ST)[2])
@@ -194,7 +194,7 @@ def _fd_transition(x: np.ndarray, dt: float) -> np.ndarray:
 @pytest.mark.parametrize("code", range(len(SENSORS)))
 @pytest.mark.parametrize("scale", [0.1, 30.0])  # accepted, gated out
 @pytest.mark.parametrize("force", [False, True])
-def test_update_matches_kernel(code: int, scale: float, force: bool) -> None:
+def test_update_matches_compiled(code: int, scale: float, force: bool) -> None:
     """Every sensor's update: python (innovation + gated_update) against update1/update2."""
     x, cov = _case(code)
     r = float(measurement_variances(ST)[code])
@@ -206,9 +206,9 @@ def test_update_matches_kernel(code: int, scale: float, force: bool) -> None:
     xp, Pp, ok = gated_update(x, cov, y, H, r, g2 if H.shape[0] == 2 else g1, force)
     xk, Pk = x.copy(), cov.copy()
     if H.shape[0] == 2:
-        okk = kernel.update2(xk, Pk, np.ascontiguousarray(H), y[0], y[1], r, g2, force)
+        okk = compiled.update2(xk, Pk, np.ascontiguousarray(H), y[0], y[1], r, g2, force)
     else:
-        okk = kernel.update1(xk, Pk, np.ascontiguousarray(H[0]), y[0], r, g1, force)
+        okk = compiled.update1(xk, Pk, np.ascontiguousarray(H[0]), y[0], r, g1, force)
     assert ok == okk == (force or scale < 1.0)
     # the same x, P, y, H into both: two evaluations of one update, 2 x its rounding bound
     # (with no bound on y and H, which both receive; a gated-out sample leaves x, P as they
@@ -218,8 +218,8 @@ def test_update_matches_kernel(code: int, scale: float, force: bool) -> None:
     assert_within(Pk, Pp, b[NS:].reshape(NS, NS), "P")
 
 
-def test_innovations_of_the_kernel_sensors() -> None:
-    """The kernel's inline measurement models equal :func:`innovation` (one EKF step)."""
+def test_innovations_of_the_compiled_sensors() -> None:
+    """The compiled loop's measurement models equal :func:`innovation` (one EKF step)."""
     x, cov = _case(7)
     q, r = process_noise(ST), measurement_variances(ST)
     g1, g2 = gates(ST)
@@ -231,7 +231,7 @@ def test_innovations_of_the_kernel_sensors() -> None:
     xs_prior, xs_post = np.empty((1, NS)), np.empty((1, NS))
     ps_post = np.empty((1, NS, NS))
     upd, out = np.zeros(6, dtype=np.int64), np.zeros(6, dtype=np.int64)
-    kernel.ekf_loop(t_ev, c_ev, v_ev, x, cov, q, r, g1, g2, P.l1, P.l2, *LEVER, 99,
+    compiled.ekf_loop(t_ev, c_ev, v_ev, x, cov, q, r, g1, g2, P.l1, P.l2, *LEVER, 99,
                     xs_prior, xs_post, ps_post, upd, out)
     xr, Pr = x.copy(), cov.copy()
     for c in range(len(SENSORS)):

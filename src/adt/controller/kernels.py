@@ -1,14 +1,14 @@
 """Compiled kernels of the MPC's hot path (numba, cached on disk like the dynamic truck's).
 
 - :func:`linearise_discretise`: eq. (2) and its analytic Jacobians at every stage (the
-  compiled twin :func:`adt.vehicle.kinematic_kernels.slip_linearise_into`), the affine term
+  compiled twin :func:`adt.vehicle.kinematic_compiled.slip_linearise_into`), the affine term
   of a non-equilibrium linearisation point and the exact ZOH discretisation, in one call.
   The discretisation is the algorithm of :func:`adt.controller.discretise.zoh_affine` (same
   column scaling, same number of squarings for the whole stack, Taylor order 9 by Horner)
   on the structure of the augmented matrix: its last three rows are zero, so the
   exponential's are ``[0 I]`` and only the top six rows are computed.
 - :func:`rk4_delay`: the RK4 prediction over the dead time (eq. 2 by
-  :func:`adt.vehicle.kinematic_kernels.slip_rhs_into`), the compiled path of
+  :func:`adt.vehicle.kinematic_compiled.slip_rhs_into`), the compiled path of
   :func:`adt.controller.delay.predict_over_delay`.
 
 The numpy implementations stay the reference; ``tests/controller/test_fast_path.py`` checks
@@ -23,7 +23,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from adt.vehicle.kinematic_kernels import slip_linearise_into, slip_rhs_into
+from adt.vehicle.kinematic_compiled import slip_linearise_into, slip_rhs_into
 
 FloatArray = NDArray[np.float64]
 

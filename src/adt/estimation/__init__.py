@@ -2,7 +2,7 @@
 
 :mod:`~adt.estimation.settings` (noise, gates), :mod:`~adt.estimation.models` (process and
 sensor models, noise vectors), :mod:`~adt.estimation.equations` (predict and update in
-numpy), :mod:`~adt.estimation.kernel` (their compiled twins, the segment loop and the RTS
+numpy), :mod:`~adt.estimation.compiled` (their compiled twins, the segment loop and the RTS
 recursion), :mod:`~adt.estimation.filter` (the segment EKF, three backends),
 :mod:`~adt.estimation.smoother` (RTS), :mod:`~adt.estimation.online` (the online EKF) and
 :mod:`~adt.estimation.fixed_lag` (the online EKF with a fixed-lag smoother).

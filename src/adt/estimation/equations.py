@@ -1,9 +1,9 @@
-"""The EKF's predict and update equations in numpy: the reference of the compiled kernel.
+"""The EKF's predict and update equations in numpy: the reference of the compiled loop.
 
 :func:`predict` is one Euler step of :mod:`adt.estimation.models` (``F = I + A dt``,
 ``Q = diag(q) dt``); :func:`gated_update` one chi-square gated update of a sensor sample.
 The online filter (:mod:`adt.estimation.online`) and the segment EKF's ``numpy`` backend
-use these; :mod:`adt.estimation.kernel` holds their compiled twins (tested equal).
+use these; :mod:`adt.estimation.compiled` holds their compiled twins (tested equal).
 """
 
 from __future__ import annotations
@@ -44,7 +44,7 @@ def gated_update(
     every row (SI squared).
 
     The sample is gated out (state unchanged, False) when ``y^T S^-1 y > gate`` unless
-    ``force``. Covariance update ``P - K S K^T`` (the kernel's form, not Joseph's).
+    ``force``. Covariance update ``P - K S K^T`` (the compiled loop's form, not Joseph's).
     """
     PHt = P @ H.T
     S = H @ PHt + r * np.eye(H.shape[0])

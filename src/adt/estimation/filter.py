@@ -7,7 +7,7 @@ the posterior. The stored steps are what :func:`adt.estimation.smoother.rts_smoo
 
 Three backends compute the same equations:
 
-* ``fast`` (default): the loop compiled with numba (:mod:`adt.estimation.kernel`),
+* ``fast`` (default): the loop compiled with numba (:mod:`adt.estimation.compiled`),
   sensor-specific updates (unit H rows, 2x2 innovations inverted in closed form). This is
   the hot path of ``adt ingest``: filterpy's per-call overhead (tens of microseconds per
   predict/update, ``deepcopy(z)`` on every update) alone would exceed the time budget.
@@ -16,7 +16,7 @@ Three backends compute the same equations:
   ``predict_update``, whose recorded prior is wrong), priors recorded here. About 5x slower
   (per-call overhead, Joseph form); the tests check that both agree.
 * ``numpy``: the online filter (:class:`adt.estimation.online.OnlineEkf`, the python
-  reference of the kernel's equations) stepped over the events; slowest, for tests.
+  reference of the compiled loop's equations) stepped over the events; slowest, for tests.
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ import numpy as np
 from filterpy.kalman import ExtendedKalmanFilter
 from numpy.typing import NDArray
 
+from adt.estimation.compiled import ekf_loop
 from adt.estimation.equations import gates
-from adt.estimation.kernel import ekf_loop
 from adt.estimation.models import (
     DIRECT_STATE,
     GNSS_POSITION,

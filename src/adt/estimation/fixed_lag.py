@@ -2,7 +2,7 @@
 
 :class:`FixedLagEkf` is an :class:`~adt.estimation.online.OnlineEkf` that keeps its last
 ``window_s`` seconds of steps (prior and posterior of each predict step) and runs the
-compiled RTS backward pass for the means (:func:`adt.estimation.kernel.rts_means`) over them
+compiled RTS backward pass for the means (:func:`adt.estimation.compiled.rts_means`) over them
 on request (~0.1 ms for 2 s at 100 Hz on a 2-core machine). A state ``d`` seconds old is
 then estimated from ``d`` seconds of later measurements too, so its sideslip is no longer
 the filter's lagging, noisy alpha: on the closed loop's sensors the error of the lag-model
@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from adt.errors import ConfigError
-from adt.estimation.kernel import rts_means
+from adt.estimation.compiled import rts_means
 from adt.estimation.models import NS
 from adt.estimation.online import OnlineEkf
 from adt.estimation.settings import EkfSettings

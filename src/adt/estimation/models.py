@@ -6,8 +6,8 @@ paper (:func:`adt.vehicle.kinematic.slip_rhs`) for x1, y1, psi1 and phi; omega, 
 alpha are random walks. Discretised with one Euler step, so the discrete Jacobian is
 ``F = I + A dt`` exactly.
 
-The batched functions here are the reference the compiled kernel
-(:mod:`adt.estimation.kernel`) is tested against.
+The batched functions here are the reference the compiled loop
+(:mod:`adt.estimation.compiled`) is tested against.
 """
 
 from __future__ import annotations

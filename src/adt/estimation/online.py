@@ -3,7 +3,7 @@
 The closed loop's ``--feedback ekf`` runs it on the plant's simulated sensors; the segment
 EKF's ``numpy`` backend (:mod:`adt.estimation.filter`) runs it over a recording's events.
 Both therefore use :func:`~adt.estimation.equations.predict` and
-:func:`~adt.estimation.equations.gated_update`, the reference of the compiled kernel.
+:func:`~adt.estimation.equations.gated_update`, the reference of the compiled loop.
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ k-1, as the filter used it) the backward pass is::
     Ps[k] = P_post[k] + C_k (Ps[k+1] - P_prior[k+1]) C_k^T
 
 The gains are computed batched (``np.linalg.solve`` over blocks of steps, never ``inv``);
-the recursion itself is compiled (:func:`adt.estimation.kernel.rts_recursion`).
+the recursion itself is compiled (:func:`adt.estimation.compiled.rts_recursion`).
 """
 
 from __future__ import annotations
@@ -18,8 +18,8 @@ from collections.abc import Callable
 import numpy as np
 from numpy.typing import NDArray
 
+from adt.estimation.compiled import rts_model, rts_recursion
 from adt.estimation.filter import EkfTrace
-from adt.estimation.kernel import rts_model, rts_recursion
 from adt.estimation.models import NS, transition
 from adt.vehicle.params import KinematicParams
 

@@ -1,6 +1,6 @@
 """Eq. (2) of the paper, the kinematic-slip ADT model, and its analytic Jacobians (numpy).
 
-The numpy reference of eq. (2); its compiled twin is :mod:`adt.vehicle.kinematic_kernels`.
+The numpy reference of eq. (2); its compiled twin is :mod:`adt.vehicle.kinematic_compiled`.
 The front-axle sideslip ``alpha`` is zero (eq. 1, kinematic), a parameter (kinematic-slip)
 or ``g(phi, omega, vx)`` (gray-box, eq. 6; pass its gradient ``dalpha``). The prediction
 models that choose alpha are :mod:`adt.controller.models`.
