@@ -17,6 +17,8 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from adt.vehicle.kinematic_compiled import kinematic_rows_into, yaw_rate_terms
+
 FloatArray = NDArray[np.float64]
 _NS = 7
 
@@ -30,30 +32,34 @@ def _symmetrize(P: FloatArray) -> None:  # pragma: no cover - compiled
             P[j, i] = v
 
 
-@numba.njit(cache=True)
-def transition_into(
-    x: FloatArray, dt: float, l1: float, l2: float, F: FloatArray
+@numba.njit(cache=True, inline="always")
+def process_into(
+    x: FloatArray, l1: float, l2: float, f: FloatArray, A: FloatArray
 ) -> None:  # pragma: no cover - compiled
-    """F = I + A(x) dt of the 7-state process (see :func:`adt.estimation.models.transition`)."""
-    psi, phi, om, vx, al = x[2], x[3], x[4], x[5], x[6]
-    den = l2 + l1 * math.cos(phi)
-    ch, sh = math.cos(psi + al), math.sin(psi + al)
-    cpa, spa = math.cos(phi + al), math.sin(phi + al)
-    num = spa * vx + l2 * om
+    """dx/dt into f[0:4] and the nonzeros of df/dx into A (7, 7) (zeroed by the caller) of
+    the 7-state process (:func:`adt.estimation.models.process_rhs` and
+    :func:`~adt.estimation.models.process_jacobian`): eq. (2)'s rows from its compiled twin,
+    alpha = x[6] [rad] in the velocity direction and the yaw equation, its column the
+    twin's sideslip partials; omega, vx and alpha random walks (zero rows)."""
+    da0, da1, da2 = kinematic_rows_into(x, x[6], x[6], 0.0, 0.0, 0.0, False, l1, l2, f, A)
+    A[0, 6] = da0
+    A[1, 6] = da1
+    A[2, 6] = da2
+
+
+@numba.njit(cache=True, inline="always")
+def transition_into(
+    x: FloatArray, dt: float, l1: float, l2: float, F: FloatArray, f: FloatArray
+) -> None:  # pragma: no cover - compiled
+    """F = I + A(x) dt of the 7-state process (see :func:`adt.estimation.models.transition`)
+    for the step dt [s], and dx/dt at x into f[0:4] (``f`` (>= 4,) scratch otherwise)."""
     F[:, :] = 0.0
+    process_into(x, l1, l2, f, F)
+    for i in range(4):
+        for j in range(_NS):
+            F[i, j] *= dt
     for i in range(_NS):
-        F[i, i] = 1.0
-    F[0, 2] = -vx * sh * dt
-    F[0, 6] = -vx * sh * dt
-    F[0, 5] = ch * dt
-    F[1, 2] = vx * ch * dt
-    F[1, 6] = vx * ch * dt
-    F[1, 5] = sh * dt
-    F[2, 3] = (cpa * vx / den + num * l1 * math.sin(phi) / (den * den)) * dt
-    F[2, 4] = l2 / den * dt
-    F[2, 5] = spa / den * dt
-    F[2, 6] = cpa * vx / den * dt
-    F[3, 4] = dt
+        F[i, i] += 1.0
 
 
 @numba.njit(cache=True)
@@ -134,6 +140,7 @@ def rts_model(
     L = np.zeros((_NS, _NS))
     Ct = np.zeros((_NS, _NS))
     d = np.zeros(_NS)
+    f = np.zeros(_NS)
     x_next = x_post[n - 1].copy()
     P_next = P_post[n - 1].copy()
     for i in range(_NS):
@@ -142,7 +149,7 @@ def rts_model(
     for k in range(n - 2, -1, -1):
         dt = t[k + 1] - t[k]
         Pk = P_post[k]
-        transition_into(x_post[k], dt, l1, l2, F)
+        transition_into(x_post[k], dt, l1, l2, F, f)
         _predict_cov(F, Pk, q, dt, tmp, Pp)
         for a in range(_NS):
             for b in range(_NS):
@@ -186,11 +193,12 @@ def rts_means(
     L = np.zeros((_NS, _NS))
     Ct = np.zeros((_NS, _NS))
     d = np.zeros(_NS)
+    f = np.zeros(_NS)
     x_next = x_post[n - 1].copy()
     for i in range(_NS):
         xs[n - 1, i] = x_next[i]
     for k in range(n - 2, -1, -1):
-        transition_into(x_post[k], t[k + 1] - t[k], l1, l2, F)
+        transition_into(x_post[k], t[k + 1] - t[k], l1, l2, F, f)
         Pk = P_post[k]
         # B = F P_post[k] with F = I + (rows 0-3 of) A dt: only those rows differ from P
         # (transition_into sets no other; the generic smoother test would catch one)
@@ -286,6 +294,7 @@ def ekf_loop(
     x = x0.copy()
     P = P0.copy()
     F = np.zeros((_NS, _NS))
+    f = np.zeros(_NS)
     tmp = np.zeros((_NS, _NS))
     h = np.zeros(_NS)
     H = np.zeros((2, _NS))
@@ -300,15 +309,10 @@ def ekf_loop(
             if k >= 0:
                 xs_post[k] = x
                 ps_post[k] = P
-                dt = t - t_cur  # predict: equations.predict, inline (a call costs 10 %)
-                transition_into(x, dt, l1, l2, F)
-                psi, phi, om, vx, al = x[2], x[3], x[4], x[5], x[6]
-                den = l2 + l1 * math.cos(phi)
-                spa = math.sin(phi + al)
-                x[0] += vx * math.cos(psi + al) * dt
-                x[1] += vx * math.sin(psi + al) * dt
-                x[2] += (spa * vx + l2 * om) / den * dt
-                x[3] += om * dt
+                dt = t - t_cur  # predict: equations.predict
+                transition_into(x, dt, l1, l2, F, f)
+                for i in range(4):
+                    x[i] += f[i] * dt
                 _predict_cov(F, P, q, dt, tmp, P)
             k += 1
             t_cur = t
@@ -319,16 +323,13 @@ def ekf_loop(
         force = streak[code] >= max_streak
         if code == 0:
             last_r = z0
-            phi, om, vx, al = x[3], x[4], x[5], x[6]
-            den = l2 + l1 * math.cos(phi)
-            cpa, spa = math.cos(phi + al), math.sin(phi + al)
-            num = spa * vx + l2 * om
+            rate, h3, h4, h5, h6 = yaw_rate_terms(x[3], x[4], x[5], x[6], 0.0, 0.0, 0.0, l1, l2)
             h[:] = 0.0
-            h[3] = cpa * vx / den + num * l1 * math.sin(phi) / (den * den)
-            h[4] = l2 / den
-            h[5] = spa / den
-            h[6] = cpa * vx / den
-            ok = update1(x, P, h, z0 - num / den, r[0], g1, force)
+            h[3] = h3
+            h[4] = h4
+            h[5] = h5
+            h[6] = h6
+            ok = update1(x, P, h, z0 - rate, r[0], g1, force)
         elif code <= 3:
             i = 3 if code == 1 else (5 if code == 2 else 2)
             y = z0 - x[i]

@@ -1,17 +1,27 @@
 """Eq. (2) compiled (numba): the twin of :func:`adt.vehicle.kinematic.slip_rhs` and
-:func:`~adt.vehicle.kinematic.slip_jacobians`, the one compiled copy the controller uses.
+:func:`~adt.vehicle.kinematic.slip_jacobians`, the one compiled copy the controller and the
+EKF use.
 
 Units as in :mod:`adt.vehicle.kinematic`: x (6,) = [x1 m, y1 m, psi1 rad, phi rad,
 omega rad/s, vx m/s], u = (v_d m/s, omega_d rad/s), sideslip [rad]; the parameters
 (l1, l2 [m], k_omega, T_omega [s], k_v, T_v [s]) are passed as floats. ``a`` is the
 sideslip in the velocity direction (x1', y1'), ``a_yaw`` the one in the yaw equation.
 
-The ``*_into`` functions are the per-point kernels other compiled code calls; the batched
+The rows of eq. (2) and their partials are written once, in :func:`yaw_rate_terms` (psi1')
+and :func:`kinematic_rows_into` (x1', y1', psi1', phi': the rows without the input);
+:func:`slip_linearise_into` (the controller's linearisation) and the compiled EKF
+(:mod:`adt.estimation.compiled`, alpha a state) call them. Both are ``inline="always"``:
+numba pastes them into the caller, so a call costs nothing and rounds exactly as code
+written in place would (the EKF's output over a drive is bit-identical to its former
+inline copy, ``benchmarks/ekf.py``).
+
+The ``*_into`` functions are the per-point ones other compiled code calls; the batched
 ones are for numpy callers and for ``tests/controller/test_fast_path.py``, which checks the
 twin against the numpy reference. numba's disk cache does not notice an edit of this file in
-the kernels that call it (:mod:`adt.controller.kernels`): after changing a formula here,
-delete ``src/adt/controller/__pycache__/kernels.*.nbi``/``.nbc`` (the fast-path tests catch
-a stale cache).
+the compiled loops that call it (the controller's and :mod:`adt.estimation.compiled`): after
+changing a formula here, delete their ``__pycache__/*.nbi``/``.nbc`` files under
+``src/adt/controller`` and ``src/adt/estimation`` (the fast-path and equation tests catch a
+stale cache).
 """
 
 from __future__ import annotations
@@ -44,6 +54,73 @@ def slip_rhs_into(  # pragma: no cover - compiled; tested against the numpy refe
     out[5] = (-vx + k_v * vd) / T_v
 
 
+@numba.njit(cache=True, inline="always")
+def yaw_rate_terms(  # pragma: no cover - compiled; tested against the numpy reference
+    phi: float, om: float, vx: float, a_yaw: float, yphi: float, yom: float, yv: float,
+    l1: float, l2: float,
+) -> tuple[float, float, float, float, float]:
+    """psi1' = (sin(phi + a_yaw) vx + l2 omega) / (l2 + l1 cos phi) of eq. (2) [rad/s] and
+    its partials: (psi1', d/dphi, d/domega, d/dvx, d/da_yaw).
+
+    (yphi, yom, yv): d a_yaw / d(phi [rad], omega [rad/s], vx [m/s]), folded into the
+    three state partials (zero: a_yaw a parameter); d/da_yaw [1/s] is the partial with
+    a_yaw a parameter (the EKF's alpha column).
+    """
+    den = l2 + l1 * math.cos(phi)
+    cpa = math.cos(phi + a_yaw)
+    spa = math.sin(phi + a_yaw)
+    num = spa * vx + l2 * om
+    return (num / den,
+            cpa * (1.0 + yphi) * vx / den + num * l1 * math.sin(phi) / (den * den),
+            (cpa * yom * vx + l2) / den,
+            (cpa * yv * vx + spa) / den,
+            cpa * vx / den)
+
+
+@numba.njit(cache=True, inline="always")
+def kinematic_rows_into(  # pragma: no cover - compiled; tested against the numpy reference
+    x: FloatArray, a: float, a_yaw: float, gphi: float, gom: float, gv: float,
+    yaw_same: bool, l1: float, l2: float, f: FloatArray, A: FloatArray,
+) -> tuple[float, float, float]:
+    """Rows x1', y1', psi1', phi' of eq. (2) (those without the input) at x[:6]: f[0:4] and
+    the nonzeros of A[0:4, 2:6] = df/dx (``f``, ``A`` may be larger; the caller has zeroed
+    A's other entries). Returns df/da of x1', y1' and df/da_yaw of psi1' [m/s, m/s, 1/s]
+    (the sideslip a parameter).
+
+    (gphi, gom, gv): d a / d(phi [rad], omega [rad/s], vx [m/s]); with ``yaw_same`` the yaw
+    equation uses ``a`` with that gradient, else ``a_yaw`` as a parameter.
+    """
+    psi = x[2]
+    phi = x[3]
+    om = x[4]
+    vx = x[5]
+    heading = psi + a
+    ch = math.cos(heading)
+    sh = math.sin(heading)
+    f[0] = vx * ch
+    f[1] = vx * sh
+    A[0, 2] = -vx * sh
+    A[0, 3] = -vx * sh * gphi
+    A[0, 4] = -vx * sh * gom
+    A[0, 5] = ch - vx * sh * gv
+    A[1, 2] = vx * ch
+    A[1, 3] = vx * ch * gphi
+    A[1, 4] = vx * ch * gom
+    A[1, 5] = sh + vx * ch * gv
+    if yaw_same:
+        ay, ya, yb, yc = a, gphi, gom, gv
+    else:
+        ay, ya, yb, yc = a_yaw, 0.0, 0.0, 0.0
+    r, r_phi, r_om, r_vx, r_a = yaw_rate_terms(phi, om, vx, ay, ya, yb, yc, l1, l2)
+    f[2] = r
+    A[2, 3] = r_phi
+    A[2, 4] = r_om
+    A[2, 5] = r_vx
+    f[3] = om
+    A[3, 4] = 1.0
+    return -vx * sh, vx * ch, r_a
+
+
 @numba.njit(cache=True)
 def slip_linearise_into(  # pragma: no cover - compiled; tested against the numpy reference
     x: FloatArray, u: FloatArray, a: float, a_yaw: float, gphi: float, gom: float,
@@ -57,40 +134,9 @@ def slip_linearise_into(  # pragma: no cover - compiled; tested against the nump
     equation uses ``a`` with that gradient, else ``a_yaw`` as a parameter. df/du is constant:
     B[4, 1] = k_omega / T_omega, B[5, 0] = k_v / T_v.
     """
-    psi = x[2]
-    phi = x[3]
-    om = x[4]
-    vx = x[5]
-    heading = psi + a
-    ch = math.cos(heading)
-    sh = math.sin(heading)
-    den = l2 + l1 * math.cos(phi)
-    ay = a if yaw_same else a_yaw
-    cpa = math.cos(phi + ay)
-    spa = math.sin(phi + ay)
-    num = spa * vx + l2 * om
-    f[0] = vx * ch
-    f[1] = vx * sh
-    f[2] = num / den
-    f[3] = om
-    f[4] = (-om + k_omega * u[1]) / T_omega
-    f[5] = (-vx + k_v * u[0]) / T_v
-    A[0, 2] = -vx * sh
-    A[0, 3] = -vx * sh * gphi
-    A[0, 4] = -vx * sh * gom
-    A[0, 5] = ch - vx * sh * gv
-    A[1, 2] = vx * ch
-    A[1, 3] = vx * ch * gphi
-    A[1, 4] = vx * ch * gom
-    A[1, 5] = sh + vx * ch * gv
-    if yaw_same:
-        ya, yb, yc = gphi, gom, gv
-    else:
-        ya, yb, yc = 0.0, 0.0, 0.0
-    A[2, 3] = cpa * (1.0 + ya) * vx / den + num * l1 * math.sin(phi) / (den * den)
-    A[2, 4] = (cpa * yb * vx + l2) / den
-    A[2, 5] = (cpa * yc * vx + spa) / den
-    A[3, 4] = 1.0
+    kinematic_rows_into(x, a, a_yaw, gphi, gom, gv, yaw_same, l1, l2, f, A)
+    f[4] = (-x[4] + k_omega * u[1]) / T_omega
+    f[5] = (-x[5] + k_v * u[0]) / T_v
     A[4, 4] = -1.0 / T_omega
     A[5, 5] = -1.0 / T_v
 
