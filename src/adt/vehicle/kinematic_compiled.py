@@ -18,10 +18,10 @@ inline copy, ``benchmarks/ekf.py``).
 The ``*_into`` functions are the per-point ones other compiled code calls; the batched
 ones are for numpy callers and for ``tests/controller/test_fast_path.py``, which checks the
 twin against the numpy reference. numba's disk cache does not notice an edit of this file in
-the compiled loops that call it (the controller's and :mod:`adt.estimation.compiled`): after
-changing a formula here, delete their ``__pycache__/*.nbi``/``.nbc`` files under
-``src/adt/controller`` and ``src/adt/estimation`` (the fast-path and equation tests catch a
-stale cache).
+the compiled loops that call it (:mod:`adt.controller.compiled` and
+:mod:`adt.estimation.compiled`): after changing a formula here, delete their
+``__pycache__/*.nbi``/``.nbc`` files under ``src/adt/controller`` and ``src/adt/estimation``
+(the fast-path and equation tests catch a stale cache).
 """
 
 from __future__ import annotations
