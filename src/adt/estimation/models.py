@@ -17,7 +17,7 @@ from numpy.typing import NDArray
 
 from adt.estimation.settings import EkfSettings
 from adt.vehicle.kinematic import STATE_NAMES as KINEMATIC_STATE_NAMES
-from adt.vehicle.kinematic import slip_jacobians, slip_rhs
+from adt.vehicle.kinematic import slip_jacobians, slip_rhs, slip_sideslip_partials
 from adt.vehicle.params import KinematicParams
 
 FloatArray = NDArray[np.float64]
@@ -70,11 +70,7 @@ def process_jacobian(p: KinematicParams, x: FloatArray) -> FloatArray:
     a6, _ = slip_jacobians(p, x[..., :6], x[..., ALPHA])
     A = np.zeros((*x.shape[:-1], NS, NS))
     A[..., :4, :6] = a6[..., :4, :]
-    # d/d alpha: x1 and y1 see alpha exactly as psi; psi1' through sin(phi + alpha)
-    A[..., 0, ALPHA] = a6[..., 0, 2]
-    A[..., 1, ALPHA] = a6[..., 1, 2]
-    den = p.l2 + p.l1 * np.cos(x[..., PHI])
-    A[..., 2, ALPHA] = np.cos(x[..., PHI] + x[..., ALPHA]) * x[..., VX] / den
+    A[..., :3, ALPHA] = slip_sideslip_partials(p, x[..., :6], x[..., ALPHA])
     return A
 
 

@@ -18,6 +18,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict
 
 from adt.pipeline.source_signals import Series, SourceSignals
+from adt.vehicle.kinematic import yaw_rate
 from adt.vehicle.params import KinematicParams
 
 FloatArray = NDArray[np.float64]
@@ -224,7 +225,7 @@ def _articulation_scale(k: int, sig: dict[str, Series],
     art = sig["articulation"]
     phi = _at(art, t)
     phi_dot = _at(Series(art.t, _rate(art.t, art.values)), t)
-    model = (v * np.sin(phi + alpha) + p.l2 * phi_dot) / (p.l1 * np.cos(phi) + p.l2)
+    model = yaw_rate(p, phi, phi_dot, v, alpha)
     gyro = _at(sig["yaw_rate"], t)
     use = (v > MOVING) & (np.abs(model) > TURNING) & (np.abs(alpha) < math.radians(30.0))
     if int(use.sum()) < MIN_SAMPLES:
@@ -285,7 +286,7 @@ def _kinematic_rate(k: int, sig: dict[str, Series], speed: Series, p: KinematicP
     phi = art.values
     phi_dot = _rate(art.t, phi)
     v = _at(speed, art.t)
-    model = (v * np.sin(phi) + p.l2 * phi_dot) / (p.l1 * np.cos(phi) + p.l2)
+    model = yaw_rate(p, phi, phi_dot, v)
     gyro = _at(sig["yaw_rate"], art.t)
     use = (np.abs(v) > MOVING) & (np.abs(model) > TURNING)
     return _compare_rates(k, name, gyro[use], model[use], KINEMATIC_SLOPE,

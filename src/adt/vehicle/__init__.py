@@ -8,7 +8,9 @@ from adt.vehicle.kinematic import (
     articulation_for_curvature,
     slip_jacobians,
     slip_rhs,
+    slip_sideslip_partials,
     turning_radius,
+    yaw_rate,
 )
 from adt.vehicle.params import GRAVITY, GroundParams, KinematicParams, VehicleParams
 
@@ -24,5 +26,7 @@ __all__ = [
     "articulation_for_curvature",
     "slip_jacobians",
     "slip_rhs",
+    "slip_sideslip_partials",
     "turning_radius",
+    "yaw_rate",
 ]

@@ -28,6 +28,20 @@ NX = 6
 NU = 2
 
 
+def yaw_rate(
+    p: KinematicParams,
+    phi: FloatArray,
+    omega: FloatArray,
+    vx: FloatArray,
+    alpha: FloatArray | None = None,
+) -> FloatArray:
+    """psi1' = (sin(phi + alpha) vx + l2 omega) / (l2 + l1 cos phi) [rad/s], eq. (2c), from
+    the articulation ``phi`` [rad], its rate ``omega`` [rad/s], the speed ``vx`` [m/s] and
+    the front sideslip ``alpha`` [rad]; ``None`` gives eq. (1c) (sin phi, no alpha)."""
+    s = np.sin(phi) if alpha is None else np.sin(phi + alpha)
+    return (s * vx + p.l2 * omega) / (p.l2 + p.l1 * np.cos(phi))
+
+
 def slip_rhs(
     p: KinematicParams,
     x: FloatArray,
@@ -40,13 +54,12 @@ def slip_rhs(
     x = np.asarray(x, dtype=float)
     u = np.asarray(u, dtype=float)
     psi, phi, om, vx = x[..., 2], x[..., 3], x[..., 4], x[..., 5]
-    den = p.l2 + p.l1 * np.cos(phi)
     heading = psi + alpha
     a_yaw = alpha if alpha_yaw is None else alpha_yaw
     out = np.empty(np.broadcast_shapes(x.shape, (*u.shape[:-1], NX)))
     out[..., 0] = vx * np.cos(heading)
     out[..., 1] = vx * np.sin(heading)
-    out[..., 2] = (np.sin(phi + a_yaw) * vx + p.l2 * om) / den
+    out[..., 2] = yaw_rate(p, phi, om, vx, a_yaw)
     out[..., 3] = om
     out[..., 4] = (-om + p.k_omega * u[..., 1]) / p.T_omega
     out[..., 5] = (-vx + p.k_v * u[..., 0]) / p.T_v
@@ -111,6 +124,20 @@ def slip_jacobians(
     B[..., 4, 1] = p.k_omega / p.T_omega
     B[..., 5, 0] = p.k_v / p.T_v
     return A, B
+
+
+def slip_sideslip_partials(p: KinematicParams, x: FloatArray, alpha: FloatArray) -> FloatArray:
+    """df/d alpha (..., 3) of eq. (2)'s rows x1', y1', psi1' [m/s, m/s, 1/s per rad], the
+    sideslip ``alpha`` [rad] a parameter in all three (the EKF's alpha column; the twin of
+    what :func:`adt.vehicle.kinematic_compiled.kinematic_rows_into` returns)."""
+    x = np.asarray(x, dtype=float)
+    psi, phi, vx = x[..., 2], x[..., 3], x[..., 5]
+    heading = psi + alpha
+    out = np.empty(np.broadcast_shapes(x.shape[:-1], np.shape(alpha)) + (3,))
+    out[..., 0] = -vx * np.sin(heading)
+    out[..., 1] = vx * np.cos(heading)
+    out[..., 2] = np.cos(phi + alpha) * vx / (p.l2 + p.l1 * np.cos(phi))
+    return out
 
 
 def turning_radius(p: KinematicParams, phi: float) -> float:
