@@ -9,8 +9,8 @@ Ingests the drive once (this tree) and records the arguments of every segment's
 other tree's (``adt/estimation/compiled.py``, or ``kernel.py`` before its rename, loaded
 from its file) over those segments in alternating rounds (ABAB..., then BABA...), best of
 N each, after a warm-up that compiles both. Prints the seconds, ns per filter step, the
-ratio, and whether the two loops' outputs (priors, posteriors, covariances, counts) are
-bit-identical. ``--datasets`` compares every column of two datasets bit for bit instead.
+ratio, whether the two loops' outputs (priors, posteriors, covariances, counts) are
+bit-identical, and whether the two trees' RTS passes over those outputs are. ``--datasets`` compares every column of two datasets bit for bit instead.
 """
 
 from __future__ import annotations
@@ -93,6 +93,35 @@ def identical(a: list[list[np.ndarray]], b: list[list[np.ndarray]]) -> tuple[boo
     return same, worst
 
 
+def _same_column(a: np.ndarray, b: np.ndarray) -> bool:
+    """Bit for bit for numbers (so -0.0 and NaN payloads count); element-wise otherwise
+    (an object array's bytes are pointers)."""
+    if a.dtype.kind in "fiub" or b.dtype.kind in "fiub":
+        return a.dtype == b.dtype and a.tobytes() == b.tobytes()
+    return a.shape == b.shape and bool(np.all(a == b))
+
+
+def smoothers_identical(this: ModuleType, other: ModuleType, calls: list[tuple[Any, ...]],
+                        outs: list[list[np.ndarray]]) -> bool:
+    """Whether the two modules' RTS passes (``rts_model``, ``rts_means``) give bit-identical
+    means (and variances) over each segment's EKF trace; ``rts_means`` gets priors'
+    covariances P_post + diag(q) (any positive definite ones serve: both get the same)."""
+    same = True
+    for c, (xs_prior, xs_post, ps_post, _, _) in zip(calls, outs, strict=True):
+        t, q, l1, l2 = np.unique(c[0]), c[5], c[9], c[10]
+        if t.size != xs_post.shape[0]:
+            raise SystemExit("the segment's distinct event times are not its filter steps")
+        p_prior = ps_post + np.diag(q)
+        res = []
+        for mod in (this, other):
+            xs, var, xm = (np.empty_like(xs_post) for _ in range(3))
+            mod.rts_model(t, xs_prior, xs_post, ps_post, q, l1, l2, xs, var)
+            mod.rts_means(t, xs_prior, p_prior, xs_post, ps_post, l1, l2, xm)
+            res.append(xs.tobytes() + var.tobytes() + xm.tobytes())
+        same &= res[0] == res[1]
+    return same
+
+
 def compare_datasets(a: Path, b: Path) -> None:
     """Every column of two datasets, bit for bit; prints each that differs."""
     from adt.pipeline.dataset import load_dataset
@@ -101,10 +130,14 @@ def compare_datasets(a: Path, b: Path) -> None:
     names = da.table.column_names
     if names != db.table.column_names or len(da) != len(db):
         raise SystemExit(f"columns or rows differ: {len(da)} vs {len(db)} rows")
-    differ = [n for n in names if da.column(n).tobytes() != db.column(n).tobytes()]
+    differ = [n for n in names if not _same_column(da.column(n), db.column(n))]
     for n in differ:
-        d = np.max(np.abs(da.column(n).astype(float) - db.column(n).astype(float)))
-        print(f"{n}: differs, max |difference| {d:.3e}")
+        a, b = da.column(n), db.column(n)
+        if a.dtype.kind in "fiub" and b.dtype.kind in "fiub":
+            d = np.max(np.abs(a.astype(float) - b.astype(float)))
+            print(f"{n}: differs, max |difference| {d:.3e}")
+        else:
+            print(f"{n}: differs")
     print(f"{len(names)} columns x {len(da)} rows: "
           + ("bit-identical" if not differ else f"{len(differ)} columns differ"))
 
@@ -122,10 +155,12 @@ def main() -> None:
         return
     if args.other is None:
         ap.error("--other is required (or --datasets)")
+    import adt.estimation.compiled as this_mod
     from adt.estimation.compiled import ekf_loop
 
     with tempfile.TemporaryDirectory() as tmp:
-        other = load_other(args.other, Path(tmp)).ekf_loop
+        other_mod = load_other(args.other, Path(tmp))
+        other = other_mod.ekf_loop
         mcap = args.mcap
         if mcap is None:
             mcap = Path(tmp) / "drive.mcap"
@@ -144,11 +179,14 @@ def main() -> None:
                 s, outs[name] = run(loop, calls)
                 best[name] = min(best[name], s)
         same, worst = identical(outs["this"], outs["other"])
+        rts_same = smoothers_identical(this_mod, other_mod, calls, outs["this"])
     print(f"EKF over {len(calls)} segments, {steps} steps; best of {args.rounds} rounds each")
     for name in ("other", "this"):
         print(f"{name:<6} {best[name]:8.4f} s  {best[name] / steps * 1e9:7.1f} ns/step")
     print(f"this / other: {best['this'] / best['other']:.3f}")
     print("outputs: " + ("bit-identical" if same else f"differ, max |difference| {worst:.3e}"))
+    print("RTS passes (rts_model, rts_means) over them: "
+          + ("bit-identical" if rts_same else "differ"))
 
 
 if __name__ == "__main__":

@@ -22,7 +22,9 @@ from adt.vehicle import (
     articulation_for_curvature,
     slip_jacobians,
     slip_rhs,
+    slip_sideslip_partials,
     turning_radius,
+    yaw_rate,
 )
 
 P = KinematicParams()
@@ -186,3 +188,20 @@ def test_articulation_for_curvature_inverts_turning_radius() -> None:
     for phi in (0.05, 0.3, 0.7, -0.5):
         r = turning_radius(P, phi)
         assert np.isclose(articulation_for_curvature(P, 1.0 / r), phi)
+
+
+def test_steady_yaw_rate_is_speed_over_turning_radius() -> None:
+    """Eq. (1c) at a held articulation (omega = 0): psi1' = vx / R(phi)."""
+    for phi in (0.05, 0.3, -0.5):
+        r = turning_radius(P, phi)
+        assert np.isclose(yaw_rate(P, phi, 0.0, 4.0), 4.0 / r)
+        assert yaw_rate(P, phi, 0.0, 4.0) == yaw_rate(P, phi, 0.0, 4.0, 0.0)
+
+
+@settings(max_examples=100, deadline=None)
+@given(states, st.floats(-0.2, 0.2))
+def test_sideslip_partials_match_finite_differences(xs: tuple, alpha: float) -> None:
+    """d(x1', y1', psi1')/d alpha with alpha a parameter in all three rows."""
+    x, u, h = np.array(xs), np.zeros(2), 1e-6
+    fd = (slip_rhs(P, x, u, alpha + h) - slip_rhs(P, x, u, alpha - h))[:3] / (2 * h)
+    assert _rel(slip_sideslip_partials(P, x, alpha), fd) < 1e-6

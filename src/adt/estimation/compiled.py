@@ -140,7 +140,7 @@ def rts_model(
     L = np.zeros((_NS, _NS))
     Ct = np.zeros((_NS, _NS))
     d = np.zeros(_NS)
-    f = np.zeros(_NS)
+    rhs = np.zeros(_NS)  # dx/dt scratch of transition_into
     x_next = x_post[n - 1].copy()
     P_next = P_post[n - 1].copy()
     for i in range(_NS):
@@ -149,7 +149,7 @@ def rts_model(
     for k in range(n - 2, -1, -1):
         dt = t[k + 1] - t[k]
         Pk = P_post[k]
-        transition_into(x_post[k], dt, l1, l2, F, f)
+        transition_into(x_post[k], dt, l1, l2, F, rhs)
         _predict_cov(F, Pk, q, dt, tmp, Pp)
         for a in range(_NS):
             for b in range(_NS):
@@ -193,12 +193,12 @@ def rts_means(
     L = np.zeros((_NS, _NS))
     Ct = np.zeros((_NS, _NS))
     d = np.zeros(_NS)
-    f = np.zeros(_NS)
+    rhs = np.zeros(_NS)  # dx/dt scratch of transition_into
     x_next = x_post[n - 1].copy()
     for i in range(_NS):
         xs[n - 1, i] = x_next[i]
     for k in range(n - 2, -1, -1):
-        transition_into(x_post[k], t[k + 1] - t[k], l1, l2, F, f)
+        transition_into(x_post[k], t[k + 1] - t[k], l1, l2, F, rhs)
         Pk = P_post[k]
         # B = F P_post[k] with F = I + (rows 0-3 of) A dt: only those rows differ from P
         # (transition_into sets no other; the generic smoother test would catch one)
@@ -294,7 +294,7 @@ def ekf_loop(
     x = x0.copy()
     P = P0.copy()
     F = np.zeros((_NS, _NS))
-    f = np.zeros(_NS)
+    rhs = np.zeros(_NS)  # dx/dt scratch of transition_into
     tmp = np.zeros((_NS, _NS))
     h = np.zeros(_NS)
     H = np.zeros((2, _NS))
@@ -310,9 +310,9 @@ def ekf_loop(
                 xs_post[k] = x
                 ps_post[k] = P
                 dt = t - t_cur  # predict: equations.predict
-                transition_into(x, dt, l1, l2, F, f)
+                transition_into(x, dt, l1, l2, F, rhs)
                 for i in range(4):
-                    x[i] += f[i] * dt
+                    x[i] += rhs[i] * dt
                 _predict_cov(F, P, q, dt, tmp, P)
             k += 1
             t_cur = t
