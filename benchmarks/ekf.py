@@ -10,7 +10,8 @@ other tree's (``adt/estimation/compiled.py``, or ``kernel.py`` before its rename
 from its file) over those segments in alternating rounds (ABAB..., then BABA...), best of
 N each, after a warm-up that compiles both. Prints the seconds, ns per filter step, the
 ratio, whether the two loops' outputs (priors, posteriors, covariances, counts) are
-bit-identical, and whether the two trees' RTS passes over those outputs are. ``--datasets`` compares every column of two datasets bit for bit instead.
+bit-identical, and whether the two trees' RTS passes over those outputs are.
+``--datasets`` compares every column of two datasets bit for bit instead.
 """
 
 from __future__ import annotations

@@ -133,7 +133,7 @@ def slip_sideslip_partials(p: KinematicParams, x: FloatArray, alpha: FloatArray)
     x = np.asarray(x, dtype=float)
     psi, phi, vx = x[..., 2], x[..., 3], x[..., 5]
     heading = psi + alpha
-    out = np.empty(np.broadcast_shapes(x.shape[:-1], np.shape(alpha)) + (3,))
+    out = np.empty((*np.broadcast_shapes(x.shape[:-1], np.shape(alpha)), 3))
     out[..., 0] = -vx * np.sin(heading)
     out[..., 1] = vx * np.cos(heading)
     out[..., 2] = np.cos(phi + alpha) * vx / (p.l2 + p.l1 * np.cos(phi))
