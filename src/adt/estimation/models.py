@@ -6,8 +6,8 @@ paper (:func:`adt.vehicle.kinematic.slip_rhs`) for x1, y1, psi1 and phi; omega, 
 alpha are random walks. Discretised with one Euler step, so the discrete Jacobian is
 ``F = I + A dt`` exactly.
 
-The batched functions here are the reference the compiled kernel
-(:mod:`adt.estimation.kernel`) is tested against.
+The batched functions here are the reference the compiled loop
+(:mod:`adt.estimation.compiled`) is tested against.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import numpy as np
 from adt.estimation.settings import EkfSettings
 from adt.numeric import FloatArray, wrap_angle
 from adt.vehicle.kinematic import STATE_NAMES as KINEMATIC_STATE_NAMES
-from adt.vehicle.kinematic import slip_jacobians, slip_rhs
+from adt.vehicle.kinematic import slip_jacobians, slip_rhs, slip_sideslip_partials
 from adt.vehicle.params import KinematicParams
 
 NS = 7
@@ -68,11 +68,7 @@ def process_jacobian(p: KinematicParams, x: FloatArray) -> FloatArray:
     a6, _ = slip_jacobians(p, x[..., :6], x[..., ALPHA])
     A = np.zeros((*x.shape[:-1], NS, NS))
     A[..., :4, :6] = a6[..., :4, :]
-    # d/d alpha: x1 and y1 see alpha exactly as psi; psi1' through sin(phi + alpha)
-    A[..., 0, ALPHA] = a6[..., 0, 2]
-    A[..., 1, ALPHA] = a6[..., 1, 2]
-    den = p.l2 + p.l1 * np.cos(x[..., PHI])
-    A[..., 2, ALPHA] = np.cos(x[..., PHI] + x[..., ALPHA]) * x[..., VX] / den
+    A[..., :3, ALPHA] = slip_sideslip_partials(p, x[..., :6], x[..., ALPHA])
     return A
 
 
