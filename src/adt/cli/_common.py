@@ -20,6 +20,9 @@ from rich.table import Table
 stderr = Console(stderr=True)
 stdout = Console()
 
+JsonOption = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
+"""``--json``, the option every command takes."""
+
 
 @dataclass(frozen=True)
 class Workspace:
@@ -181,7 +184,7 @@ def check_output_file(path: Path, suffixes: tuple[str, ...] | None = None) -> No
     check_output_dir(path.parent)
 
 
-def first_line(doc: str | None) -> str:
+def help_summary(doc: str | None) -> str:
     """The first sentence of a docstring, for a command's one-line help."""
     return " ".join((doc or "").strip().split("\n\n")[0].split())
 

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from adt.cli._common import Workspace, report_verification
+from adt.cli._common import JsonOption, Workspace, report_verification
 
 datasets_app = typer.Typer(
     rich_markup_mode=None,
@@ -18,7 +18,7 @@ datasets_app = typer.Typer(
 
 @datasets_app.command("verify")
 def verify(
-    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    json_out: JsonOption = False,
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", help="print nothing but --json")] = False,
 ) -> None:

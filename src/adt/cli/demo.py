@@ -10,8 +10,7 @@ import typer
 from rich.table import Table
 from rich.text import Text
 
-from adt.cli._common import Workspace, emit_json, stdout
-from adt.cli._common import first_line as _first_line
+from adt.cli._common import JsonOption, Workspace, emit_json, help_summary, stdout
 from adt.cli._stages import Stages
 
 _EXAMPLE = """
@@ -31,7 +30,7 @@ def demo(
     test_seconds: Annotated[float, typer.Option(help="seconds driven on test", min=20)] = 200.0,
     seed: Annotated[int, typer.Option(help="seed of the drives")] = 0,
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
-    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    json_out: JsonOption = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no stage lines")] = False,
 ) -> None:
     """Simulate, ingest, train, validate and evaluate on built-in data; print the results.
@@ -75,6 +74,6 @@ def demo(
 def register(app: typer.Typer) -> None:
     """Add ``adt demo``."""
     app.command(
-        short_help=_first_line(demo.__doc__),
+        short_help=help_summary(demo.__doc__),
         help=(demo.__doc__ or "") + _EXAMPLE,
     )(demo)

@@ -15,13 +15,13 @@ from rich.text import Text
 from adt.cli._common import (
     Workspace,
     emit_json,
+    help_summary,
     load_sideslip_model,
     settings_from,
     site_vehicle_params,
     stdout,
     track_stem,
 )
-from adt.cli._common import first_line as _first_line
 from adt.cli._stages import Stages
 from adt.cli._track_options import TRACK_HELP
 from adt.errors import ConfigError
@@ -233,6 +233,6 @@ def _estimator_factory(feedback: str, params: Any) -> Any:
 def register(app: typer.Typer) -> None:
     """Add ``adt evaluate``."""
     app.command(
-        "evaluate", short_help=_first_line(evaluate_command.__doc__),
+        "evaluate", short_help=help_summary(evaluate_command.__doc__),
         help=(evaluate_command.__doc__ or "") + _EXAMPLE,
     )(evaluate_command)

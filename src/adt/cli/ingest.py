@@ -8,8 +8,7 @@ from typing import TYPE_CHECKING, Annotated
 import typer
 
 from adt.cli import _executor_options as ex
-from adt.cli._common import Workspace, emit_json, stderr
-from adt.cli._common import first_line as _first_line
+from adt.cli._common import JsonOption, Workspace, emit_json, help_summary, stderr
 from adt.cli._stages import Stages
 from adt.errors import ConfigError, DatasetError
 
@@ -53,7 +52,7 @@ def ingest_command(
     ray_address: ex.RayAddress = None,
     strict: Annotated[bool, typer.Option("--strict", help="any rejected file fails the run")]
     = False,
-    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    json_out: JsonOption = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no stage lines or summary")] = False,
     home: Annotated[Path | None, typer.Option(help="workspace (default: $ADT_HOME or .adt)")]
     = None,
@@ -119,6 +118,6 @@ def ingest_command(
 def register(app: typer.Typer) -> None:
     """Add ``adt ingest``."""
     app.command(
-        name="ingest", short_help=_first_line(ingest_command.__doc__),
+        name="ingest", short_help=help_summary(ingest_command.__doc__),
         help=(ingest_command.__doc__ or "") + _EXAMPLE,
     )(ingest_command)

@@ -9,7 +9,7 @@ import typer
 from rich.table import Table
 from rich.text import Text
 
-from adt.cli._common import Workspace, emit_json, report_verification, stderr, stdout
+from adt.cli._common import JsonOption, Workspace, emit_json, report_verification, stderr, stdout
 from adt.registry import AliasMove, ModelVersion, Registry
 
 models_app = typer.Typer(
@@ -19,7 +19,6 @@ models_app = typer.Typer(
     no_args_is_help=True,
 )
 
-JsonOption = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
 HomeOption = Annotated[
     Path | None, typer.Option("--home", help="Workspace folder (default $ADT_HOME or ./.adt).")
 ]

@@ -11,14 +11,15 @@ from adt.cli import _executor_options as ex
 from adt.cli import _gp_options as gp
 from adt.cli._common import (
     CreateRegistry,
+    JsonOption,
     Workspace,
     emit_json,
+    help_summary,
     resolve_datasets,
     settings_from,
     stderr,
     stdout,
 )
-from adt.cli._common import first_line as _first_line
 from adt.cli._stages import Stages
 from adt.cli._track_options import TRACK_HELP
 from adt.errors import ConfigError
@@ -63,7 +64,7 @@ def retrain_command(
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     registry: Annotated[str | None, typer.Option(help="registry folder or http(s) URL")] = None,
     create: CreateRegistry = False,
-    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    json_out: JsonOption = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress output")] = False,
     jobs: Annotated[int | None, typer.Option(
         help="sites in parallel (default: 1 locally, every CPU on Ray)", min=1)] = None,
@@ -132,6 +133,6 @@ def retrain_command(
 def register(app: typer.Typer) -> None:
     """Add ``adt retrain``."""
     app.command(
-        "retrain", short_help=_first_line(retrain_command.__doc__),
+        "retrain", short_help=help_summary(retrain_command.__doc__),
         help=(retrain_command.__doc__ or "") + _EXAMPLE,
     )(retrain_command)

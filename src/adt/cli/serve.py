@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from adt.cli._common import CreateRegistry, emit_json, first_line, stderr, stdout
+from adt.cli._common import CreateRegistry, JsonOption, emit_json, help_summary, stderr, stdout
 from adt.errors import ConfigError
 
 _SERVE_EXAMPLE = """
@@ -26,7 +26,6 @@ tokens_app = typer.Typer(
 )
 
 TokensOption = Annotated[Path, typer.Option("--tokens", help="The tokens file (JSON).")]
-JsonOption = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
 
 
 def serve(
@@ -137,6 +136,6 @@ def list_tokens(tokens: TokensOption = Path("tokens.json"), json_out: JsonOption
 
 def register(app: typer.Typer) -> None:
     """Add ``adt serve`` and ``adt tokens``."""
-    app.command("serve", short_help=first_line(serve.__doc__),
+    app.command("serve", short_help=help_summary(serve.__doc__),
                 help=(serve.__doc__ or "") + _SERVE_EXAMPLE)(serve)
     app.add_typer(tokens_app, name="tokens")

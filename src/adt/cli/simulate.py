@@ -11,14 +11,15 @@ import typer
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from adt.cli._common import (
+    JsonOption,
     Workspace,
     check_output_file,
     emit_json,
+    help_summary,
     site_vehicle_params,
     stderr,
     stdout,
 )
-from adt.cli._common import first_line as _first_line
 from adt.cli._track_options import TRACK_HELP
 
 _EXAMPLE = """
@@ -60,7 +61,7 @@ def simulate(
                      "lap alike)"),
     ] = "human",
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
-    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    json_out: JsonOption = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar")] = False,
 ) -> None:
     """Drive the dynamic truck on a track and write sensor + /truth channels to MCAP."""
@@ -122,6 +123,6 @@ def simulate(
 def register(app: typer.Typer) -> None:
     """Add ``adt simulate``."""
     app.command(
-        short_help=_first_line(simulate.__doc__),
+        short_help=help_summary(simulate.__doc__),
         help=(simulate.__doc__ or "") + _EXAMPLE,
     )(simulate)

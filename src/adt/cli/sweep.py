@@ -12,8 +12,7 @@ from rich.table import Table
 from rich.text import Text
 
 from adt.cli import _executor_options as ex
-from adt.cli._common import Workspace, emit_json, stderr, stdout
-from adt.cli._common import first_line as _first_line
+from adt.cli._common import JsonOption, Workspace, emit_json, help_summary, stderr, stdout
 from adt.cli._track_options import TRACK_HELP
 from adt.errors import AdtError, ConfigError
 
@@ -47,7 +46,7 @@ def sweep_command(
     out: Annotated[Path | None, typer.Option(help="also write the JSON to this file")] = None,
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     registry: Annotated[str | None, typer.Option(help="registry folder or http(s) URL")] = None,
-    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    json_out: JsonOption = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar or table")] = False,
 ) -> None:
     """Evaluate several models x tracks x seeds x sites in closed loop: one table, one JSON."""
@@ -124,6 +123,6 @@ def _table(payload: dict[str, Any]) -> Table:
 def register(app: typer.Typer) -> None:
     """Add ``adt sweep``."""
     app.command(
-        name="sweep", short_help=_first_line(sweep_command.__doc__),
+        name="sweep", short_help=help_summary(sweep_command.__doc__),
         help=(sweep_command.__doc__ or "") + _EXAMPLE,
     )(sweep_command)

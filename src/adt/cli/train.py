@@ -15,13 +15,14 @@ import typer
 from adt.cli import _gp_options as gp
 from adt.cli._common import (
     CreateRegistry,
+    JsonOption,
     Workspace,
     emit_json,
+    help_summary,
     print_metrics,
     resolve_datasets,
     settings_from,
 )
-from adt.cli._common import first_line as _first_line
 from adt.cli._stages import Stages
 
 _EXAMPLE = """
@@ -52,7 +53,7 @@ def train(
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     registry: Annotated[str | None, typer.Option(help="registry folder or http(s) URL")] = None,
     create: CreateRegistry = False,
-    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    json_out: JsonOption = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no stage lines or table")] = False,
 ) -> None:
     """Fit alpha = g(phi, omega, vx), validate on held-out segments, register a version."""
@@ -117,6 +118,6 @@ def _removed_on_failure(folder: Path) -> Iterator[None]:
 def register(app: typer.Typer) -> None:
     """Add ``adt train``."""
     app.command(
-        short_help=_first_line(train.__doc__),
+        short_help=help_summary(train.__doc__),
         help=(train.__doc__ or "") + _EXAMPLE,
     )(train)

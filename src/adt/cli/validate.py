@@ -8,14 +8,15 @@ from typing import Annotated, Any
 import typer
 
 from adt.cli._common import (
+    JsonOption,
     Workspace,
     emit_json,
+    help_summary,
     load_sideslip_model,
     print_metrics,
     resolve_datasets,
     stderr,
 )
-from adt.cli._common import first_line as _first_line
 
 _EXAMPLE = """
 Example:
@@ -31,7 +32,7 @@ def validate(
     out: Annotated[Path | None, typer.Option(help="folder for the plots")] = None,
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     registry: Annotated[str | None, typer.Option(help="registry folder or http(s) URL")] = None,
-    json_out: Annotated[bool, typer.Option("--json", help="print one JSON object")] = False,
+    json_out: JsonOption = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no table")] = False,
     adapt: Annotated[bool, typer.Option(
         "--adapt", help="also score each row prequentially with the model adapted online"
@@ -81,6 +82,6 @@ def _prequential(runtime: object, datasets: list[Any], labels: str | None
 def register(app: typer.Typer) -> None:
     """Add ``adt validate``."""
     app.command(
-        short_help=_first_line(validate.__doc__),
+        short_help=help_summary(validate.__doc__),
         help=(validate.__doc__ or "") + _EXAMPLE,
     )(validate)
