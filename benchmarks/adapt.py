@@ -29,8 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
+from adt.evaluation.comparison import evaluate
 from adt.evaluation.ekf_feedback import EkfFeedback
-from adt.evaluation.evaluate import evaluate
 from adt.evaluation.settings import ClosedLoopSettings
 from adt.gp_training.data import gather
 from adt.gp_training.settings import GpSettings

@@ -23,8 +23,8 @@ from pathlib import Path
 from adapt import _dataset, _laps  # benchmarks/adapt.py: the same models and metrics
 
 from adt.controller.settings import MpcSettings
+from adt.evaluation.comparison import evaluate
 from adt.evaluation.ekf_feedback import EkfFeedback
-from adt.evaluation.evaluate import evaluate
 from adt.evaluation.settings import ClosedLoopSettings
 from adt.gp_training.settings import GpSettings
 from adt.gp_training.train import train_model

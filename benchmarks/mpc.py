@@ -33,7 +33,7 @@ from adt.controller.models import KinematicPrediction
 from adt.controller.mpc import LtvMpc, MpcStep, make_model
 from adt.controller.settings import MpcSettings
 from adt.evaluation.closed_loop import RunLog, run_closed_loop
-from adt.evaluation.evaluate import evaluate
+from adt.evaluation.comparison import evaluate
 from adt.evaluation.metrics import compute_metrics
 from adt.evaluation.settings import ClosedLoopSettings
 from adt.tracks.files import load_track

@@ -16,9 +16,9 @@ sys.path.insert(0, str(Path(__file__).parents[1] / "tests" / "pipeline"))
 from ros2_bags import ros2_site_text, write_rosbag2
 
 from adt.pipeline.can import read_can_file
-from adt.pipeline.estimate import estimate
 from adt.pipeline.ingest import read_source
 from adt.pipeline.site import load_site, parse_site
+from adt.pipeline.state_estimation import estimate
 from adt.simulator.can_writer import write_can_log
 from adt.simulator.recording import simulate_drive
 from adt.tracks.files import load_track

@@ -105,7 +105,7 @@ class _Block:
 sys.meta_path.insert(0, _Block())
 import numpy as np
 from adt.sideslip import SideslipRuntime
-from adt.evaluation.evaluate import evaluate
+from adt.evaluation.comparison import evaluate
 from adt.tracks.files import load_track
 from adt.evaluation.settings import ClosedLoopSettings
 """

@@ -11,7 +11,7 @@ from adt.controller.cautious import CautiousGrayBoxPrediction
 from adt.controller.models import GrayBoxPrediction
 from adt.controller.mpc import make_model
 from adt.controller.settings import MpcSettings
-from adt.evaluation.evaluate import evaluate
+from adt.evaluation.comparison import evaluate
 from adt.tracks.track import Track
 from numerics import FN, U, assert_within, gamma
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from adt.controller.models import GrayBoxPrediction
-from adt.evaluation.evaluate import evaluate
+from adt.evaluation.comparison import evaluate
 from adt.sideslip import follow_lag
 from adt.tracks.track import Track
 from numerics import FN, U, assert_within, follow_lag_bound, gamma

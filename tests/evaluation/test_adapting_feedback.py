@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from adt.errors import ConfigError
+from adt.evaluation.comparison import evaluate
 from adt.evaluation.ekf_feedback import EkfFeedback
-from adt.evaluation.evaluate import evaluate
 from adt.evaluation.settings import ClosedLoopSettings
 from adt.gp_training import GpSettings, SideslipGP
 from adt.gp_training.synthetic import synthetic_dataset

@@ -12,7 +12,7 @@ from adt.controller.mpc import LtvMpc, make_model
 from adt.controller.settings import MpcSettings
 from adt.errors import ConfigError
 from adt.evaluation.closed_loop import TruthFeedback, run_closed_loop
-from adt.evaluation.evaluate import evaluate
+from adt.evaluation.comparison import evaluate
 from adt.evaluation.metrics import compute_metrics
 from adt.evaluation.report import write_report
 from adt.evaluation.settings import ClosedLoopSettings

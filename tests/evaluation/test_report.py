@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from adt.errors import ConfigError
-from adt.evaluation.evaluate import evaluate
+from adt.evaluation.comparison import evaluate
 from adt.evaluation.report import write_report
 from adt.evaluation.settings import ClosedLoopSettings
 from adt.tracks.files import load_track

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adt.pipeline.estimate import estimate
 from adt.pipeline.ingest import read_source
 from adt.pipeline.site import load_site
+from adt.pipeline.state_estimation import estimate
 from adt.simulator.recording import Recording
 from adt.vehicle.params import KinematicParams
 

@@ -17,9 +17,9 @@ import pytest
 import yaml
 
 from adt.errors import ConfigError, InputFileError, SignalMissingError
-from adt.pipeline.estimate import estimate
 from adt.pipeline.ingest import ingest, read_source
 from adt.pipeline.site import SignalMap, SiteConfig, load_site, parse_site
+from adt.pipeline.state_estimation import estimate
 from adt.simulator.recording import Recording
 from adt.vehicle.params import KinematicParams
 

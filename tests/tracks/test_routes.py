@@ -150,7 +150,7 @@ def test_bad_geojson_one_line(tmp_path: Path, doc: object, message: str) -> None
 
 
 def test_out_and_back_route_in_closed_loop(tmp_path: Path) -> None:
-    from adt.evaluation.evaluate import evaluate
+    from adt.evaluation.comparison import evaluate
 
     t = load_track(str(write_gpx(tmp_path / "haul.gpx", racket())))
     res = evaluate(t, ["kinematic"])

@@ -81,7 +81,7 @@ def evaluate_command(
 ) -> None:
     """Run the kinematic, kinematic-slip and gray-box MPCs on the same truck and track."""
     from adt.controller.settings import MpcSettings
-    from adt.evaluation.evaluate import evaluate
+    from adt.evaluation.comparison import evaluate
     from adt.evaluation.report import LEGEND, check_report_dir, write_report
     from adt.evaluation.settings import ClosedLoopSettings
 

@@ -14,24 +14,46 @@ Public names are loaded on first use, so importing one submodule stays cheap.
 from __future__ import annotations
 
 from importlib import import_module
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from adt.estimation.filter import EkfTrace, Measurements, run_ekf
+    from adt.estimation.fixed_lag import FixedLagEkf
+    from adt.estimation.models import SENSORS, STATE_NAMES
+    from adt.estimation.online import OnlineEkf
+    from adt.estimation.settings import EkfSettings
+    from adt.estimation.smoother import rts_smooth
 
 _EXPORTS = {
     "EkfSettings": "adt.estimation.settings",
-    "Measurements": "adt.estimation.filter",
     "EkfTrace": "adt.estimation.filter",
-    "run_ekf": "adt.estimation.filter",
-    "rts_smooth": "adt.estimation.smoother",
-    "OnlineEkf": "adt.estimation.online",
     "FixedLagEkf": "adt.estimation.fixed_lag",
+    "Measurements": "adt.estimation.filter",
+    "OnlineEkf": "adt.estimation.online",
     "SENSORS": "adt.estimation.models",
     "STATE_NAMES": "adt.estimation.models",
+    "rts_smooth": "adt.estimation.smoother",
+    "run_ekf": "adt.estimation.filter",
 }
 
-__all__ = sorted(_EXPORTS)
+__all__ = [
+    "SENSORS",
+    "STATE_NAMES",
+    "EkfSettings",
+    "EkfTrace",
+    "FixedLagEkf",
+    "Measurements",
+    "OnlineEkf",
+    "rts_smooth",
+    "run_ekf",
+]
 
 
 def __getattr__(name: str) -> Any:
     if name in _EXPORTS:
         return getattr(import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module 'adt.estimation' has no attribute {name!r}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return __all__

@@ -1,6 +1,6 @@
 """adt.evaluation: the controllers judged in closed loop on the dynamic truck.
 
-:func:`~adt.evaluation.evaluate.evaluate` runs the MPCs of :mod:`adt.controller` against
+:func:`~adt.evaluation.comparison.evaluate` runs the MPCs of :mod:`adt.controller` against
 the plant (:mod:`~adt.evaluation.plant`) with truth or EKF feedback
 (:mod:`~adt.evaluation.ekf_feedback`, optionally adapting online:
 :mod:`~adt.evaluation.adapting_feedback`), scores them (:mod:`~adt.evaluation.metrics`) and
@@ -16,18 +16,18 @@ from importlib import import_module
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
-    from adt.evaluation.evaluate import CONTROLLERS, EvaluationResult, evaluate
+    from adt.evaluation.comparison import CONTROLLERS, EvaluationResult, evaluate
     from adt.evaluation.foxglove_log import write_closed_loop_mcap
     from adt.evaluation.metrics import ControllerMetrics
     from adt.evaluation.report import write_report
     from adt.evaluation.settings import ClosedLoopSettings
 
 _EXPORTS = {
-    "CONTROLLERS": "adt.evaluation.evaluate",
+    "CONTROLLERS": "adt.evaluation.comparison",
     "ClosedLoopSettings": "adt.evaluation.settings",
     "ControllerMetrics": "adt.evaluation.metrics",
-    "EvaluationResult": "adt.evaluation.evaluate",
-    "evaluate": "adt.evaluation.evaluate",
+    "EvaluationResult": "adt.evaluation.comparison",
+    "evaluate": "adt.evaluation.comparison",
     "write_closed_loop_mcap": "adt.evaluation.foxglove_log",
     "write_report": "adt.evaluation.report",
 }

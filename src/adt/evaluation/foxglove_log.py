@@ -21,7 +21,7 @@ import numpy as np
 
 from adt.atomic import atomic_output
 from adt.controller.reference import TrackLike
-from adt.evaluation.evaluate import EvaluationResult
+from adt.evaluation.comparison import EvaluationResult
 
 START_NS = 1_767_225_600 * 1_000_000_000
 FRAME = "map"

@@ -22,7 +22,7 @@ import numpy as np
 from adt.atomic import atomic_folder
 from adt.controller.reference import TrackLike
 from adt.errors import ConfigError
-from adt.evaluation.evaluate import EvaluationResult
+from adt.evaluation.comparison import EvaluationResult
 
 SUMMARY_COLUMNS = (
     ("lat_err_max_m", "max |e| [m]", "{:.2f}"),

@@ -8,7 +8,7 @@ imports without torch.
 
 from __future__ import annotations
 
-import importlib
+from importlib import import_module
 from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
@@ -27,14 +27,26 @@ if TYPE_CHECKING:
         validate_samples,
     )
 
-_HOMES = {
-    "calibrate_kernel": "calibration",
-    "ArrayDataset": "data", "SideslipData": "data", "SideslipSamples": "data", "gather": "data",
-    "KernelData": "export", "SelectionRecord": "model", "SideslipGP": "model",
-    "GpSettings": "settings", "TrainResult": "train", "train_model": "train",
-    "Metrics": "validation", "Split": "validation", "ValidationResult": "validation",
-    "split_rows": "validation", "validate_model": "validation", "validate_samples": "validation",
+_EXPORTS = {
+    "ArrayDataset": "adt.gp_training.data",
+    "GpSettings": "adt.gp_training.settings",
+    "KernelData": "adt.gp_training.export",
+    "Metrics": "adt.gp_training.validation",
+    "SelectionRecord": "adt.gp_training.model",
+    "SideslipData": "adt.gp_training.data",
+    "SideslipGP": "adt.gp_training.model",
+    "SideslipSamples": "adt.gp_training.data",
+    "Split": "adt.gp_training.validation",
+    "TrainResult": "adt.gp_training.train",
+    "ValidationResult": "adt.gp_training.validation",
+    "calibrate_kernel": "adt.gp_training.calibration",
+    "gather": "adt.gp_training.data",
+    "split_rows": "adt.gp_training.validation",
+    "train_model": "adt.gp_training.train",
+    "validate_model": "adt.gp_training.validation",
+    "validate_samples": "adt.gp_training.validation",
 }
+
 __all__ = [
     "ArrayDataset",
     "GpSettings",
@@ -57,6 +69,10 @@ __all__ = [
 
 
 def __getattr__(name: str) -> Any:
-    if name not in _HOMES:
-        raise AttributeError(f"module 'adt.gp_training' has no attribute {name!r}")
-    return getattr(importlib.import_module(f"adt.gp_training.{_HOMES[name]}"), name)
+    if name in _EXPORTS:
+        return getattr(import_module(_EXPORTS[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return __all__

@@ -3,7 +3,7 @@
 Readers are adapters at the edge (:mod:`~adt.pipeline.mcap.reader`,
 :mod:`~adt.pipeline.can_source` over :mod:`adt.pipeline.can`); the site map
 (:mod:`~adt.pipeline.site`) says which field is which quantity; cleaning
-(:mod:`~adt.pipeline.segments`, :mod:`~adt.pipeline.estimate`, with the EKF and RTS
+(:mod:`~adt.pipeline.segments`, :mod:`~adt.pipeline.state_estimation`, with the EKF and RTS
 smoother of :mod:`adt.estimation`) never sees a file; :mod:`~adt.pipeline.dataset` writes and
 loads the result; :func:`~adt.pipeline.ingest.ingest` runs it all.
 
@@ -13,29 +13,56 @@ Public names are loaded on first use, so importing one submodule stays cheap.
 from __future__ import annotations
 
 from importlib import import_module
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from adt.pipeline.can_source import read_can_source
+    from adt.pipeline.dataset import Dataset, DatasetMetadata, load_dataset, write_dataset
+    from adt.pipeline.ingest import FileTask, IngestResult, ingest, ingest_file
+    from adt.pipeline.mcap.reader import read_mcap
+    from adt.pipeline.site import SiteConfig, load_site, load_site_file
+    from adt.pipeline.state_estimation import estimate
 
 _EXPORTS = {
     "Dataset": "adt.pipeline.dataset",
     "DatasetMetadata": "adt.pipeline.dataset",
-    "load_dataset": "adt.pipeline.dataset",
-    "write_dataset": "adt.pipeline.dataset",
-    "SiteConfig": "adt.pipeline.site",
-    "load_site": "adt.pipeline.site",
-    "load_site_file": "adt.pipeline.site",
-    "read_mcap": "adt.pipeline.mcap.reader",
-    "read_can_source": "adt.pipeline.can_source",
-    "estimate": "adt.pipeline.estimate",
-    "ingest": "adt.pipeline.ingest",
-    "ingest_file": "adt.pipeline.ingest",
     "FileTask": "adt.pipeline.ingest",
     "IngestResult": "adt.pipeline.ingest",
+    "SiteConfig": "adt.pipeline.site",
+    "estimate": "adt.pipeline.state_estimation",
+    "ingest": "adt.pipeline.ingest",
+    "ingest_file": "adt.pipeline.ingest",
+    "load_dataset": "adt.pipeline.dataset",
+    "load_site": "adt.pipeline.site",
+    "load_site_file": "adt.pipeline.site",
+    "read_can_source": "adt.pipeline.can_source",
+    "read_mcap": "adt.pipeline.mcap.reader",
+    "write_dataset": "adt.pipeline.dataset",
 }
 
-__all__ = sorted(_EXPORTS)
+__all__ = [
+    "Dataset",
+    "DatasetMetadata",
+    "FileTask",
+    "IngestResult",
+    "SiteConfig",
+    "estimate",
+    "ingest",
+    "ingest_file",
+    "load_dataset",
+    "load_site",
+    "load_site_file",
+    "read_can_source",
+    "read_mcap",
+    "write_dataset",
+]
 
 
 def __getattr__(name: str) -> Any:
     if name in _EXPORTS:
         return getattr(import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module 'adt.pipeline' has no attribute {name!r}")
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return __all__

@@ -32,7 +32,6 @@ from adt.pipeline.dataset import (
     file_sha256,
     write_dataset,
 )
-from adt.pipeline.estimate import ESTIMATES, TRUTH_COLUMNS, estimate
 from adt.pipeline.inputs import check_regular
 from adt.pipeline.mcap.reader import read_mcap
 from adt.pipeline.mcap.rosbag2 import bag_root, bag_sha256, is_rosbag2, read_rosbag2
@@ -41,6 +40,7 @@ from adt.pipeline.plausibility import check_recording, duplicate_drives, failure
 from adt.pipeline.quality import FileQuality, QualityReport, Rejection
 from adt.pipeline.site import SiteConfig
 from adt.pipeline.source_signals import SourceSignals
+from adt.pipeline.state_estimation import ESTIMATES, TRUTH_COLUMNS, estimate
 from adt.vehicle.params import KinematicParams
 
 #: Runs the file tasks (calling ``progress`` as each ends); one result per task, in order.

@@ -32,7 +32,7 @@ def run_demo(
     say: Callable[[str], None] = lambda _msg: None,
 ) -> DemoResult:
     """Run the chain under ``root``; ``say`` gets one line per step."""
-    from adt.evaluation.evaluate import evaluate
+    from adt.evaluation.comparison import evaluate
     from adt.evaluation.report import write_report
     from adt.gp_training.settings import GpSettings
     from adt.gp_training.train import train_model

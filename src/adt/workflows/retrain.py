@@ -10,7 +10,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from adt.errors import ConfigError, ModelNotFoundError
-from adt.evaluation.evaluate import evaluate
+from adt.evaluation.comparison import evaluate
 from adt.evaluation.settings import ClosedLoopSettings
 from adt.gp_training.calibration import calibrate_kernel
 from adt.gp_training.data import SideslipData, SideslipSamples, gather

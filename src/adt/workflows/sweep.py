@@ -102,8 +102,8 @@ def plan_sweep(models: Sequence[str | None], tracks: Sequence[str], seeds: Seque
 
 def evaluate_case(case: SweepCase) -> CaseResult:
     """Run one case's closed loops (what a worker runs)."""
+    from adt.evaluation.comparison import evaluate
     from adt.evaluation.ekf_feedback import EkfFeedback
-    from adt.evaluation.evaluate import evaluate
     from adt.evaluation.settings import ClosedLoopSettings
     from adt.pipeline.site import load_site
     from adt.sideslip import SideslipRuntime

@@ -85,7 +85,7 @@ def evaluate(
     from the registered model afresh in each run (needs a ``SideslipRuntime``).
     ``progress`` gets one line per controller, with an estimate of the time left.
 
-    >>> from adt.evaluation.evaluate import evaluate
+    >>> from adt.evaluation.comparison import evaluate
     >>> from adt.evaluation.settings import ClosedLoopSettings
     >>> from adt.tracks.files import load_track
     >>> res = evaluate(load_track("haul-road"), ["kinematic"],
