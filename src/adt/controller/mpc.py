@@ -97,12 +97,35 @@ def make_model(name: ControllerName, settings: MpcSettings,
 class LtvMpc:
     """LTV-MPC for the front-axle tracking of the ADT.
 
-    ``params``: the kinematic model's parameters (Table I); ``model``: the prediction model;
-    ``settings``: :class:`MpcSettings`. Call :meth:`reset` before a run, then :meth:`step`
-    every ``settings.Ts`` seconds with the reference from :meth:`horizon_times`.
-    ``compiled``: the linearisation, discretisation and dead-time prediction run as the
-    compiled kernels of :mod:`adt.controller.compiled` (default) or as the numpy reference
-    (same results to rounding).
+    Parameters
+    ----------
+    params
+        The kinematic model's parameters (Table I: lengths [m], lags [s], dead time [s]).
+    model
+        The prediction model (:func:`make_model`: kinematic, kinematic-slip or graybox).
+    settings
+        Horizon, sample time ``Ts`` [s], weights and bounds; default :class:`MpcSettings`.
+    compiled
+        The linearisation, discretisation and dead-time prediction run compiled
+        (:mod:`adt.controller.compiled`, default) or as the numpy reference (same results to
+        rounding).
+
+    Notes
+    -----
+    Call :meth:`reset` before a run, then :meth:`step` every ``settings.Ts`` seconds with
+    the reference from :meth:`horizon_times`; ``step`` returns the command u (2,):
+    the speed command v_d [m/s] and the articulation-rate command omega_d [rad/s].
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from adt.controller.mpc import LtvMpc, make_model
+    >>> from adt.controller.settings import MpcSettings
+    >>> from adt.vehicle import VehicleParams
+    >>> settings = MpcSettings()
+    >>> mpc = LtvMpc(VehicleParams().kinematic(), make_model("kinematic", settings), settings)
+    >>> mpc.name
+    'kinematic'
     """
 
     def __init__(self, params: KinematicParams, model: PredictionModel,

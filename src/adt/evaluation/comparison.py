@@ -77,14 +77,45 @@ def evaluate(
 ) -> EvaluationResult:
     """Run each controller in closed loop on the same plant and track.
 
-    ``controllers``: names among kinematic, kinematic-slip, graybox (graybox needs
-    ``sideslip_model``). The MPC's model uses ``plant_params.kinematic()`` (Table I). The
-    plant is ``adt.vehicle.truck.DynamicTruck`` unless ``plant_factory(params, dt)`` says
-    otherwise; ``feedback`` is ``"truth"`` or a factory of a :class:`StateEstimator`.
-    ``adapt``: the gray-box model learns while driving (:mod:`adt.evaluation.adapting_feedback`),
-    from the registered model afresh in each run (needs a ``SideslipRuntime``).
-    ``progress`` gets one line per controller, with an estimate of the time left.
+    Parameters
+    ----------
+    track
+        The reference path (``adt.tracks.load_track``'s result).
+    controllers
+        Names among kinematic, kinematic-slip, graybox.
+    sideslip_model
+        The learned alpha = g(phi, omega, vx) the graybox MPC uses (a ``SideslipRuntime``);
+        needed for graybox.
+    settings
+        The MPC's horizon, weights and bounds; default ``MpcSettings()``.
+    plant_params
+        The truck (Table I); the MPC's model uses ``plant_params.kinematic()``.
+    feedback
+        ``"truth"`` or a factory of a :class:`StateEstimator` (the EKF on simulated sensors).
+    closed_loop
+        Duration [s], time step and noise of the run; default ``ClosedLoopSettings()``.
+    plant_factory
+        ``plant_factory(params, dt)`` makes the plant; default the dynamic truck
+        ``adt.vehicle.truck.DynamicTruck``.
+    adapt
+        The gray-box model learns while driving (:mod:`adt.evaluation.adapting_feedback`),
+        from ``sideslip_model`` afresh in each run (needs a ``SideslipRuntime``).
+    progress
+        Gets one line per controller, with an estimate of the time left.
 
+    Returns
+    -------
+    EvaluationResult
+        Per controller: the metrics (lateral error max and mean [m], heading error [rad],
+        solve times [s]) and the run's log.
+
+    Raises
+    ------
+    adt.errors.ConfigError
+        For an unknown controller name, or graybox without a sideslip model.
+
+    Examples
+    --------
     >>> from adt.evaluation.comparison import evaluate
     >>> from adt.evaluation.settings import ClosedLoopSettings
     >>> from adt.tracks.files import load_track

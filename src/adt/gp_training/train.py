@@ -34,16 +34,41 @@ def train_model(
     plot_dir: str | Path | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> TrainResult:
-    """Fit on ``data`` and validate on its held-out segments, or on ``validate_on``.
+    """Fit the sideslip GP on ``data`` and validate it on held-out rows.
 
-    Without ``validate_on`` the rows are split by segment (time block for a single segment,
-    see :func:`split_rows`); with it the model is fitted on all of ``data``. The split and the
-    label source are recorded in the kernel data's metadata. The predictive std is then
-    calibrated and the training domain measured on the held-out rows
+    Parameters
+    ----------
+    data
+        One or more datasets (:class:`SideslipData`: ``adt.pipeline.load_dataset``'s result
+        or an :class:`ArrayDataset`) with phi [rad], omega [rad/s], vx [m/s] and the alpha
+        labels [rad].
+    settings
+        The GP's settings (method, hyperparameters, row budget); default :class:`GpSettings`.
+    validate_on
+        Datasets to validate on; the model is then fitted on all of ``data``. Without it the
+        rows are split by segment (time block for a single segment, see :func:`split_rows`).
+    test_fraction
+        The held-out share of the rows when ``validate_on`` is not given.
+    plot_dir
+        A folder for the validation plots, if wanted.
+    progress
+        Gets one line per stage.
+
+    Returns
+    -------
+    TrainResult
+        The fitted model, its kernel data (``result.kernel``; ``.runtime()`` is the numpy
+        runtime) and the held-out metrics (``result.test_metrics``).
+
+    Notes
+    -----
+    The split and the label source are recorded in the kernel data's metadata. The
+    predictive std is calibrated and the training domain measured on the held-out rows
     (:func:`~adt.gp_training.calibration.calibrate_kernel`; ``kernel.json``'s
     ``calibration`` says how), so the held-out ``calibration_95`` is in-sample for that fit.
-    ``progress`` gets one line per stage.
 
+    Examples
+    --------
     >>> from adt.gp_training import GpSettings, train_model
     >>> from adt.gp_training.synthetic import synthetic_dataset
     >>> result = train_model(synthetic_dataset(800, seed=0), GpSettings(max_points=200))

@@ -55,9 +55,30 @@ class SideslipRuntime:
     """alpha = g(phi, omega, vx) from kernel data: mean, variance, gradient, calibrated std,
     training domain.
 
-    z is (3,) or (b, 3) of (phi [rad], omega [rad/s], vx [m/s]); alpha in rad. The methods
-    work in preallocated arrays (no allocation of size n per call): one instance must not be
-    shared between threads. Returned arrays are always new.
+    Parameters
+    ----------
+    arrays, metadata
+        The kernel data as :mod:`adt.sideslip.kernel_format` decodes it; usually built by
+        :meth:`from_registry`, :meth:`from_files` or :meth:`from_bytes` instead.
+
+    Notes
+    -----
+    Every method takes ``z``, (3,) or (b, 3) of (phi [rad], omega [rad/s], vx [m/s]), and
+    returns alpha-like values in rad (variances in rad^2). The methods work in preallocated
+    arrays (no allocation of size n per call): one instance must not be shared between
+    threads. Returned arrays are always new.
+
+    Examples
+    --------
+    A registered model, as the truck loads it (``cache`` keeps a verified copy for offline
+    starts)::
+
+        rt = SideslipRuntime.from_registry("https://registry.site:8080", "production",
+                                           cache="/var/cache/adt")
+        alpha = rt.mean([0.3, 0.1, 8.0])        # rad at phi, omega, vx
+        alpha, grad = rt.mean_and_gradient(z)   # d alpha / d (phi, omega, vx)
+
+    See the module's example for one built from arrays.
     """
 
     def __init__(self, arrays: Mapping[str, np.ndarray], metadata: Mapping[str, Any]) -> None:
@@ -147,14 +168,35 @@ class SideslipRuntime:
         token: str | None = None,
         timeout_s: float = 10.0,
     ) -> SideslipRuntime:
-        """From a registry version (``v3``, ``3`` or an alias).
+        """From a registry version.
 
-        ``registry`` is a registry object, a registry folder, or the ``http(s)://`` URL of an
-        ``adt serve`` (token: ``token`` or ``$ADT_REGISTRY_TOKEN``). With ``cache`` (a
-        folder) the artifacts are kept there by sha256, verified before every use; when the
-        server cannot be reached, the newest verified cached version of ``ref`` is used, with
-        an :class:`~adt.sideslip.fetch.OfflineModelWarning`, and :attr:`offline` is True.
-        Without a usable version: :class:`~adt.errors.RegistryError`.
+        Parameters
+        ----------
+        registry
+            A registry object, a registry folder, or the ``http(s)://`` URL of an
+            ``adt serve``.
+        ref
+            ``v3``, ``3`` or an alias (``production``).
+        cache
+            A folder where the artifacts are kept by sha256, verified before every use;
+            when the server cannot be reached, the newest verified cached version of ``ref``
+            is used, with an :class:`~adt.sideslip.fetch.OfflineModelWarning`, and
+            :attr:`offline` is True.
+        token
+            The bearer token for a served registry (default ``$ADT_REGISTRY_TOKEN``).
+        timeout_s
+            The bound on each request [s].
+
+        Returns
+        -------
+        SideslipRuntime
+            With :attr:`version` and :attr:`source` set.
+
+        Raises
+        ------
+        adt.errors.RegistryError
+            Without a usable version (none served, none cached, or one that fails its
+            sha256).
         """
         if not isinstance(registry, str | Path):
             version = registry.resolve(ref)
