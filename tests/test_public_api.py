@@ -12,7 +12,7 @@ import pytest
 
 SRC = Path(__file__).resolve().parents[1] / "src"
 LAZY = sorted(
-    p for p in (SRC / "adt").rglob("__init__.py") if "def __getattr__" in p.read_text()
+    p for p in (SRC / "adt").rglob("__init__.py") if "attach(__name__, _EXPORTS)" in p.read_text()
 )
 
 

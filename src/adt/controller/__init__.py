@@ -7,8 +7,9 @@ Public names are loaded on first use (importing one submodule stays cheap).
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from adt.lazy import attach
 
 if TYPE_CHECKING:
     from adt.controller.mpc import LtvMpc, make_model
@@ -26,12 +27,4 @@ __all__ = [
     "make_model",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        return getattr(import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__ = attach(__name__, _EXPORTS)

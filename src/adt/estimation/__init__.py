@@ -13,8 +13,9 @@ Public names are loaded on first use, so importing one submodule stays cheap.
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from adt.lazy import attach
 
 if TYPE_CHECKING:
     from adt.estimation.filter import EkfTrace, Measurements, run_ekf
@@ -48,12 +49,4 @@ __all__ = [
     "run_ekf",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        return getattr(import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__ = attach(__name__, _EXPORTS)

@@ -8,8 +8,9 @@ imports without torch.
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from adt.lazy import attach
 
 if TYPE_CHECKING:
     from adt.gp_training.calibration import calibrate_kernel
@@ -67,12 +68,4 @@ __all__ = [
     "validate_samples",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        return getattr(import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__ = attach(__name__, _EXPORTS)

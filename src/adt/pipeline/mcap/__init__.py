@@ -6,8 +6,9 @@ Public names are loaded on first use (importing one submodule stays cheap).
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from adt.lazy import attach
 
 if TYPE_CHECKING:
     from adt.pipeline.mcap.reader import read_mcap, read_mcap_files
@@ -29,12 +30,4 @@ __all__ = [
     "read_rosbag2",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        return getattr(import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
-def __dir__() -> list[str]:
-    return __all__
+__getattr__, __dir__ = attach(__name__, _EXPORTS)
