@@ -1,29 +1,20 @@
-"""The one registry interface: :class:`Registry`, with a local-folder and an HTTP backend.
+"""The one registry interface: the abstract :class:`Registry`, which both backends implement.
 
-``Registry(location)`` opens the backend that ``location`` names: a folder (the embedded
-:class:`~adt.registry.store.LocalRegistry`) or an ``http(s)://`` URL of an ``adt serve``
-(:class:`~adt.registry.http.HttpRegistry`). Code that takes a ``Registry`` works with either.
+:func:`adt.registry.factory.open_registry` opens the backend a location names: a folder (the
+embedded :class:`~adt.registry.store.LocalRegistry`) or an ``http(s)://`` URL of an
+``adt serve`` (:class:`~adt.registry.http.HttpRegistry`). Code that takes a ``Registry``
+works with either. This module imports neither backend.
 """
 
 from __future__ import annotations
 
 import builtins
-import os
+from abc import ABC, abstractmethod
 from datetime import datetime
-from pathlib import Path
-from typing import Any
 
 from adt.errors import RegistryError
+from adt.registry.layout import validate_file_name
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion, as_utc
-from adt.registry.names import validate_file_name
-
-#: Environment variable with the bearer token the HTTP backend sends.
-TOKEN_ENV = "ADT_REGISTRY_TOKEN"
-
-
-def is_url(location: str | Path | None) -> bool:
-    """True if ``location`` is an ``http://`` or ``https://`` URL (not a folder)."""
-    return isinstance(location, str) and location.lower().startswith(("http://", "https://"))
 
 
 def check_registration(files: dict[str, bytes], metadata: ModelMetadata) -> None:
@@ -39,72 +30,78 @@ def check_registration(files: dict[str, bytes], metadata: ModelMetadata) -> None
             raise TypeError(f"artifact {name!r} must be bytes, not {type(data).__name__}")
 
 
-class Registry:
+class Registry(ABC):
     """Immutable versions v1, v2, ... and audited aliases, on a folder or a server.
 
-    ``Registry(folder)`` gives a :class:`~adt.registry.store.LocalRegistry`,
-    ``Registry("https://host/...", token=...)`` an :class:`~adt.registry.http.HttpRegistry`
-    (token default: ``$ADT_REGISTRY_TOKEN``). ``create`` (local only) False refuses a folder
-    without an index.
+    Open one with :func:`~adt.registry.factory.open_registry` (``open_registry(folder)``,
+    ``open_registry("https://host/...", token=...)``).
     """
-
-    def __new__(cls, location: str | Path | None = None, *args: Any, **kwargs: Any) -> Registry:
-        if cls is Registry:
-            if location is None:
-                raise TypeError("Registry() needs a folder or an http(s):// URL")
-            if is_url(location):
-                from adt.registry.http import HttpRegistry
-
-                cls = HttpRegistry
-            else:
-                from adt.registry.store import LocalRegistry
-
-                cls = LocalRegistry
-        return object.__new__(cls)
 
     #: Where it lives: the folder, or the server's base URL.
     location: str
+    #: How messages name it (a server names its folder ``<served registry>``).
+    display_name: str
 
+    @abstractmethod
     def register(
-        self, files: dict[str, bytes], metadata: ModelMetadata, *, request_id: str | None = None
+        self,
+        files: dict[str, bytes],
+        metadata: ModelMetadata,
+        *,
+        request_id: str | None = None,
+        who: str | None = None,
+        token: str | None = None,
     ) -> ModelVersion:
-        """Store ``files`` as the next version and return it (``request_id``: idempotency)."""
-        raise NotImplementedError
+        """Store ``files`` as the next version and return it.
 
+        ``request_id``: a retry with the same id returns the version made the first time.
+        ``who``: who registers it (default: the login name, or the server token's name).
+        ``token``: the name of the server token that authorised it, recorded with it (a
+        server passes it; a client's is its own bearer token's, so the HTTP backend ignores
+        it).
+        """
+
+    @abstractmethod
     def resolve(self, ref: str) -> ModelVersion:
         """The version that ``ref`` (``v3``, ``3`` or an alias) names."""
-        raise NotImplementedError
 
+    @abstractmethod
     def read(self, version: ModelVersion, name: str) -> bytes:
         """The bytes of artifact ``name`` of ``version``, checked against its sha256."""
-        raise NotImplementedError
 
+    @abstractmethod
     def list(self) -> builtins.list[ModelVersion]:
         """Every version, oldest first."""
-        raise NotImplementedError
 
+    @abstractmethod
     def set_alias(
-        self, ref: str, name: str, who: str | None = None, *, only_if_at: int | str | None = "any"
+        self,
+        ref: str,
+        name: str,
+        who: str | None = None,
+        *,
+        only_if_at: int | str | None = "any",
+        token: str | None = None,
     ) -> None:
-        """Point alias ``name`` at ``ref``, recording the move (compare-and-swap with
-        ``only_if_at``)."""
-        raise NotImplementedError
+        """Point alias ``name`` at ``ref``, recording the move (``who`` and ``token`` as for
+        :meth:`register`); ``only_if_at`` (a version number, or None for "not set yet") makes
+        it a compare-and-swap."""
 
+    @abstractmethod
     def alias_history(self, name: str) -> builtins.list[AliasMove]:
         """Every move of alias ``name``, oldest first."""
-        raise NotImplementedError
 
+    @abstractmethod
     def aliases(self) -> dict[str, int]:
         """Every alias and the version number it points at now."""
-        raise NotImplementedError
 
+    @abstractmethod
     def verify(self) -> builtins.list[str]:
         """Check every artifact of every version; one line per problem (empty: all good)."""
-        raise NotImplementedError
 
+    @abstractmethod
     def exists(self) -> bool:
         """True if there is a registry there (a local folder with an index; a server)."""
-        raise NotImplementedError
 
     # -- derived, the same for every backend --------------------------------------------
 
@@ -124,16 +121,3 @@ class Registry:
                 break
             current = move.to_version
         return None if current is None else self.resolve(str(current))
-
-
-def open_registry(
-    location: str | Path, *, create: bool = True, token: str | None = None
-) -> Registry:
-    """The registry at a folder or URL (``token`` default ``$ADT_REGISTRY_TOKEN``)."""
-    if is_url(location):
-        from adt.registry.http import HttpRegistry
-
-        return HttpRegistry(str(location), token=token or os.environ.get(TOKEN_ENV))
-    from adt.registry.store import LocalRegistry
-
-    return LocalRegistry(Path(location), create=create)

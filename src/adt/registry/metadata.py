@@ -14,7 +14,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, computed_field, field_validator
 
 import adt
-from adt.registry.names import SHA256_PATTERN, validate_file_name
+from adt.registry.layout import SHA256_PATTERN, validate_file_name
 
 
 def utc_now() -> datetime:

@@ -2,7 +2,7 @@
 
 Writes are crash safe: the bytes go to a temporary file in the target folder, are fsynced, and
 are moved into place with :func:`os.replace`, so an object file is either absent or complete.
-An object that no version refers to is garbage and harmless (see ``Registry.gc``).
+An object that no version refers to is garbage and harmless (see ``LocalRegistry.gc``).
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
-from adt.registry.names import SHA256_PATTERN
+from adt.registry.layout import SHA256_PATTERN, object_path
 
 #: Prefix of the temporary files that :meth:`ObjectStore.put` writes before renaming them.
 TEMP_PREFIX = ".tmp-"
@@ -46,9 +46,7 @@ class ObjectStore:
 
     def path(self, digest: str) -> Path:
         """Where the object with this sha256 lives (the digest is checked, so it stays inside)."""
-        if SHA256_PATTERN.fullmatch(digest) is None:
-            raise ValueError(f"{digest!r} is not a sha256 hex digest")
-        return self.folder / digest[:2] / digest
+        return object_path(self.folder, digest)
 
     def put(self, data: bytes) -> str:
         """Store ``data`` (if not there intact already) and return its sha256."""

@@ -8,10 +8,10 @@ Layout under the root folder::
 A registration first writes the artifact objects (each crash safe on its own), then inserts
 the version row and its artifact rows in one ``BEGIN IMMEDIATE`` transaction that also picks
 the next number. A process killed at any point leaves either the whole version or none of it;
-objects without a version are garbage that :meth:`Registry.gc` removes.
+objects without a version are garbage that :meth:`LocalRegistry.gc` removes.
 
 Test-only hook: when the environment variable ``ADT_REGISTRY_TEST_PAUSE_AFTER_OBJECTS`` holds
-a number of seconds, :meth:`Registry.register` sleeps that long after writing the objects and
+a number of seconds, :meth:`LocalRegistry.register` sleeps that long after writing the objects and
 the rows, before the commit, so that a test can kill it there. Do not set it otherwise.
 """
 
@@ -38,18 +38,18 @@ from adt.errors import (
 from adt.registry.base import Registry, check_registration
 from adt.registry.index import create_schema, initialise, opened, transaction
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion, as_utc, utc_now
-from adt.registry.names import (
-    parse_version_ref,
+from adt.registry.layout import (
+    INDEX_FILE,
+    OBJECTS_DIR,
+    alias_target,
+    artifact_rows,
     validate_alias,
     validate_file_name,
     validate_ref,
+    version_number,
 )
 from adt.registry.objects import ObjectStore, sha256_hex
 
-#: Name of the index file inside the registry root.
-INDEX_FILE = "index.sqlite3"
-#: Folder of the artifact objects inside the registry root.
-OBJECTS_DIR = "objects"
 #: Test-only: seconds to sleep between writing the objects and committing the version.
 PAUSE_ENV = "ADT_REGISTRY_TEST_PAUSE_AFTER_OBJECTS"
 
@@ -82,7 +82,7 @@ def _test_pause_s() -> float:
 
 
 class LocalRegistry(Registry):
-    """An embedded model registry under ``root`` (what ``Registry(folder)`` opens).
+    """An embedded model registry under ``root`` (what ``open_registry(folder)`` opens).
 
     Parameters
     ----------
@@ -92,8 +92,8 @@ class LocalRegistry(Registry):
 
     >>> import tempfile
     >>> from pathlib import Path
-    >>> from adt.registry import ModelMetadata, Registry
-    >>> reg = Registry(Path(tempfile.mkdtemp()) / "registry")
+    >>> from adt.registry import ModelMetadata, open_registry
+    >>> reg = open_registry(Path(tempfile.mkdtemp()) / "registry")
     >>> v = reg.register({"notes.txt": b"hello"}, ModelMetadata(method="exact", labels="truth"))
     >>> move = reg.set_alias(v.name, "production")
     >>> reg.resolve("production").name, reg.read(v, "notes.txt")
@@ -276,11 +276,7 @@ class LocalRegistry(Registry):
         """
         validate_ref(ref)
         with self._reading() as conn, transaction(conn, write=False):
-            number = parse_version_ref(ref)
-            if number is None:
-                row = conn.execute("SELECT version FROM aliases WHERE name = ?", (ref,))
-                found = row.fetchone()
-                number = None if found is None else int(found[0])
+            number = version_number(conn, ref)
             version = None if number is None else self._load(conn, number)
             if version is None:
                 raise self._not_found(conn, ref)
@@ -344,9 +340,7 @@ class LocalRegistry(Registry):
         self._ensure()
         with opened(self.index_path) as conn, transaction(conn, write=True):
             target = self._resolve_number(conn, ref)
-            found = conn.execute("SELECT version FROM aliases WHERE name = ?", (name,))
-            row = found.fetchone()
-            current = None if row is None else int(row[0])
+            current = alias_target(conn, name)
             if only_if_at != "any" and current != only_if_at:
                 now = "nothing" if current is None else f"v{current}"
                 raise RegistryError(
@@ -443,10 +437,7 @@ class LocalRegistry(Registry):
         return row is not None
 
     def _resolve_number(self, conn: sqlite3.Connection, ref: str) -> int:
-        number = parse_version_ref(ref)
-        if number is None:
-            row = conn.execute("SELECT version FROM aliases WHERE name = ?", (ref,)).fetchone()
-            number = None if row is None else int(row[0])
+        number = version_number(conn, ref)
         if number is None or not self._exists(conn, number):
             raise self._not_found(conn, ref)
         return number
@@ -455,9 +446,7 @@ class LocalRegistry(Registry):
         row = conn.execute("SELECT metadata FROM versions WHERE number = ?", (number,)).fetchone()
         if row is None:
             return None
-        artifacts = conn.execute(
-            "SELECT name, sha256, size FROM artifacts WHERE version = ? ORDER BY name", (number,)
-        ).fetchall()
+        artifacts = artifact_rows(conn, number)
         try:
             metadata = ModelMetadata.model_validate_json(row[0])
         except ValueError as exc:
@@ -469,7 +458,7 @@ class LocalRegistry(Registry):
             number=number,
             metadata=metadata,
             files={name: sha for name, sha, _ in artifacts},
-            sizes={name: int(size) for name, _, size in artifacts},
+            sizes={name: size for name, _, size in artifacts},
         )
 
     def _not_found(

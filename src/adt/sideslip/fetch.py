@@ -9,32 +9,45 @@ resolution is remembered (``refs/<key>.json``). If the server cannot be reached,
 cached version of that reference whose files verify is used, with an
 :class:`OfflineModelWarning`; if there is none, :class:`~adt.errors.RegistryError`.
 
-Standard library only (``http.client``, ``sqlite3``) plus :mod:`adt.errors`: no web framework,
-no pydantic.
+Standard library only plus :mod:`adt.errors`, :mod:`adt.atomic` and the registry's
+standard-library part: its wire format and layout (:mod:`adt.registry.layout`) and its HTTP
+transport (:mod:`adt.registry.transport`); no web framework, no pydantic.
 """
 
 from __future__ import annotations
 
 import contextlib
 import hashlib
-import http.client
 import json
 import os
-import re
 import sqlite3
-import ssl
 import time
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-from urllib.parse import quote, urlsplit
 
 from adt.atomic import write_atomic
 from adt.errors import IntegrityError, ModelNotFoundError, RegistryError
+from adt.registry.layout import (
+    ALIAS_PATTERN,
+    FILE_NAME_PATTERN,
+    INDEX_FILE,
+    OBJECTS_DIR,
+    SHA256_PATTERN,
+    TOKEN_ENV,
+    VERSION_PATTERN,
+    artifact_rows,
+    connect_read_only,
+    is_url,
+    object_path,
+    object_url,
+    served_error,
+    version_number,
+    version_url,
+)
+from adt.registry.transport import RegistryUnreachableError, Transport
 
-#: Environment variable with the bearer token (as for the registry client).
-TOKEN_ENV = "ADT_REGISTRY_TOKEN"
 #: Largest version description read [bytes].
 MAX_JSON_BYTES = 16 << 20
 #: Largest artifact fetched [bytes].
@@ -42,18 +55,11 @@ MAX_OBJECT_BYTES = 1 << 30
 #: How many past resolutions of one reference the cache remembers.
 REMEMBERED = 20
 
-_SHA256 = re.compile(r"[0-9a-f]{64}")
-_FILE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9\-_.]{0,127}")
-_VERSION = re.compile(r"v?([0-9]{1,18})")
-_ALIAS = re.compile(r"[a-z][a-z0-9\-_.]{0,63}")
+__all__ = ["FetchedKernel", "OfflineModelWarning", "fetch_kernel", "is_url"]
 
 
 class OfflineModelWarning(UserWarning):
     """The registry could not be reached; a verified cached version is used instead."""
-
-
-class _UnreachableError(Exception):
-    """The server could not be reached (connection refused, timeout, reset)."""
 
 
 @dataclass(frozen=True)
@@ -74,11 +80,6 @@ class FetchedKernel:
         return f"v{self.number}"
 
 
-def is_url(source: str | Path) -> bool:
-    """True for an ``http(s)://`` URL."""
-    return isinstance(source, str) and source.lower().startswith(("http://", "https://"))
-
-
 def fetch_kernel(
     source: str | Path,
     ref: str,
@@ -90,7 +91,8 @@ def fetch_kernel(
 ) -> FetchedKernel:
     """The verified bytes of artifacts ``names`` of the version ``ref`` names at ``source``
     (an ``http(s)://`` URL or a registry folder); see the module's description."""
-    if not isinstance(ref, str) or not (_VERSION.fullmatch(ref) or _ALIAS.fullmatch(ref)):
+    if not isinstance(ref, str) or not (VERSION_PATTERN.fullmatch(ref)
+                                        or ALIAS_PATTERN.fullmatch(ref)):
         raise RegistryError(f"invalid model reference {ref!r}: expected v<N>, <N> or an alias")
     store = _Cache(Path(cache)) if cache is not None else None
     if not is_url(source):
@@ -100,8 +102,7 @@ def fetch_kernel(
                      timeout_s)
     try:
         try:
-            number, files, sizes = _parse_version(client.get_json(
-                f"/v1/models/{quote(ref, safe='')}"), url)
+            number, files, sizes = _parse_version(client.get_json(version_url(ref)), url)
             _require(files, names, number, url)
             data = {}
             for name in names:
@@ -114,8 +115,8 @@ def fetch_kernel(
                 data[name] = cached
         finally:
             client.close()
-    except _UnreachableError as exc:
-        return _offline(url, ref, names, store, str(exc))
+    except RegistryUnreachableError as exc:
+        return _offline(url, ref, names, store, exc.reason)
     if store is not None:
         store.remember(url, ref, number, {n: files[n] for n in names})
     return FetchedKernel(url, ref, number, {n: files[n] for n in names}, data)
@@ -155,8 +156,8 @@ def _parse_version(raw: Any, where: str) -> tuple[int, dict[str, str], dict[str,
         raise RegistryError(f"{where}: unreadable version description") from None
     ok = (isinstance(number, int) and number >= 1 and isinstance(files, dict)
           and isinstance(sizes, dict)
-          and all(isinstance(k, str) and _FILE_NAME.fullmatch(k) and isinstance(v, str)
-                  and _SHA256.fullmatch(v) for k, v in files.items())
+          and all(isinstance(k, str) and FILE_NAME_PATTERN.fullmatch(k) and isinstance(v, str)
+                  and SHA256_PATTERN.fullmatch(v) for k, v in files.items())
           and all(isinstance(v, int) and 0 <= v <= MAX_OBJECT_BYTES for v in sizes.values()))
     if not ok:
         raise RegistryError(f"{where}: unreadable version description")
@@ -169,34 +170,31 @@ def _parse_version(raw: Any, where: str) -> tuple[int, dict[str, str], dict[str,
 def _from_folder(root: Path, ref: str, names: tuple[str, ...],
                  store: _Cache | None) -> FetchedKernel:
     """Resolve in a registry folder's index (read-only) and read the objects, verified."""
-    index = root / "index.sqlite3"
+    index = root / INDEX_FILE
     if not index.is_file():
         raise RegistryError(f"no model registry at {root}")
     try:
-        conn = sqlite3.connect(f"file:{quote(str(index.resolve()))}?mode=ro", uri=True,
-                               timeout=30.0)
+        conn = connect_read_only(index)
     except sqlite3.Error as exc:
         raise RegistryError(f"cannot open the registry index {index}: {exc}") from None
     try:
-        match = _VERSION.fullmatch(ref)
-        if match:
-            number: int | None = int(match.group(1))
-        else:
-            row = conn.execute("SELECT version FROM aliases WHERE name = ?", (ref,)).fetchone()
-            number = None if row is None else int(row[0])
-        rows = [] if number is None else conn.execute(
-            "SELECT name, sha256 FROM artifacts WHERE version = ?", (number,)).fetchall()
+        number = version_number(conn, ref)
+        rows = [] if number is None else artifact_rows(conn, number)
     except sqlite3.Error as exc:
         raise RegistryError(f"cannot read the registry index {index}: {exc}") from None
     finally:
         conn.close()
     if number is None or not rows:
         raise ModelNotFoundError(f"no model {ref!r} in {root}")
-    files = {str(n): str(s) for n, s in rows}
+    files = {name: digest for name, digest, _ in rows}
     _require(files, names, number, str(root))
     data = {}
     for name in names:
-        path = root / "objects" / files[name][:2] / files[name]
+        try:
+            path = object_path(root / OBJECTS_DIR, files[name])
+        except ValueError:
+            raise IntegrityError(f"artifact {name!r} of v{number}: the index names no sha256 "
+                                 f"({files[name]!r}) in {index}") from None
         try:
             blob = path.read_bytes()
         except OSError:
@@ -214,51 +212,29 @@ def _from_folder(root: Path, ref: str, names: tuple[str, ...],
 
 
 class _Client:
-    """GETs on one keep-alive connection; connection failures raise :class:`_UnreachableError`."""
+    """GETs to a served registry through the registry's :class:`Transport` (no retries: a
+    server that cannot be reached is :class:`RegistryUnreachableError`, and so is its 5xx,
+    so that the cache is used)."""
 
     def __init__(self, url: str, token: str | None, timeout_s: float) -> None:
-        parts = urlsplit(url)
-        if not parts.hostname or parts.query or parts.fragment or parts.username:
-            raise RegistryError(f"invalid registry URL {url!r}: use http(s)://host[:port]")
         self.url = url
-        self._prefix = parts.path.rstrip("/")
-        self._headers = {"Authorization": f"Bearer {token}"} if token else {}
-        if parts.scheme.lower() == "https":
-            self._conn: http.client.HTTPConnection = http.client.HTTPSConnection(
-                parts.hostname, parts.port, timeout=timeout_s,
-                context=ssl.create_default_context())
-        else:
-            self._conn = http.client.HTTPConnection(parts.hostname, parts.port,
-                                                    timeout=timeout_s)
+        self._transport = Transport(url, token=token, timeout_s=timeout_s, retries=0)
 
     def close(self) -> None:
-        self._conn.close()
+        self._transport.close()
 
-    def _get(self, path: str, limit: int) -> tuple[int, bytes]:
-        try:
-            self._conn.request("GET", self._prefix + path, headers=self._headers)
-            response = self._conn.getresponse()
-            data = response.read(limit + 1)
-        except (OSError, http.client.HTTPException) as exc:
-            self._conn.close()
-            raise _UnreachableError(getattr(exc, "strerror", None) or str(exc)
-                               or type(exc).__name__) from None
-        if len(data) > limit:
-            self._conn.close()
-            raise RegistryError(f"{self.url}{path}: answer larger than {limit} bytes")
-        if response.status >= 500:
-            raise _UnreachableError(f"HTTP {response.status}")
-        if response.status != 200:
-            raise self._refusal(response.status, data)
-        return response.status, data
+    def _get(self, path: str, limit: int, accept: str = "application/json") -> bytes:
+        status, data, _ = self._transport.request("GET", path, None, {"Accept": accept},
+                                                  limit=limit)
+        if status >= 500:
+            raise RegistryUnreachableError(f"HTTP {status} from {self.url}{path}",
+                                           f"HTTP {status}")
+        if status != 200:
+            raise self._refusal(status, data)
+        return data
 
     def _refusal(self, status: int, data: bytes) -> RegistryError:
-        try:
-            message = str(json.loads(data).get("error", ""))
-        except (ValueError, AttributeError):
-            message = ""
-        message = message.replace("<served registry>", self.url).splitlines()[0] if message \
-            else f"HTTP {status}"
+        message = served_error(data, self.url)[0] or f"HTTP {status}"
         if status == 404:
             return ModelNotFoundError(message)
         if status in (401, 403):
@@ -266,14 +242,14 @@ class _Client:
         return RegistryError(message)
 
     def get_json(self, path: str) -> Any:
-        _, data = self._get(path, MAX_JSON_BYTES)
+        data = self._get(path, MAX_JSON_BYTES)
         try:
             return json.loads(data)
         except ValueError:
             raise RegistryError(f"{self.url}{path}: answer is not JSON") from None
 
     def get_object(self, digest: str, size: int) -> bytes:
-        _, data = self._get(f"/v1/objects/{digest}", max(size, 0))
+        data = self._get(object_url(digest), max(size, 0), "*/*")
         if hashlib.sha256(data).hexdigest() != digest:
             raise IntegrityError(f"object {digest} from {self.url}: sha256 mismatch")
         return data
@@ -291,7 +267,7 @@ class _Cache:
             raise RegistryError(f"model cache {root} is not a folder")
 
     def _object(self, digest: str) -> Path:
-        return self.root / "objects" / digest[:2] / digest
+        return object_path(self.root / OBJECTS_DIR, digest)
 
     def get(self, digest: str) -> bytes | None:
         """The cached bytes of ``digest`` if present and intact (a damaged file is removed)."""

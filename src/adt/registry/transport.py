@@ -1,0 +1,139 @@
+"""The one HTTP transport to a served registry, for the HTTP backend and the truck's fetch.
+
+Standard library only (``http.client``) plus :mod:`adt.errors` and
+:mod:`adt.registry.layout`, so the truck side can use it. One keep-alive connection per
+thread; every socket operation has the timeout ``timeout_s``; every answer is bounded
+(``limit`` bytes: a larger declared length is refused before reading, and no more than
+``limit + 1`` bytes are ever read); connection failures are retried ``retries`` times with
+back-off (0.25 s doubling, at most 2 s), then raise :class:`RegistryUnreachableError`.
+"""
+
+from __future__ import annotations
+
+import http.client
+import ssl
+import threading
+import time
+from typing import NamedTuple
+from urllib.parse import urlsplit
+
+from adt.errors import RegistryError
+
+
+class RegistryUnreachableError(RegistryError, ConnectionError):
+    """The registry server could not be reached (after the retries); ``reason`` says why
+    (``Connection refused``, ``timed out``)."""
+
+    def __init__(self, message: str, reason: str | None = None) -> None:
+        super().__init__(message)
+        self.reason = reason if reason is not None else message
+
+
+class Answer(NamedTuple):
+    """One answer: HTTP status, body, headers (names in lower case)."""
+
+    status: int
+    data: bytes
+    headers: dict[str, str]
+
+
+def check_url(url: str) -> None:
+    """Raise :class:`RegistryError` unless ``url`` is ``http(s)://host[:port][/prefix]``."""
+    parts = urlsplit(url)
+    if parts.scheme.lower() not in ("http", "https") or not parts.hostname:
+        raise RegistryError(f"invalid registry URL {url!r}: use http(s)://host[:port]")
+    if parts.query or parts.fragment or parts.username:
+        raise RegistryError(f"invalid registry URL {url!r}: no query, fragment or user")
+
+
+class Transport:
+    """Requests to the served registry at ``url``.
+
+    Parameters
+    ----------
+    url : the server's base URL, ``http(s)://host[:port][/prefix]``.
+    token : bearer token sent with every request (None: none).
+    timeout_s : socket timeout of each connect, send and read [s].
+    retries : how often a failed connection is retried (0: fail at once).
+    """
+
+    def __init__(
+        self, url: str, *, token: str | None = None, timeout_s: float = 30.0, retries: int = 0
+    ) -> None:
+        check_url(url)
+        parts = urlsplit(url)
+        self.url = url.rstrip("/")
+        self.token = token
+        self.timeout_s = timeout_s
+        self.retries = retries
+        self._https = parts.scheme.lower() == "https"
+        self._host = parts.hostname or ""
+        self._port = parts.port
+        self._prefix = parts.path.rstrip("/")
+        self._local = threading.local()
+
+    def _connection(self) -> http.client.HTTPConnection:
+        conn: http.client.HTTPConnection | None = getattr(self._local, "conn", None)
+        if conn is None:
+            if self._https:
+                conn = http.client.HTTPSConnection(
+                    self._host, self._port, timeout=self.timeout_s,
+                    context=ssl.create_default_context())
+            else:
+                conn = http.client.HTTPConnection(self._host, self._port, timeout=self.timeout_s)
+            self._local.conn = conn
+        return conn
+
+    def _drop_connection(self) -> None:
+        conn = getattr(self._local, "conn", None)
+        if conn is not None:
+            conn.close()
+        self._local.conn = None
+
+    def close(self) -> None:
+        """Close this thread's connection."""
+        self._drop_connection()
+
+    def request(
+        self,
+        method: str,
+        path: str,
+        body: bytes | None = None,
+        headers: dict[str, str] | None = None,
+        *,
+        limit: int,
+    ) -> Answer:
+        """The answer to one request for ``path`` (below the URL's prefix), its body at most
+        ``limit`` bytes (larger: :class:`RegistryError`); connection failures retried."""
+        send = {"Accept": "application/json", **(headers or {})}
+        if self.token:
+            send["Authorization"] = f"Bearer {self.token}"
+        delay = 0.25
+        for attempt in range(self.retries + 1):
+            conn = self._connection()
+            try:
+                conn.request(method, self._prefix + path, body=body, headers=send)
+                response = conn.getresponse()
+                length = response.getheader("content-length")
+                if length is not None and length.isdigit() and int(length) > limit:
+                    self._drop_connection()
+                    raise RegistryError(f"{self.url}{path}: answer of {length} bytes is "
+                                        f"larger than {limit} bytes")
+                data = response.read(limit + 1)
+                if len(data) > limit:
+                    self._drop_connection()
+                    raise RegistryError(f"{self.url}{path}: answer larger than {limit} bytes")
+                if response.getheader("connection", "").lower() == "close":
+                    self._drop_connection()
+                return Answer(response.status, data,
+                              {k.lower(): v for k, v in response.getheaders()})
+            except (OSError, http.client.HTTPException) as exc:
+                self._drop_connection()
+                if attempt == self.retries:
+                    reason = getattr(exc, "strerror", None) or str(exc) or type(exc).__name__
+                    raise RegistryUnreachableError(
+                        f"cannot reach the registry at {self.url}: {reason}", reason
+                    ) from None
+                time.sleep(delay)
+                delay = min(2.0 * delay, 2.0)
+        raise AssertionError("unreachable")  # pragma: no cover
