@@ -117,6 +117,15 @@ class RegistryNotFoundError(RegistryError, FileNotFoundError):
     """No registry exists at the given folder (and creating one was not asked for)."""
 
 
+class RegistryUnreachableError(RegistryError, ConnectionError):
+    """A served registry could not be reached (after the retries); ``reason`` says why
+    (``Connection refused``, ``timed out``, ``HTTP 503``)."""
+
+    def __init__(self, message: str, reason: str | None = None) -> None:
+        super().__init__(message)
+        self.reason = reason if reason is not None else message
+
+
 class FitError(AdtError, RuntimeError):
     """A model cannot be fitted (e.g. the kernel matrix is not positive definite)."""
 

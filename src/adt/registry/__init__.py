@@ -6,9 +6,8 @@ both implement :class:`Registry`: versions v1, v2, ... and aliases such as ``pro
 ``site-<name>`` whose every move is kept. ``adt.registry.server`` is the HTTP API (imported
 only by ``adt serve``). It does not import torch.
 
-The names below are loaded on first use, so that importing the truck side's part of the
-registry (:mod:`adt.registry.layout`, :mod:`adt.registry.transport`: standard library only)
-loads nothing else of it.
+The backends and the metadata (pydantic) are loaded on first use, so that the truck side,
+which imports only :mod:`adt.registry.layout` (standard library), loads nothing else of it.
 """
 
 from __future__ import annotations
@@ -16,19 +15,19 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
+from adt.errors import RegistryUnreachableError
+from adt.registry.layout import TOKEN_ENV, is_url, validate_alias, validate_file_name
+
 if TYPE_CHECKING:
     from adt.registry.base import Registry
     from adt.registry.factory import open_registry
     from adt.registry.http import HttpRegistry, RegistryAccessError
-    from adt.registry.layout import TOKEN_ENV, is_url, validate_alias, validate_file_name
     from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion
     from adt.registry.store import PAUSE_ENV, LocalRegistry
-    from adt.registry.transport import RegistryUnreachableError
 
-#: Public name -> the module that defines it.
-_HOMES = {
+#: Name loaded on first use -> the module of adt.registry that defines it.
+_LAZY = {
     "PAUSE_ENV": "store",
-    "TOKEN_ENV": "layout",
     "AliasMove": "metadata",
     "HttpRegistry": "http",
     "LocalRegistry": "store",
@@ -36,11 +35,7 @@ _HOMES = {
     "ModelVersion": "metadata",
     "Registry": "base",
     "RegistryAccessError": "http",
-    "RegistryUnreachableError": "transport",
-    "is_url": "layout",
     "open_registry": "factory",
-    "validate_alias": "layout",
-    "validate_file_name": "layout",
 }
 
 __all__ = [
@@ -59,11 +54,10 @@ __all__ = [
     "validate_alias",
     "validate_file_name",
 ]
-assert set(__all__) == set(_HOMES)
 
 
 def __getattr__(name: str) -> Any:
-    home = _HOMES.get(name)
+    home = _LAZY.get(name)
     if home is None:
         raise AttributeError(f"module 'adt.registry' has no attribute {name!r}")
     value = getattr(importlib.import_module(f"adt.registry.{home}"), name)

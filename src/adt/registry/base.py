@@ -39,7 +39,7 @@ class Registry(ABC):
 
     #: Where it lives: the folder, or the server's base URL.
     location: str
-    #: How messages name it (a server names its folder ``<served registry>``).
+    #: How messages name it (a server: :data:`~adt.registry.layout.SERVED_NAME`).
     display_name: str
 
     @abstractmethod

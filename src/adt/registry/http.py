@@ -1,6 +1,6 @@
 """The HTTP backend of :class:`~adt.registry.base.Registry`: a client of ``adt serve``.
 
-Requests go through :class:`~adt.registry.transport.Transport` (standard library, one
+Requests go through :class:`~adt.http_transport.Transport` (standard library, one
 keep-alive connection per thread). Every call is safe to repeat, so connection failures are
 retried with back-off: uploads are named by their sha256 and a registration carries a request
 id that the server remembers, so a retried registration after a server crash registers once.
@@ -23,7 +23,9 @@ from adt.errors import (
     ModelNotFoundError,
     RegistryError,
     RegistryNotFoundError,
+    RegistryUnreachableError,
 )
+from adt.http_transport import Answer, Transport
 from adt.registry.base import Registry, check_registration
 from adt.registry.layout import (
     API_PREFIX,
@@ -39,7 +41,6 @@ from adt.registry.layout import (
 )
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion
 from adt.registry.objects import sha256_hex
-from adt.registry.transport import Answer, RegistryUnreachableError, Transport
 
 #: Largest JSON answer read [bytes].
 MAX_JSON_ANSWER = 64 << 20
@@ -70,7 +71,6 @@ class HttpRegistry(Registry):
     ----------
     url : the server's base URL, ``http(s)://host[:port][/prefix]``.
     token : bearer token (default: ``$ADT_REGISTRY_TOKEN``, else none).
-    create : ignored (a server's registry always exists).
     timeout_s : socket timeout of one request [s].
     retries : how often a failed connection is retried (back-off 0.25 s doubling, max 2 s).
     """
@@ -80,7 +80,6 @@ class HttpRegistry(Registry):
         url: str,
         *,
         token: str | None = None,
-        create: bool = True,
         timeout_s: float = 30.0,
         retries: int = 4,
     ) -> None:
@@ -253,8 +252,8 @@ class HttpRegistry(Registry):
 
     def aliases(self) -> dict[str, int]:
         """Every alias and the version number it points at now."""
-        aliases: dict[str, int] = self._validated(_ALIASES, self._json("GET", f"{API_PREFIX}/aliases"),
-                                                  "aliases")
+        raw = self._json("GET", f"{API_PREFIX}/aliases")
+        aliases: dict[str, int] = self._validated(_ALIASES, raw, "aliases")
         return aliases
 
     def verify(self) -> builtins.list[str]:

@@ -88,7 +88,6 @@ class LocalRegistry(Registry):
     ----------
     root : the registry folder (created with its index unless ``create`` is False).
     create : False to refuse a folder without an index (:class:`RegistryNotFoundError`).
-    token : ignored (the HTTP backend's bearer token); accepted so both open alike.
 
     >>> import tempfile
     >>> from pathlib import Path
@@ -100,9 +99,7 @@ class LocalRegistry(Registry):
     ('v1', b'hello')
     """
 
-    def __init__(
-        self, root: str | Path, *, create: bool = True, token: str | None = None
-    ) -> None:
+    def __init__(self, root: str | Path, *, create: bool = True) -> None:
         self.root = Path(root)
         self.location = str(self.root)
         #: How messages name this registry (the server names it by its URL instead).

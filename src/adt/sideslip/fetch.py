@@ -9,9 +9,9 @@ resolution is remembered (``refs/<key>.json``). If the server cannot be reached,
 cached version of that reference whose files verify is used, with an
 :class:`OfflineModelWarning`; if there is none, :class:`~adt.errors.RegistryError`.
 
-Standard library only plus :mod:`adt.errors`, :mod:`adt.atomic` and the registry's
-standard-library part: its wire format and layout (:mod:`adt.registry.layout`) and its HTTP
-transport (:mod:`adt.registry.transport`); no web framework, no pydantic.
+Standard library only plus :mod:`adt.errors`, :mod:`adt.atomic`, the one HTTP transport
+(:mod:`adt.http_transport`) and, of the registry, only its wire format and layout
+(:mod:`adt.registry.layout`); no web framework, no pydantic.
 """
 
 from __future__ import annotations
@@ -28,7 +28,13 @@ from pathlib import Path
 from typing import Any
 
 from adt.atomic import write_atomic
-from adt.errors import IntegrityError, ModelNotFoundError, RegistryError
+from adt.errors import (
+    IntegrityError,
+    ModelNotFoundError,
+    RegistryError,
+    RegistryUnreachableError,
+)
+from adt.http_transport import Transport
 from adt.registry.layout import (
     ALIAS_PATTERN,
     FILE_NAME_PATTERN,
@@ -46,7 +52,6 @@ from adt.registry.layout import (
     version_number,
     version_url,
 )
-from adt.registry.transport import RegistryUnreachableError, Transport
 
 #: Largest version description read [bytes].
 MAX_JSON_BYTES = 16 << 20
@@ -212,9 +217,9 @@ def _from_folder(root: Path, ref: str, names: tuple[str, ...],
 
 
 class _Client:
-    """GETs to a served registry through the registry's :class:`Transport` (no retries: a
-    server that cannot be reached is :class:`RegistryUnreachableError`, and so is its 5xx,
-    so that the cache is used)."""
+    """GETs to a served registry through the one :class:`~adt.http_transport.Transport`, no
+    retries: a server that cannot be reached is :class:`RegistryUnreachableError`, and so is
+    its 5xx, so that the cache is used."""
 
     def __init__(self, url: str, token: str | None, timeout_s: float) -> None:
         self.url = url

@@ -1,11 +1,12 @@
-"""The one HTTP transport to a served registry, for the HTTP backend and the truck's fetch.
+"""The one HTTP transport to a served registry: the registry's HTTP backend and the truck's
+fetch (:mod:`adt.sideslip.fetch`) both send their requests through it.
 
-Standard library only (``http.client``) plus :mod:`adt.errors` and
-:mod:`adt.registry.layout`, so the truck side can use it. One keep-alive connection per
-thread; every socket operation has the timeout ``timeout_s``; every answer is bounded
-(``limit`` bytes: a larger declared length is refused before reading, and no more than
-``limit + 1`` bytes are ever read); connection failures are retried ``retries`` times with
-back-off (0.25 s doubling, at most 2 s), then raise :class:`RegistryUnreachableError`.
+Standard library only (``http.client``) plus :mod:`adt.errors`, so the truck side can use it.
+One keep-alive connection per thread; every socket operation has the timeout ``timeout_s``;
+every answer is bounded (``limit`` bytes: a larger declared length is refused before reading,
+and no more than ``limit + 1`` bytes are ever read); connection failures are retried
+``retries`` times with back-off (0.25 s doubling, at most 2 s), then raise
+:class:`~adt.errors.RegistryUnreachableError`.
 """
 
 from __future__ import annotations
@@ -17,16 +18,9 @@ import time
 from typing import NamedTuple
 from urllib.parse import urlsplit
 
-from adt.errors import RegistryError
+from adt.errors import RegistryError, RegistryUnreachableError
 
-
-class RegistryUnreachableError(RegistryError, ConnectionError):
-    """The registry server could not be reached (after the retries); ``reason`` says why
-    (``Connection refused``, ``timed out``)."""
-
-    def __init__(self, message: str, reason: str | None = None) -> None:
-        super().__init__(message)
-        self.reason = reason if reason is not None else message
+__all__ = ["Answer", "RegistryUnreachableError", "Transport", "check_url"]
 
 
 class Answer(NamedTuple):
