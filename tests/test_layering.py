@@ -17,7 +17,8 @@ SRC = ROOT / "src" / "adt"
 
 
 def _layers() -> dict[str, tuple[set[str], set[str]]]:
-    """package -> (adt packages it may import, third-party packages it must never load)."""
+    """package -> (adt packages it may import, ``package.module`` for one module of a package
+    only; third-party packages it must never load)."""
     text = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
     section = text.split("## Layers", 1)[1].split("\n## ", 1)[0]
     out = {}
@@ -38,6 +39,7 @@ def _package_of(path: Path) -> str:
 
 
 def _adt_imports(path: Path) -> set[tuple[str, int]]:
+    """(module below ``adt``, line) of every import of ``adt.<...>`` in ``path``."""
     found = set()
     for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
         if isinstance(node, ast.Import):
@@ -46,8 +48,16 @@ def _adt_imports(path: Path) -> set[tuple[str, int]]:
             mods = [node.module]
         else:
             continue
-        found |= {(m.split(".")[1], node.lineno) for m in mods if m.startswith("adt.")}
+        found |= {(m.removeprefix("adt."), node.lineno) for m in mods if m.startswith("adt.")}
     return found
+
+
+def _allowed(pkg: str, module: str) -> bool:
+    """Whether package ``pkg`` may import ``module`` (dotted, below ``adt``)."""
+    target = module.split(".")[0]
+    return target == pkg or any(
+        entry == target or module == entry or module.startswith(entry + ".")
+        for entry in LAYERS[pkg][0])
 
 
 def test_the_table_names_every_package() -> None:
@@ -55,7 +65,10 @@ def test_the_table_names_every_package() -> None:
     packages |= {p.stem for p in SRC.glob("*.py") if p.stem != "__init__"}
     assert packages == set(LAYERS)
     for pkg, (may, _) in LAYERS.items():
-        assert may <= set(LAYERS), pkg
+        assert {entry.split(".")[0] for entry in may} <= set(LAYERS), pkg
+        for entry in may:
+            if "." in entry:  # one module of a package: it exists
+                assert (SRC / (entry.replace(".", "/") + ".py")).is_file(), (pkg, entry)
 
 
 def test_every_import_follows_the_table() -> None:
@@ -65,10 +78,18 @@ def test_every_import_follows_the_table() -> None:
             assert not _adt_imports(path)
             continue
         pkg = _package_of(path)
-        for target, line in sorted(_adt_imports(path)):
-            if target != pkg and target not in LAYERS[pkg][0]:
-                wrong.append(f"{path.relative_to(ROOT)}:{line}: {pkg} imports {target}")
+        for module, line in sorted(_adt_imports(path)):
+            if not _allowed(pkg, module):
+                wrong.append(f"{path.relative_to(ROOT)}:{line}: {pkg} imports {module}")
     assert wrong == []
+
+
+def test_a_module_entry_allows_that_module_and_no_other() -> None:
+    assert _allowed("sideslip", "registry.layout")
+    assert not _allowed("sideslip", "registry")  # from adt.registry import ...: the package
+    assert not _allowed("sideslip", "registry.store")
+    assert not _allowed("sideslip", "registry.layout_extra")
+    assert _allowed("cli", "registry.store")
 
 
 def _modules_after(code: str) -> set[str]:
@@ -92,6 +113,22 @@ def test_importing_a_package_never_loads_what_the_table_forbids(pkg: str) -> Non
     never = LAYERS[pkg][1]
     loaded = _modules_after("\n".join(f"import {m}" for m in _all_modules(pkg)))
     assert sorted(m for m in loaded if m.split(".")[0] in never) == []
+
+
+_MODULE_ENTRIES = [(pkg, entry) for pkg, (may, _) in LAYERS.items() for entry in may
+                   if "." in entry]
+
+
+@pytest.mark.parametrize(("pkg", "entry"), _MODULE_ENTRIES)
+def test_importing_a_package_loads_of_a_module_entry_that_module_only(pkg: str, entry: str
+                                                                      ) -> None:
+    """``sideslip`` may import ``registry.layout``: importing all of sideslip loads of
+    ``adt.registry`` the package's ``__init__`` and that module, nothing else."""
+    other = "adt." + entry.split(".")[0]
+    allowed = {other, f"adt.{entry}"}
+    loaded = _modules_after("\n".join(f"import {m}" for m in _all_modules(pkg)))
+    assert sorted(m for m in loaded if m.split(".")[:2] == other.split(".")
+                  and m not in allowed) == []
 
 
 def test_closed_loop_with_a_trained_model_runs_without_torch(tmp_path: Path) -> None:
