@@ -171,7 +171,7 @@ def main() -> None:
     from adt.gp_training.settings import GpSettings
     from adt.pipeline.dataset import load_dataset
     from adt.pipeline.site import load_site
-    from adt.registry import Registry
+    from adt.registry import open_registry
     from adt.workflows.executor import LocalExecutor, RayExecutor
     from adt.workflows.ingest_jobs import ingest_files
     from adt.workflows.registration import train_and_register
@@ -247,7 +247,7 @@ def main() -> None:
         ds = ingest_files([str(rec[0])], site, executor=LocalExecutor(1), out=tmp / "ds")
         assert ds.dataset is not None
         reg = tmp / "registry"
-        train_and_register(Registry(reg), [load_dataset(ds.dataset)], GpSettings(),
+        train_and_register(open_registry(reg), [load_dataset(ds.dataset)], GpSettings(),
                            alias="production")
         cases = plan_sweep(["v1"], ["haul-road", "test"], [0, 1, 2], ["default", "soft-ground"],
                            registry=str(reg), duration=a.case_seconds)

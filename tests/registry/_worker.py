@@ -8,12 +8,12 @@ event to wait for, or None) as ``init_globals``; running a file by path keeps th
 
 from __future__ import annotations
 
-from adt.registry import ModelMetadata, Registry
+from adt.registry import ModelMetadata, open_registry
 
 
 def run(root: str, index: int, start: object) -> None:
     """Register one version whose artifact and metadata name this worker."""
-    registry = Registry(root)
+    registry = open_registry(root)
     if start is not None:
         start.wait(30)  # type: ignore[attr-defined]
     metadata = ModelMetadata(

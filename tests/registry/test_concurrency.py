@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from adt.registry import PAUSE_ENV, LocalRegistry, ModelMetadata, Registry
+from adt.registry import PAUSE_ENV, LocalRegistry, ModelMetadata, Registry, open_registry
 
 WORKER = str(Path(__file__).with_name("_worker.py"))
 SPAWN = multiprocessing.get_context("spawn")
@@ -83,7 +83,7 @@ def test_killed_registration_leaves_no_half_version(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     root = tmp_path / "registry"
-    registry = Registry(root)
+    registry = open_registry(root)
     registry.register({"kernel.npz": b"first"}, _metadata_of_worker(-1))
     monkeypatch.setenv(PAUSE_ENV, "30")  # test-only hook, inherited by the child
     child = _worker(root, 7)
@@ -108,7 +108,7 @@ def test_killed_registration_leaves_no_half_version(
     nxt = registry.register({"kernel.npz": b"after the crash"}, _metadata_of_worker(8))
     assert nxt.number == 2
     assert registry.resolve("v2").metadata.extra == {"worker": 8}
-    assert [v.number for v in Registry(root).list()] == [1, 2]
+    assert [v.number for v in open_registry(root).list()] == [1, 2]
     assert child_object in registry.gc(older_than_s=0)
     assert registry.verify() == []
 

@@ -18,7 +18,7 @@ from adt.errors import (
     RegistryError,
     RegistryNotFoundError,
 )
-from adt.registry import LocalRegistry, ModelMetadata, ModelVersion, Registry
+from adt.registry import LocalRegistry, ModelMetadata, ModelVersion, Registry, open_registry
 
 Make = Callable[..., ModelMetadata]
 FILES = {"kernel.npz": b"\x93NUMPY fake npz bytes", "kernel.json": b'{"n": 3}'}
@@ -30,7 +30,7 @@ def test_round_trip(registry: Registry, make_metadata: Make) -> None:
     assert version.number == 1
     assert version.name == "v1"
     assert version.sizes == {name: len(data) for name, data in FILES.items()}
-    again = Registry(registry.location).resolve("v1")
+    again = open_registry(registry.location).resolve("v1")
     assert again == version
     assert again.metadata == metadata
     for name, data in FILES.items():
@@ -138,16 +138,16 @@ def test_index_is_wal(registry: Registry, backing: LocalRegistry, make_metadata:
 
 def test_open_without_create(tmp_path: Path) -> None:
     with pytest.raises(RegistryNotFoundError, match="no model registry at"):
-        Registry(tmp_path / "nothing", create=False)
+        open_registry(tmp_path / "nothing", create=False)
     assert not (tmp_path / "nothing").exists()
-    reading = Registry(tmp_path / "nothing")  # reading never creates a registry
+    reading = open_registry(tmp_path / "nothing")  # reading never creates a registry
     assert reading.list() == [] and reading.aliases() == {} and reading.verify() == []
     with pytest.raises(ModelNotFoundError, match="the registry is empty"):
         reading.resolve("production")
     assert not (tmp_path / "nothing").exists()
     (tmp_path / "file").write_text("x")
     with pytest.raises(RegistryError, match="not a folder"):
-        Registry(tmp_path / "file")
+        open_registry(tmp_path / "file")
 
 
 def test_register_refuses_bad_input(registry: Registry, make_metadata: Make) -> None:

@@ -89,7 +89,7 @@ def test_two_sites_retrain_alike_in_this_process_in_a_pool_and_on_ray(
     to split over threads: without one thread per task (decision 0007) the kernel bytes
     differed between this process and Ray (with max_points=200 they happened to agree)."""
     from adt.gp_training.settings import GpSettings
-    from adt.registry import Registry
+    from adt.registry import open_registry
     from adt.workflows.fleet import SiteRetrainTask, data_by_site, retrain_sites
 
     order = ("soft-ground", "default")  # not by name: the order given
@@ -106,7 +106,7 @@ def test_two_sites_retrain_alike_in_this_process_in_a_pool_and_on_ray(
                  for s, d in by_site.items()]
         outs = retrain_sites(tasks, ex)
         assert all(o.result is not None for o in outs), [o.error for o in outs]
-        registry = Registry(reg)
+        registry = open_registry(reg)
         kernels = {}
         for o in outs:
             assert o.result is not None and o.result.promoted  # no incumbent: promoted
@@ -126,13 +126,13 @@ def test_sweep_is_the_same_on_ray_and_serially(
 ) -> None:
     from adt.gp_training.settings import GpSettings
     from adt.pipeline.dataset import load_dataset
-    from adt.registry import Registry
+    from adt.registry import open_registry
     from adt.workflows.registration import train_and_register
     from adt.workflows.sweep import plan_sweep, sweep
 
     ds = _datasets(site_drives, tmp_path)
     reg = tmp_path / "registry"
-    train_and_register(Registry(reg), [load_dataset(ds["default"])],
+    train_and_register(open_registry(reg), [load_dataset(ds["default"])],
                        GpSettings(max_points=200), alias="production")
     cases = plan_sweep(["v1"], ["haul-road", "test"], [0, 1], ["default"],
                        registry=str(reg), duration=6.0, controllers=("kinematic", "graybox"))

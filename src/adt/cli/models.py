@@ -11,6 +11,7 @@ from rich.text import Text
 
 from adt.cli._common import Workspace, emit_json, report_verification, stderr, stdout
 from adt.registry import AliasMove, ModelVersion, Registry
+from adt.registry.layout import index_path
 
 models_app = typer.Typer(
     rich_markup_mode=None,
@@ -173,7 +174,7 @@ def list_models(
     Example: adt models list --json
     """
     ws = Workspace.resolve(home, registry)
-    if isinstance(ws.registry, Path) and not (ws.registry / "index.sqlite3").exists():
+    if isinstance(ws.registry, Path) and not index_path(ws.registry).exists():
         # a fresh workspace: nothing yet
         if json_out:
             emit_json({"models": []})

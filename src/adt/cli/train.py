@@ -57,7 +57,7 @@ def train(
 ) -> None:
     """Fit alpha = g(phi, omega, vx), validate on held-out segments, register a version."""
     from adt.gp_training.settings import GpSettings
-    from adt.registry import Registry, validate_alias
+    from adt.registry import open_registry, validate_alias
     from adt.workflows.registration import train_and_register
 
     ws = Workspace.resolve(home, registry)
@@ -70,7 +70,7 @@ def train(
     )
     datasets = resolve_datasets(data, ws.home)
     held_out = resolve_datasets(validate_on, ws.home) if validate_on else None
-    reg = Registry(ws.registry)
+    reg = open_registry(ws.registry)
     plots = ws.home / "runs" / f"train-{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
     with Stages("train", enabled=not (quiet or json_out)) as stages, \
             _removed_on_failure(plots):

@@ -101,6 +101,12 @@ def validate_ref(ref: str) -> str:
 # -- the folder -------------------------------------------------------------------------
 
 
+def index_path(root: Path) -> Path:
+    """The index file of the registry folder ``root`` (a folder without one holds no
+    registry yet: it is made by the first write)."""
+    return root / INDEX_FILE
+
+
 def object_path(objects: Path, digest: str) -> Path:
     """Where the object with sha256 ``digest`` lives under the objects folder ``objects``
     (``ab/abcdef...``); ValueError unless ``digest`` is a sha256, so it stays inside."""

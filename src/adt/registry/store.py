@@ -37,17 +37,17 @@ from adt.errors import (
 )
 from adt.registry.base import Registry, check_registration
 from adt.registry.index import create_schema, initialise, opened, transaction
-from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion, as_utc, utc_now
 from adt.registry.layout import (
-    INDEX_FILE,
     OBJECTS_DIR,
     alias_target,
     artifact_rows,
+    index_path,
     validate_alias,
     validate_file_name,
     validate_ref,
     version_number,
 )
+from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion, as_utc, utc_now
 from adt.registry.objects import ObjectStore, sha256_hex
 
 #: Test-only: seconds to sleep between writing the objects and committing the version.
@@ -104,7 +104,7 @@ class LocalRegistry(Registry):
         self.location = str(self.root)
         #: How messages name this registry (the server names it by its URL instead).
         self.display_name = str(self.root)
-        self.index_path = self.root / INDEX_FILE
+        self.index_path = index_path(self.root)
         self.objects = ObjectStore(self.root / OBJECTS_DIR)
         if self.root.exists() and not self.root.is_dir():
             raise RegistryError(f"registry root {self.root} is not a folder")

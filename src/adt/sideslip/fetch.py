@@ -38,13 +38,13 @@ from adt.http_transport import Transport
 from adt.registry.layout import (
     ALIAS_PATTERN,
     FILE_NAME_PATTERN,
-    INDEX_FILE,
     OBJECTS_DIR,
     SHA256_PATTERN,
     TOKEN_ENV,
     VERSION_PATTERN,
     artifact_rows,
     connect_read_only,
+    index_path,
     is_url,
     object_path,
     object_url,
@@ -175,7 +175,7 @@ def _parse_version(raw: Any, where: str) -> tuple[int, dict[str, str], dict[str,
 def _from_folder(root: Path, ref: str, names: tuple[str, ...],
                  store: _Cache | None) -> FetchedKernel:
     """Resolve in a registry folder's index (read-only) and read the objects, verified."""
-    index = root / INDEX_FILE
+    index = index_path(root)
     if not index.is_file():
         raise RegistryError(f"no model registry at {root}")
     try:

@@ -40,7 +40,7 @@ def run_demo(
     from adt.pipeline.dataset import load_dataset
     from adt.pipeline.ingest import ingest
     from adt.pipeline.site import load_site
-    from adt.registry import Registry
+    from adt.registry import open_registry
     from adt.simulator.mcap_writer import write_recording_mcap
     from adt.simulator.recording import simulate_drive
     from adt.tracks.files import load_track
@@ -66,7 +66,7 @@ def run_demo(
     say("training the sideslip GP on haul-road (the paper's hyperparameters)")
     settings = GpSettings()
     trained = train_model([datasets["haul-road"]], settings)
-    version = register_trained(Registry(root / "registry"), trained, settings,
+    version = register_trained(open_registry(root / "registry"), trained, settings,
                                [datasets["haul-road"].id], site="default",
                                extra={"made_by": "adt demo"})
     say(f"registered {version.name}; validating on test")

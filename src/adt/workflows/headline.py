@@ -53,7 +53,7 @@ def headline_figures(root: Path, say: Callable[[str], None] = lambda _msg: None
     from adt.pipeline.dataset import load_dataset
     from adt.pipeline.ingest import ingest
     from adt.pipeline.site import load_site
-    from adt.registry import Registry
+    from adt.registry import open_registry
     from adt.sideslip import SideslipRuntime
     from adt.simulator.mcap_writer import write_recording_mcap
     from adt.simulator.recording import simulate_drive
@@ -87,7 +87,7 @@ def headline_figures(root: Path, say: Callable[[str], None] = lambda _msg: None
     if res.dataset is None:
         raise RuntimeError(f"soft-ground recording {path} was rejected: {res.rejected}")
     soft = load_dataset(res.dataset)
-    runtime = SideslipRuntime.from_registry(Registry(root / "registry", create=False),
+    runtime = SideslipRuntime.from_registry(open_registry(root / "registry", create=False),
                                             demo.version)
     pre = validate_prequential(runtime, gather(soft, "truth"),
                                learn_alpha=gather(soft, "ekf").alpha)
