@@ -3,7 +3,7 @@
 The closed loop's ``--feedback ekf`` runs it on the plant's simulated sensors; the segment
 EKF's ``numpy`` backend (:mod:`adt.estimation.filter`) runs it over a recording's events.
 Both therefore use :func:`~adt.estimation.equations.predict` and
-:func:`~adt.estimation.equations.gated_update`, the reference of the compiled kernel.
+:func:`~adt.estimation.equations.gated_update`, the reference of the compiled loop.
 """
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
-from numpy.typing import ArrayLike, NDArray
+from numpy.typing import ArrayLike
 
 from adt.estimation.equations import gated_update, gates, predict
 from adt.estimation.models import (
@@ -24,9 +24,9 @@ from adt.estimation.models import (
     process_noise,
 )
 from adt.estimation.settings import EkfSettings
+from adt.numeric import FloatArray
 from adt.vehicle.params import KinematicParams
 
-FloatArray = NDArray[np.float64]
 _CODE = {name: code for code, name in enumerate(SENSORS)}
 
 
