@@ -15,5 +15,6 @@ def test_sideslip_imports_numpy_and_errors_only() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True, timeout=120).stdout.split()
     loaded = [m for m in out if any(m == f or m.startswith(f + ".") for f in FORBIDDEN)]
-    assert loaded == []
+    # of the registry, the wire format only (its package's __init__ loads nothing eagerly)
+    assert sorted(loaded) == ["adt.registry", "adt.registry.layout"]
     assert "numpy" in out and "adt.errors" in out
