@@ -94,6 +94,12 @@ def test_importing_a_package_never_loads_what_the_table_forbids(pkg: str) -> Non
     assert sorted(m for m in loaded if m.split(".")[0] in never) == []
 
 
+@pytest.mark.parametrize("module", ["validation", "calibration", "export", "plots"])
+def test_scoring_a_model_never_loads_torch(module: str) -> None:
+    """Validation scores the numpy runtime: ``adt validate`` and the retrain gate need no torch."""
+    assert "torch" not in _modules_after(f"import adt.gp_training.{module}")
+
+
 def test_closed_loop_with_a_trained_model_runs_without_torch(tmp_path: Path) -> None:
     """Train and export kernel data, then block torch and run the gray-box closed loop."""
     code = """

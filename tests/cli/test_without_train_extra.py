@@ -1,6 +1,6 @@
-"""The depot side without the ``train`` extra: simulate and ingest run where torch is not
-installed (torch is refused by an import hook in a real subprocess); train says which extra
-it needs."""
+"""The depot side without the ``train`` extra: simulate, ingest, validate and evaluate run
+where torch is not installed (torch is refused by an import hook in a real subprocess); train
+says which extra it needs."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import os
 import subprocess
 import sys
 from pathlib import Path
+from typing import Any
 
 NO_TORCH = """
 import importlib.abc, sys
@@ -50,3 +51,24 @@ def test_simulate_and_ingest_run_without_torch(tmp_path: Path) -> None:
     train = _adt("train", "--data", str(ing["id"]), home=tmp_path, expect=2)
     assert train["error"] == ("this command needs the train extra (module 'torch' is not "
                               "installed): pip install 'adt-graybox[train]'")
+
+
+def test_validate_and_evaluate_score_a_model_without_torch(tmp_path: Path) -> None:
+    """Scoring reads the numpy runtime only: a model trained where torch is installed is
+    validated open loop and driven closed loop where it is not."""
+    mcap = tmp_path / "d.mcap"
+    _adt("simulate", "--duration", "30", "--out", str(mcap), home=tmp_path)
+    ing = _adt("ingest", str(mcap), home=tmp_path)
+    env = {**os.environ, "ADT_HOME": str(tmp_path)}
+    subprocess.run([sys.executable, "-m", "adt.cli.main", "train", "--data", str(ing["id"]),
+                    "--max-points", "200", "--json"], env=env, capture_output=True, check=True,
+                   timeout=600)
+    val = _adt("validate", "--model", "v1", "--data", str(ing["id"]), "--adapt",
+               "--out", str(tmp_path / "plots"), home=tmp_path)
+    assert val["model"] == "v1" and isinstance(val["rows"], int) and val["rows"] > 0
+    assert isinstance(val["alpha_mae_deg"], float) and isinstance(val["adapted_alpha_mae_deg"],
+                                                                   float)
+    ev = _adt("evaluate", "--model", "v1", "--controllers", "graybox", "--duration", "3",
+              "--out", str(tmp_path / "report"), home=tmp_path)
+    graybox: Any = ev["controllers"]["graybox"]  # type: ignore[index]
+    assert graybox["diverged"] is False and 0.0 < graybox["lat_err_max_m"] < 0.5

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -16,6 +16,9 @@ from adt.cli._common import (
     stderr,
 )
 from adt.cli._common import first_line as _first_line
+
+if TYPE_CHECKING:
+    from adt.sideslip import SideslipRuntime
 
 _EXAMPLE = """
 Example:
@@ -66,14 +69,14 @@ def validate(
         print_metrics(f"{version_name} on {', '.join(d.id for d in datasets)}", metrics)
 
 
-def _prequential(runtime: object, datasets: list[Any], labels: str | None
+def _prequential(runtime: SideslipRuntime, datasets: list[Any], labels: str | None
                  ) -> dict[str, float | None]:
     """The adapted model's prequential metrics, keys prefixed ``adapted_``."""
     from adt.gp_training.data import gather
     from adt.gp_training.validation import prequential_predictions, validation_from_predictions
 
     samples = gather(datasets, labels)
-    pred, std, _ = prequential_predictions(runtime, samples)  # type: ignore[arg-type]
+    pred, std, _ = prequential_predictions(runtime, samples)
     head = validation_from_predictions(samples, pred, std).headline()
     return {f"adapted_{k}": v for k, v in head.items() if not k.startswith("zero_")}
 

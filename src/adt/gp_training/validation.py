@@ -1,5 +1,9 @@
 """Open-loop validation of a sideslip model: splits, metrics in degrees and percent, plots.
 
+Scores the numpy runtime (:class:`adt.sideslip.SideslipRuntime`, what the controller runs),
+never the torch GP, so ``adt validate`` and the retrain gate load no torch; a caller holding a
+fitted :class:`~adt.gp_training.model.SideslipGP` passes ``model.export().runtime()``.
+
 Splits are by segment (or by time block when there is one segment), never by random rows:
 neighbouring rows of a drive are nearly equal and would leak into the test set.
 """
@@ -19,7 +23,6 @@ from pydantic import BaseModel, ConfigDict, computed_field
 from adt.errors import DatasetError
 from adt.gp_training.data import FloatArray, SideslipData, SideslipSamples, gather
 from adt.gp_training.lag import follow_lag_by_group
-from adt.gp_training.model import SideslipGP
 from adt.sideslip import SideslipRuntime, follow_lag, follow_lag_std
 from adt.sideslip.adapt import AdaptiveSideslip, AdaptSettings
 
@@ -242,7 +245,7 @@ def calibrate_variance_scale(runtime: SideslipRuntime, samples: SideslipSamples)
 
 
 def predict_samples(
-    model: SideslipGP | SideslipRuntime, z: FloatArray, max_std_rows: int = 20_000,
+    runtime: SideslipRuntime, z: FloatArray, max_std_rows: int = 20_000,
     chunk: int = 4096,
 ) -> tuple[FloatArray, FloatArray]:
     """(mean (n,), std (n,)) [rad] from the numpy runtime (what the controller runs).
@@ -251,7 +254,6 @@ def predict_samples(
     where the model stores a calibration). It costs O(n_support^2) per row, so it is
     computed on at most ``max_std_rows`` evenly spaced rows and NaN elsewhere.
     """
-    runtime = model.export().runtime() if isinstance(model, SideslipGP) else model
     n = z.shape[0]
     mean = np.empty(n)
     for start in range(0, n, chunk):
@@ -266,7 +268,7 @@ def predict_samples(
 
 
 def validate_samples(
-    model: SideslipGP | SideslipRuntime,
+    runtime: SideslipRuntime,
     samples: SideslipSamples,
     *,
     plot_dir: str | Path | None = None,
@@ -275,14 +277,13 @@ def validate_samples(
     plot_title: str = "",
 ) -> ValidationResult:
     """Metrics (and, with ``plot_dir``, the paper's Figs. 4-7 as PNG, titled ``plot_title``
-    or the datasets' ids) of ``model`` on samples.
+    or the datasets' ids) of ``runtime`` on samples.
 
     ``train`` adds the training rows' errors to the box plot; the calibration uses at most
     ``max_std_rows`` rows (see :func:`predict_samples`). A lagged model (``lag_s`` > 0) is
     scored on its filtered prediction along each segment (:func:`predicted_alpha`); its std
     is the static map's through the lag filter (:func:`predicted_std`).
     """
-    runtime = model.export().runtime() if isinstance(model, SideslipGP) else model
     pred, std = predict_samples(runtime, samples.z, max_std_rows)
     pred = predicted_alpha(runtime, samples, pred)
     std = predicted_std(runtime, samples, std)
@@ -319,20 +320,21 @@ def outside_share(runtime: SideslipRuntime | AdaptiveSideslip, z: FloatArray) ->
 
 
 def validate_model(
-    model: SideslipGP | SideslipRuntime,
+    runtime: SideslipRuntime,
     data: SideslipData | Sequence[SideslipData],
     *,
     labels: str | None = None,
     plot_dir: str | Path | None = None,
     plot_title: str = "",
 ) -> ValidationResult:
-    """Validate a fitted model (or the runtime loaded from a registry) on whole datasets.
+    """Validate a model's runtime (a fitted GP's ``export().runtime()``, or one loaded from a
+    registry) on whole datasets.
 
     ``labels`` as in :class:`GpSettings` (None: truth where the data has it); ``plot_title``
     names model and data on the figures.
     """
     samples = gather(data, labels)
-    return validate_samples(model, samples, plot_dir=plot_dir,
+    return validate_samples(runtime, samples, plot_dir=plot_dir,
                             plot_title=plot_title or f"on {', '.join(samples.dataset_ids)}")
 
 

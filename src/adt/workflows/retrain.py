@@ -201,7 +201,8 @@ def prepare_retrain(
         cand_runtime = kernel.runtime()
     cand_open = validate_samples(cand_runtime, test)
     if candidate is None:
-        result = TrainResult(model, kernel, validate_samples(model, train), cand_open, split)
+        result = TrainResult(model, kernel, validate_samples(model.export().runtime(), train),
+                             cand_open, split)
     cand_closed = closed_loop_score(cand_runtime, track, params, laps)
     metrics: dict[str, Any] = {
         "candidate": {**cand_open.headline(), **cand_closed.model_dump()},
