@@ -3,10 +3,9 @@
 from __future__ import annotations
 
 import math
-import shutil
 import time
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.table import Table
@@ -26,6 +25,9 @@ from adt.cli._stages import Stages
 from adt.cli._track_options import TRACK_HELP
 from adt.errors import ConfigError
 from adt.tracks.files import load_track
+
+if TYPE_CHECKING:
+    from adt.workflows.evaluation_run import EvaluationOutcome, Feedback
 
 _EXAMPLE = """
 Example:
@@ -81,9 +83,9 @@ def evaluate_command(
 ) -> None:
     """Run the kinematic, kinematic-slip and gray-box MPCs on the same truck and track."""
     from adt.controller.settings import MpcSettings
-    from adt.evaluation.evaluate import evaluate
-    from adt.evaluation.report import LEGEND, check_report_dir, write_report
+    from adt.evaluation.report import LEGEND, check_report_dir
     from adt.evaluation.settings import ClosedLoopSettings
+    from adt.workflows.evaluation_run import EvaluationRequest, run_evaluation
 
     ws = Workspace.resolve(home, registry)
     stamp = time.strftime("%Y%m%dT%H%M%S")
@@ -109,42 +111,26 @@ def evaluate_command(
         cautious=cautious or None,
     )
     cl = settings_from(ClosedLoopSettings, laps=laps, duration=duration)
-    est_factory = _estimator_factory(feedback, params)
-    t0 = time.perf_counter()
+    request = EvaluationRequest(
+        track=trk, controllers=tuple(names), plant_params=params,
+        feedback=_feedback(feedback), mpc=mpc, closed_loop=cl, report_dir=out_dir, site=site,
+        sideslip_model=runtime, model_version=version_name,
+        adapt=_adapt_settings(adapt, register_adapted), register_adapted=register_adapted,
+        open_registry=lambda: ws.open_registry(create=False), mcap=mcap,
+    )
     with Stages("evaluate", enabled=not (quiet or json_out)) as stages:
-        result = evaluate(
-            trk, names, sideslip_model=runtime, settings=mpc, plant_params=params,
-            feedback=est_factory, closed_loop=cl, adapt=_adapt_settings(adapt, register_adapted),
-            progress=stages,
-        )
-    wall = time.perf_counter() - t0
-    if mcap is not None:
-        from adt.evaluation.foxglove_log import write_closed_loop_mcap
-    old_report = out_dir.stat().st_ino if out_dir.exists() else None
-    writing = out_dir
-    try:
-        report = write_report(result, out_dir, trk)
-        if mcap is not None:
-            writing = mcap
-            write_closed_loop_mcap(result, trk, mcap)
-    except BaseException as exc:  # Ctrl-C, SIGTERM, a full disk: no half run stays
-        if mcap is not None and out_dir.exists() and out_dir.stat().st_ino != old_report:
-            shutil.rmtree(out_dir, ignore_errors=True)  # the report this run wrote
-        if isinstance(exc, OSError) and writing == mcap:
-            raise ConfigError(f"{mcap}: cannot write the MCAP: {exc.strerror or exc}; "
-                              "the report was removed") from exc
-        raise
+        outcome = run_evaluation(request, progress=stages)
+    result, report = outcome.result, outcome.report
     payload: dict[str, Any] = {
         "track": trk.name, "model": version_name, "feedback": feedback, "site": site,
         "linearisation": mpc.linearisation, "cautious": mpc.cautious, "report": str(report),
-        "wall_s": round(wall, 3),
+        "wall_s": round(outcome.wall_s, 3),
         "mcap": str(mcap) if mcap is not None else None,
         "controllers": {
             n: {k: getattr(m, k) for k in _METRIC_KEYS} for n, m in result.metrics.items()
         },
     }
-    payload.update(_adaptation_payload(result, ws, version_name, trk.name, site, feedback,
-                                       register_adapted))
+    payload.update(_adaptation_payload(outcome))
     if json_out:
         emit_json(payload)
     elif not quiet:
@@ -192,42 +178,24 @@ def _adapt_settings(adapt: bool, register_adapted: bool) -> Any:
     return AdaptSettings()
 
 
-def _adaptation_payload(result: Any, ws: Workspace, parent: str | None, track: str,
-                        site: str, feedback: str, register_adapted: bool) -> dict[str, Any]:
-    """``adaptation`` (what was learnt) and, with --register, ``adapted_version``."""
-    if not result.adaptation:
+def _adaptation_payload(outcome: EvaluationOutcome) -> dict[str, Any]:
+    """``adaptation`` (what was learnt) and, with --register, ``adapted_version`` (and
+    ``not_registered`` with the reason when it was refused)."""
+    if not outcome.result.adaptation:
         return {}
-    from dataclasses import asdict
-
-    out: dict[str, Any] = {"adaptation": {n: asdict(a) for n, a in result.adaptation.items()}}
-    if not register_adapted:
-        return out
-    from adt.workflows.adapted_registration import not_registrable
-    from adt.workflows.adapted_registration import register_adapted as _register
-
-    model, metrics = result.adapted["graybox"], result.metrics["graybox"]
-    why = not_registrable(model, completed=metrics.completed, diverged=metrics.diverged)
-    if why is not None:
-        out["adapted_version"] = None
-        out["not_registered"] = why
-    else:
-        version = _register(ws.open_registry(create=False), model, parent,
-                            drive={"track": track, "site": site, "feedback": feedback,
-                                   "laps": result.closed_loop.laps,
-                                   "duration_s": result.closed_loop.duration},
-                            completed=metrics.completed, diverged=metrics.diverged)
-        out["adapted_version"] = version.name
+    out: dict[str, Any] = {"adaptation": outcome.adaptation()}
+    reg = outcome.registration
+    if reg is not None:
+        out["adapted_version"] = reg.version
+        if reg.version is None:
+            out["not_registered"] = reg.not_registered
     return out
 
 
-def _estimator_factory(feedback: str, params: Any) -> Any:
-    if feedback == "truth":
-        return "truth"
-    if feedback == "ekf":
-        from adt.evaluation.ekf_feedback import EkfFeedback
-
-        return lambda: EkfFeedback(params)
-    raise ConfigError(f"unknown feedback '{feedback}': use truth or ekf")
+def _feedback(feedback: str) -> Feedback:
+    if feedback not in ("truth", "ekf"):
+        raise ConfigError(f"unknown feedback '{feedback}': use truth or ekf")
+    return "truth" if feedback == "truth" else "ekf"
 
 
 def register(app: typer.Typer) -> None:
