@@ -4,6 +4,7 @@ it is better there, open loop and closed loop."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -17,11 +18,12 @@ from adt.gp_training.data import SideslipData, SideslipSamples, gather
 from adt.gp_training.model import SideslipGP
 from adt.gp_training.settings import GpSettings
 from adt.gp_training.train import TrainResult
-from adt.gp_training.validation import split_rows, validate_samples
+from adt.gp_training.validation import Split, ValidationResult, split_rows, validate_samples
 from adt.registry import ModelVersion, Registry
 from adt.sideslip import SideslipRuntime
 from adt.vehicle.params import VehicleParams
 from adt.workflows.registration import TrainedVersion, register_version, trained_version
+from adt.workflows.retrain_gate import GateScores, gate
 from adt.workflows.trust import quality_failures
 
 
@@ -87,22 +89,6 @@ def concat_samples(a: SideslipSamples, b: SideslipSamples) -> SideslipSamples:
         groups=(*a.groups, *b.groups), label_source=a.label_source,
         dataset_ids=(*a.dataset_ids, *b.dataset_ids),
     )
-
-
-def _num(value: float | None) -> str:
-    return "n/a" if value is None else f"{value:.3f}"
-
-
-def change_text(candidate: float | None, incumbent: float | None) -> str:
-    """The candidate's relative change against the incumbent, as '-54.2 %' (or 'n/a')."""
-    if candidate is None or incumbent is None or incumbent == 0.0:
-        return "n/a"
-    return f"{100.0 * (candidate / incumbent - 1.0):+.1f} %"
-
-
-def _better(candidate: float, incumbent: float, margin_pct: float) -> bool:
-    """Strictly better by at least ``margin_pct`` percent (a tie never promotes)."""
-    return candidate < incumbent * (1.0 - margin_pct / 100.0)
 
 
 class RetrainPlan(BaseModel):
@@ -189,51 +175,24 @@ def prepare_retrain(
     train, test = site_samples.take(split.train), site_samples.take(split.test)
     if parent_data:
         train = concat_samples(train, gather(list(parent_data), site_samples.label_source))
-    result: TrainResult | None = None
-    if candidate is not None:
-        cand_version = registry.resolve(candidate)
-        if incumbent is not None and cand_version.number == incumbent.number:
-            raise ConfigError(f"the candidate {cand_version.name} is the incumbent itself")
-        cand_runtime = SideslipRuntime.from_registry(registry, cand_version.name)
-    else:
-        model = SideslipGP(s).fit_samples(train)
-        kernel = calibrate_kernel(model.export(), test, train)  # the std as adt train's
-        cand_runtime = kernel.runtime()
-    cand_open = validate_samples(cand_runtime, test)
-    if candidate is None:
-        result = TrainResult(model, kernel, validate_samples(model.export().runtime(), train),
-                             cand_open, split)
-    cand_closed = closed_loop_score(cand_runtime, track, params, laps)
+    cand = _candidate(registry, candidate, incumbent, s, train, test, split)
+    cand_closed = closed_loop_score(cand.runtime, track, params, laps)
     metrics: dict[str, Any] = {
-        "candidate": {**cand_open.headline(), **cand_closed.model_dump()},
+        "candidate": {**cand.open_loop.headline(), **cand_closed.model_dump()},
     }
-    if incumbent is None:
-        promoted, reason = True, "no incumbent for this site: the first model is promoted"
-    else:
+    inc_scores = None
+    if incumbent is not None:
         inc_runtime = SideslipRuntime.from_registry(registry, incumbent.name)
         inc_open = validate_samples(inc_runtime, test)
         inc_closed = closed_loop_score(inc_runtime, track, params, laps)
         metrics["incumbent"] = {**inc_open.headline(), **inc_closed.model_dump()}
-        c_mae, i_mae = cand_open.alpha_mae_deg, inc_open.alpha_mae_deg
-        open_ok = c_mae is not None and i_mae is not None and _better(c_mae, i_mae, margin_pct)
-        closed_ok = cand_closed.completed and _better(
-            cand_closed.lat_err_rms_m, inc_closed.lat_err_rms_m, margin_pct)
-        promoted = open_ok and closed_ok
-        why = [
-            f"alpha MAE {_num(c_mae)} vs {_num(i_mae)} deg "
-            f"({change_text(c_mae, i_mae)}; needs better than -{margin_pct:g} %)",
-            f"closed-loop RMS lateral error {cand_closed.lat_err_rms_m:.3f} vs "
-            f"{inc_closed.lat_err_rms_m:.3f} m "
-            f"({change_text(cand_closed.lat_err_rms_m, inc_closed.lat_err_rms_m)}; needs "
-            f"better than -{margin_pct:g} %"
-            + ("" if cand_closed.completed else "; the candidate did not complete the lap")
-            + ")",
-        ]
-        reason = ("promoted: " if promoted else "not promoted: ") + "; ".join(why)
+        inc_scores = _gate_scores(inc_open, inc_closed)
+    decision = gate(_gate_scores(cand.open_loop, cand_closed), inc_scores, margin_pct)
+    promoted, reason = decision.promoted, decision.reason
     trained = None
-    if result is not None:
+    if cand.trained is not None:
         trained = trained_version(
-            result, s, [d.id for d in [*data, *parent_data]], site=site,
+            cand.trained, s, [d.id for d in [*data, *parent_data]], site=site,
             parent_version=incumbent.number if incumbent else None,
             extra={"retrain": {"promoted": promoted, "reason": reason,
                                "margin_pct": margin_pct,
@@ -245,7 +204,41 @@ def prepare_retrain(
                        baseline=incumbent.name if incumbent else None,
                        baseline_number=incumbent.number if incumbent else None,
                        promoted=promoted, reason=reason, metrics=metrics, trained=trained,
-                       candidate=None if candidate is None else cand_version.name)
+                       candidate=cand.registered)
+
+
+@dataclass(frozen=True)
+class _Candidate:
+    """The model the gate judges: its runtime and held-out figures, and either what training
+    made of it (``trained``) or the registered version it is (``registered``)."""
+
+    runtime: SideslipRuntime
+    open_loop: ValidationResult
+    trained: TrainResult | None = None
+    registered: str | None = None
+
+
+def _candidate(registry: Registry, ref: str | None, incumbent: ModelVersion | None,
+               settings: GpSettings, train: SideslipSamples, test: SideslipSamples,
+               split: Split) -> _Candidate:
+    """The registered version ``ref``, or (``ref`` None) a model trained on ``train``."""
+    if ref is not None:
+        version = registry.resolve(ref)
+        if incumbent is not None and version.number == incumbent.number:
+            raise ConfigError(f"the candidate {version.name} is the incumbent itself")
+        runtime = SideslipRuntime.from_registry(registry, version.name)
+        return _Candidate(runtime, validate_samples(runtime, test), registered=version.name)
+    model = SideslipGP(settings).fit_samples(train)
+    kernel = calibrate_kernel(model.export(), test, train)  # the std as adt train's
+    runtime = kernel.runtime()
+    open_loop = validate_samples(runtime, test)
+    train_metrics = validate_samples(model.export().runtime(), train)
+    return _Candidate(runtime, open_loop,
+                      trained=TrainResult(model, kernel, train_metrics, open_loop, split))
+
+
+def _gate_scores(open_loop: ValidationResult, closed: ClosedLoopScore) -> GateScores:
+    return GateScores(open_loop.alpha_mae_deg, closed.lat_err_rms_m, closed.completed)
 
 
 def finish_retrain(registry: Registry, plan: RetrainPlan) -> RetrainResult:
