@@ -1,9 +1,10 @@
 """Ingestion: recordings to one dataset.
 
 Each file is an independent, picklable task (:func:`ingest_file` on a :class:`FileTask`)
-returning arrays and counts, so a process pool (or Ray, unchanged) can run them; the
-results are combined in input order into one dataset. One bad file never takes the others
-down: whatever reading it raises becomes its rejection. Inputs with the same content (sha256)
+returning arrays and counts, so an executor (:class:`adt.parallel.Executor`: a process pool,
+or Ray, unchanged) can run them; the results are combined in input order into one dataset.
+One bad file never takes the others down: whatever reading it raises, or its worker's death,
+becomes its rejection. Inputs with the same content (sha256)
 are ingested once, with a warning; the same drive in two formats (its MCAP and its CAN log:
 overlapping time, matching speed and articulation) keeps the longer, the other is rejected
 with the cause (:func:`~adt.pipeline.plausibility.duplicate_drives`).
@@ -11,9 +12,7 @@ with the cause (:func:`~adt.pipeline.plausibility.duplicate_drives`).
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -23,6 +22,7 @@ from numpy.typing import NDArray
 
 import adt
 from adt.errors import AdtError, ConfigError, DatasetError
+from adt.parallel import Executor, Outcome
 from adt.pipeline.can.dbc import default_dbc_path
 from adt.pipeline.can_source import is_can_log, read_can_source
 from adt.pipeline.dataset import (
@@ -42,10 +42,6 @@ from adt.pipeline.quality import FileQuality, QualityReport, Rejection
 from adt.pipeline.site import SiteConfig
 from adt.pipeline.source_signals import SourceSignals
 from adt.vehicle.params import KinematicParams
-
-#: Runs the file tasks (calling ``progress`` as each ends); one result per task, in order.
-TaskRunner = Callable[[list["FileTask"], Callable[["FileResult"], None] | None],
-                      list["FileResult"]]
 
 #: Dataset columns in order (truth columns only when some source had truth).
 BASE_COLUMNS = ("t", "segment", *ESTIMATES, *(f"{n}_std" for n in ESTIMATES))
@@ -209,6 +205,30 @@ def column_units(names: Sequence[str]) -> dict[str, str]:
     return out
 
 
+def _rejection(task: FileTask, outcome: Outcome[FileResult]) -> FileResult:
+    """A task's result, or its rejection when it raised or its worker died."""
+    if outcome.value is not None:
+        return outcome.value
+    reason = outcome.failure.reason if outcome.failure else "no result"
+    return FileResult(task.path, None, None, None, f"{task.path}: {reason}")
+
+
+def run_file_tasks(executor: Executor, tasks: list[FileTask],
+                   progress: Callable[[FileResult], None] | None = None) -> list[FileResult]:
+    """One :func:`ingest_file` per task on ``executor``, results in task order
+    (``progress`` gets each as it ends): a file whose task raised or whose worker died is
+    that file's rejection; a site configuration error stops the run once all have ended."""
+    def done(i: int, o: Outcome[Any]) -> None:
+        if progress:
+            progress(_rejection(tasks[i], o))
+
+    outcomes = executor.map(ingest_file, tasks, on_done=done)
+    for o in outcomes:
+        if o.failure is not None and isinstance(o.failure.error, ConfigError):
+            raise o.failure.error
+    return [_rejection(t, o) for t, o in zip(tasks, outcomes, strict=True)]
+
+
 def ingest(
     paths: Sequence[str | Path],
     site: SiteConfig,
@@ -216,20 +236,20 @@ def ingest(
     dbc: str | Path | None = None,
     out: str | Path | None = None,
     datasets_root: str | Path = Path(".adt") / "datasets",
-    jobs: int = 1,
     params: KinematicParams | None = None,
     strict: bool = False,
     progress: Callable[[FileResult], None] | None = None,
-    run_tasks: TaskRunner | None = None,
+    executor: Executor | None = None,
 ) -> IngestResult:
     """Ingest ``paths`` into one dataset at ``out`` (default ``datasets_root/<id>``).
 
     Files that cannot be used are listed in ``rejected``; if none is usable nothing is
     written (``dataset`` None). A failed plausibility check marks the dataset's quality
     ``fail`` (training refuses it) and is a warning. ``strict``: any rejection or failed
-    check raises :class:`DatasetError` before anything is written. ``jobs`` > 1 runs files
-    in a process pool; ``run_tasks(tasks, progress)`` instead runs them as it likes (one
-    :class:`FileResult` per task, in task order: how ``adt.workflows`` brings Ray).
+    check raises :class:`DatasetError` before anything is written. ``executor`` runs one
+    task per file (:func:`run_file_tasks`: a local process pool, or Ray from
+    ``adt.workflows``); without one the files run here, one after another. ``progress``
+    gets each file's result as it ends.
     """
     if not paths:
         raise ConfigError("no input files")
@@ -240,15 +260,8 @@ def ingest(
         raise ConfigError(f"{dbc_s}: DBC file not found (needed for the CAN logs)")
     tasks, notes = _unique_tasks(paths, site, dbc_s, params)
     results: list[FileResult] = []
-    if run_tasks is not None:
-        results = run_tasks(tasks, progress)
-    elif jobs > 1 and len(tasks) > 1:
-        workers = min(jobs, len(tasks), os.cpu_count() or 1)
-        with ProcessPoolExecutor(max_workers=workers) as pool:
-            for res in pool.map(ingest_file, tasks):
-                results.append(res)
-                if progress:
-                    progress(res)
+    if executor is not None:
+        results = run_file_tasks(executor, tasks, progress)
     else:
         for task in tasks:
             res = ingest_file(task)
