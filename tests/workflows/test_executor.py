@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 from adt.errors import ConfigError
-from adt.workflows.executor import LocalExecutor, make_executor
+from adt.parallel import LocalExecutor
+from adt.workflows.executor import make_executor
 
 
 def _square_or_fail(x: int) -> int:
