@@ -1,178 +1,182 @@
 """The CLI end to end on short drives: simulate, ingest, train, validate, evaluate, models,
-retrain (promoted on a new site's data, refused on a tiny dataset), and the error path."""
+retrain (promoted on a new site's data, refused on a tiny dataset), and the error path.
+
+The drives, datasets and v1 are built once per session (tests/conftest.py); each test that
+writes works on its own copy of that workspace, so none depends on another's order."""
 
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
+import math
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-ADT = [sys.executable, "-c", "from adt.cli.main import main; main()"]
+from cli_runner import copy_home, run, run_json
 
 
-def adt(*args: str, home: Path, expect: int = 0, env_columns: int | None = None
-        ) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "ADT_HOME": str(home)}
-    if env_columns is not None:
-        env["COLUMNS"] = str(env_columns)
-    env.pop("ADT_REGISTRY", None)
-    proc = subprocess.run([*ADT, *args], capture_output=True, text=True, env=env, timeout=600)
-    assert proc.returncode == expect, (args, proc.returncode, proc.stderr[-2000:])
-    return proc
+@pytest.fixture
+def workspace(cli_trained: dict[str, Any], tmp_path: Path) -> dict[str, Any]:
+    """This test's own copy of the session's trained workspace."""
+    return {**cli_trained, "home": copy_home(cli_trained["home"], tmp_path / "home")}
 
 
-def adt_json(*args: str, home: Path) -> dict[str, Any]:
-    out = adt(*args, "--json", home=home).stdout
-    return json.loads(out)  # one JSON object on stdout, nothing else
+@pytest.fixture(scope="session")
+def adapted(cli_trained: dict[str, Any], tmp_path_factory: pytest.TempPathFactory
+            ) -> dict[str, Any]:
+    """v1 adapted on soft ground (EKF labels, 0.6 laps) and registered, in a workspace of its
+    own: ``home``, ``ids``, ``soft`` (evaluate's JSON)."""
+    home = copy_home(cli_trained["home"], tmp_path_factory.mktemp("adt-adapted") / "home")
+    soft = _adapt_on_soft_ground(home)
+    return {"home": home, "ids": cli_trained["ids"], "soft": soft}
 
 
-@pytest.fixture(scope="module")
-def workspace(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
-    home = tmp_path_factory.mktemp("adt-home")
-    sims = {
-        "haul": ("--track", "haul-road", "--duration", "150", "--seed", "0"),
-        "soft": ("--track", "haul-road", "--duration", "150", "--seed", "5",
-                 "--site", "soft-ground"),
-        "tiny": ("--track", "haul-road", "--duration", "20", "--seed", "6",
-                 "--site", "soft-ground"),
-    }
-    ids = {}
-    for name, args in sims.items():
-        out = home / f"{name}.mcap"
-        sim = adt_json("simulate", *args, "--out", str(out), home=home)
-        assert sim["out"] == str(out) and sim["messages"] > 0 and sim["alpha_max_deg"] > 0
-        ing = adt_json("ingest", str(out), home=home)
-        assert ing["rows"] > 0 and ing["rejected"] == [] and Path(ing["dataset"]).is_dir()
-        ids[name] = ing["id"]
-    tr = adt_json("train", "--data", ids["haul"], "--max-points", "500", "--alias",
-                  "production", "--description", "haul-road baseline", "--tag", "stage=ci",
-                  home=home)
-    return {"home": home, "ids": ids, "train": tr}
+def _adapt_on_soft_ground(home: Path) -> Any:
+    return run_json("evaluate", "--model", "v1", "--controllers", "graybox", "--feedback",
+                    "ekf", "--site", "soft-ground", "--laps", "0.6", "--adapt", "--register",
+                    home=home)
+
+
+def test_simulate_and_ingest_report_what_they_wrote(cli_drives: dict[str, Any]) -> None:
+    home = cli_drives["home"]
+    for name, args in cli_drives["args"].items():
+        sim, ing = cli_drives["sims"][name], cli_drives["ingests"][name]
+        seconds = float(args[args.index("--duration") + 1])
+        assert sim["out"] == str(home / f"{name}.mcap") and Path(sim["out"]).is_file()
+        assert sim["messages"] > seconds  # every topic at >= 1 Hz, so more than 1 per second
+        assert 0 < sim["alpha_max_deg"] < 15  # a sideslip, within the physical bound
+        assert ing["rejected"] == [] and Path(ing["dataset"]).is_dir()
+        assert Path(ing["dataset"]).name == ing["id"]
+        # rows are a part of the drive at 10 Hz or more: between the seconds and 100 per s
+        assert seconds <= ing["rows"] <= 100 * seconds, (name, ing["rows"])
+    rows = {name: cli_drives["ingests"][name]["rows"] for name in cli_drives["args"]}
+    assert rows["tiny"] < rows["soft"] and rows["tiny"] < rows["haul"]
 
 
 def test_train_validate_models(workspace: dict[str, Any]) -> None:
     home, ids, tr = workspace["home"], workspace["ids"], workspace["train"]
     assert tr["version"] == "v1" and tr["alias"] == "production"
-    assert tr["metrics"]["alpha_mae_deg"] < tr["metrics"]["zero_alpha_mae_deg"]
-    val = adt_json("validate", "--model", "production", "--data", ids["soft"], home=home)
-    for key in ("alpha_mae_deg", "alpha_max_deg", "vy_err_mean_pct", "vy_err_max_pct"):
-        assert isinstance(val[key], float)
+    assert 0 < tr["metrics"]["alpha_mae_deg"] < tr["metrics"]["zero_alpha_mae_deg"]
+    val = run_json("validate", "--model", "production", "--data", ids["soft"], home=home)
+    values = [val[k] for k in ("alpha_mae_deg", "alpha_max_deg", "vy_err_mean_pct",
+                               "vy_err_max_pct")]
+    assert all(math.isfinite(v) and v >= 0 for v in values), values
+    assert 0 < val["alpha_mae_deg"] <= val["alpha_max_deg"] < 15
+    assert val["vy_err_mean_pct"] <= val["vy_err_max_pct"]
     assert val["in_sample"] == []
-    own = adt("validate", "--model", "v1", "--data", ids["haul"], "--json", home=home)
-    assert json.loads(own.stdout)["in_sample"] == [ids["haul"]]
+    own = run("validate", "--model", "v1", "--data", ids["haul"], "--json", home=home,
+              expect=0)
+    assert own.json()["in_sample"] == [ids["haul"]]
     assert "in-sample" in own.stderr
-    assert Path(val["plots"][0]).parent != Path(json.loads(own.stdout)["plots"][0]).parent
-    again = adt_json("train", "--data", ids["haul"], "--max-points", "500", home=home)
+    assert Path(val["plots"][0]).parent != Path(own.json()["plots"][0]).parent
+    assert all(Path(p).is_file() for p in [*val["plots"], *own.json()["plots"]])
+    again = run_json("train", "--data", ids["haul"], "--max-points", "500", home=home)
     assert again["version"] == "v1"  # the same data and settings: the same version
-    listed = adt_json("models", "list", home=home)
-    assert listed["models"][0]["version"] == "v1"
+    listed = run_json("models", "list", home=home)
+    assert [m["version"] for m in listed["models"]] == ["v1"]
     meta = listed["models"][0]["metadata"]
     assert meta["description"] == "haul-road baseline" and meta["tags"] == {"stage": "ci"}
-    table = adt("models", "list", home=home, env_columns=200).stdout
+    table = run("models", "list", home=home, env={"COLUMNS": "200"}, expect=0).stdout
     assert "lag 0.3 s" in table and "paper" in table and "haul-road baseline" in table
-    shown = adt("models", "show", "v1", home=home).stdout
+    shown = run("models", "show", "v1", home=home, expect=0).stdout
     assert "sideslip lag [s]" in shown and "0.3" in shown
     assert "production" in listed["models"][0]["aliases"]
 
 
 def test_evaluate_json_and_report(workspace: dict[str, Any]) -> None:
     home = workspace["home"]
-    ev = adt_json("evaluate", "--model", "v1", "--track", "haul-road", "--laps", "0.3",
+    ev = run_json("evaluate", "--model", "v1", "--track", "haul-road", "--laps", "0.3",
                   home=home)
     assert set(ev["controllers"]) == {"kinematic", "kinematic-slip", "graybox"}
-    for m in ev["controllers"].values():
-        for key in ("lat_err_max_m", "lat_err_mean_m", "lat_err_rms_m", "solve_ms_median",
-                    "solve_ms_p99", "infeasible_steps"):
-            assert key in m
-        assert m["completed"]
+    for name, m in ev["controllers"].items():
+        assert m["completed"], name
+        assert 0 <= m["lat_err_mean_m"] <= m["lat_err_rms_m"] <= m["lat_err_max_m"] < 2.0, m
+        assert 0 < m["solve_ms_median"] <= m["solve_ms_p99"], m
+        assert m["infeasible_steps"] == 0, m
     report = Path(ev["report"])
-    assert (report / "metrics.json").is_file() and (report / "lateral_error.png").is_file()
+    assert (report / "lateral_error.png").is_file()
+    stored = json.loads((report / "metrics.json").read_text())
+    assert stored == ev["controllers"] or stored.get("controllers") == ev["controllers"]
 
 
 def test_retrain_promotes_on_new_site_and_refuses_tiny_data(workspace: dict[str, Any]) -> None:
     home, ids = workspace["home"], workspace["ids"]
-    good = adt_json("retrain", "--site", "soft-ground", "--data", ids["soft"], "--max-points",
+    good = run_json("retrain", "--site", "soft-ground", "--data", ids["soft"], "--max-points",
                     "500", home=home)
     assert good["promoted"], good["reason"]
     assert good["baseline"] == "v1"
     cand, inc = good["metrics"]["candidate"], good["metrics"]["incumbent"]
     assert cand["alpha_mae_deg"] < inc["alpha_mae_deg"]
-    bad = adt_json("retrain", "--site", "soft-ground", "--data", ids["tiny"], "--max-points",
+    bad = run_json("retrain", "--site", "soft-ground", "--data", ids["tiny"], "--max-points",
                    "500", home=home)
     assert not bad["promoted"] and "not promoted" in bad["reason"]
     assert bad["baseline"] == good["version"]
-    p = adt("retrain", "--site", "soft-ground", "--data", ids["soft"], "--margin", "-5",
+    p = run("retrain", "--site", "soft-ground", "--data", ids["soft"], "--margin", "-5",
             home=home, expect=2)
     assert "--margin" in p.stderr
-    shown = adt_json("models", "show", "site-soft-ground", home=home)
+    shown = run_json("models", "show", "site-soft-ground", home=home)
     assert shown["model"]["version"] == good["version"]
-    hist = adt_json("models", "history", "site-soft-ground", home=home)
+    hist = run_json("models", "history", "site-soft-ground", home=home)
     assert len(hist["history"]) == 1
 
 
 def test_errors_are_one_line_and_exit_2(workspace: dict[str, Any], tmp_path: Path) -> None:
     home = workspace["home"]
-    p = adt("evaluate", "--model", "v99", "--track", "haul-road", home=home, expect=2)
+    p = run("evaluate", "--model", "v99", "--track", "haul-road", home=home, expect=2)
     assert p.stderr.strip().count("\n") == 0 and "v99" in p.stderr
     bad = tmp_path / "bad.csv"
     bad.write_text("x,y\n0,0\n1,nan\n2,0\n")
-    p = adt("evaluate", "--track", str(bad), "--controllers", "kinematic", home=home, expect=2)
+    p = run("evaluate", "--track", str(bad), "--controllers", "kinematic", home=home, expect=2)
     assert "bad.csv" in p.stderr and "Traceback" not in p.stderr
-    p = adt("ingest", str(tmp_path / "missing.mcap"), home=home, expect=2)
+    p = run("ingest", str(tmp_path / "missing.mcap"), home=home, expect=2)
     assert "missing.mcap" in p.stderr
-    before = len(adt_json("models", "list", home=home)["models"])
-    p = adt("train", "--data", workspace["ids"]["haul"], "--alias", "bad name!", home=home,
+    before = len(run_json("models", "list", home=home)["models"])
+    p = run("train", "--data", workspace["ids"]["haul"], "--alias", "bad name!", home=home,
             expect=2)
     assert "bad name!" in p.stderr
-    assert len(adt_json("models", "list", home=home)["models"]) == before  # none registered
-    p = adt("simulate", "--duration", "5", "--can-log", str(tmp_path / "x.xyz"), "--out",
+    assert len(run_json("models", "list", home=home)["models"]) == before  # none registered
+    p = run("simulate", "--duration", "5", "--can-log", str(tmp_path / "x.xyz"), "--out",
             str(tmp_path / "x.mcap"), home=home, expect=2)
     assert "x.xyz" in p.stderr and not (tmp_path / "x.mcap").exists()
-    p = adt("simulate", "--duration", "5", "--driver", "robot", "--out",
+    p = run("simulate", "--duration", "5", "--driver", "robot", "--out",
             str(tmp_path / "y.mcap"), home=home, expect=2)
     assert "robot" in p.stderr and not (tmp_path / "y.mcap").exists()
-    steady = adt_json("simulate", "--duration", "5", "--driver", "steady", "--out",
+    steady = run_json("simulate", "--duration", "5", "--driver", "steady", "--out",
                       str(tmp_path / "y.mcap"), home=home)
     assert steady["driver"] == "steady" and (tmp_path / "y.mcap").exists()
 
 
-def test_evaluate_adapt_registers_only_what_was_learnt(workspace: dict[str, Any]) -> None:
+def test_evaluate_adapt_registers_only_what_was_learnt(adapted: dict[str, Any],
+                                                       tmp_path: Path) -> None:
     """On soft ground the gate opens, the model learns and --register stores it with its
     lineage; on its own ground with truth feedback nothing is learnt and nothing stored."""
-    home = workspace["home"]
-    soft = adt_json("evaluate", "--model", "v1", "--controllers", "graybox", "--feedback",
-                    "ekf", "--site", "soft-ground", "--laps", "0.6", "--adapt", "--register",
-                    home=home)
+    home, soft = copy_home(adapted["home"], tmp_path / "home"), adapted["soft"]
     learnt = soft["adaptation"]["graybox"]
     assert 0 < learnt["labels_taken"] <= learnt["labels_seen"]
-    assert learnt["support_points"] > 0
+    assert 0 < learnt["support_points"] <= learnt["labels_taken"] + 500  # v1's <= 500 and more
     version = soft["adapted_version"]
-    shown = adt_json("models", "show", version, home=home)["model"]["metadata"]
+    shown = run_json("models", "show", version, home=home)["model"]["metadata"]
     assert shown["parent_version"] == 1 and shown["labels"] == "online-ekf"
     assert shown["extra"]["drive"]["site"] == "soft-ground"
-    own = adt("evaluate", "--model", "v1", "--controllers", "graybox", "--laps", "0.3",
-              "--adapt", "--register", home=home)
+    own = run("evaluate", "--model", "v1", "--controllers", "graybox", "--laps", "0.3",
+              "--adapt", "--register", home=home, expect=0)
     assert "not registered: nothing was learnt" in own.stdout
     assert "adapted graybox: 0 of" in own.stdout
-    listed = adt_json("models", "list", home=home)
+    listed = run_json("models", "list", home=home)
     assert [m["version"] for m in listed["models"]].count(version) == 1
     assert version == max((m["version"] for m in listed["models"]),
                           key=lambda v: int(v[1:]))  # no version after the adapted one
     # the adapted version goes through retrain's gate like any candidate, nothing trained
-    gate = adt_json("retrain", "--site", "soft-ground", "--data", workspace["ids"]["soft"],
+    gate = run_json("retrain", "--site", "soft-ground", "--data", adapted["ids"]["soft"],
                     "--candidate", version, "--from", "v1", home=home)
     assert gate["version"] == version and gate["baseline"] == "v1"
     assert "alpha MAE" in gate["reason"] and "closed-loop RMS" in gate["reason"]
-    after = adt_json("models", "list", home=home)
+    after = run_json("models", "list", home=home)
     assert len(after["models"]) == len(listed["models"])  # no new version
     aliases = {m["version"]: m["aliases"] for m in after["models"]}
     assert ("site-soft-ground" in aliases[version]) == gate["promoted"]
-    same = adt("retrain", "--site", "soft-ground", "--data", workspace["ids"]["soft"],
+    same = run("retrain", "--site", "soft-ground", "--data", adapted["ids"]["soft"],
                "--candidate", "v1", "--from", "v1", home=home, expect=2)
     assert "is the incumbent itself" in same.stderr
 
@@ -184,31 +188,33 @@ def test_evaluate_adapt_never_registers_a_diverged_drive(workspace: dict[str, An
     (home / "sites").mkdir(exist_ok=True)
     (home / "sites" / "ice.toml").write_text('name = "ice"\nextends = "default"\n'
                                              "[ground]\nmu = 0.12\n")
-    before = adt_json("models", "list", home=home)["models"]
-    ice = adt_json("evaluate", "--model", "v1", "--controllers", "graybox", "--feedback",
+    before = run_json("models", "list", home=home)["models"]
+    ice = run_json("evaluate", "--model", "v1", "--controllers", "graybox", "--feedback",
                    "ekf", "--site", "ice", "--laps", "0.5", "--adapt", "--register", home=home)
     assert ice["controllers"]["graybox"]["diverged"]
     assert ice["adapted_version"] is None and "diverged" in ice["not_registered"]
     learnt = ice["adaptation"]["graybox"]
     assert learnt["labels_refused"]["alpha_bound"] > 0
-    assert adt_json("models", "list", home=home)["models"] == before
+    assert run_json("models", "list", home=home)["models"] == before
     heavy = home / "sites" / "heavy.toml"
     heavy.write_text('name = "heavy"\nextends = "default"\n[vehicle]\nm2 = 1e30\n')
-    p = adt("evaluate", "--model", "v1", "--controllers", "graybox", "--site", "heavy",
+    p = run("evaluate", "--model", "v1", "--controllers", "graybox", "--site", "heavy",
             home=home, expect=2)
     assert "heavy.toml" in p.stderr and "vehicle.m2" in p.stderr
     assert p.stderr.strip().count("\n") == 0
 
 
-def test_models_show_tells_an_adapted_version_apart(workspace: dict[str, Any]) -> None:
-    home = workspace["home"]
-    soft = adt_json("evaluate", "--model", "v1", "--controllers", "graybox", "--feedback",
-                    "ekf", "--site", "soft-ground", "--laps", "0.6", "--adapt", "--register",
-                    home=home)
-    listed = adt_json("models", "list", home=home)["models"]
-    again = [m["version"] for m in listed if m["metadata"].get("labels") == "online-ekf"]
-    assert again == [soft["adapted_version"]]  # the same drive again: the same version
-    shown = adt("models", "show", soft["adapted_version"], home=home, env_columns=200).stdout
+def test_models_show_tells_an_adapted_version_apart(adapted: dict[str, Any],
+                                                    tmp_path: Path) -> None:
+    home = copy_home(adapted["home"], tmp_path / "home")
+    again = _adapt_on_soft_ground(home)
+    assert again["adapted_version"] == adapted["soft"]["adapted_version"]
+    listed = run_json("models", "list", home=home)["models"]
+    adapted_versions = [m["version"] for m in listed
+                        if m["metadata"].get("labels") == "online-ekf"]
+    assert adapted_versions == [again["adapted_version"]]  # the same drive: the same version
+    shown = run("models", "show", again["adapted_version"], home=home,
+                env={"COLUMNS": "200"}, expect=0).stdout
     assert "labels learnt" in shown and "points added to v1" in shown
     assert "adapted on" in shown and "soft-ground" in shown
     assert "sideslip lag [s]" in shown and "0.3" in shown  # the parent's settings

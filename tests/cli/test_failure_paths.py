@@ -3,29 +3,22 @@
 
 from __future__ import annotations
 
-import json
 import os
 import resource
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
-ADT = [sys.executable, "-c", "from adt.cli.main import main; main()"]
+import cli_runner
+from cli_runner import Result, run
 
 
-def run(*args: str, home: Path, **kw: object) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "ADT_HOME": str(home)}
-    env.pop("ADT_REGISTRY", None)
-    return subprocess.run([*ADT, *args], capture_output=True, text=True, env=env, timeout=300,
-                          **kw)  # type: ignore[call-overload, no-any-return]
-
-
-def one_line_error(proc: subprocess.CompletedProcess[str]) -> str:
-    assert proc.returncode == 2, (proc.returncode, proc.stderr[-1500:])
+def one_line_error(proc: Result) -> str:
+    assert proc.code == 2, (proc.code, proc.stderr[-1500:])
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
     return lines[0]
@@ -54,26 +47,23 @@ def test_a_full_disk_is_one_line_and_leaves_no_file(tmp_path: Path) -> None:
 
     out = tmp_path / "out"
     proc = run("simulate", "--duration", "60", "--out", str(out / "x.mcap"), home=tmp_path,
-               preexec_fn=limit)
+               process=True, preexec_fn=limit)  # the limit is the process's
     assert "File too large" in one_line_error(proc)
     assert list(out.iterdir()) == []
 
 
 def test_closed_stdout_fails_before_any_work(tmp_path: Path) -> None:
-    proc = subprocess.run([*ADT, "models", "list"], stdout=subprocess.DEVNULL,
-                          stderr=subprocess.PIPE, text=True, timeout=120,
-                          env={**os.environ, "ADT_HOME": str(tmp_path)},
-                          preexec_fn=lambda: os.close(1))
+    proc = cli_runner.start("models", "list", home=tmp_path, stdout=subprocess.DEVNULL,
+                            preexec_fn=lambda: os.close(1))  # the process's own fd 1
+    _, err = proc.communicate(timeout=120)
     assert proc.returncode == 2
-    assert "stdout is closed" in proc.stderr
+    assert "stdout is closed" in err
     assert not (tmp_path / "registry").exists()
 
 
 def test_ctrl_c_prints_interrupted_exits_130_and_leaves_no_output(tmp_path: Path) -> None:
     out = tmp_path / "long.mcap"
-    env = {**os.environ, "ADT_HOME": str(tmp_path)}
-    proc = subprocess.Popen([*ADT, "simulate", "--duration", "20000", "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
+    proc = cli_runner.start("simulate", "--duration", "20000", "--out", str(out), home=tmp_path,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     time.sleep(8.0)  # imports and numba's cache load, then the simulation runs
     assert proc.poll() is None
@@ -88,49 +78,46 @@ def test_ctrl_c_prints_interrupted_exits_130_and_leaves_no_output(tmp_path: Path
 
 def test_datasets_verify_reports_a_changed_file(tmp_path: Path) -> None:
     rec = tmp_path / "d.mcap"
-    assert run("simulate", "--duration", "60", "--out", str(rec), "--quiet",
-               home=tmp_path).returncode == 0
-    ing = json.loads(run("ingest", str(rec), "--json", home=tmp_path).stdout)
-    ok = json.loads(run("datasets", "verify", "--json", home=tmp_path).stdout)
+    run("simulate", "--duration", "60", "--out", str(rec), "--quiet", home=tmp_path,
+        expect=0)
+    ing = cli_runner.run_json("ingest", str(rec), home=tmp_path)
+    ok = cli_runner.run_json("datasets", "verify", home=tmp_path)
     assert ok == {"ok": True, "checked": 1, "problems": []}
     data = Path(ing["dataset"]) / "data.parquet"
     raw = bytearray(data.read_bytes())
     raw[100:300] = bytes(200)
     data.write_bytes(bytes(raw))
-    proc = run("datasets", "verify", "--json", home=tmp_path)
-    assert proc.returncode == 2
-    report = json.loads(proc.stdout)
+    report: dict[str, Any] = run("datasets", "verify", "--json", home=tmp_path,
+                                 expect=2).json()
     assert not report["ok"] and "data.parquet" in report["problems"][0]
     train = run("train", "--data", ing["id"], home=tmp_path)
     assert "was changed or cut" in one_line_error(train)
 
 
 def test_json_errors_are_one_json_object_on_stdout(tmp_path: Path) -> None:
-    proc = run("train", "--data", "nowhere", "--json", home=tmp_path)
-    assert proc.returncode == 2
-    assert json.loads(proc.stdout) == {
+    proc = run("train", "--data", "nowhere", "--json", home=tmp_path, expect=2)
+    assert proc.json() == {
         "error": f"nowhere: no dataset folder (nor id under {tmp_path / 'datasets'})",
         "exit_code": 2}
-    usage = run("simulate", "--bogus", "--json", home=tmp_path)
-    assert usage.returncode == 2 and "No such option" in json.loads(usage.stdout)["error"]
+    usage = run("simulate", "--bogus", "--json", home=tmp_path, expect=2)
+    assert "No such option" in usage.json()["error"]
 
 
 def test_data_takes_several_values_after_one_flag(tmp_path: Path) -> None:
     proc = run("train", "--data", "first", "second", "--json", home=tmp_path)
-    assert "first: no dataset folder" in json.loads(proc.stdout)["error"]  # not "extra args"
+    assert "first: no dataset folder" in proc.json()["error"]  # not "extra args"
 
 
 def test_version() -> None:
     import adt
 
-    proc = subprocess.run([*ADT, "--version"], capture_output=True, text=True, timeout=60)
-    assert proc.returncode == 0 and proc.stdout.strip() == f"adt {adt.__version__}"
+    proc = run("--version", expect=0)
+    assert proc.stdout.strip() == f"adt {adt.__version__}"
 
 
 def test_long_commands_name_their_stages_without_a_terminal(tmp_path: Path) -> None:
     proc = run("evaluate", "--controllers", "kinematic,kinematic-slip", "--duration", "3",
-               "--out", str(tmp_path / "r"), home=tmp_path)
-    assert proc.returncode == 0, proc.stderr
+               "--out", str(tmp_path / "r"), home=tmp_path, expect=0)
     assert "closed loop of kinematic (1 of 2)" in proc.stderr
     assert "closed loop of kinematic-slip (2 of 2, about" in proc.stderr
     quiet = run("evaluate", "--controllers", "kinematic", "--duration", "3", "--json",
@@ -140,10 +127,7 @@ def test_long_commands_name_their_stages_without_a_terminal(tmp_path: Path) -> N
 
 def test_help_reads_cleanly() -> None:
     def helptext(*args: str) -> str:
-        proc = subprocess.run([*ADT, *args, "--help"], capture_output=True, text=True,
-                              timeout=60, env={**os.environ, "COLUMNS": "100"})
-        assert proc.returncode == 0
-        return proc.stdout
+        return run(*args, "--help", env={"COLUMNS": "100"}, expect=0).stdout
 
     train = helptext("train")
     assert "<bool>" not in train and "(default: 0.3 s)" in train

@@ -7,10 +7,8 @@ start-up line is one line whatever the terminal's width."""
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
-import sys
 import time
 import urllib.request
 from pathlib import Path
@@ -18,22 +16,16 @@ from typing import Any
 
 import pytest
 
-ADT = [sys.executable, "-m", "adt.cli.main"]
+import cli_runner
 
 
 @pytest.fixture
-def adt(capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
-        ) -> Any:
-    """Run `adt ARGS --home HOME` in this process: (exit code, stdout, stderr)."""
-    from adt.cli.main import main
-
-    monkeypatch.delenv("ADT_REGISTRY", raising=False)
-
-    def run(*args: str, home: Path) -> tuple[int, str, str]:
-        with pytest.raises(SystemExit) as info:
-            main([*args, "--home", str(home)])
-        out = capsys.readouterr()
-        return int(info.value.code or 0), out.out, out.err
+def adt() -> Any:
+    """Run `adt ARGS --home HOME` (in this process, ``env`` added to the environment):
+    (exit code, stdout, stderr)."""
+    def run(*args: str, home: Path, env: dict[str, str] | None = None) -> tuple[int, str, str]:
+        code, out, err = cli_runner.run(*args, "--home", str(home), env=env)
+        return code, out, err
 
     return run
 
@@ -69,8 +61,7 @@ def _commands(data: Path) -> dict[str, list[str]]:
 @pytest.mark.parametrize("command", ["train", "retrain", "serve"])
 @pytest.mark.parametrize("where", ["missing", "empty folder", "file", "environment"])
 def test_no_registry_there_is_refused_in_one_line(
-    dataset: Path, tmp_path: Path, command: str, where: str, adt: Any,
-    monkeypatch: pytest.MonkeyPatch
+    dataset: Path, tmp_path: Path, command: str, where: str, adt: Any
 ) -> None:
     home = tmp_path / "home"
     target = tmp_path / "regsitry"  # the typo the check is for
@@ -79,12 +70,11 @@ def test_no_registry_there_is_refused_in_one_line(
         target.mkdir()
     elif where == "file":
         target.write_text("not a registry")
-    if where == "environment":
-        monkeypatch.setenv("ADT_REGISTRY", str(target))
-    else:
+    env = {"ADT_REGISTRY": str(target)} if where == "environment" else None
+    if env is None:
         args = [*args, "--registry", str(target)]
     t0 = time.monotonic()
-    code, out, err = adt(*args, "--json", home=home)
+    code, out, err = adt(*args, "--json", home=home, env=env)
     assert code == 2, err
     what = {"missing": "no such folder", "environment": "no such folder",
             "empty folder": "the folder holds no registry index",
@@ -142,9 +132,8 @@ def _health(url: str, proc: subprocess.Popen[str]) -> dict[str, Any]:
 
 @pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM])
 def test_serve_json_stops_cleanly_on_a_signal(tmp_path: Path, stop: signal.Signals) -> None:
-    proc = subprocess.Popen(
-        [*ADT, "serve", "--registry", str(tmp_path / "new"), "--create", "--port", "0",
-         "--json"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = cli_runner.start("serve", "--registry", str(tmp_path / "new"), "--create", "--port",
+                            "0", "--json")
     assert proc.stdout is not None
     text = ""
     while True:  # the start-up object (indented JSON over several lines)
@@ -167,10 +156,8 @@ def test_serve_json_stops_cleanly_on_a_signal(tmp_path: Path, stop: signal.Signa
 
 def test_serve_start_up_line_is_one_line_and_ctrl_c_stops(tmp_path: Path) -> None:
     root = tmp_path / "a-registry-folder-with-a-name-long-enough-to-wrap-a-narrow-terminal"
-    proc = subprocess.Popen(
-        [*ADT, "serve", "--registry", str(root), "--create", "--port", "0"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env={**os.environ, "COLUMNS": "40"})
+    proc = cli_runner.start("serve", "--registry", str(root), "--create", "--port", "0",
+                            env={"COLUMNS": "40"})
     assert proc.stderr is not None
     first = proc.stderr.readline().rstrip("\n")
     assert first.startswith(f"serving {root} at http://127.0.0.1:"), first

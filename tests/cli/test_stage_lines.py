@@ -6,10 +6,7 @@ from __future__ import annotations
 
 import doctest
 import io
-import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -17,9 +14,8 @@ from rich.console import Console
 
 from adt.cli import _stages, demo, evaluate, ingest, retrain, train
 from adt.cli._stages import Stages, stage_line
-from adt.cli.main import main
+from cli_runner import Result, run
 
-ADT = [sys.executable, "-c", "from adt.cli.main import main; main()"]
 LINE = re.compile(r"^\[ {0,6}\d+\.\d s\] (\w+): \S")
 
 
@@ -50,12 +46,13 @@ def test_every_long_command_prints_through_the_one_helper() -> None:
         assert module.Stages is _stages.Stages, module.__name__
 
 
-def _run(*args: str, home: Path, tty: bool = False) -> subprocess.CompletedProcess[str]:
-    env = {**os.environ, "ADT_HOME": str(home), "COLUMNS": "80"}
+def _run(*args: str, home: Path, tty: bool = False) -> Result:
+    env = {"COLUMNS": "80"}
     if tty:
         env["TTY_COMPATIBLE"] = "1"  # rich: behave as on a terminal (live displays, colour)
         env["TTY_INTERACTIVE"] = "1"
-    return subprocess.run([*ADT, *args], capture_output=True, text=True, env=env, timeout=300)
+    # on a terminal: a process, as rich reads TTY_INTERACTIVE when its consoles are made
+    return run(*args, home=home, env=env, process=tty)
 
 
 def test_evaluate_prints_stamped_lines_on_a_terminal_and_off_it(tmp_path: Path) -> None:
@@ -63,14 +60,14 @@ def test_evaluate_prints_stamped_lines_on_a_terminal_and_off_it(tmp_path: Path) 
     for tty in (False, True):
         proc = _run("evaluate", "--controllers", "kinematic", "--duration", "3",
                     "--out", str(tmp_path / f"r{tty}"), home=tmp_path, tty=tty)
-        assert proc.returncode == 0, proc.stderr
+        assert proc.code == 0, proc.stderr
         lines = [ln for ln in re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", proc.stderr).splitlines()
                  if ln.strip()]
         assert lines and all(LINE.match(ln) for ln in lines), lines
         assert {LINE.match(ln).group(1) for ln in lines} == {"evaluate"}  # type: ignore[union-attr]
         assert any("closed loop of kinematic (1 of 1)" in ln for ln in lines)
     quiet = _run(*args, "--out", str(tmp_path / "q"), home=tmp_path)
-    assert quiet.returncode == 0 and quiet.stderr == ""
+    assert quiet.code == 0 and quiet.stderr == ""
 
 
 @pytest.mark.parametrize(("argv", "must"), [
@@ -78,13 +75,7 @@ def test_evaluate_prints_stamped_lines_on_a_terminal_and_off_it(tmp_path: Path) 
     (["simulate", "--help"], ["haul-road", "test", "x,y[,v]", "lat,lon[,v]", "GPX", "GeoJSON"]),
     (["evaluate", "--help"], ["haul-road", "test", "x,y[,v]", "lat,lon[,v]", "GPX", "GeoJSON"]),
 ])
-def test_help_says_what_is_read(argv: list[str], must: list[str],
-                                capsys: pytest.CaptureFixture[str],
-                                monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setenv("COLUMNS", "200")
-    with pytest.raises(SystemExit) as done:
-        main(argv)
-    text = " ".join(capsys.readouterr().out.split())
-    assert done.value.code == 0
+def test_help_says_what_is_read(argv: list[str], must: list[str]) -> None:
+    text = " ".join(run(*argv, env={"COLUMNS": "200"}, expect=0).stdout.split())
     for word in must:
         assert word in text, word

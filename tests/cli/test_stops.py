@@ -1,19 +1,19 @@
 """Stops (issue 24, item 6): SIGTERM is handled like SIGINT (exit 143, one line, temporary
 files removed, no half output), and a stop after the result was printed never kills the
-process by the signal (exit 0 or 130, not -2). Real ``adt`` processes, real signals."""
+process by the signal (exit 0 or 130, not -2). Real ``adt`` processes (``cli_runner.start``),
+real signals."""
 
 from __future__ import annotations
 
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 
-ADT = [sys.executable, "-m", "adt.cli.main"]
+import cli_runner
 
 
 def _wait_for(cond: object, timeout: float) -> bool:
@@ -27,9 +27,8 @@ def _wait_for(cond: object, timeout: float) -> bool:
 
 def test_sigterm_while_writing_an_mcap_leaves_nothing(tmp_path: Path) -> None:
     out = tmp_path / "big.mcap"
-    proc = subprocess.Popen([*ADT, "simulate", "--duration", "600", "--out", str(out),
-                             "--quiet", "--home", str(tmp_path / "h")],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = cli_runner.start("simulate", "--duration", "600", "--out", str(out), "--quiet",
+                            "--home", str(tmp_path / "h"))
     try:
         assert _wait_for(lambda: any(tmp_path.glob(".tmp-*")), 90), "no temporary file seen"
         proc.send_signal(signal.SIGTERM)
@@ -46,8 +45,8 @@ def test_sigterm_while_writing_an_mcap_leaves_nothing(tmp_path: Path) -> None:
 def small_mcap(tmp_path_factory: pytest.TempPathFactory) -> Path:
     root = tmp_path_factory.mktemp("stops")
     out = root / "drive.mcap"
-    subprocess.run([*ADT, "simulate", "--duration", "40", "--out", str(out), "--quiet",
-                    "--home", str(root / "h")], check=True, capture_output=True, timeout=120)
+    cli_runner.run("simulate", "--duration", "40", "--out", str(out), "--quiet", "--home",
+                   str(root / "h"), expect=0)
     return out
 
 
@@ -56,8 +55,7 @@ def test_sigint_after_the_result_is_printed_is_never_a_kill(
 ) -> None:
     """SIGINT over and over once ``wrote ...`` is on stderr: the process ends with its own
     code (0, or 130 when the stop came before the command returned), never by the signal."""
-    proc = subprocess.Popen([*ADT, "ingest", str(small_mcap), "--home", str(tmp_path / "h")],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = cli_runner.start("ingest", str(small_mcap), "--home", str(tmp_path / "h"))
     assert proc.stderr is not None
     lines = []
     try:
@@ -79,7 +77,7 @@ def test_sigint_after_the_result_is_printed_is_never_a_kill(
 
 
 def _evaluate(tmp_path: Path, mcap: Path) -> list[str]:
-    return [*ADT, "evaluate", "--controllers", "kinematic", "--duration", "20", "--out",
+    return ["evaluate", "--controllers", "kinematic", "--duration", "20", "--out",
             str(tmp_path / "rep"), "--mcap", str(mcap), "--home", str(tmp_path / "h"),
             "--quiet"]
 
@@ -89,8 +87,7 @@ def test_sigint_late_in_evaluate_mcap_leaves_a_whole_run_or_nothing(tmp_path: Pa
     written): both outputs are there, or neither."""
     mcap = tmp_path / "run.mcap"
     report = tmp_path / "rep"
-    proc = subprocess.Popen(_evaluate(tmp_path, mcap), stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+    proc = cli_runner.start(*_evaluate(tmp_path, mcap))
     try:
         assert _wait_for(lambda: report.exists() or proc.poll() is not None, 120)
         proc.send_signal(signal.SIGINT)
@@ -112,11 +109,10 @@ def test_evaluate_mcap_on_a_full_disk_removes_the_report(tmp_path: Path) -> None
         pytest.skip(f"cannot mount a tmpfs here (needs root): {done.stderr.strip()}")
     try:
         mcap = disk / "run.mcap"
-        run = subprocess.run(_evaluate(tmp_path, mcap), capture_output=True, text=True,
-                             timeout=120)
+        run = cli_runner.run(*_evaluate(tmp_path, mcap))
     finally:
         subprocess.run(["umount", "-l", str(disk)], check=False)
-    assert run.returncode == 2, run.stderr
+    assert run.code == 2, run.stderr
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: {mcap}: cannot write the MCAP")
     assert "No space left on device" in lines[0]

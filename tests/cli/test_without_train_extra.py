@@ -4,12 +4,12 @@ it needs."""
 
 from __future__ import annotations
 
-import json
-import os
-import subprocess
-import sys
 from pathlib import Path
+from typing import Any
 
+from cli_runner import run
+
+#: Run first in the fresh interpreter: an import hook that refuses torch.
 NO_TORCH = """
 import importlib.abc, sys
 class _NoTorch(importlib.abc.MetaPathFinder):
@@ -24,28 +24,22 @@ except ModuleNotFoundError:
     pass
 else:
     raise SystemExit("the hook did not block torch")
-from adt.cli.main import main
-sys.argv = ["adt", *sys.argv[1:]]
-main()
 """
 
 
-def _adt(*args: str, home: Path, expect: int = 0) -> dict[str, object]:
-    env = {**os.environ, "ADT_HOME": str(home)}
-    proc = subprocess.run([sys.executable, "-c", NO_TORCH, *args, "--json"], env=env,
-                          capture_output=True, text=True, timeout=300)
-    assert proc.returncode == expect, proc.stderr[-2000:]
+def _adt(*args: str, home: Path, expect: int = 0) -> Any:
+    proc = run(*args, "--json", home=home, prelude=NO_TORCH, timeout=300, expect=expect)
     if expect:
         assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
-    out: dict[str, object] = json.loads(proc.stdout)
-    return out
+    return proc.json()
 
 
 def test_simulate_and_ingest_run_without_torch(tmp_path: Path) -> None:
     mcap = tmp_path / "d.mcap"
-    _adt("simulate", "--duration", "30", "--out", str(mcap), home=tmp_path)
+    sim = _adt("simulate", "--duration", "30", "--out", str(mcap), home=tmp_path)
+    assert sim["out"] == str(mcap) and mcap.is_file()
     ing = _adt("ingest", str(mcap), home=tmp_path)
-    assert isinstance(ing["rows"], int) and ing["rows"] > 0
+    assert 30 <= ing["rows"] <= 100 * 30 and ing["rejected"] == []  # 30 s at 1 to 100 Hz
     # training needs torch: one line saying which extra installs it, exit 2
     train = _adt("train", "--data", str(ing["id"]), home=tmp_path, expect=2)
     assert train["error"] == ("this command needs the train extra (module 'torch' is not "

@@ -4,30 +4,21 @@ with Foxglove's published schemas, read back with mcap's own readers."""
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
 from mcap_protobuf.decoder import DecoderFactory
 
-from adt.cli.main import main
-
-sys.path.insert(0, str(Path(__file__).parents[1] / "vehicle"))
-from test_routes import racket, write_gpx
+from cli_runner import run_json
+from route_files import racket, write_gpx
 
 
-def test_evaluate_writes_a_foxglove_mcap(tmp_path: Path,
-                                         capsys: pytest.CaptureFixture[str]) -> None:
+def test_evaluate_writes_a_foxglove_mcap(tmp_path: Path) -> None:
     gpx = write_gpx(tmp_path / "haul.gpx", racket(straight=40.0))
     out = tmp_path / "run.mcap"
-    with pytest.raises(SystemExit) as done:
-        main(["evaluate", "--track", str(gpx), "--controllers", "kinematic", "--json",
-              "--out", str(tmp_path / "rep"), "--home", str(tmp_path / "h"),
-              "--mcap", str(out)])
-        raise SystemExit(0)
-    assert (done.value.code or 0) == 0
-    doc = json.loads(capsys.readouterr().out)
+    doc = run_json("evaluate", "--track", str(gpx), "--controllers", "kinematic", "--out",
+                   str(tmp_path / "rep"), "--home", str(tmp_path / "h"), "--mcap", str(out))
     assert doc["mcap"] == str(out) and doc["controllers"]["kinematic"]["completed"]
     schemas: dict[str, str] = {}
     counts: dict[str, int] = {}

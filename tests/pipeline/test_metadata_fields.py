@@ -5,15 +5,13 @@ per-file quality, the totals) is a problem naming the field, and the dataset doe
 from __future__ import annotations
 
 import json
-import os
-import subprocess
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+import cli_runner
 from adt.errors import DatasetError
 from adt.pipeline.dataset import METADATA_FILE, load_dataset, verify_dataset
 from adt.pipeline.ingest import ingest
@@ -103,13 +101,8 @@ def test_datasets_verify_exits_2_after_the_row_count_was_edited(dataset: Path) -
     (home / "datasets").mkdir(parents=True)
     target = home / "datasets" / dataset.name
     dataset.rename(target)
-    env = {**os.environ, "ADT_HOME": str(home)}
-    cmd = [sys.executable, "-c", "from adt.cli.main import main; main()", "datasets", "verify",
-           "--json"]
-    ok = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120)
-    assert ok.returncode == 0, ok.stderr
+    ok = cli_runner.run_json("datasets", "verify", home=home)
+    assert ok["ok"] and ok["problems"] == [], ok
     _edit(target, _set("rows", to=lambda v: v + 1000))
-    bad = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=120)
-    assert bad.returncode == 2
-    report = json.loads(bad.stdout)
+    report = cli_runner.run_json("datasets", "verify", home=home, expect=2)
     assert not report["ok"] and any("rows is" in p for p in report["problems"]), report

@@ -5,18 +5,14 @@ The bag is a real ROS 2 MCAP (mcap-ros2-support) with a nav2 TurtleBot's topics.
 
 from __future__ import annotations
 
-import json
-import sys
 from pathlib import Path
 
 import pytest
 
-from adt.cli.main import main
 from adt.errors import SignalMissingError, SignalsMissingError
 from adt.pipeline.ingest import read_source
 from adt.pipeline.site import parse_site
-
-sys.path.insert(0, str(Path(__file__).parent))
+from cli_runner import run
 from ros2_bags import MSGDEFS
 
 TOPICS = {
@@ -113,39 +109,33 @@ def test_every_unusable_signal_at_once(tmp_path: Path) -> None:
         assert f"'{source}'" in text and why in text
 
 
-def test_the_cli_names_them_in_one_line_and_in_json(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_the_cli_names_them_in_one_line_and_in_json(tmp_path: Path) -> None:
     bag = _turtlebot_bag(tmp_path / "turtlebot.mcap")
     site = tmp_path / "turtlebot.toml"
     site.write_text(SITE)
-    with pytest.raises(SystemExit) as done:
-        main(["ingest", str(bag), "--site-file", str(site), "--home", str(tmp_path), "--json"])
-    out = capsys.readouterr()
-    assert done.value.code == 2  # every file rejected: exit 2, as without --json
-    doc = json.loads(out.out)  # one object: the error, with each rejected file and why
+    # every file rejected: exit 2, as without --json
+    out = run("ingest", str(bag), "--site-file", str(site), "--home", str(tmp_path), "--json",
+              expect=2)
+    doc = out.json()  # one object: the error, with each rejected file and why
     assert doc["exit_code"] == 2 and doc["error"].startswith("every input file was rejected (1)")
     [rej] = doc["rejected"]
     assert rej["path"] == str(bag) and rej["reason"].startswith(f"{bag}: 5 of the site's")
     assert [(m["quantity"], m["source"], m["reason"]) for m in rej["details"]["missing"]] \
         == EXPECTED
     assert rej["details"]["topics"] == TOPICS
-    lines = out.err.strip().splitlines()
+    lines = out.stderr.strip().splitlines()
     assert len(lines) == 2 and lines[0] == f"rejected: {rej['reason']}"
     assert lines[1].startswith("error: every input file was rejected (1)")
 
 
-def test_every_rejected_file_is_in_the_json(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
+def test_every_rejected_file_is_in_the_json(tmp_path: Path) -> None:
     empty = tmp_path / "empty.mcap"
     empty.write_bytes(b"")
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"not an mcap file")
-    with pytest.raises(SystemExit) as done:
-        main(["ingest", str(empty), str(junk), "--home", str(tmp_path), "--json"])
-    doc = json.loads(capsys.readouterr().out)
-    assert done.value.code == 2 and doc["exit_code"] == 2
+    doc = run("ingest", str(empty), str(junk), "--home", str(tmp_path), "--json",
+              expect=2).json()
+    assert doc["exit_code"] == 2
     assert [(r["path"], r["reason"]) for r in doc["rejected"]] == [
         (str(empty), f"{empty} (byte 0): empty file"),
         (str(junk), f"{junk} (byte 0): not an MCAP file (bad magic)")]

@@ -5,14 +5,13 @@ from __future__ import annotations
 
 import os
 import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 import yaml
 
+import cli_runner
 from adt.errors import InputFileError
 from adt.pipeline.ingest import ingest
 from adt.pipeline.inputs import check_regular
@@ -57,10 +56,9 @@ def test_a_socket_and_a_symlink_to_a_device(tmp_path: Path) -> None:
 
 
 def test_cli_refuses_dev_zero_with_exit_2(tmp_path: Path) -> None:
-    done = subprocess.run([sys.executable, "-m", "adt.cli.main", "ingest", "/dev/zero",
-                           "--home", str(tmp_path / "h"), "--quiet"],
-                          capture_output=True, text=True, timeout=60)
-    assert done.returncode == 2, done.stderr
+    # a process: a hang must end in the timeout, not take the test run with it
+    done = cli_runner.run("ingest", "/dev/zero", "--home", str(tmp_path / "h"), "--quiet",
+                          process=True, timeout=60, expect=2)
     assert "rejected: /dev/zero: a character device" in done.stderr
 
 

@@ -8,7 +8,6 @@ from __future__ import annotations
 import json
 import math
 import shutil
-import sys
 from pathlib import Path
 from typing import Any
 
@@ -22,8 +21,7 @@ from adt.pipeline.ingest import ingest, read_source
 from adt.pipeline.site import SignalMap, SiteConfig, load_site, parse_site
 from adt.vehicle.params import KinematicParams
 from adt.vehicle.recording import Recording
-
-sys.path.insert(0, str(Path(__file__).parent))
+from cli_runner import run
 from ros2_bags import MSGDEFS, ros2_site_text, write_rosbag2
 
 EPOCH_S = 1_767_225_600.0
@@ -264,26 +262,16 @@ def test_bad_bag_folders_one_line(bag: Path, tmp_path: Path, edit: Any, message:
     assert "metadata.yaml" in str(info.value) and "\n" not in str(info.value)
 
 
-def test_folder_without_metadata_and_cli(bag: Path, tmp_path: Path,
-                                         capsys: pytest.CaptureFixture[str]) -> None:
-    from adt.cli.main import main
-
+def test_folder_without_metadata_and_cli(bag: Path, tmp_path: Path) -> None:
     (tmp_path / "empty").mkdir()
     site_file = tmp_path / "ros2.toml"
     site_file.write_text(ros2_site_text())
 
-    def run(argv: list[str]) -> tuple[int, str, str]:
-        with pytest.raises(SystemExit) as done:
-            main(argv)
-            raise SystemExit(0)
-        out = capsys.readouterr()
-        return int(done.value.code or 0), out.out, out.err
-
-    code, out, _ = run(["ingest", str(bag), "--site-file", str(site_file), "--home",
-                        str(tmp_path / "h"), "--json"])
+    code, out, _ = run("ingest", str(bag), "--site-file", str(site_file), "--home",
+                       str(tmp_path / "h"), "--json")
     assert code == 0, out
     doc = json.loads(out)
     assert doc["files"] == [str(bag)] and doc["segments"] == 1
-    code, _, err = run(["ingest", str(tmp_path / "empty"), "--site-file", str(site_file),
-                        "--home", str(tmp_path / "h")])
+    code, _, err = run("ingest", str(tmp_path / "empty"), "--site-file", str(site_file),
+                       "--home", str(tmp_path / "h"))
     assert code == 2 and "not a rosbag2 bag (no metadata.yaml)" in err

@@ -5,7 +5,6 @@ MCAP storage counts come from each split file's summary, SQLite storage from its
 from __future__ import annotations
 
 import shutil
-import sys
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -16,8 +15,6 @@ import yaml
 from adt.pipeline.ingest import ingest
 from adt.pipeline.site import parse_site
 from adt.vehicle.recording import Recording
-
-sys.path.insert(0, str(Path(__file__).parent))
 from ros2_bags import mcap_to_sqlite, ros2_site_text, write_rosbag2
 
 SITE = parse_site(ros2_site_text(), "ros2.toml")

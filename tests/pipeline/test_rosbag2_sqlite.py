@@ -5,23 +5,19 @@ older bag without message definitions, and files that are no bag."""
 
 from __future__ import annotations
 
-import json
 import shutil
 import sqlite3
-import sys
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from adt.cli.main import main
 from adt.errors import InputFileError
 from adt.pipeline.ingest import ingest, read_source
 from adt.pipeline.site import parse_site
 from adt.vehicle.recording import Recording
-
-sys.path.insert(0, str(Path(__file__).parent))
+from cli_runner import run
 from ros2_bags import mcap_to_sqlite, ros2_site_text, write_rosbag2
 
 SITE = parse_site(ros2_site_text(), "ros2.toml")
@@ -63,7 +59,7 @@ def test_sqlite_bag_gives_the_mcap_bags_dataset_exactly(
 
 
 def test_a_db3_alone_and_inside_its_folder(
-    bags: tuple[Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    bags: tuple[Path, Path], tmp_path: Path
 ) -> None:
     _, db3_bag = bags
     [db3] = sorted(db3_bag.glob("*.db3"))
@@ -81,11 +77,9 @@ def test_a_db3_alone_and_inside_its_folder(
             np.testing.assert_array_equal(src.signals[q].values, series.values)
     site = tmp_path / "ros2.toml"
     site.write_text(ros2_site_text())
-    with pytest.raises(SystemExit) as done:  # the same bag twice: once as its file
-        main(["ingest", str(db3), str(db3_bag), "--site-file", str(site), "--home",
-              str(tmp_path), "--json"])
-    doc = json.loads(capsys.readouterr().out)
-    assert done.value.code == 0 and doc["files"] == [str(db3_bag)] and doc["rejected"] == []
+    doc = run("ingest", str(db3), str(db3_bag), "--site-file", str(site), "--home",  # the
+              str(tmp_path), "--json", expect=0).json()  # same bag twice: once as its file
+    assert doc["files"] == [str(db3_bag)] and doc["rejected"] == []
     assert doc["warnings"] == [f"{db3_bag}: same content (sha256) as {db3}; ingested once"]
 
 
@@ -128,17 +122,14 @@ def test_unknown_type_without_definition_is_named(tmp_path: Path) -> None:
 
 
 def test_files_that_are_no_sqlite_bag_are_rejected_in_one_line(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    tmp_path: Path
 ) -> None:
     junk = tmp_path / "junk.db3"
     junk.write_bytes(b"SQLite format 3\x00" + b"\x07" * 200)
     empty_db = tmp_path / "empty.db3"
     sqlite3.connect(empty_db).close()
-    with pytest.raises(SystemExit) as done:
-        main(["ingest", str(junk), str(empty_db), "--home", str(tmp_path), "--json"])
-    out = capsys.readouterr()
-    assert done.value.code == 2
-    reasons = {r["path"]: r["reason"] for r in json.loads(out.out)["rejected"]}
+    out = run("ingest", str(junk), str(empty_db), "--home", str(tmp_path), "--json", expect=2)
+    reasons = {r["path"]: r["reason"] for r in out.json()["rejected"]}
     assert reasons[str(junk)] == (f"{junk}: not a readable rosbag2 SQLite bag: Cannot open "
                                   "database: file is not a database")
     assert reasons[str(empty_db)] == (f"{empty_db}: not a readable rosbag2 SQLite bag: Cannot "

@@ -10,23 +10,15 @@ from typing import Any
 import pytest
 from mcap.writer import Writer
 
-from adt.cli.main import main
 from adt.pipeline import ingest as ingest_mod
 from adt.pipeline.can import read_can_file
 from adt.pipeline.ingest import FileTask, ingest, ingest_file
 from adt.pipeline.mcap_reader import read_mcap
 from adt.pipeline.site import load_site
 from adt.vehicle.params import KinematicParams
+from cli_runner import run
 
 SITE = load_site()
-
-
-def run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
-    with pytest.raises(SystemExit) as done:
-        main(argv)
-        raise SystemExit(0)
-    out = capsys.readouterr()
-    return int(done.value.code or 0), out.out, out.err
 
 
 def _with_payload(good: Path, out: Path, payload: bytes, index: int = 40) -> Path:
@@ -70,13 +62,12 @@ def test_hostile_json_is_one_malformed_message(
 
 
 def test_hostile_json_in_ingest_keeps_the_good_files(
-    sim_files: dict[str, Path], mcap_builder: Any, tmp_path: Path,
-    capsys: pytest.CaptureFixture[str],
+    sim_files: dict[str, Path], mcap_builder: Any, tmp_path: Path
 ) -> None:
     deep = _with_payload(mcap_builder("g.mcap"), tmp_path / "deep.mcap",
                          b"[" * 100_000 + b"]" * 100_000)
-    code, out, err = run(["ingest", str(deep), str(sim_files["haul.mcap"]), "--home",
-                          str(tmp_path), "--json"], capsys)
+    code, out, err = run("ingest", str(deep), str(sim_files["haul.mcap"]), "--home",
+                          str(tmp_path), "--json")
     assert code == 0, err
     doc = json.loads(out)
     assert str(sim_files["haul.mcap"]) in doc["files"]
@@ -84,7 +75,7 @@ def test_hostile_json_in_ingest_keeps_the_good_files(
 
 
 def test_truncated_blf_warns_on_stderr(
-    sim_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    sim_files: dict[str, Path], tmp_path: Path
 ) -> None:
     raw = sim_files["haul.blf"].read_bytes()
     cut = tmp_path / "cut.blf"
@@ -92,7 +83,7 @@ def test_truncated_blf_warns_on_stderr(
     warnings: list[str] = []
     frames = read_can_file(cut, warnings=warnings)
     assert len(frames) > 0 and len(warnings) == 1 and "truncated" in warnings[0]
-    code, out, err = run(["ingest", str(cut), "--home", str(tmp_path), "--json"], capsys)
+    code, out, err = run("ingest", str(cut), "--home", str(tmp_path), "--json")
     assert code == 0, err
     assert f"warning: {cut}: " in err and "truncated" in err
     doc = json.loads(out)
@@ -102,12 +93,12 @@ def test_truncated_blf_warns_on_stderr(
 
 
 def test_truncated_mcap_warns_on_stderr(
-    sim_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    sim_files: dict[str, Path], tmp_path: Path
 ) -> None:
     raw = sim_files["haul.mcap"].read_bytes()
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(raw[: len(raw) * 3 // 4])
-    code, _, err = run(["ingest", str(cut), "--home", str(tmp_path), "--quiet"], capsys)
+    code, _, err = run("ingest", str(cut), "--home", str(tmp_path), "--quiet")
     assert code == 0 and f"warning: {cut}: file truncated" in err
 
 
@@ -145,7 +136,7 @@ def test_asc_without_end_triggerblock_warns(haul_recording: Any, tmp_path: Path)
 
 
 def test_same_file_twice_is_ingested_once(
-    sim_files: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    sim_files: dict[str, Path], tmp_path: Path
 ) -> None:
     src = sim_files["haul.mcap"]
     copy = tmp_path / "copy.mcap"
@@ -155,8 +146,7 @@ def test_same_file_twice_is_ingested_once(
     assert twice.rows == once.rows and twice.files == [str(src)] and twice.id == once.id
     assert twice.warnings[:2] == [f"{copy}: same content (sha256) as {src}; ingested once",
                                   f"{src}: same content (sha256) as {src}; ingested once"]
-    code, _, err = run(["ingest", str(src), str(copy), "--home", str(tmp_path), "--quiet"],
-                       capsys)
+    code, _, err = run("ingest", str(src), str(copy), "--home", str(tmp_path), "--quiet")
     assert code == 0 and f"warning: {copy}: same content (sha256) as {src}" in err
 
 

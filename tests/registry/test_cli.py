@@ -2,20 +2,16 @@
 
 from __future__ import annotations
 
-import json
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import pytest
-from typer.testing import CliRunner
 
-from adt.cli.models import models_app
-from adt.errors import InvalidNameError, ModelNotFoundError, RegistryNotFoundError
 from adt.registry import ModelMetadata, Registry
+from cli_runner import Result, run
 
 Make = Callable[..., ModelMetadata]
-runner = CliRunner()
 
 
 @pytest.fixture
@@ -26,15 +22,23 @@ def filled(registry: Registry, make_metadata: Make) -> Registry:
     return registry
 
 
-def _run(registry: str, *args: str) -> Any:
-    return runner.invoke(models_app, [*args, "--registry", registry])
+def _run(registry: str, *args: str) -> Result:
+    return run("models", *args, "--registry", registry)
 
 
 def _json(registry: str, *args: str) -> dict[str, Any]:
     result = _run(registry, *args, "--json")
-    assert result.exit_code == 0, result.output
-    payload: dict[str, Any] = json.loads(result.stdout)
+    assert result.code == 0, result.stderr
+    payload: dict[str, Any] = result.json()
     return payload
+
+
+def _one_line_error(result: Result) -> str:
+    """The message of a one-line ``error: ...`` and exit 2 (an AdtError, not a crash)."""
+    assert result.code == 2, (result.code, result.stderr)
+    assert result.stderr.startswith("error: ") and result.stderr.count("\n") == 1, \
+        result.stderr
+    return result.stderr.removeprefix("error: ").rstrip("\n")
 
 
 def test_list_json(filled: Registry) -> None:
@@ -48,7 +52,7 @@ def test_list_json(filled: Registry) -> None:
 
 def test_list_human(filled: Registry) -> None:
     result = _run(filled.location, "list")
-    assert result.exit_code == 0
+    assert result.code == 0
     assert "v1" in result.stdout and "production" in result.stdout and "south" in result.stdout
 
 
@@ -57,7 +61,7 @@ def test_show_by_alias(filled: Registry) -> None:
     assert payload["model"]["version"] == "v1"
     assert payload["model"]["metadata"]["validation_metrics"]["alpha_mae_deg"] == 0.12
     human = _run(filled.location, "show", "2")
-    assert human.exit_code == 0 and "v2" in human.stdout and "kernel.npz" in human.stdout
+    assert human.code == 0 and "v2" in human.stdout and "kernel.npz" in human.stdout
 
 
 def test_alias_then_history(filled: Registry) -> None:
@@ -74,63 +78,51 @@ def test_alias_then_history(filled: Registry) -> None:
     assert [h["token"] for h in history["history"]] == ["admin" if served else None] * 2
     assert history["history"][0]["at"].endswith("Z")
     human = _run(filled.location, "history", "production")
-    assert human.exit_code == 0 and "bob" in human.stdout
+    assert human.code == 0 and "bob" in human.stdout
 
 
 def test_help_has_examples() -> None:
     for command in ("list", "show", "alias", "history"):
-        result = runner.invoke(models_app, [command, "--help"])
-        assert result.exit_code == 0
-        assert "Example: adt models" in result.stdout
+        result = run("models", command, "--help", expect=0)
+        assert f"Example: adt models {command}" in result.stdout
 
 
 @pytest.mark.parametrize(
     ("args", "error"),
     [
-        (("show", "v9"), ModelNotFoundError),
-        (("alias", "v9", "production"), ModelNotFoundError),
-        (("alias", "v1", "v2"), InvalidNameError),
-        (("history", "staging"), ModelNotFoundError),
+        (("show", "v9"), "no model 'v9' in {where} (have v1..v2; aliases: production)"),
+        (("alias", "v9", "production"), "no model 'v9' in {where}"),
+        (("alias", "v1", "v2"), "'v2'"),
+        (("history", "staging"), "'staging'"),
     ],
 )
-def test_errors_are_adt_errors(filled: Registry, args: tuple[str, ...], error: type) -> None:
-    result = _run(filled.location, *args)
-    assert isinstance(result.exception, error)
-    assert "\n" not in str(result.exception)
+def test_errors_are_adt_errors(filled: Registry, args: tuple[str, ...], error: str) -> None:
+    assert error.format(where=filled.location) in _one_line_error(_run(filled.location, *args))
 
 
 def test_missing_registry_is_not_created(tmp_path: Path) -> None:
     result = _run(str(tmp_path / "none"), "list", "--json")
-    assert result.exit_code == 0 and json.loads(result.stdout) == {"models": []}
+    assert result.code == 0 and result.json() == {"models": []}
     assert not (tmp_path / "none").exists()
-    result = _run(str(tmp_path / "none"), "show", "v1")
-    assert isinstance(result.exception, RegistryNotFoundError)
+    line = _one_line_error(_run(str(tmp_path / "none"), "show", "v1"))
+    assert str(tmp_path / "none") in line and "no model registry" in line
     assert not (tmp_path / "none").exists()
 
 
-def test_home_option_and_env(
-    filled: Registry, backing: Registry, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    monkeypatch.delenv("ADT_REGISTRY", raising=False)
+def test_home_option_and_env(filled: Registry, backing: Registry, tmp_path: Path) -> None:
     home = Path(backing.location).parent
     assert Path(backing.location) == home / "registry"
-    result = runner.invoke(models_app, ["list", "--json", "--home", str(home)])
-    assert result.exit_code == 0 and len(json.loads(result.stdout)["models"]) == 2
-    monkeypatch.setenv("ADT_REGISTRY", filled.location)
-    result = runner.invoke(models_app, ["list", "--json", "--home", str(tmp_path / "other")])
-    assert result.exit_code == 0 and len(json.loads(result.stdout)["models"]) == 2
+    listed = run("models", "list", "--json", "--home", str(home), expect=0).json()
+    assert [m["version"] for m in listed["models"]] == ["v1", "v2"]
+    listed = run("models", "list", "--json", "--home", str(tmp_path / "other"),
+                 env={"ADT_REGISTRY": filled.location}, expect=0).json()
+    assert [m["version"] for m in listed["models"]] == ["v1", "v2"]
 
 
-def test_main_unknown_model_exits_2_with_one_line(
-    filled: Registry, capsys: pytest.CaptureFixture[str]
-) -> None:
-    from adt.cli.main import main
-
-    with pytest.raises(SystemExit) as info:
-        main(["models", "show", "v9", "--registry", filled.location])
-    assert info.value.code == 2
-    captured = capsys.readouterr()
-    assert captured.out == ""
-    assert captured.err == (
+def test_main_unknown_model_exits_2_with_one_line(filled: Registry) -> None:
+    captured = _run(filled.location, "show", "v9")
+    assert captured.code == 2
+    assert captured.stdout == ""
+    assert captured.stderr == (
         f"error: no model 'v9' in {filled.location} (have v1..v2; aliases: production)\n"
     )

@@ -6,12 +6,12 @@ from __future__ import annotations
 import json
 import os
 import subprocess
-import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
 
+import cli_runner
 from adt.errors import RegistryError
 from adt.registry import HttpRegistry, LocalRegistry, ModelMetadata
 from adt.registry.server import BackgroundServer
@@ -59,10 +59,8 @@ def _registry(root: Path) -> LocalRegistry:
 def test_alias_move_on_a_full_disk_is_exit_2_naming_the_index(small_disk: Path) -> None:
     _registry(small_disk)
     _fill(small_disk, 40_000)  # room to open the index, none to write the move
-    done = subprocess.run([sys.executable, "-m", "adt.cli.main", "models", "alias", "v1",
-                           "production", "--registry", str(small_disk / "registry")],
-                          capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2, done.stderr
+    done = cli_runner.run("models", "alias", "v1", "production", "--registry",
+                          str(small_disk / "registry"), expect=2)
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in done.stderr
     assert lines[0].startswith(f"error: {small_disk / 'registry'}")

@@ -8,64 +8,11 @@ import math
 from pathlib import Path
 
 import numpy as np
-import pymap3d
 import pytest
 
 from adt.errors import TrackError
 from adt.vehicle.tracks import load_track
-
-ORIGIN = (-23.36, 119.73)
-
-
-def racket(straight: float = 120.0, r: float = 15.0, ds: float = 2.0) -> np.ndarray:
-    """Out along a road, a racket-shaped turning loop, back along the same points [m]."""
-    pts = [(0.0, 0.0)]
-    x = y = h = 0.0
-    for length, k in ((straight, 0.0), (r * math.radians(60), -1 / r),
-                      (r * math.radians(300), 1 / r), (r * math.radians(60), -1 / r),
-                      (straight, 0.0)):
-        n = max(1, round(length / ds))
-        for _ in range(n):
-            d = length / n
-            if k:
-                h2 = h + k * d
-                x += (math.sin(h2) - math.sin(h)) / k
-                y -= (math.cos(h2) - math.cos(h)) / k
-                h = h2
-            else:
-                x += d * math.cos(h)
-                y += d * math.sin(h)
-            pts.append((x, y))
-    return np.array(pts)
-
-
-def _latlon(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    lat, lon, _ = pymap3d.enu2geodetic(p[:, 0], p[:, 1], 0.0, *ORIGIN, 0.0)
-    return np.asarray(lat), np.asarray(lon)
-
-
-def write_gpx(path: Path, p: np.ndarray, kind: str = "trk") -> Path:
-    lat, lon = _latlon(p)
-    tag = "trkpt" if kind == "trk" else "rtept"
-    pts = "".join(f'<{tag} lat="{a:.9f}" lon="{b:.9f}"><ele>520</ele></{tag}>\n'
-                  for a, b in zip(lat, lon, strict=True))
-    body = f"<trk><name>haul</name><trkseg>\n{pts}</trkseg></trk>" if kind == "trk" else \
-        f"<rte><name>haul</name>\n{pts}</rte>"
-    path.write_text('<?xml version="1.0" encoding="UTF-8"?>\n<gpx version="1.1" creator="survey"'
-                    f' xmlns="http://www.topografix.com/GPX/1/1">{body}</gpx>\n')
-    return path
-
-
-def write_geojson(path: Path, p: np.ndarray) -> Path:
-    lat, lon = _latlon(p)
-    doc = {"type": "FeatureCollection", "features": [
-        {"type": "Feature", "properties": {"name": "haul"}, "geometry": {
-            "type": "LineString", "coordinates": [[b, a, 520.0] for a, b in
-                                                  zip(lat.tolist(), lon.tolist(), strict=True)]}},
-        {"type": "Feature", "properties": {}, "geometry": {"type": "Point",
-                                                            "coordinates": [lon[0], lat[0]]}}]}
-    path.write_text(json.dumps(doc))
-    return path
+from route_files import ORIGIN, latlon, racket, write_geojson, write_gpx
 
 
 @pytest.mark.parametrize("fmt", ["gpx-trk", "gpx-rte", "geojson", "csv"])
@@ -76,7 +23,7 @@ def test_out_and_back_route_projects_to_enu(tmp_path: Path, fmt: str) -> None:
     elif fmt == "geojson":
         f = write_geojson(tmp_path / "haul.geojson", p)
     else:
-        lat, lon = _latlon(p)
+        lat, lon = latlon(p)
         rows = "".join(f"{a:.9f},{b:.9f},5.0\n" for a, b in zip(lat, lon, strict=True))
         f = tmp_path / "haul.csv"
         f.write_text("lat,lon,v\n" + rows)
@@ -98,7 +45,7 @@ def test_closed_loop_by_tolerance_and_forced(tmp_path: Path) -> None:
     ang = np.linspace(0.0, 2 * math.pi, 90)[:-1]
     ring = np.column_stack([40 * np.cos(ang), 40 * np.sin(ang)])
     ring = np.vstack([ring, ring[:1] + np.array([0.3, 0.0])])  # ends 0.3 m apart, heading on
-    lat, lon = _latlon(ring)
+    lat, lon = latlon(ring)
     f = tmp_path / "ring.csv"
     f.write_text("latitude,longitude\n" + "".join(f"{a:.9f},{b:.9f}\n"
                                                   for a, b in zip(lat, lon, strict=True)))

@@ -12,13 +12,12 @@ from typing import Any
 
 import numpy as np
 import pytest
-from typer.testing import CliRunner
 
-from adt.cli.models import models_app
 from adt.registry import LocalRegistry, ModelMetadata
 from adt.sideslip import SideslipRuntime
 from adt.sideslip.kernel_format import encode
 from adt.workflows.mlflow_export import INPUTS, OUTPUTS, export_to_mlflow
+from cli_runner import run, run_json
 
 mlflow = pytest.importorskip("mlflow")
 pd = pytest.importorskip("pandas")
@@ -79,19 +78,12 @@ def exported(store: tuple[Path, str], tmp_path_factory: pytest.TempPathFactory
     (registry, tracking URI, the printed JSON, the UserWarnings on the way)."""
     local = _registry(tmp_path_factory.mktemp("export"))
     local.set_alias("v1", "production")
-    cwd = Path.cwd()
-    os.chdir(store[0])
-    try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("always")
-            result = CliRunner().invoke(models_app, [
-                "export", "production", "--mlflow", store[1], "--name", "pit3-sideslip",
-                "--json", "--registry", str(local.root)])
-    finally:
-        os.chdir(cwd)
-    assert result.exit_code == 0, result.output
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        printed = run_json("models", "export", "production", "--mlflow", store[1], "--name",
+                           "pit3-sideslip", "--registry", str(local.root), cwd=store[0])
     user_warnings = [str(w.message)[:80] for w in caught if issubclass(w.category, UserWarning)]
-    return local, store[1], json.loads(result.stdout), user_warnings
+    return local, store[1], printed, user_warnings
 
 
 def test_export_registers_a_pyfunc_model(
@@ -114,11 +106,11 @@ def test_export_registers_a_pyfunc_model(
     assert registered.tags["adt.sha256.kernel.npz"] == version.files["kernel.npz"]
     assert registered.tags["adt.version"] == "v1"
     assert client.get_model_version("pit3-sideslip", "1").aliases == ["production"]
-    run = client.get_run(registered.run_id)
-    assert run.data.tags["adt.dataset_ids"] == "ds-a,ds-b"
-    assert run.data.tags["adt.sha256.kernel.npz"] == version.files["kernel.npz"]
-    assert run.data.params["hyper.noise"] == "0.001"
-    assert run.data.metrics == {"alpha_mae_deg": 0.2}
+    mlflow_run = client.get_run(registered.run_id)
+    assert mlflow_run.data.tags["adt.dataset_ids"] == "ds-a,ds-b"
+    assert mlflow_run.data.tags["adt.sha256.kernel.npz"] == version.files["kernel.npz"]
+    assert mlflow_run.data.params["hyper.noise"] == "0.001"
+    assert mlflow_run.data.metrics == {"alpha_mae_deg": 0.2}
 
     mlflow.set_tracking_uri(uri)
     local_model = Path(mlflow.artifacts.download_artifacts(
@@ -198,11 +190,11 @@ def test_the_model_loads_and_predicts_where_adt_cannot_be_imported(
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    run = subprocess.run([sys.executable, "-c", NO_ADT, str(SRC), uri,
-                          out["mlflow"]["model_uri"], json.dumps(Z.tolist())],
-                         capture_output=True, text=True, timeout=120, cwd=elsewhere, env=env)
-    assert run.returncode == 0, run.stderr[-3000:]
-    got = json.loads(run.stdout.strip().splitlines()[-1])
+    child = subprocess.run([sys.executable, "-c", NO_ADT, str(SRC), uri,
+                            out["mlflow"]["model_uri"], json.dumps(Z.tolist())],
+                           capture_output=True, text=True, timeout=120, cwd=elsewhere, env=env)
+    assert child.returncode == 0, child.stderr[-3000:]
+    got = json.loads(child.stdout.strip().splitlines()[-1])
     assert got["before"] == "ModuleNotFoundError: No module named 'adt'"
     assert got["registry"] == "No module named 'adt.registry'"  # only the runtime travels
     files = got.pop("adt_files")
@@ -248,6 +240,7 @@ def test_export_of_an_unknown_version_is_one_line(
     store: tuple[Path, str], tmp_path: Path
 ) -> None:
     local = LocalRegistry(tmp_path / "registry")
-    result = CliRunner().invoke(models_app, ["export", "v3", "--mlflow", store[1],
-                                             "--registry", str(local.root)])
-    assert result.exit_code != 0 and "no model" in str(result.exception)
+    result = run("models", "export", "v3", "--mlflow", store[1], "--registry", str(local.root),
+                 expect=2)
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: no model 'v3'"), result.stderr

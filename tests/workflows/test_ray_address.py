@@ -3,15 +3,12 @@ own connect retries for minutes), from the library and from the real `adt` comma
 
 from __future__ import annotations
 
-import json
-import os
 import socket
-import subprocess
-import sys
 import time
 
 import pytest
 
+import cli_runner
 from adt.errors import ConfigError
 from adt.workflows.executor import RAY_ADDRESS_ENV, RayExecutor, check_ray_address
 
@@ -50,7 +47,7 @@ def test_an_address_that_is_no_host_and_port_is_refused(address: str) -> None:
 def test_the_command_gives_up_in_one_line_and_exit_2(tmp_path: object, via: str) -> None:
     port = _closed_port()
     address = f"127.0.0.1:{port}"
-    env = {**os.environ, "ADT_HOME": str(tmp_path)}
+    env: dict[str, str | None] = {}
     args = ["sweep", "--controllers", "kinematic", "--duration", "5", "--executor", "ray",
             "--json"]
     if via == "option":
@@ -58,10 +55,10 @@ def test_the_command_gives_up_in_one_line_and_exit_2(tmp_path: object, via: str)
     else:
         env[RAY_ADDRESS_ENV] = address
     t0 = time.monotonic()
-    proc = subprocess.run([sys.executable, "-m", "adt.cli.main", *args], capture_output=True,
-                          text=True, env=env, timeout=60)
+    # a process: all that Ray's client prints there is on its stderr, which must be one line
+    proc = cli_runner.run(*args, home=tmp_path, env=env, process=True, timeout=60)
     assert time.monotonic() - t0 < 60.0  # at once, not after minutes of retries
-    assert proc.returncode == 2, proc.stderr
+    assert proc.code == 2, proc.stderr
     assert proc.stderr.splitlines() == [
         f"error: cannot reach the Ray cluster at {address}: connection refused at {address}"]
-    assert json.loads(proc.stdout)["exit_code"] == 2
+    assert proc.json()["exit_code"] == 2

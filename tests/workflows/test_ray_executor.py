@@ -13,18 +13,15 @@ from typing import Any
 import numpy as np
 import pytest
 
+import cli_runner
 from adt.workflows.executor import LocalExecutor, RayExecutor
 
 pytestmark = [pytest.mark.usefixtures("ray_session"), pytest.mark.xdist_group("ray")]
 
 
-def _run_cli(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, dict[str, Any]]:
-    from adt.cli.main import main
-
-    with pytest.raises(SystemExit) as exit_info:
-        main([*args, "--json"])
-    out = capsys.readouterr().out
-    return int(exit_info.value.code or 0), json.loads(out)
+def _run_cli(*args: str) -> tuple[int, dict[str, Any]]:
+    done = cli_runner.run(*args, "--json")
+    return done.code, done.json()
 
 
 def test_ray_worker_death_fails_only_its_task() -> None:
@@ -45,7 +42,7 @@ def test_ray_worker_death_fails_only_its_task() -> None:
 
 
 def test_ingest_is_the_same_on_ray_and_in_a_pool(
-    site_drives: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    site_drives: dict[str, Path], tmp_path: Path
 ) -> None:
     from adt.pipeline.dataset import load_dataset
     from adt.pipeline.site import load_site
@@ -63,7 +60,7 @@ def test_ingest_is_the_same_on_ray_and_in_a_pool(
     assert a.metadata.data_sha256 == b.metadata.data_sha256  # the Parquet file, byte for byte
     # exact: the same per-file work in another process (the Parquet's hash above too)
     assert np.array_equal(a.column("alpha"), b.column("alpha"), equal_nan=True)
-    code, out = _run_cli(capsys, "ingest", *files, "--executor", "ray", "--home",
+    code, out = _run_cli("ingest", *files, "--executor", "ray", "--home",
                          str(tmp_path / "home"))
     assert code == 0 and out["id"] == local.id and len(out["rejected"]) == 1
 
@@ -122,7 +119,7 @@ def test_two_sites_retrain_alike_in_this_process_in_a_pool_and_on_ray(
 
 
 def test_sweep_is_the_same_on_ray_and_serially(
-    site_drives: dict[str, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    site_drives: dict[str, Path], tmp_path: Path
 ) -> None:
     from adt.gp_training.settings import GpSettings
     from adt.pipeline.dataset import load_dataset
@@ -147,7 +144,7 @@ def test_sweep_is_the_same_on_ray_and_serially(
     home = tmp_path / "home"
     shutil.copytree(reg, home / "registry")
     report = tmp_path / "sweep.json"
-    code, out = _run_cli(capsys, "sweep", "--model", "production", "--track", "test",
+    code, out = _run_cli("sweep", "--model", "production", "--track", "test",
                          "--seed", "0", "--seed", "1", "--duration", "6", "--executor", "ray",
                          "--home", str(home), "--out", str(report))
     assert code == 0 and out["executor"] == "ray" and out["cases"] == 2
