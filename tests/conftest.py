@@ -8,8 +8,8 @@ from typing import Any
 import pytest
 
 import cli_runner
-from adt.vehicle.recording import Recording, simulate_drive
-from adt.vehicle.tracks import load_track
+from adt.simulator.recording import Recording, simulate_drive
+from adt.tracks.files import load_track
 
 SIM_SECONDS = 50.0
 

@@ -15,7 +15,7 @@ import cli_runner
 from adt.errors import InputFileError
 from adt.pipeline.ingest import ingest
 from adt.pipeline.inputs import check_regular
-from adt.pipeline.rosbag2 import bag_sha256, split_files
+from adt.pipeline.mcap.rosbag2 import bag_sha256, split_files
 from adt.pipeline.site import load_site
 
 

@@ -14,7 +14,7 @@ import yaml
 
 from adt.pipeline.ingest import ingest
 from adt.pipeline.site import parse_site
-from adt.vehicle.recording import Recording
+from adt.simulator.recording import Recording
 from ros2_bags import mcap_to_sqlite, ros2_site_text, write_rosbag2
 
 SITE = parse_site(ros2_site_text(), "ros2.toml")

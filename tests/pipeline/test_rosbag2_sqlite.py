@@ -16,7 +16,7 @@ import pytest
 from adt.errors import InputFileError
 from adt.pipeline.ingest import ingest, read_source
 from adt.pipeline.site import parse_site
-from adt.vehicle.recording import Recording
+from adt.simulator.recording import Recording
 from cli_runner import run
 from ros2_bags import mcap_to_sqlite, ros2_site_text, write_rosbag2
 
