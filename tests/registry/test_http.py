@@ -11,7 +11,6 @@ import signal
 import socket
 import sqlite3
 import subprocess
-import sys
 import threading
 import time
 from collections.abc import Callable
@@ -21,6 +20,7 @@ from urllib.parse import urlsplit
 
 import pytest
 
+import cli_runner
 from adt.registry import (
     PAUSE_ENV,
     HttpRegistry,
@@ -188,12 +188,9 @@ def test_unreachable_server_is_one_line(tmp_path: Path) -> None:
 # -- a real `adt serve` killed with SIGKILL ---------------------------------------------
 
 
-def _start_serve(root: Path, tokens: Path, port: int, **env: str) -> subprocess.Popen[bytes]:
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "adt.cli.main", "serve", "--registry", str(root), "--tokens",
-         str(tokens), "--port", str(port), "--quiet"],
-        env={**os.environ, **env}, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-    )
+def _start_serve(root: Path, tokens: Path, port: int, **env: str) -> subprocess.Popen[str]:
+    proc = cli_runner.start("serve", "--registry", str(root), "--tokens", str(tokens), "--port",
+                            str(port), "--quiet", env=env, stdout=subprocess.DEVNULL)
     deadline = time.monotonic() + 30
     while True:
         try:
@@ -219,7 +216,7 @@ def _write_locked(index_path: Path) -> bool:
         conn.close()
 
 
-def _kill(proc: subprocess.Popen[bytes]) -> None:
+def _kill(proc: subprocess.Popen[str]) -> None:
     os.kill(proc.pid, signal.SIGKILL)
     assert proc.wait(10) == -signal.SIGKILL
 

@@ -13,15 +13,20 @@ def test_corpus_read_or_refused(tmp_path: Path) -> None:
     paths = sorted(CORPUS.iterdir())
     empty = tmp_path / "empty.asc"
     empty.write_text("")
-    results, rejected = read_can_files([*paths, empty])
-    assert len(results) + len(rejected) == len(paths) + 1
-    assert str(empty) in rejected
-    for reason in rejected.values():
-        assert ("\n" not in reason and reason.startswith(str(tmp_path))) or ":" in reason
-    by_name = {Path(r.path).name: r for r in results}
-    assert by_name["issue_1256.asc"].counts.frames == 1457
-    assert by_name["test_CanMessage.asc.gz"].counts.frames == 2
-    assert by_name["logfile_errorframes.asc"].counts.error_frames == 3
-    assert by_name["test_CanFdMessage64.blf"].counts.fd_frames == 2
-    assert by_name["test_CanRemoteMessage.asc"].counts.remote_frames == 3
-    assert sum(r.counts.frames for r in results) > 1500
+    damaged = tmp_path / "damaged.blf"
+    damaged.write_bytes(b"LOGG" + bytes(200))  # a BLF signature, then nothing
+    results, rejected = read_can_files([*paths, empty, damaged])
+    # python-can's own logs all read, in the order given; only the two made here are refused
+    assert [r.path for r in results] == [str(p) for p in paths]
+    assert sorted(rejected) == sorted([str(empty), str(damaged)])
+    assert rejected[str(empty)] == f"{empty}: file is empty"
+    for path, reason in rejected.items():
+        assert "\n" not in reason and reason.startswith(f"{path}: "), reason
+    for r in results:
+        c = r.counts
+        assert c.frames >= 1 and c.data_frames + c.error_frames + c.remote_frames == c.frames, r
+        assert c.fd_frames <= c.frames and c.extended_frames <= c.frames
+    counts = {Path(r.path).name: r.counts for r in results}
+    assert counts["issue_1256.asc"].data_frames == 1457  # the one long log
+    assert (counts["logfile.asc"].error_frames, counts["logfile.asc"].remote_frames) == (4, 4)
+    assert counts["test_CanMessage.asc.gz"] == counts["test_CanMessage.asc"]  # gzip is unwrapped
