@@ -96,8 +96,12 @@ def test_evaluate_json_and_report(workspace: dict[str, Any]) -> None:
         assert m["infeasible_steps"] == 0, m
     report = Path(ev["report"])
     assert (report / "lateral_error.png").is_file()
-    stored = json.loads((report / "metrics.json").read_text())
-    assert stored == ev["controllers"] or stored.get("controllers") == ev["controllers"]
+    stored = json.loads((report / "metrics.json").read_text())["controllers"]
+    assert set(stored) == set(ev["controllers"])
+    for name, m in ev["controllers"].items():  # the report holds the figures printed
+        shared = set(m) & set(stored[name])
+        assert {"lat_err_max_m", "lat_err_rms_m", "solve_ms_median"} <= shared, name
+        assert {k: stored[name][k] for k in shared} == {k: m[k] for k in shared}, name
 
 
 def test_retrain_promotes_on_new_site_and_refuses_tiny_data(workspace: dict[str, Any]) -> None:

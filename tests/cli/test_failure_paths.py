@@ -76,21 +76,20 @@ def test_ctrl_c_prints_interrupted_exits_130_and_leaves_no_output(tmp_path: Path
     assert list(tmp_path.iterdir()) == []
 
 
-def test_datasets_verify_reports_a_changed_file(tmp_path: Path) -> None:
-    rec = tmp_path / "d.mcap"
-    run("simulate", "--duration", "60", "--out", str(rec), "--quiet", home=tmp_path,
-        expect=0)
-    ing = cli_runner.run_json("ingest", str(rec), home=tmp_path)
-    ok = cli_runner.run_json("datasets", "verify", home=tmp_path)
-    assert ok == {"ok": True, "checked": 1, "problems": []}
-    data = Path(ing["dataset"]) / "data.parquet"
+def test_datasets_verify_reports_a_changed_file(cli_drives: dict[str, Any],
+                                               tmp_path: Path) -> None:
+    home = cli_runner.copy_home(cli_drives["home"], tmp_path / "home")
+    ok = cli_runner.run_json("datasets", "verify", home=home)
+    assert ok == {"ok": True, "checked": len(cli_drives["ids"]), "problems": []}
+    changed = cli_drives["ingests"]["haul"]
+    data = home / Path(changed["dataset"]).relative_to(cli_drives["home"]) / "data.parquet"
     raw = bytearray(data.read_bytes())
     raw[100:300] = bytes(200)
     data.write_bytes(bytes(raw))
-    report: dict[str, Any] = run("datasets", "verify", "--json", home=tmp_path,
-                                 expect=2).json()
-    assert not report["ok"] and "data.parquet" in report["problems"][0]
-    train = run("train", "--data", ing["id"], home=tmp_path)
+    report: dict[str, Any] = run("datasets", "verify", "--json", home=home, expect=2).json()
+    assert not report["ok"] and report["checked"] == len(cli_drives["ids"])
+    assert len(report["problems"]) == 1 and str(data) in report["problems"][0], report
+    train = run("train", "--data", changed["id"], home=home)
     assert "was changed or cut" in one_line_error(train)
 
 
