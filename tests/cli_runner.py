@@ -1,13 +1,22 @@
 """The one way tests drive the ``adt`` command line: :func:`run` gives exit code, stdout and
-stderr of a command.
+stderr of a command (:func:`run_json`: its one JSON object).
 
 In-process by default: ``adt.cli.main.main(argv)`` with ``sys.stdout``/``sys.stderr``
 captured and the environment and working folder set for the call (restored afterwards), the
 same code path as the console script less the interpreter start. ``process=True`` runs a real
 ``adt`` process instead (the console script's entry, ``adt.cli._entry:main``, in a fresh
-interpreter): only where the process itself is what a test checks: signals, a closed stdout,
-resource limits, the exit of the console script, imports in a fresh interpreter. :func:`start`
-is the same process, not waited for (a test that signals it).
+interpreter), only where the process itself is what a test checks:
+
+- signals (Ctrl-C, SIGTERM, a server killed with SIGKILL): :func:`start`, the same process
+  not waited for;
+- what belongs to a process: a closed stdout, a resource limit (``preexec_fn``), the exit of
+  the console script while other threads still print;
+- blocked imports: ``prelude`` (an import hook run before the CLI, say one that refuses
+  torch) needs a fresh interpreter;
+- on a terminal: rich reads ``TTY_INTERACTIVE`` when its consoles are made.
+
+Installs are the one place that does not come here: tests/test_truck_install.py runs the
+``adt`` script of a venv of its own, which is what it tests.
 
 Every run sees ``$ADT_REGISTRY`` unset (a registry of the caller's shell must not leak in) and
 ``$ADT_HOME`` set to ``home`` when given.

@@ -187,7 +187,7 @@ def test_evaluate_adapt_registers_only_what_was_learnt(adapted: dict[str, Any],
 
 def test_evaluate_adapt_never_registers_a_diverged_drive(workspace: dict[str, Any]) -> None:
     """On ice (mu 0.12) the EKF-fed gray-box loop diverges: the labels it made there are
-    partly refused (beyond 15 deg) and --register stores nothing, saying why (issue 24)."""
+    partly refused (beyond 15 deg) and --register stores nothing, saying why."""
     home = workspace["home"]
     (home / "sites").mkdir(exist_ok=True)
     (home / "sites" / "ice.toml").write_text('name = "ice"\nextends = "default"\n'

@@ -1,5 +1,5 @@
 """With --json, stdout holds the one JSON object whatever else the process prints while the
-command runs (issue 24, item 6): Ray's driver prints a dead worker's ``(raylet)`` lines with
+command runs: Ray's driver prints a dead worker's ``(raylet)`` lines with
 ``print(..., file=sys.stdout)`` from a thread of its own; a thread that prints the same way
 stands in for it here, and a real Ray run checks the CLI's output parses."""
 

@@ -1,4 +1,4 @@
-"""A mistyped registry path is refused (issue 20, item 7): a write command (train, retrain) or
+"""A mistyped registry path is refused: a write command (train, retrain) or
 `adt serve` given a --registry (or $ADT_REGISTRY) where no registry is refuses in one line and
 exit 2 before any work, and creates nothing; the home's own registry and --create start one.
 `adt serve` stops on Ctrl-C or SIGTERM with exit 0 and no error object (item 8), and its

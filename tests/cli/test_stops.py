@@ -1,4 +1,4 @@
-"""Stops (issue 24, item 6): SIGTERM is handled like SIGINT (exit 143, one line, temporary
+"""Stops: SIGTERM is handled like SIGINT (exit 143, one line, temporary
 files removed, no half output), and a stop after the result was printed never kills the
 process by the signal (exit 0 or 130, not -2). Real ``adt`` processes (``cli_runner.start``),
 real signals."""

@@ -96,7 +96,7 @@ def test_each_edited_field_is_named(dataset: Path, edit: Edit, field: str) -> No
 
 
 def test_datasets_verify_exits_2_after_the_row_count_was_edited(dataset: Path) -> None:
-    """The probe of issue 24: `adt datasets verify` passed after metadata.json's rows edit."""
+    """Once, `adt datasets verify` passed after metadata.json's rows edit."""
     home = dataset.parent / "home"
     (home / "datasets").mkdir(parents=True)
     target = home / "datasets" / dataset.name

@@ -1,4 +1,4 @@
-"""No input hangs (issue 24, item 3): special files are refused before anything reads them,
+"""No input hangs: special files are refused before anything reads them,
 and a rosbag2 metadata.yaml's file list is checked before any split file is opened."""
 
 from __future__ import annotations

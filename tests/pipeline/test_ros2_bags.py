@@ -1,4 +1,4 @@
-"""ROS 2 bags the way trucks log them (issue 12): standard messages in a rosbag2 folder of
+"""ROS 2 bags the way trucks log them: standard messages in a rosbag2 folder of
 split .mcap files, field paths with indices, joint lookups by name and quaternion headings,
 header-stamp timing, CAN frames inside the bag, protobuf channels. All files are real: written
 with mcap-ros2-support / mcap-protobuf-support and a real metadata.yaml."""

@@ -1,5 +1,5 @@
 """A full disk is exit 2 with one line naming the file, and 507 with a JSON error on the
-server (issue 24, item 6): a real 1 MiB tmpfs, filled, under a real registry."""
+server: a real 1 MiB tmpfs, filled, under a real registry."""
 
 from __future__ import annotations
 

@@ -239,8 +239,8 @@ def test_aliases_follow_adt_and_a_reexport_reuses_its_version(
 def test_export_of_an_unknown_version_is_one_line(
     store: tuple[Path, str], tmp_path: Path
 ) -> None:
-    local = LocalRegistry(tmp_path / "registry")
+    local = _registry(tmp_path, n=2)  # v1 and v2: a registry there, v3 not in it
     result = run("models", "export", "v3", "--mlflow", store[1], "--registry", str(local.root),
                  expect=2)
     lines = result.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: no model 'v3'"), result.stderr
+    assert lines == [f"error: no model 'v3' in {local.root} (have v1..v2)"], result.stderr
