@@ -94,6 +94,9 @@ def test_evaluate_json_and_report(workspace: dict[str, Any]) -> None:
         assert 0 <= m["lat_err_mean_m"] <= m["lat_err_rms_m"] <= m["lat_err_max_m"] < 2.0, m
         assert 0 < m["solve_ms_median"] <= m["solve_ms_p99"], m
         assert m["infeasible_steps"] == 0, m
+    rms = {name: m["lat_err_rms_m"] for name, m in ev["controllers"].items()}
+    # the paper's ordering: the sideslip taken into account tracks closer than without it
+    assert rms["graybox"] < rms["kinematic"] and rms["kinematic-slip"] < rms["kinematic"], rms
     report = Path(ev["report"])
     assert (report / "lateral_error.png").is_file()
     stored = json.loads((report / "metrics.json").read_text())["controllers"]
