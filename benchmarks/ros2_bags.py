@@ -12,9 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).parents[1] / "tests" / "pipeline"))
-from ros2_bags import ros2_site_text, write_rosbag2
-
+sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))  # the bag writer of the tests
 from adt.pipeline.can import read_can_file
 from adt.pipeline.estimate import estimate
 from adt.pipeline.ingest import read_source
@@ -23,6 +21,7 @@ from adt.simulator.can_writer import write_can_log
 from adt.simulator.recording import simulate_drive
 from adt.tracks.files import load_track
 from adt.vehicle.params import KinematicParams
+from ros2_bags import ros2_site_text, write_rosbag2
 
 EPOCH_S = 1_767_225_600.0
 
