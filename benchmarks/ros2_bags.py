@@ -14,9 +14,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))  # the bag writer of the tests
 from adt.pipeline.can import read_can_file
-from adt.pipeline.estimate import estimate
 from adt.pipeline.ingest import read_source
 from adt.pipeline.site import load_site, parse_site
+from adt.pipeline.state_estimation import estimate
 from adt.simulator.can_writer import write_can_log
 from adt.simulator.recording import simulate_drive
 from adt.tracks.files import load_track

@@ -2,7 +2,7 @@
 
 :mod:`~adt.estimation.settings` (noise, gates), :mod:`~adt.estimation.models` (process and
 sensor models, noise vectors), :mod:`~adt.estimation.equations` (predict and update in
-numpy), :mod:`~adt.estimation.kernel` (their compiled twins, the segment loop and the RTS
+numpy), :mod:`~adt.estimation.compiled` (their compiled twins, the segment loop and the RTS
 recursion), :mod:`~adt.estimation.filter` (the segment EKF, three backends),
 :mod:`~adt.estimation.smoother` (RTS), :mod:`~adt.estimation.online` (the online EKF) and
 :mod:`~adt.estimation.fixed_lag` (the online EKF with a fixed-lag smoother).
@@ -13,25 +13,40 @@ Public names are loaded on first use, so importing one submodule stays cheap.
 
 from __future__ import annotations
 
-from importlib import import_module
-from typing import Any
+from typing import TYPE_CHECKING
+
+from adt.lazy import attach
+
+if TYPE_CHECKING:
+    from adt.estimation.filter import EkfTrace, Measurements, run_ekf
+    from adt.estimation.fixed_lag import FixedLagEkf
+    from adt.estimation.models import SENSORS, STATE_NAMES
+    from adt.estimation.online import OnlineEkf
+    from adt.estimation.settings import EkfSettings
+    from adt.estimation.smoother import rts_smooth
 
 _EXPORTS = {
     "EkfSettings": "adt.estimation.settings",
-    "Measurements": "adt.estimation.filter",
     "EkfTrace": "adt.estimation.filter",
-    "run_ekf": "adt.estimation.filter",
-    "rts_smooth": "adt.estimation.smoother",
-    "OnlineEkf": "adt.estimation.online",
     "FixedLagEkf": "adt.estimation.fixed_lag",
+    "Measurements": "adt.estimation.filter",
+    "OnlineEkf": "adt.estimation.online",
     "SENSORS": "adt.estimation.models",
     "STATE_NAMES": "adt.estimation.models",
+    "rts_smooth": "adt.estimation.smoother",
+    "run_ekf": "adt.estimation.filter",
 }
 
-__all__ = sorted(_EXPORTS)
+__all__ = [
+    "SENSORS",
+    "STATE_NAMES",
+    "EkfSettings",
+    "EkfTrace",
+    "FixedLagEkf",
+    "Measurements",
+    "OnlineEkf",
+    "rts_smooth",
+    "run_ekf",
+]
 
-
-def __getattr__(name: str) -> Any:
-    if name in _EXPORTS:
-        return getattr(import_module(_EXPORTS[name]), name)
-    raise AttributeError(f"module 'adt.estimation' has no attribute {name!r}")
+__getattr__, __dir__ = attach(__name__, _EXPORTS)

@@ -6,21 +6,19 @@ paper (:func:`adt.vehicle.kinematic.slip_rhs`) for x1, y1, psi1 and phi; omega, 
 alpha are random walks. Discretised with one Euler step, so the discrete Jacobian is
 ``F = I + A dt`` exactly.
 
-The batched functions here are the reference the compiled kernel
-(:mod:`adt.estimation.kernel`) is tested against.
+The batched functions here are the reference the compiled loop
+(:mod:`adt.estimation.compiled`) is tested against.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numpy.typing import NDArray
 
 from adt.estimation.settings import EkfSettings
+from adt.numeric import FloatArray, wrap_angle
 from adt.vehicle.kinematic import STATE_NAMES as KINEMATIC_STATE_NAMES
-from adt.vehicle.kinematic import slip_jacobians, slip_rhs
+from adt.vehicle.kinematic import slip_jacobians, slip_rhs, slip_sideslip_partials
 from adt.vehicle.params import KinematicParams
-
-FloatArray = NDArray[np.float64]
 
 NS = 7
 X1, Y1, PSI, PHI, OMEGA, VX, ALPHA = range(NS)
@@ -70,11 +68,7 @@ def process_jacobian(p: KinematicParams, x: FloatArray) -> FloatArray:
     a6, _ = slip_jacobians(p, x[..., :6], x[..., ALPHA])
     A = np.zeros((*x.shape[:-1], NS, NS))
     A[..., :4, :6] = a6[..., :4, :]
-    # d/d alpha: x1 and y1 see alpha exactly as psi; psi1' through sin(phi + alpha)
-    A[..., 0, ALPHA] = a6[..., 0, 2]
-    A[..., 1, ALPHA] = a6[..., 1, 2]
-    den = p.l2 + p.l1 * np.cos(x[..., PHI])
-    A[..., 2, ALPHA] = np.cos(x[..., PHI] + x[..., ALPHA]) * x[..., VX] / den
+    A[..., :3, ALPHA] = slip_sideslip_partials(p, x[..., :6], x[..., ALPHA])
     return A
 
 
@@ -133,11 +127,6 @@ def gnss_velocity_model(
     H[..., 0, ALPHA] = -s * vx * sec2
     H[..., 1, ALPHA] = c * vx * sec2
     return np.stack([ve, vn], axis=-1), H
-
-
-def wrap_angle(a: FloatArray | float) -> FloatArray:
-    """``a`` [rad] wrapped into [-pi, pi)."""
-    return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
 
 
 def innovation(

@@ -8,8 +8,9 @@ imports without torch.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from adt.lazy import attach
 
 if TYPE_CHECKING:
     from adt.gp_training.calibration import calibrate_kernel
@@ -27,14 +28,26 @@ if TYPE_CHECKING:
         validate_samples,
     )
 
-_HOMES = {
-    "calibrate_kernel": "calibration",
-    "ArrayDataset": "data", "SideslipData": "data", "SideslipSamples": "data", "gather": "data",
-    "KernelData": "export", "SelectionRecord": "model", "SideslipGP": "model",
-    "GpSettings": "settings", "TrainResult": "train", "train_model": "train",
-    "Metrics": "validation", "Split": "validation", "ValidationResult": "validation",
-    "split_rows": "validation", "validate_model": "validation", "validate_samples": "validation",
+_EXPORTS = {
+    "ArrayDataset": "adt.gp_training.data",
+    "GpSettings": "adt.gp_training.settings",
+    "KernelData": "adt.gp_training.export",
+    "Metrics": "adt.gp_training.validation",
+    "SelectionRecord": "adt.gp_training.model",
+    "SideslipData": "adt.gp_training.data",
+    "SideslipGP": "adt.gp_training.model",
+    "SideslipSamples": "adt.gp_training.data",
+    "Split": "adt.gp_training.validation",
+    "TrainResult": "adt.gp_training.train",
+    "ValidationResult": "adt.gp_training.validation",
+    "calibrate_kernel": "adt.gp_training.calibration",
+    "gather": "adt.gp_training.data",
+    "split_rows": "adt.gp_training.validation",
+    "train_model": "adt.gp_training.train",
+    "validate_model": "adt.gp_training.validation",
+    "validate_samples": "adt.gp_training.validation",
 }
+
 __all__ = [
     "ArrayDataset",
     "GpSettings",
@@ -55,8 +68,4 @@ __all__ = [
     "validate_samples",
 ]
 
-
-def __getattr__(name: str) -> Any:
-    if name not in _HOMES:
-        raise AttributeError(f"module 'adt.gp_training' has no attribute {name!r}")
-    return getattr(importlib.import_module(f"adt.gp_training.{_HOMES[name]}"), name)
+__getattr__, __dir__ = attach(__name__, _EXPORTS)

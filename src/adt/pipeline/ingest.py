@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 import adt
-from adt.errors import AdtError, ConfigError, DatasetError
+from adt.errors import AdtError, ConfigError, DatasetError, one_line
 from adt.pipeline.can.dbc import default_dbc_path
 from adt.pipeline.can_source import is_can_log, read_can_source
 from adt.pipeline.dataset import (
@@ -32,7 +32,6 @@ from adt.pipeline.dataset import (
     file_sha256,
     write_dataset,
 )
-from adt.pipeline.estimate import ESTIMATES, TRUTH_COLUMNS, estimate
 from adt.pipeline.inputs import check_regular
 from adt.pipeline.mcap.reader import read_mcap
 from adt.pipeline.mcap.rosbag2 import bag_root, bag_sha256, is_rosbag2, read_rosbag2
@@ -41,6 +40,7 @@ from adt.pipeline.plausibility import check_recording, duplicate_drives, failure
 from adt.pipeline.quality import FileQuality, QualityReport, Rejection
 from adt.pipeline.site import SiteConfig
 from adt.pipeline.source_signals import SourceSignals
+from adt.pipeline.state_estimation import ESTIMATES, TRUTH_COLUMNS, estimate
 from adt.vehicle.params import KinematicParams
 
 #: Runs the file tasks (calling ``progress`` as each ends); one result per task, in order.
@@ -151,9 +151,7 @@ def ingest_file(task: FileTask) -> FileResult:
 
 def _unexpected(path: str, exc: BaseException) -> str:
     """One-line rejection reason for an exception that is not an AdtError."""
-    text = str(exc).splitlines()[0] if str(exc) else ""
-    text = text if len(text) <= 200 else text[:197] + "..."
-    return f"{path}: cannot read ({type(exc).__name__}{': ' + text if text else ''})"
+    return f"{path}: cannot read ({one_line(exc, 200)})"
 
 
 @dataclass(frozen=True)

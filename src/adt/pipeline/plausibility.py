@@ -17,10 +17,10 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict
 
+from adt.numeric import FloatArray
 from adt.pipeline.source_signals import Series, SourceSignals
+from adt.vehicle.kinematic import yaw_rate
 from adt.vehicle.params import KinematicParams
-
-FloatArray = NDArray[np.float64]
 
 MAX_SPEED = 25.0  # [m/s] 90 km/h: far above any ADT (about 55 km/h loaded)
 MAX_YAW_RATE = 1.5  # [rad/s]
@@ -224,7 +224,7 @@ def _articulation_scale(k: int, sig: dict[str, Series],
     art = sig["articulation"]
     phi = _at(art, t)
     phi_dot = _at(Series(art.t, _rate(art.t, art.values)), t)
-    model = (v * np.sin(phi + alpha) + p.l2 * phi_dot) / (p.l1 * np.cos(phi) + p.l2)
+    model = yaw_rate(p, phi, phi_dot, v, alpha)
     gyro = _at(sig["yaw_rate"], t)
     use = (v > MOVING) & (np.abs(model) > TURNING) & (np.abs(alpha) < math.radians(30.0))
     if int(use.sum()) < MIN_SAMPLES:
@@ -285,7 +285,7 @@ def _kinematic_rate(k: int, sig: dict[str, Series], speed: Series, p: KinematicP
     phi = art.values
     phi_dot = _rate(art.t, phi)
     v = _at(speed, art.t)
-    model = (v * np.sin(phi) + p.l2 * phi_dot) / (p.l1 * np.cos(phi) + p.l2)
+    model = yaw_rate(p, phi, phi_dot, v)
     gyro = _at(sig["yaw_rate"], art.t)
     use = (np.abs(v) > MOVING) & (np.abs(model) > TURNING)
     return _compare_rates(k, name, gyro[use], model[use], KINEMATIC_SLOPE,
