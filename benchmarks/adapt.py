@@ -37,7 +37,7 @@ from adt.gp_training.settings import GpSettings
 from adt.gp_training.train import train_model
 from adt.gp_training.validation import validate_prequential, validate_samples
 from adt.pipeline.dataset import load_dataset
-from adt.pipeline.ingest import ingest
+from adt.pipeline.ingestion import ingest
 from adt.pipeline.site import load_site
 from adt.sideslip.adapt import AdaptSettings
 from adt.simulator.mcap_writer import write_recording_mcap

@@ -35,7 +35,7 @@ from adt.gp_training.validation import (
     validate_samples,
 )
 from adt.pipeline.dataset import load_dataset
-from adt.pipeline.ingest import ingest
+from adt.pipeline.ingestion import ingest
 from adt.pipeline.site import load_site
 from adt.simulator.mcap_writer import write_recording_mcap
 from adt.simulator.recording import simulate_drive

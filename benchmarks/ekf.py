@@ -55,7 +55,7 @@ def load_other(src: Path, workdir: Path) -> ModuleType:
 def record_calls(mcap: Path, workdir: Path) -> list[tuple[Any, ...]]:
     """Ingest ``mcap`` with this tree; the arguments of each segment's ``ekf_loop`` call."""
     import adt.estimation.filter as filt
-    from adt.pipeline.ingest import ingest
+    from adt.pipeline.ingestion import ingest
     from adt.pipeline.site import load_site
 
     calls: list[tuple[Any, ...]] = []

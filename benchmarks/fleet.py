@@ -139,7 +139,7 @@ def cpu_ceiling() -> float:
 
 def one_file_peak(path: Path, out: Path) -> float:
     """VmHWM [MiB] of a fresh process that ingests ``path`` alone."""
-    code = ("import sys; from adt.pipeline.ingest import ingest; "
+    code = ("import sys; from adt.pipeline.ingestion import ingest; "
             "from adt.pipeline.site import load_site; "
             "ingest([sys.argv[1]], load_site(), out=sys.argv[2]); "
             "print(open('/proc/self/status').read().split('VmHWM:')[1].split()[0])")
@@ -309,7 +309,7 @@ def gp_costs() -> dict[str, Any]:
 
 def _warm(_: int) -> None:
     """Import what an ingest task needs (in a Ray worker; long enough for both to take one)."""
-    import adt.pipeline.ingest  # noqa: F401
+    import adt.pipeline.ingestion  # noqa: F401
 
     time.sleep(0.5)
 

@@ -59,7 +59,7 @@ def make_recording(folder: Path, minutes: float, track: str, bus_load: float) ->
 
 def child(files: list[str], out_root: str) -> None:
     """In-process ingestion of each file as its own dataset; RSS after each (JSON line)."""
-    from adt.pipeline.ingest import ingest
+    from adt.pipeline.ingestion import ingest
     from adt.pipeline.site import load_site
 
     site = load_site()

@@ -14,7 +14,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "tests"))  # the bag writer of the tests
 from adt.pipeline.can import read_can_file
-from adt.pipeline.ingest import read_source
+from adt.pipeline.ingestion import read_source
 from adt.pipeline.site import load_site, parse_site
 from adt.pipeline.state_estimation import estimate
 from adt.simulator.can_writer import write_can_log

@@ -83,7 +83,7 @@ def _messages(path: Path) -> list[tuple[str, int, bytes]]:
 @pytest.fixture(scope="session")
 def seeds(tmp_path_factory: pytest.TempPathFactory) -> Seeds:
     """Seed files of a short simulated drive."""
-    from adt.pipeline.ingest import ingest
+    from adt.pipeline.ingestion import ingest
     from adt.pipeline.site import load_site
     from adt.simulator.can_writer import write_can_log
     from adt.simulator.mcap_writer import write_recording_mcap

@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from adt.errors import AdtError, ConfigError
 from adt.pipeline.fieldpath import extract, parse_path
-from adt.pipeline.ingest import read_source
+from adt.pipeline.ingestion import read_source
 from adt.pipeline.site import SignalMap, load_site
 from adt.tracks.files import load_track
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adt.pipeline.ingest import read_source
+from adt.pipeline.ingestion import read_source
 from adt.pipeline.site import load_site
 from adt.pipeline.state_estimation import estimate
 from adt.simulator.recording import Recording

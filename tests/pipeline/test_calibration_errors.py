@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from adt.pipeline.can import default_dbc_path
-from adt.pipeline.ingest import ingest
+from adt.pipeline.ingestion import ingest
 from adt.pipeline.mcap.reader import read_mcap
 from adt.pipeline.plausibility import Check, check_recording, failures
 from adt.pipeline.site import load_site

@@ -10,7 +10,7 @@ import pytest
 
 from adt.errors import DatasetError
 from adt.pipeline.dataset import load_dataset
-from adt.pipeline.ingest import BASE_COLUMNS, ingest
+from adt.pipeline.ingestion import BASE_COLUMNS, ingest
 from adt.pipeline.site import load_site
 
 SITE = load_site()
@@ -81,7 +81,7 @@ def test_file_task_is_an_independent_picklable_task(sim_files: dict[str, Path]) 
     """What a process pool (or Ray) ships: a task in, arrays and counts out."""
     import pickle
 
-    from adt.pipeline.ingest import FileTask, ingest_file
+    from adt.pipeline.ingestion import FileTask, ingest_file
     from adt.vehicle.params import KinematicParams
 
     task = pickle.loads(pickle.dumps(FileTask(str(sim_files["haul.blf"]), SITE, None,

@@ -17,7 +17,7 @@ import pytest
 from adt.atomic import remove_stale_temp_folders
 from adt.errors import DatasetError
 from adt.pipeline.dataset import DATA_FILE, METADATA_FILE, load_dataset, verify_dataset
-from adt.pipeline.ingest import ingest
+from adt.pipeline.ingestion import ingest
 from adt.pipeline.site import load_site
 
 SITE = load_site("default")
@@ -96,7 +96,7 @@ def test_a_killed_ingest_leaves_nothing_the_next_one_keeps(
             "def die(p):\n"
             "    os.kill(os.getpid(), signal.SIGKILL)\n"
             "d.file_sha256 = lambda p: die(p) if str(p).endswith('data.parquet') else real(p)\n"
-            "from adt.pipeline.ingest import ingest\nfrom adt.pipeline.site import load_site\n"
+            "from adt.pipeline.ingestion import ingest\nfrom adt.pipeline.site import load_site\n"
             f"ingest([r'{sim_files['haul.mcap']}'], load_site('default'), "
             f"out=r'{tmp_path / 'ds'}')\n")
     proc = subprocess.run([sys.executable, "-c", code], check=False)

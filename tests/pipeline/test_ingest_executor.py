@@ -12,7 +12,7 @@ import pytest
 
 from adt.parallel import LocalExecutor
 from adt.pipeline.dataset import load_dataset
-from adt.pipeline.ingest import FileResult, ingest
+from adt.pipeline.ingestion import FileResult, ingest
 from adt.pipeline.site import load_site
 
 SITE = load_site()
@@ -38,7 +38,7 @@ def test_a_pool_gives_the_dataset_of_one_file_after_another(
 def test_a_worker_dying_on_a_file_is_that_files_rejection(
     sim_files: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import adt.pipeline.ingest as ingest_mod
+    import adt.pipeline.ingestion as ingest_mod
 
     crash = tmp_path / "crash.mcap"
     crash.write_bytes(sim_files["test.mcap"].read_bytes() + b"\0")  # another sha256

@@ -14,7 +14,7 @@ import pytest
 import cli_runner
 from adt.errors import DatasetError
 from adt.pipeline.dataset import METADATA_FILE, load_dataset, verify_dataset
-from adt.pipeline.ingest import ingest
+from adt.pipeline.ingestion import ingest
 from adt.pipeline.site import load_site
 
 SITE = load_site("default")

@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 
 from adt.errors import SignalMissingError, SignalsMissingError
-from adt.pipeline.ingest import read_source
+from adt.pipeline.ingestion import read_source
 from adt.pipeline.site import parse_site
 from cli_runner import run
 from ros2_bags import MSGDEFS

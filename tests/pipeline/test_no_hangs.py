@@ -13,7 +13,7 @@ import yaml
 
 import cli_runner
 from adt.errors import InputFileError
-from adt.pipeline.ingest import ingest
+from adt.pipeline.ingestion import ingest
 from adt.pipeline.inputs import check_regular
 from adt.pipeline.mcap.rosbag2 import bag_sha256, split_files
 from adt.pipeline.site import load_site

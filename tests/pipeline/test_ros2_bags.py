@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from adt.errors import ConfigError, InputFileError, SignalMissingError
-from adt.pipeline.ingest import ingest, read_source
+from adt.pipeline.ingestion import ingest, read_source
 from adt.pipeline.site import SignalMap, SiteConfig, load_site, parse_site
 from adt.pipeline.state_estimation import estimate
 from adt.simulator.recording import Recording

@@ -12,7 +12,7 @@ from typing import Any
 import pytest
 import yaml
 
-from adt.pipeline.ingest import ingest
+from adt.pipeline.ingestion import ingest
 from adt.pipeline.site import parse_site
 from adt.simulator.recording import Recording
 from ros2_bags import mcap_to_sqlite, ros2_site_text, write_rosbag2

@@ -14,7 +14,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from adt.errors import InputFileError
-from adt.pipeline.ingest import ingest, read_source
+from adt.pipeline.ingestion import ingest, read_source
 from adt.pipeline.site import parse_site
 from adt.simulator.recording import Recording
 from cli_runner import run

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from mcap.records import Chunk
 
-from adt.pipeline.ingest import ingest
+from adt.pipeline.ingestion import ingest
 from adt.pipeline.mcap.reader import read_mcap
 from adt.pipeline.mcap.stream import mcap_records
 from adt.pipeline.site import load_site

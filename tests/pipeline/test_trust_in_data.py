@@ -10,9 +10,9 @@ from typing import Any
 import pytest
 from mcap.writer import Writer
 
-from adt.pipeline import ingest as ingest_mod
+from adt.pipeline import ingestion as ingest_mod
 from adt.pipeline.can import read_can_file
-from adt.pipeline.ingest import FileTask, ingest, ingest_file
+from adt.pipeline.ingestion import FileTask, ingest, ingest_file
 from adt.pipeline.mcap.reader import read_mcap
 from adt.pipeline.site import load_site
 from adt.vehicle.params import KinematicParams
@@ -177,7 +177,7 @@ def test_any_reader_failure_is_that_files_rejection(
 
 def test_a_missing_dbc_blocks_only_can_logs(tmp_path: Path, sim_files: dict[str, Path]) -> None:
     from adt.errors import ConfigError
-    from adt.pipeline.ingest import ingest
+    from adt.pipeline.ingestion import ingest
     from adt.pipeline.site import load_site
 
     site = load_site("default")

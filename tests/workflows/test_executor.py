@@ -42,7 +42,7 @@ def test_outcomes_in_order_and_failures_are_the_items_own(jobs: int) -> None:
 def test_a_worker_dying_on_a_file_is_that_files_rejection(
     site_drives: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import adt.pipeline.ingest as ingest_mod
+    import adt.pipeline.ingestion as ingest_mod
     from adt.pipeline.site import load_site
     from adt.workflows.ingest_jobs import ingest_files
 

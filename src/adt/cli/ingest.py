@@ -13,7 +13,7 @@ from adt.cli._stages import Stages
 from adt.errors import ConfigError, DatasetError
 
 if TYPE_CHECKING:
-    from adt.pipeline.ingest import FileResult
+    from adt.pipeline.ingestion import FileResult
     from adt.pipeline.site import SiteConfig
 
 _EXAMPLE = """

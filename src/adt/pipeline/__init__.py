@@ -5,7 +5,7 @@ Readers are adapters at the edge (:mod:`~adt.pipeline.mcap.reader`,
 (:mod:`~adt.pipeline.site`) says which field is which quantity; cleaning
 (:mod:`~adt.pipeline.segments`, :mod:`~adt.pipeline.state_estimation`, with the EKF and RTS
 smoother of :mod:`adt.estimation`) never sees a file; :mod:`~adt.pipeline.dataset` writes and
-loads the result; :func:`~adt.pipeline.ingest.ingest` runs it all.
+loads the result; :func:`~adt.pipeline.ingestion.ingest` runs it all.
 
 Public names are loaded on first use, so importing one submodule stays cheap.
 """
@@ -19,7 +19,7 @@ from adt.lazy import attach
 if TYPE_CHECKING:
     from adt.pipeline.can_source import read_can_source
     from adt.pipeline.dataset import Dataset, DatasetMetadata, load_dataset, write_dataset
-    from adt.pipeline.ingest import FileTask, IngestResult, ingest, ingest_file
+    from adt.pipeline.ingestion import FileTask, IngestResult, ingest, ingest_file
     from adt.pipeline.mcap.reader import read_mcap
     from adt.pipeline.site import SiteConfig, load_site, load_site_file
     from adt.pipeline.state_estimation import estimate
@@ -27,12 +27,12 @@ if TYPE_CHECKING:
 _EXPORTS = {
     "Dataset": "adt.pipeline.dataset",
     "DatasetMetadata": "adt.pipeline.dataset",
-    "FileTask": "adt.pipeline.ingest",
-    "IngestResult": "adt.pipeline.ingest",
+    "FileTask": "adt.pipeline.ingestion",
+    "IngestResult": "adt.pipeline.ingestion",
     "SiteConfig": "adt.pipeline.site",
     "estimate": "adt.pipeline.state_estimation",
-    "ingest": "adt.pipeline.ingest",
-    "ingest_file": "adt.pipeline.ingest",
+    "ingest": "adt.pipeline.ingestion",
+    "ingest_file": "adt.pipeline.ingestion",
     "load_dataset": "adt.pipeline.dataset",
     "load_site": "adt.pipeline.site",
     "load_site_file": "adt.pipeline.site",

@@ -289,7 +289,7 @@ def load_dataset(path: str | Path) -> Dataset:
 
     >>> import tempfile
     >>> from pathlib import Path
-    >>> from adt.pipeline.ingest import ingest
+    >>> from adt.pipeline.ingestion import ingest
     >>> from adt.simulator.mcap_writer import write_recording_mcap
     >>> from adt.pipeline.site import load_site
     >>> from adt.simulator.recording import simulate_drive

@@ -38,7 +38,7 @@ def run_demo(
     from adt.gp_training.train import train_model
     from adt.gp_training.validation import validate_model
     from adt.pipeline.dataset import load_dataset
-    from adt.pipeline.ingest import ingest
+    from adt.pipeline.ingestion import ingest
     from adt.pipeline.site import load_site
     from adt.registry import open_registry
     from adt.simulator.mcap_writer import write_recording_mcap

@@ -51,7 +51,7 @@ def headline_figures(root: Path, say: Callable[[str], None] = lambda _msg: None
     from adt.gp_training.data import gather
     from adt.gp_training.validation import validate_prequential
     from adt.pipeline.dataset import load_dataset
-    from adt.pipeline.ingest import ingest
+    from adt.pipeline.ingestion import ingest
     from adt.pipeline.site import load_site
     from adt.registry import open_registry
     from adt.sideslip import SideslipRuntime

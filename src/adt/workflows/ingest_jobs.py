@@ -11,14 +11,14 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from adt.pipeline.ingest import IngestResult, ingest
+from adt.pipeline.ingestion import IngestResult, ingest
 from adt.pipeline.site import SiteConfig
 from adt.workflows.executor import Executor
 
 
 def ingest_files(paths: Sequence[str | Path], site: SiteConfig, *, executor: Executor,
                  **options: Any) -> IngestResult:
-    """:func:`adt.pipeline.ingest.ingest` with one task per file on ``executor``
-    (:func:`adt.pipeline.ingest.run_file_tasks`); the dataset is written once, by this
+    """:func:`adt.pipeline.ingestion.ingest` with one task per file on ``executor``
+    (:func:`adt.pipeline.ingestion.run_file_tasks`); the dataset is written once, by this
     process, atomically. ``options``: those of ``ingest``."""
     return ingest(paths, site, executor=executor, **options)
