@@ -52,15 +52,12 @@ def test_validate_and_evaluate_score_a_model_without_torch(tmp_path: Path) -> No
     mcap = tmp_path / "d.mcap"
     _adt("simulate", "--duration", "30", "--out", str(mcap), home=tmp_path)
     ing = _adt("ingest", str(mcap), home=tmp_path)
-    env = {**os.environ, "ADT_HOME": str(tmp_path)}
-    subprocess.run([sys.executable, "-m", "adt.cli.main", "train", "--data", str(ing["id"]),
-                    "--max-points", "200", "--json"], env=env, capture_output=True, check=True,
-                   timeout=600)
+    run("train", "--data", str(ing["id"]), "--max-points", "200", home=tmp_path,
+        expect=0)  # where torch is installed
     val = _adt("validate", "--model", "v1", "--data", str(ing["id"]), "--adapt",
                "--out", str(tmp_path / "plots"), home=tmp_path)
-    assert val["model"] == "v1" and isinstance(val["rows"], int) and val["rows"] > 0
-    assert isinstance(val["alpha_mae_deg"], float) and isinstance(val["adapted_alpha_mae_deg"],
-                                                                   float)
+    assert val["model"] == "v1" and val["rows"] > 0
+    assert 0.0 < val["alpha_mae_deg"] < 1.0 and 0.0 < val["adapted_alpha_mae_deg"] < 1.0  # deg
     ev = _adt("evaluate", "--model", "v1", "--controllers", "graybox", "--duration", "3",
               "--out", str(tmp_path / "report"), home=tmp_path)
     graybox: Any = ev["controllers"]["graybox"]  # type: ignore[index]

@@ -12,7 +12,7 @@ from typing import Any, Literal
 
 from adt.controller.settings import MpcSettings
 from adt.errors import ConfigError
-from adt.evaluation.evaluate import EvaluationResult, evaluate
+from adt.evaluation.comparison import EvaluationResult, evaluate
 from adt.evaluation.report import write_report
 from adt.evaluation.settings import ClosedLoopSettings
 from adt.registry import Registry
