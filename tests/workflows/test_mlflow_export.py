@@ -122,7 +122,10 @@ def test_export_registers_a_pyfunc_model(
     assert info.signature.outputs.input_names() == list(OUTPUTS)
     assert (local_model / "input_example.json").exists()
     assert sorted(p.name for p in (local_model / "code" / "adt").iterdir()) == [
-        "__init__.py", "atomic.py", "errors.py", "sideslip"]
+        "__init__.py", "atomic.py", "errors.py", "http_transport.py", "lazy.py", "numeric.py",
+        "registry", "sideslip"]
+    assert sorted(p.name for p in (local_model / "code" / "adt" / "registry").iterdir()) == [
+        "__init__.py", "layout.py"]  # the wire format only
 
     # loading puts the model's code folder (a partial adt) first on sys.path: undone after
     # the test, or processes this worker spawns later import that adt
@@ -172,7 +175,7 @@ model = mlflow.pyfunc.load_model(sys.argv[3])
 z = json.loads(sys.argv[4])
 got = model.predict(pd.DataFrame(z, columns=["phi_rad", "omega_rad_s", "vx_m_s"]))
 try:
-    import adt.registry
+    import adt.registry.store  # the registry itself does not travel
     registry = "importable"
 except ModuleNotFoundError as exc:
     registry = str(exc)
@@ -196,7 +199,7 @@ def test_the_model_loads_and_predicts_where_adt_cannot_be_imported(
     assert child.returncode == 0, child.stderr[-3000:]
     got = json.loads(child.stdout.strip().splitlines()[-1])
     assert got["before"] == "ModuleNotFoundError: No module named 'adt'"
-    assert got["registry"] == "No module named 'adt.registry'"  # only the runtime travels
+    assert got["registry"] == "No module named 'adt.registry.store'"  # only the runtime travels
     files = got.pop("adt_files")
     assert files and all("/code/adt/" in f and not f.startswith(str(SRC)) for f in files)
     assert {Path(f).name for f in files} >= {"runtime.py", "kernel_format.py", "errors.py"}

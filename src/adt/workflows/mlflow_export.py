@@ -4,8 +4,8 @@ The version becomes an MLflow run (hyperparameters and settings as params, valid
 metrics as metrics, dataset ids, site, adt version, git commit and artifact sha256s as tags)
 with a pyfunc model (:mod:`adt.workflows.mlflow_pyfunc`, logged as code: nothing pickled)
 registered under ``name``. The model carries what it needs to run where adt is not
-installed: the kernel files as artifacts, and a copy of the numpy runtime (``adt/__init__.py``,
-``adt/errors.py``, ``adt/atomic.py``, ``adt/sideslip/``) in its ``code`` folder, which MLflow
+installed: the kernel files as artifacts, and a copy of the numpy runtime (``adt/sideslip/``
+and the few modules it imports: :data:`RUNTIME_FILES`) in its ``code`` folder, which MLflow
 puts on ``sys.path`` when it loads the model. Its requirements are what that code imports
 (mlflow, numpy, pandas); its signature and input example name the columns with their units.
 
@@ -45,7 +45,9 @@ REQUIREMENTS = ("numpy>=1.26", "pandas>=2")
 #: The files of adt that travel with the model (relative to the ``adt`` package): the numpy
 #: runtime and what it imports. ``tests/workflows/test_mlflow_export.py`` loads the model
 #: where adt cannot be imported.
-RUNTIME_FILES = ("__init__.py", "errors.py", "atomic.py", "sideslip/*.py")
+RUNTIME_FILES = ("__init__.py", "errors.py", "atomic.py", "numeric.py", "lazy.py",
+                 "http_transport.py", "registry/__init__.py", "registry/layout.py",
+                 "sideslip/*.py")
 #: MLflow's limit on a param's value.
 _PARAM_CHARS = 6000
 #: What MLflow accepts as an alias (alphanumerics, '_', '-'; not 'latest', not v<N>).
