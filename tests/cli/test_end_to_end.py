@@ -77,7 +77,8 @@ def test_train_validate_models(workspace: dict[str, Any]) -> None:
     assert [m["version"] for m in listed["models"]] == ["v1"]
     meta = listed["models"][0]["metadata"]
     assert meta["description"] == "haul-road baseline" and meta["tags"] == {"stage": "ci"}
-    table = run("models", "list", home=home, env={"COLUMNS": "200"}, expect=0).stdout
+    table = run("models", "list", home=home, env={"COLUMNS": "200"}, expect=0,
+                process=True).stdout  # a terminal width: rich reads COLUMNS at import
     assert "lag 0.3 s" in table and "paper" in table and "haul-road baseline" in table
     shown = run("models", "show", "v1", home=home, expect=0).stdout
     assert "sideslip lag [s]" in shown and "0.3" in shown

@@ -204,3 +204,12 @@ def test_found_non_utf8_metadata_is_a_dataset_error(dataset_copy: Any) -> None:
     (dataset_copy / "metadata.json").write_bytes(b"\x80")
     with pytest.raises(AdtError):
         load_dataset(dataset_copy)
+
+
+def test_found_unsupported_zip_version_is_a_kernel_error() -> None:
+    """zipfile raises NotImplementedError for a member that needs a newer zip version."""
+    npz = bytearray(_NPZ)
+    central = npz.index(b"PK\x01\x02")
+    npz[central + 6:central + 8] = (0xFFFF).to_bytes(2, "little")  # version needed to extract
+    with pytest.raises(AdtError, match="not a readable npz file"):
+        decode(bytes(npz), _META)

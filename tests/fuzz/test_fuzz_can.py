@@ -71,3 +71,12 @@ def test_mutated_text_log_reads_or_is_refused(seeds: Any, mutate: Any, data: Any
     path = seeds.scratch / f"f{suffix}"
     path.write_bytes(raw)
     _read(path, decode)
+
+
+# -- what the fuzzers found, kept as regression tests --
+def test_found_blf_with_no_can_object_in_a_block_reads_or_is_refused(seeds: Any) -> None:
+    """16 zero bytes inserted into the first container: a block without one CAN object
+    (empty arrays once made every kind look selected, and broadcasting failed)."""
+    path = seeds.scratch / "found.blf"
+    path.write_bytes(seeds.blf_plain[:180] + bytes(16) + seeds.blf_plain[180:])
+    _read(path, decode=False)

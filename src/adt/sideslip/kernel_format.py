@@ -246,7 +246,9 @@ def _read_npz(npz: bytes) -> dict[str, np.ndarray]:
     except KernelDataError:
         raise
     except (zipfile.BadZipFile, zlib.error, tokenize.TokenError, ValueError, SyntaxError,
-            OSError, EOFError, KeyError) as exc:  # tokenize, SyntaxError: a broken .npy header
+            OSError, EOFError, KeyError, NotImplementedError, RuntimeError) as exc:
+        # tokenize, SyntaxError: a broken .npy header; NotImplementedError: a zip version or
+        # compression zipfile does not read; RuntimeError: an encrypted member
         raise KernelDataError(f"{NPZ_NAME}: not a readable npz file ({exc})") from exc
     return {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items()}
 

@@ -567,8 +567,9 @@ def _padded(stream: bytes, reach: int) -> bytes:
 
 
 def _select(mask: NDArray[np.bool_]) -> NDArray[np.intp] | slice | None:
-    """Rows where ``mask`` holds: all rows as a slice (no gather), an index, or None."""
-    if bool(np.all(mask)):
+    """Rows where ``mask`` holds: all rows as a slice (no gather), an index, or None (none,
+    an empty ``mask`` included)."""
+    if mask.shape[0] and bool(np.all(mask)):
         return slice(None)
     rows = np.flatnonzero(mask)
     return rows if rows.shape[0] else None
