@@ -24,6 +24,7 @@ from adt.errors import (
     RegistryError,
     RegistryNotFoundError,
     RegistryUnreachableError,
+    first_line,
 )
 from adt.http_transport import Answer, Transport
 from adt.registry.base import Registry, check_registration
@@ -141,8 +142,8 @@ class HttpRegistry(Registry):
         try:
             return adapter.validate_python(raw)
         except ValidationError as exc:
-            first = str(exc).splitlines()[0]
-            raise RegistryError(f"{self.location}: unreadable {what}: {first}") from None
+            raise RegistryError(f"{self.location}: unreadable {what}: "
+                                f"{first_line(exc)}") from None
 
     # -- the interface -------------------------------------------------------------------
 

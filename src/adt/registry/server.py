@@ -45,6 +45,7 @@ from adt.errors import (
     InvalidNameError,
     ModelNotFoundError,
     RegistryError,
+    first_line,
 )
 from adt.registry.layout import SERVED_NAME
 from adt.registry.routes import (
@@ -89,7 +90,7 @@ def _answer_errors(app: FastAPI) -> None:
     @app.exception_handler(AdtError)
     async def _adt_error(request: Request, exc: AdtError) -> Response:
         status = next(code for cls, code in _STATUS if isinstance(exc, cls))
-        result: Response = _error(status, str(exc).splitlines()[0], type(exc).__name__)
+        result: Response = _error(status, first_line(exc, 1000), type(exc).__name__)
         return result
 
     @app.exception_handler(OSError)

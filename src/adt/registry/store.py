@@ -34,6 +34,7 @@ from adt.errors import (
     ModelNotFoundError,
     RegistryError,
     RegistryNotFoundError,
+    first_line,
 )
 from adt.registry.base import Registry, check_registration
 from adt.registry.index import create_schema, initialise, opened, transaction
@@ -447,10 +448,8 @@ class LocalRegistry(Registry):
         try:
             metadata = ModelMetadata.model_validate_json(row[0])
         except ValueError as exc:
-            first = str(exc).splitlines()[0]
-            raise RegistryError(
-                f"v{number} in {self.display_name} has unreadable metadata: {first}"
-            ) from exc
+            raise RegistryError(f"v{number} in {self.display_name} has unreadable metadata: "
+                                f"{first_line(exc)}") from exc
         return ModelVersion(
             number=number,
             metadata=metadata,
