@@ -116,7 +116,7 @@ def emit_json(payload: dict[str, Any]) -> None:
 def resolve_datasets(refs: list[str], home: Path) -> list[Any]:
     """Datasets named by folder path or by id (``<home>/datasets/<id>``)."""
     from adt.errors import DatasetError
-    from adt.pipeline.dataset import load_dataset
+    from adt.pipeline import load_dataset
 
     out = []
     for ref in refs:
@@ -200,7 +200,7 @@ def load_sideslip_model(ws: Workspace, ref: str) -> tuple[str, Any]:
 
 def site_vehicle_params(site: str, ws: Workspace) -> Any:
     """Vehicle and ground parameters of a site (``<home>/sites/<site>.toml`` or built in)."""
-    from adt.pipeline.site import load_site
+    from adt.pipeline import load_site
 
     return load_site(site, ws.home / "sites").vehicle_params()
 

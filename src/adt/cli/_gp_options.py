@@ -6,7 +6,7 @@ from typing import Annotated
 
 import typer
 
-from adt.gp_training.settings import GpSettings
+from adt.gp_training import GpSettings
 
 _D = GpSettings.model_fields
 

@@ -24,7 +24,7 @@ from adt.cli._common import (
 from adt.cli._stages import Stages
 from adt.cli._track_options import TRACK_HELP
 from adt.errors import ConfigError
-from adt.tracks.files import load_track
+from adt.tracks import load_track
 
 if TYPE_CHECKING:
     from adt.workflows.evaluation_run import EvaluationOutcome, Feedback
@@ -82,9 +82,9 @@ def evaluate_command(
     )] = False,
 ) -> None:
     """Run the kinematic, kinematic-slip and gray-box MPCs on the same truck and track."""
-    from adt.controller.settings import MpcSettings
+    from adt.controller import MpcSettings
+    from adt.evaluation import ClosedLoopSettings
     from adt.evaluation.report import LEGEND, check_report_dir
-    from adt.evaluation.settings import ClosedLoopSettings
     from adt.workflows.evaluation_run import EvaluationRequest, run_evaluation
 
     ws = Workspace.resolve(home, registry)

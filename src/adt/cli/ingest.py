@@ -13,8 +13,8 @@ from adt.cli._stages import Stages
 from adt.errors import ConfigError, DatasetError
 
 if TYPE_CHECKING:
+    from adt.pipeline import SiteConfig
     from adt.pipeline.ingestion import FileResult
-    from adt.pipeline.site import SiteConfig
 
 _EXAMPLE = """
 Example:
@@ -26,7 +26,7 @@ Example:
 
 
 def _site(site: str | None, site_file: Path | None, sites_dir: Path) -> SiteConfig:
-    from adt.pipeline.site import load_site, load_site_file
+    from adt.pipeline import load_site, load_site_file
 
     if site is not None and site_file is not None:
         raise ConfigError("give --site or --site-file, not both")

@@ -73,7 +73,7 @@ def retrain_command(
 ) -> None:
     """Train a candidate on a site's data, compare it with the site's model (held-out
     alpha error and closed-loop lateral error), register it, promote it only if better."""
-    from adt.gp_training.settings import GpSettings
+    from adt.gp_training import GpSettings
     from adt.registry import validate_alias
     from adt.workflows.executor import executor_for
     from adt.workflows.fleet import SiteRetrainTask, data_by_site, retrain_sites, site_failure

@@ -66,10 +66,9 @@ def simulate(
 ) -> None:
     """Drive the dynamic truck on a track and write sensor + /truth channels to MCAP."""
     from adt.errors import ConfigError
+    from adt.simulator import simulate_drive, write_recording_mcap
     from adt.simulator.driver import HUMAN_VARIATION, STEADY
-    from adt.simulator.mcap_writer import write_recording_mcap
-    from adt.simulator.recording import simulate_drive
-    from adt.tracks.files import load_track
+    from adt.tracks import load_track
 
     variations = {"human": HUMAN_VARIATION, "steady": STEADY}
     if driver not in variations:
@@ -93,7 +92,7 @@ def simulate(
     messages = write_recording_mcap(rec, out, site=site)
     frames = 0
     if can_log is not None:
-        from adt.simulator.can_writer import write_can_log
+        from adt.simulator import write_can_log
 
         frames = write_can_log(can_log, rec.streams, bus_load=bus_load, seed=seed)
     payload = {

@@ -57,7 +57,7 @@ def train(
     quiet: Annotated[bool, typer.Option("--quiet", help="no stage lines or table")] = False,
 ) -> None:
     """Fit alpha = g(phi, omega, vx), validate on held-out segments, register a version."""
-    from adt.gp_training.settings import GpSettings
+    from adt.gp_training import GpSettings
     from adt.registry import open_registry, validate_alias
     from adt.workflows.registration import train_and_register
 

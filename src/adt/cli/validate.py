@@ -42,7 +42,7 @@ def validate(
     )] = False,
 ) -> None:
     """Alpha and lateral-velocity errors of a model on a dataset, beside alpha = 0."""
-    from adt.gp_training.validation import validate_model
+    from adt.gp_training import validate_model
 
     ws = Workspace.resolve(home, registry)
     datasets = resolve_datasets(data, ws.home)
@@ -73,7 +73,7 @@ def validate(
 def _prequential(runtime: SideslipRuntime, datasets: list[Any], labels: str | None
                  ) -> dict[str, float | None]:
     """The adapted model's prequential metrics, keys prefixed ``adapted_``."""
-    from adt.gp_training.data import gather
+    from adt.gp_training import gather
     from adt.gp_training.validation import prequential_predictions, validation_from_predictions
 
     samples = gather(datasets, labels)

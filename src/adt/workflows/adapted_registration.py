@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import Any
 
 from adt.errors import ConfigError
-from adt.gp_training.export import KernelData
+from adt.gp_training import KernelData
 from adt.registry import ModelMetadata, ModelVersion, Registry
 from adt.registry.objects import sha256_hex
 from adt.sideslip.adapt import AdaptiveSideslip

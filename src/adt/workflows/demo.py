@@ -32,18 +32,12 @@ def run_demo(
     say: Callable[[str], None] = lambda _msg: None,
 ) -> DemoResult:
     """Run the chain under ``root``; ``say`` gets one line per step."""
-    from adt.evaluation.comparison import evaluate
-    from adt.evaluation.report import write_report
-    from adt.gp_training.settings import GpSettings
-    from adt.gp_training.train import train_model
-    from adt.gp_training.validation import validate_model
-    from adt.pipeline.dataset import load_dataset
-    from adt.pipeline.ingestion import ingest
-    from adt.pipeline.site import load_site
+    from adt.evaluation import evaluate, write_report
+    from adt.gp_training import GpSettings, train_model, validate_model
+    from adt.pipeline import ingest, load_dataset, load_site
     from adt.registry import open_registry
-    from adt.simulator.mcap_writer import write_recording_mcap
-    from adt.simulator.recording import simulate_drive
-    from adt.tracks.files import load_track
+    from adt.simulator import simulate_drive, write_recording_mcap
+    from adt.tracks import load_track
     from adt.workflows.registration import register_trained
 
     if haul_seconds < 60.0 or test_seconds < 20.0:

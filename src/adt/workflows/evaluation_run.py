@@ -10,15 +10,13 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Literal
 
-from adt.controller.settings import MpcSettings
+from adt.controller import MpcSettings
 from adt.errors import ConfigError
-from adt.evaluation.comparison import EvaluationResult, evaluate
-from adt.evaluation.report import write_report
-from adt.evaluation.settings import ClosedLoopSettings
+from adt.evaluation import ClosedLoopSettings, EvaluationResult, evaluate, write_report
 from adt.registry import Registry
 from adt.sideslip import SideslipRuntime
 from adt.sideslip.adapt import AdaptSettings
-from adt.tracks.track import Track
+from adt.tracks import Track
 from adt.vehicle.params import VehicleParams
 from adt.workflows.adapted_registration import not_registrable, register_adapted
 
@@ -97,7 +95,7 @@ def run_evaluation(request: EvaluationRequest,
 
 def _write_files(result: EvaluationResult, request: EvaluationRequest) -> Path:
     if request.mcap is not None:
-        from adt.evaluation.foxglove_log import write_closed_loop_mcap
+        from adt.evaluation import write_closed_loop_mcap
     out_dir, mcap = request.report_dir, request.mcap
     old_report = out_dir.stat().st_ino if out_dir.exists() else None
     writing = out_dir

@@ -16,7 +16,7 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, Field
 
 from adt.errors import AdtError, ConfigError, DatasetError, one_line
-from adt.gp_training.settings import GpSettings
+from adt.gp_training import GpSettings
 from adt.workflows.executor import Executor
 from adt.workflows.retrain import (
     RetrainPlan,
@@ -66,10 +66,9 @@ class SiteOutcome(BaseModel):
 def retrain_site(task: SiteRetrainTask) -> RetrainPlan:
     """One site's training and gate (:func:`adt.workflows.retrain.prepare_retrain`), what a
     worker runs; it writes nothing (:func:`retrain_sites` registers)."""
-    from adt.pipeline.dataset import load_dataset
-    from adt.pipeline.site import load_site
+    from adt.pipeline import load_dataset, load_site
     from adt.registry import open_registry
-    from adt.tracks.files import load_track
+    from adt.tracks import load_track
 
     cfg = load_site(task.site, Path(task.sites_dir) if task.sites_dir else None)
     reg = open_registry(task.registry)
@@ -126,7 +125,7 @@ def data_by_site(sites: Sequence[str], data: Sequence[str]) -> dict[str, list[st
         raise ConfigError("give at least one --site")
     if len(sites) == 1:
         return {sites[0]: list(data)}
-    from adt.pipeline.dataset import load_dataset
+    from adt.pipeline import load_dataset
 
     out: dict[str, list[str]] = {s: [] for s in sites}
     for path in data:

@@ -35,7 +35,7 @@ class HeadlineFigures:
 
 def _ingest_rmse_deg(root: Path, source_name: str) -> float:
     """RMSE [deg] of the dataset's EKF + RTS alpha against its truth alpha."""
-    from adt.pipeline.dataset import load_dataset
+    from adt.pipeline import load_dataset
 
     for folder in sorted((root / "datasets").iterdir()):
         ds = load_dataset(folder)
@@ -48,16 +48,13 @@ def _ingest_rmse_deg(root: Path, source_name: str) -> float:
 def headline_figures(root: Path, say: Callable[[str], None] = lambda _msg: None
                      ) -> HeadlineFigures:
     """Run the demo under ``root`` and measure the headline figures (about 20 s)."""
-    from adt.gp_training.data import gather
+    from adt.gp_training import gather
     from adt.gp_training.validation import validate_prequential
-    from adt.pipeline.dataset import load_dataset
-    from adt.pipeline.ingestion import ingest
-    from adt.pipeline.site import load_site
+    from adt.pipeline import ingest, load_dataset, load_site
     from adt.registry import open_registry
     from adt.sideslip import SideslipRuntime
-    from adt.simulator.mcap_writer import write_recording_mcap
-    from adt.simulator.recording import simulate_drive
-    from adt.tracks.files import load_track
+    from adt.simulator import simulate_drive, write_recording_mcap
+    from adt.tracks import load_track
     from adt.workflows.demo import run_demo
 
     demo = run_demo(root, say=say)

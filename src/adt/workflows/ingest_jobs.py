@@ -11,8 +11,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from adt.pipeline.ingestion import IngestResult, ingest
-from adt.pipeline.site import SiteConfig
+from adt.pipeline import IngestResult, SiteConfig, ingest
 from adt.workflows.executor import Executor
 
 

@@ -11,9 +11,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict
 
 import adt
-from adt.gp_training.data import SideslipData
-from adt.gp_training.settings import GpSettings
-from adt.gp_training.train import TrainResult, train_model
+from adt.gp_training import GpSettings, SideslipData, TrainResult, train_model
 from adt.registry import ModelMetadata, ModelVersion, Registry
 from adt.workflows.trust import quality_failures, require_sane_validation
 

@@ -11,14 +11,20 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict
 
 from adt.errors import ConfigError, ModelNotFoundError
-from adt.evaluation.comparison import evaluate
-from adt.evaluation.settings import ClosedLoopSettings
-from adt.gp_training.calibration import calibrate_kernel
-from adt.gp_training.data import SideslipData, SideslipSamples, gather
-from adt.gp_training.model import SideslipGP
-from adt.gp_training.settings import GpSettings
-from adt.gp_training.train import TrainResult
-from adt.gp_training.validation import Split, ValidationResult, split_rows, validate_samples
+from adt.evaluation import ClosedLoopSettings, evaluate
+from adt.gp_training import (
+    GpSettings,
+    SideslipData,
+    SideslipGP,
+    SideslipSamples,
+    Split,
+    TrainResult,
+    ValidationResult,
+    calibrate_kernel,
+    gather,
+    split_rows,
+    validate_samples,
+)
 from adt.registry import ModelVersion, Registry
 from adt.sideslip import SideslipRuntime
 from adt.vehicle.params import VehicleParams

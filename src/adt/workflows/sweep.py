@@ -102,12 +102,11 @@ def plan_sweep(models: Sequence[str | None], tracks: Sequence[str], seeds: Seque
 
 def evaluate_case(case: SweepCase) -> CaseResult:
     """Run one case's closed loops (what a worker runs)."""
-    from adt.evaluation.comparison import evaluate
+    from adt.evaluation import ClosedLoopSettings, evaluate
     from adt.evaluation.ekf_feedback import EkfFeedback
-    from adt.evaluation.settings import ClosedLoopSettings
-    from adt.pipeline.site import load_site
+    from adt.pipeline import load_site
     from adt.sideslip import SideslipRuntime
-    from adt.tracks.files import load_track
+    from adt.tracks import load_track
 
     t0 = time.perf_counter()
     params = load_site(case.site, Path(case.sites_dir) if case.sites_dir else None

@@ -7,9 +7,8 @@ import math
 from collections.abc import Sequence
 
 from adt.errors import DatasetError, FitError
-from adt.gp_training.data import SideslipData
-from adt.gp_training.validation import ValidationResult
-from adt.pipeline.dataset import Dataset
+from adt.gp_training import SideslipData, ValidationResult
+from adt.pipeline import Dataset
 
 
 def quality_failures(data: Sequence[SideslipData], *, accept: bool) -> dict[str, list[str]]:
