@@ -239,15 +239,50 @@ def ingest(
     progress: Callable[[FileResult], None] | None = None,
     executor: Executor | None = None,
 ) -> IngestResult:
-    """Ingest ``paths`` into one dataset at ``out`` (default ``datasets_root/<id>``).
+    """Ingest recordings into one versioned dataset (EKF and RTS smoother per segment).
 
-    Files that cannot be used are listed in ``rejected``; if none is usable nothing is
-    written (``dataset`` None). A failed plausibility check marks the dataset's quality
-    ``fail`` (training refuses it) and is a warning. ``strict``: any rejection or failed
-    check raises :class:`DatasetError` before anything is written. ``executor`` runs one
-    task per file (:func:`run_file_tasks`: a local process pool, or Ray from
-    ``adt.workflows``); without one the files run here, one after another. ``progress``
-    gets each file's result as it ends.
+    Parameters
+    ----------
+    paths
+        MCAP files, rosbag2 folders and CAN logs (``.blf .asc .log .trc .csv``); the same
+        file given twice counts once.
+    site
+        Which signal is which quantity, the cleaning and the plausibility limits
+        (:func:`~adt.pipeline.site.load_site`).
+    dbc
+        The DBC for the CAN logs (default: the one the site names).
+    out
+        The dataset folder (default ``datasets_root/<id>``); written atomically, and an
+        existing folder of the same id is reused.
+    datasets_root
+        Where datasets go when ``out`` is not given.
+    params
+        The kinematic model's parameters for the EKF (Table I by default).
+    strict
+        Any rejected file or failed check raises :class:`~adt.errors.DatasetError` before
+        anything is written.
+    progress
+        Gets each file's result as it ends.
+    executor
+        Runs one task per file (:func:`run_file_tasks`: a local process pool, or Ray from
+        ``adt.workflows``); without one the files run here, one after another.
+
+    Returns
+    -------
+    IngestResult
+        The dataset folder (``dataset``: None when no file was usable, and nothing is
+        written), its ``id``, whether it was ``created``, its ``rows`` and ``segments``, and
+        the ``rejected`` files with a one-line reason each. A failed
+        plausibility check marks the dataset's quality ``fail`` (training refuses it) and is
+        a warning.
+
+    Examples
+    --------
+    The CLI's ``adt ingest drive.mcap`` is::
+
+        from adt.pipeline import ingest, load_site
+        result = ingest(["drive.mcap"], load_site("default"), out="datasets/drive")
+        print(result.id, result.rows, result.rejected)
     """
     if not paths:
         raise ConfigError("no input files")

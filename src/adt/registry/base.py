@@ -34,7 +34,26 @@ class Registry(ABC):
     """Immutable versions v1, v2, ... and audited aliases, on a folder or a server.
 
     Open one with :func:`~adt.registry.factory.open_registry` (``open_registry(folder)``,
-    ``open_registry("https://host/...", token=...)``).
+    ``open_registry("https://host/...", token=...)``); the folder backend is
+    :class:`~adt.registry.store.LocalRegistry`, the served one
+    :class:`~adt.registry.http.HttpRegistry`.
+
+    Notes
+    -----
+    A version never half-exists: its artifacts (stored by sha256) and its index row are
+    written before it is listed. Aliases (``production``, ``site-<name>``) point at one
+    version each; every move is kept with who made it and when (:meth:`alias_history`).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> from adt.registry import ModelMetadata, open_registry
+    >>> reg = open_registry(Path(tempfile.mkdtemp()) / "registry")
+    >>> v1 = reg.register({"kernel.json": b"{}"}, ModelMetadata(method="exact", labels="truth"))
+    >>> _ = reg.set_alias("v1", "production")
+    >>> reg.resolve("production").name
+    'v1'
     """
 
     #: Where it lives: the folder, or the server's base URL.
