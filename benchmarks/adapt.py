@@ -1,4 +1,4 @@
-"""Online adaptation, prequential validation and calibration: issue 15's targets, one run.
+"""Online adaptation, prequential validation and calibration: their targets, one run.
 
     .venv/bin/python benchmarks/adapt.py
 

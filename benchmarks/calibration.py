@@ -1,4 +1,4 @@
-"""Calibrated uncertainty of the frozen default model: issue 15 item 3's target, one run.
+"""Calibrated uncertainty of the frozen default model: its target, one run.
 
     .venv/bin/python benchmarks/calibration.py
 

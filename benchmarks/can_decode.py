@@ -40,8 +40,8 @@ from adt.pipeline.can import (
     decode_frames,
     load_dbc,
     read_blf_fast,
-    write_can_log,
 )
+from adt.simulator import write_can_log
 
 SITE_SIGNALS = [
     "WheelBasedVehicleSpeed",

@@ -1,4 +1,4 @@
-"""``--cautious`` against the plain gray-box MPC: issue 15 item 4's targets, one run.
+"""``--cautious`` against the plain gray-box MPC: the targets, one run.
 
     .venv/bin/python benchmarks/cautious.py
 

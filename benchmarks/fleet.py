@@ -5,7 +5,7 @@
     python benchmarks/fleet.py --files 4 --minutes 5 --case-seconds 30   # a quick look
 
 One run, one process (the driver), one local Ray with 2 CPUs started once (its start is
-timed apart). The targets of issue 16:
+timed apart). The targets:
 1. ingest of ``--files`` recordings of ``--minutes``: Ray with 2 workers >= 1.7x faster than
    with 1, within 10 % of the local process pool with 2 jobs; peak RSS per worker about one
    file's (a fresh process ingesting one file, VmHWM);

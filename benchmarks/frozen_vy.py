@@ -1,4 +1,4 @@
-"""The frozen model's restated target on ``test`` (issue 15): v_y error mean <= 3 %, max <= 12 %,
+"""The frozen model's restated target on ``test``: v_y error mean <= 3 %, max <= 12 %,
 alpha MAE <= 0.12 deg, for a model trained on 800 s of haul-road alone. One run.
 
     .venv/bin/python benchmarks/frozen_vy.py

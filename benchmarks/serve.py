@@ -1,4 +1,4 @@
-"""The served registry's targets (issue 14), on loopback, peer and ours in one run.
+"""The served registry's targets, on loopback, peer and ours in one run.
 
 1. load: C concurrent clients (processes x threads, keep-alive) resolve ``production`` and
    download its artifacts (a 2000-point exact model) for D seconds, against ``adt serve``

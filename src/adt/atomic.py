@@ -100,7 +100,8 @@ def remove_stale_temp_folders(parent: str | Path) -> list[Path]:
     removed = []
     here = socket.gethostname()
     folder = Path(parent)
-    for tmp in sorted(folder.glob(".*.tmp-*")) + sorted(folder.glob(".*.old-*")):
+    for tmp in (sorted(folder.glob(".*.tmp-*")) + sorted(folder.glob(".*.old-*"))
+                + sorted(folder.glob(".*.broken-*"))):  # .broken-: older adt's aside folders
         if not tmp.is_dir():
             continue
         try:

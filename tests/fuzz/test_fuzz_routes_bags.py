@@ -1,4 +1,4 @@
-"""The parsers of issue 12, mutated or made up: route files (GPX, GeoJSON, lat,lon CSV), a
+"""The route and bag parsers, mutated or made up: route files (GPX, GeoJSON, lat,lon CSV), a
 rosbag2 folder's metadata.yaml, and site field paths (parsed, and walked through decoded
 messages). Each gives a result or an AdtError, never another exception."""
 

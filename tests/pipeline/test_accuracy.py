@@ -1,6 +1,6 @@
 """Accuracy against /truth/state on simulated drives (default sensor noise), both sides.
 
-Targets (issue 3): alpha RMSE <= 0.5 deg after smoothing, phi <= 0.2 deg, vx <= 0.05 m/s.
+Targets: alpha RMSE <= 0.5 deg after smoothing, phi <= 0.2 deg, vx <= 0.05 m/s.
 """
 
 from __future__ import annotations

@@ -93,7 +93,7 @@ def _dbc(tmp: Path, old: str, new: str) -> Path:
 def test_a_miscalibrated_dbc_flags_the_dataset(
     tmp_path: Path, sim_files: dict[str, Path], old: str, new: str, expect: str,
 ) -> None:
-    """The probes of issue 24: ArtAngle x1.2 and the heading offset by 90 deg ingested with
+    """The probes: ArtAngle x1.2 and the heading offset by 90 deg ingested with
     exit 0 and no warning; now the dataset's quality fails with the cause (training refuses
     it)."""
     res = ingest([sim_files["haul.blf"]], SITE, dbc=_dbc(tmp_path, old, new),

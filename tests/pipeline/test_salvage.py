@@ -1,4 +1,4 @@
-"""Damage in the middle is salvaged like a cut (issue 24, item 4): what decodes before and
+"""Damage in the middle is salvaged like a cut: what decodes before and
 after a damaged MCAP chunk or record, BLF container or object, or ASC line is kept, with a
 warning naming the byte offset (or line) and what was skipped, and the dataset's quality
 records it."""

@@ -1,5 +1,5 @@
 """The truck's learner under hostile labels: what it refuses, how far one label moves it, and
-that no sequence of labels takes its mean beyond the training bound (issue 24)."""
+that no sequence of labels takes its mean beyond the training bound."""
 
 from __future__ import annotations
 

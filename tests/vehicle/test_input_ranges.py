@@ -1,5 +1,5 @@
 """Every site value and simulation option has a range that keeps the physics defined and the
-work bounded; beyond it, one line naming the file and place (issue 24)."""
+work bounded; beyond it, one line naming the file and place."""
 
 from __future__ import annotations
 

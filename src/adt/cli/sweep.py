@@ -11,6 +11,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
 from rich.table import Table
 from rich.text import Text
 
+from adt.atomic import write_atomic
 from adt.cli import _executor_options as ex
 from adt.cli._common import JsonOption, Workspace, emit_json, help_summary, stderr, stdout
 from adt.cli._track_options import TRACK_HELP
@@ -89,8 +90,7 @@ def sweep_command(
                       "reason": why} for c, why in result.failures],
     }
     if out is not None:
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(json.dumps(payload, indent=2) + "\n", encoding="utf-8")
+        write_atomic(out, (json.dumps(payload, indent=2) + "\n").encode("utf-8"))
     for f in payload["failures"]:
         stderr.print(f"failed: {f['model']} {f['track']} seed {f['seed']} {f['site']}: "
                      f"{f['reason']}", highlight=False, markup=False, soft_wrap=True)

@@ -93,7 +93,8 @@ def evaluate(
     feedback
         ``"truth"`` or a factory of a :class:`StateEstimator` (the EKF on simulated sensors).
     closed_loop
-        Duration [s], time step and noise of the run; default ``ClosedLoopSettings()``.
+        The run's duration or laps, the plant's step [s] and the divergence limits; default
+        ``ClosedLoopSettings()``.
     plant_factory
         ``plant_factory(params, dt)`` makes the plant; default the dynamic truck
         ``adt.vehicle.truck.DynamicTruck``.
@@ -106,8 +107,8 @@ def evaluate(
     Returns
     -------
     EvaluationResult
-        Per controller: the metrics (lateral error max and mean [m], heading error [rad],
-        solve times [s]) and the run's log.
+        Per controller: the metrics (lateral error max and mean [m], heading error [deg],
+        solve times [ms]) and the run's log.
 
     Raises
     ------

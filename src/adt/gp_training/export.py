@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from adt.atomic import write_atomic
 from adt.errors import KernelDataError
 from adt.sideslip import SideslipRuntime
 from adt.sideslip.kernel_format import ARRAYS, JSON_NAME, NPZ_NAME, decode, encode, with_header
@@ -37,12 +38,12 @@ class KernelData:
         return encode(self.arrays, self.metadata)
 
     def save(self, folder: str | Path) -> tuple[Path, Path]:
-        """Write ``kernel.npz`` and ``kernel.json`` into ``folder``; returns both paths."""
+        """Write ``kernel.npz`` and ``kernel.json`` into ``folder``, each atomically; returns
+        both paths."""
         out = Path(folder)
-        out.mkdir(parents=True, exist_ok=True)
         paths = []
         for name, data in self.to_bytes().items():
-            (out / name).write_bytes(data)
+            write_atomic(out / name, data)
             paths.append(out / name)
         return paths[0], paths[1]
 

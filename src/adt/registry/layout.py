@@ -24,6 +24,8 @@ from adt.errors import InvalidNameError
 TOKEN_ENV = "ADT_REGISTRY_TOKEN"
 #: How a server names its registry in messages; a client puts the server's URL there.
 SERVED_NAME = "<served registry>"
+#: The largest artifact a registry stores, serves or a truck fetches [bytes].
+MAX_OBJECT_BYTES = 1 << 30
 #: Name of the SQLite index inside a registry folder.
 INDEX_FILE = "index.sqlite3"
 #: Folder of the artifact objects inside a registry folder (``objects/ab/abcdef...``).

@@ -37,8 +37,6 @@ ModelT = TypeVar("ModelT", bound=BaseModel)
 
 #: Largest JSON request body [bytes] (metadata, alias moves).
 MAX_JSON_BYTES = 1 << 20
-#: Default largest artifact upload [bytes].
-MAX_OBJECT_BYTES = 1 << 30
 #: Cache lifetime of artifact downloads [s] (they never change: named by their hash).
 IMMUTABLE_MAX_AGE_S = 31_536_000
 

@@ -47,9 +47,8 @@ from adt.errors import (
     RegistryError,
     first_line,
 )
-from adt.registry.layout import SERVED_NAME
+from adt.registry.layout import MAX_OBJECT_BYTES, SERVED_NAME
 from adt.registry.routes import (
-    MAX_OBJECT_BYTES,
     HttpError,
     aliases_router,
     health_router,

@@ -563,7 +563,7 @@ class LagLabeller:
     (:class:`Label`: z, target [rad], rate dalpha/dt [rad/s]) for the times ``delay_s`` [s]
     in the past, one per ``every_s`` [s]: alpha and dalpha/dt there from a least-squares
     line over +- ``half_window_s`` [s], target = alpha + lag_s dalpha/dt (``lag_s`` = 0:
-    alpha). ``half_window_s`` <= ``delay_s`` <= 2 s (labels at most 2 s old: issue 15's
+    alpha). ``half_window_s`` <= ``delay_s`` <= 2 s (labels at most 2 s old: the
     bound on the smoother's lag); a smoother's window must reach ``delay_s +
     half_window_s`` back, or the labels are skipped.
     """

@@ -38,6 +38,7 @@ from adt.http_transport import Transport
 from adt.registry.layout import (
     ALIAS_PATTERN,
     FILE_NAME_PATTERN,
+    MAX_OBJECT_BYTES,
     OBJECTS_DIR,
     SHA256_PATTERN,
     TOKEN_ENV,
@@ -55,8 +56,6 @@ from adt.registry.layout import (
 
 #: Largest version description read [bytes].
 MAX_JSON_BYTES = 16 << 20
-#: Largest artifact fetched [bytes].
-MAX_OBJECT_BYTES = 1 << 30
 #: How many past resolutions of one reference the cache remembers.
 REMEMBERED = 20
 

@@ -2,7 +2,7 @@
 
 With a lag T > 0 [s] the sideslip follows the static map g with a first-order lag; with
 T = 0, alpha = g (the paper's static map). Why the default is T = 0.3 s and why the
-zero-order hold: ``docs/decisions/0003-lagged-sideslip.md``.
+zero-order hold: ``docs/decisions/0002-lagged-sideslip.md``.
 """
 
 from __future__ import annotations

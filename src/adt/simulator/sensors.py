@@ -15,7 +15,7 @@ from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict, Field
 
 from adt.geodetic import from_local_enu
-from adt.numeric import FloatArray
+from adt.numeric import FloatArray, wrap_angle
 
 
 @dataclass(frozen=True)
@@ -107,7 +107,7 @@ def gnss_velocity_sample(
 
 def heading_sample(psi1: FloatArray, st: SensorSettings, rng: np.random.Generator) -> FloatArray:
     """Dual-antenna heading [rad, ENU] in [-pi, pi) from psi1 [rad]."""
-    return np.mod(psi1 + rng.normal(0, st.heading_std, psi1.size) + np.pi, 2 * np.pi) - np.pi
+    return wrap_angle(psi1 + rng.normal(0, st.heading_std, psi1.size))
 
 
 def yaw_rate_sample(

@@ -702,7 +702,7 @@ def _parse_objects(stream: bytes, offsets: NDArray[np.intp], start_timestamp: fl
 def _parse_fd64(
     stream: bytes, pos: int, obj_size: int, header_size: int
 ) -> tuple[int, int, int, int, bool, bool, bool, bool, bool, bytes]:
-    """One CAN_FD_MESSAGE_64 object, as python-can parses it (issue 1905 padding included).
+    """One CAN_FD_MESSAGE_64 object, as python-can parses it (its issue 1905 padding included).
 
     The payload is cut at 64 bytes (python-can would keep up to 255 padded bytes).
     """
