@@ -51,7 +51,7 @@ def test_real_drives_pass(source: SourceSignals) -> None:
     ({"articulation": lambda v: 0.5 * v}, "check the articulation's factor and unit"),
     ({"heading": lambda v: np.sin(v / 2)}, "yaw angle"),
     ({"heading": lambda v: np.pi / 2 - v}, "compass vs ENU"),
-    ({"vel_north": lambda v: -v}, "GNSS velocity north is -0.99"),
+    ({"vel_north": lambda v: -v}, "GNSS velocity north is -1x"),
     ({"latitude": lambda v: v + 180.0}, "latitude reaches"),
 ])
 def test_mistakes_are_flagged_with_their_cause(

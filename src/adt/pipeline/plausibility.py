@@ -17,6 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict
 
+from adt.geodetic import to_local_en
 from adt.numeric import FloatArray
 from adt.pipeline.source_signals import Series, SourceSignals
 from adt.vehicle.kinematic import yaw_rate
@@ -40,7 +41,6 @@ ARTICULATION_SLOPE = (0.95, 1.15)  # gyro against eq. (2c) with the GNSS-measure
 HEADING_OFFSET = math.radians(3.0)  # [rad] course over ground minus heading, straight driving
 HEADING_OFFSET_CURVING = math.radians(6.0)  # [rad] the same when too few samples are straight
 STRAIGHT = math.radians(5.0)  # [rad] |articulation| below this counts as driving straight
-_EARTH_RADIUS = 6_378_137.0  # [m] WGS84 equatorial
 
 
 class Check(BaseModel):
@@ -327,8 +327,7 @@ def _velocity_vs_position(k: int, sig: dict[str, Series]) -> Check:
     lat, lon = sig["latitude"], sig["longitude"]
     t = lat.t
     lon_v = _at(lon, t)
-    east = np.radians(lon_v - lon_v[0]) * _EARTH_RADIUS * math.cos(math.radians(lat.values[0]))
-    north = np.radians(lat.values - lat.values[0]) * _EARTH_RADIUS
+    east, north = to_local_en(lat.values, lon_v, (float(lat.values[0]), float(lon_v[0]), 0.0))
     worst: tuple[float, str] | None = None
     for axis, pos in (("east", east), ("north", north)):
         d_pos = _rate(t, pos)
