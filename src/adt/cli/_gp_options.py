@@ -15,7 +15,8 @@ Hyperparameters = Annotated[str | None, typer.Option(
 Method = Annotated[str | None, typer.Option(
     help=f"exact | sparse (default: {_D['method'].default})")]
 MaxPoints = Annotated[int | None, typer.Option(
-    help=f"support points of the exact GP (default: {_D['max_points'].default})")]
+    help=f"support points of the exact GP (default: {_D['max_points'].default})",
+    min=10, max=20_000)]
 Labels = Annotated[str | None, typer.Option(
     help="truth | ekf (default: truth where the data has it)")]
 SideslipLag = Annotated[float | None, typer.Option(

@@ -11,6 +11,7 @@ from rich.table import Table
 from rich.text import Text
 
 from adt.cli._common import JsonOption, Workspace, emit_json, help_summary, stdout
+from adt.cli._ranges import MAX_SECONDS, MAX_SEED
 from adt.cli._stages import Stages
 
 _EXAMPLE = """
@@ -25,10 +26,12 @@ def _fmt(value: float | bool | None, digits: int = 2) -> str:
 
 
 def demo(
-    haul_seconds: Annotated[float, typer.Option(help="seconds driven on haul-road", min=60)]
+    haul_seconds: Annotated[float, typer.Option(help="seconds driven on haul-road", min=60,
+                                                            max=MAX_SECONDS)]
     = 300.0,
-    test_seconds: Annotated[float, typer.Option(help="seconds driven on test", min=20)] = 200.0,
-    seed: Annotated[int, typer.Option(help="seed of the drives")] = 0,
+    test_seconds: Annotated[float, typer.Option(help="seconds driven on test", min=20,
+                                                            max=MAX_SECONDS)] = 200.0,
+    seed: Annotated[int, typer.Option(help="seed of the drives", min=0, max=MAX_SEED)] = 0,
     home: Annotated[Path | None, typer.Option(help="workspace (ADT_HOME, ./.adt)")] = None,
     json_out: JsonOption = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no stage lines")] = False,

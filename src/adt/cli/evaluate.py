@@ -21,6 +21,7 @@ from adt.cli._common import (
     stdout,
     track_stem,
 )
+from adt.cli._ranges import MAX_LAPS, MAX_SECONDS, MAX_SEED
 from adt.cli._stages import Stages
 from adt.cli._track_options import TRACK_HELP
 from adt.errors import ConfigError
@@ -56,9 +57,11 @@ def evaluate_command(
     linearisation: Annotated[
         str | None, typer.Option(help="trajectory | operating-point (default: trajectory)")
     ] = None,
-    laps: Annotated[float, typer.Option(help="laps of a closed track", min=0.05)] = 1.0,
-    duration: Annotated[float | None, typer.Option(help="simulated seconds instead")] = None,
-    seed: Annotated[int, typer.Option(help="seed of a random track")] = 0,
+    laps: Annotated[float, typer.Option(help="laps of a closed track", min=0.05,
+                                        max=MAX_LAPS)] = 1.0,
+    duration: Annotated[float | None, typer.Option(help="simulated seconds instead", min=0.1,
+                                                    max=MAX_SECONDS)] = None,
+    seed: Annotated[int, typer.Option(help="seed of a random track", min=0, max=MAX_SEED)] = 0,
     site: Annotated[str, typer.Option(help="site whose ground the plant drives on")]
     = "default",
     out: Annotated[Path | None, typer.Option(help="report folder")] = None,

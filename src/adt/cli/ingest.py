@@ -9,6 +9,7 @@ import typer
 
 from adt.cli import _executor_options as ex
 from adt.cli._common import JsonOption, Workspace, emit_json, help_summary, stderr
+from adt.cli._ranges import MAX_JOBS
 from adt.cli._stages import Stages
 from adt.errors import ConfigError, DatasetError
 
@@ -47,7 +48,8 @@ def ingest_command(
     out: Annotated[Path | None, typer.Option(help="dataset folder (default: "
                                              "<home>/datasets/<id>)")] = None,
     jobs: Annotated[int | None, typer.Option(
-        help="files in parallel (default: 1 locally, every CPU on Ray)", min=1)] = None,
+        help="files in parallel (default: 1 locally, every CPU on Ray)", min=1,
+        max=MAX_JOBS)] = None,
     executor: ex.Executor = "local",
     ray_address: ex.RayAddress = None,
     strict: Annotated[bool, typer.Option("--strict", help="any rejected file fails the run")]

@@ -20,6 +20,7 @@ from adt.cli._common import (
     stderr,
     stdout,
 )
+from adt.cli._ranges import MAX_JOBS, MAX_LAPS
 from adt.cli._stages import Stages
 from adt.cli._track_options import TRACK_HELP
 from adt.errors import ConfigError
@@ -52,7 +53,8 @@ def retrain_command(
     track: Annotated[
         str, typer.Option(help=f"the site's track for the closed-loop check: {TRACK_HELP}")
     ] = "haul-road",
-    laps: Annotated[float, typer.Option(help="laps of the closed-loop check", min=0.05)] = 1.0,
+    laps: Annotated[float, typer.Option(help="laps of the closed-loop check", min=0.05,
+                                               max=MAX_LAPS)] = 1.0,
     accept_quality_warnings: Annotated[bool, typer.Option(
         "--accept-quality-warnings",
         help="train on datasets whose quality checks failed (recorded in the model)")] = False,
@@ -67,7 +69,8 @@ def retrain_command(
     json_out: JsonOption = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress output")] = False,
     jobs: Annotated[int | None, typer.Option(
-        help="sites in parallel (default: 1 locally, every CPU on Ray)", min=1)] = None,
+        help="sites in parallel (default: 1 locally, every CPU on Ray)", min=1,
+        max=MAX_JOBS)] = None,
     executor: ex.Executor = "local",
     ray_address: ex.RayAddress = None,
 ) -> None:

@@ -10,6 +10,7 @@ import typer
 
 from adt.cli._common import CreateRegistry, JsonOption, emit_json, help_summary, stderr, stdout
 from adt.errors import ConfigError
+from adt.registry.layout import MAX_OBJECT_BYTES
 
 _SERVE_EXAMPLE = """
 
@@ -41,7 +42,8 @@ def serve(
     = None,
     ssl_certfile: Annotated[Path | None, typer.Option(help="TLS certificate (PEM)")] = None,
     ssl_keyfile: Annotated[Path | None, typer.Option(help="TLS private key (PEM)")] = None,
-    max_upload_mb: Annotated[float, typer.Option(help="largest artifact upload [MiB]", min=0.001)]
+    max_upload_mb: Annotated[float, typer.Option(
+        help="largest artifact upload [MiB]", min=0.001, max=MAX_OBJECT_BYTES / (1 << 20))]
     = 1024.0,
     create: CreateRegistry = False,
     json_out: JsonOption = False,

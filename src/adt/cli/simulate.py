@@ -20,6 +20,7 @@ from adt.cli._common import (
     stderr,
     stdout,
 )
+from adt.cli._ranges import MAX_SECONDS, MAX_SEED
 from adt.cli._track_options import TRACK_HELP
 
 _EXAMPLE = """
@@ -33,17 +34,16 @@ Example:
 _TRACK_SPEED_MAX = 5.6
 
 
-_MAX_DURATION_S = 86_400.0  # a day of driving; longer runs are a loop of calls
 
 
 def simulate(
     track: Annotated[str, typer.Option(help=TRACK_HELP)]
     = "haul-road",
     duration: Annotated[
-        float, typer.Option(help="seconds of driving", min=0.1, max=_MAX_DURATION_S)] = 120.0,
+        float, typer.Option(help="seconds of driving", min=0.1, max=MAX_SECONDS)] = 120.0,
     seed: Annotated[
         int, typer.Option(help="seed for the random track, the driver's wander and sensor noise",
-                          min=0)
+                          min=0, max=MAX_SEED)
     ] = 0,
     out: Annotated[Path, typer.Option(help="MCAP file to write")] = Path("sim.mcap"),
     can_log: Annotated[

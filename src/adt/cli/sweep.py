@@ -14,6 +14,7 @@ from rich.text import Text
 from adt.atomic import write_atomic
 from adt.cli import _executor_options as ex
 from adt.cli._common import JsonOption, Workspace, emit_json, help_summary, stderr, stdout
+from adt.cli._ranges import MAX_JOBS, MAX_LAPS, MAX_SECONDS, MAX_SEED
 from adt.cli._track_options import TRACK_HELP
 from adt.errors import AdtError, ConfigError
 
@@ -31,17 +32,20 @@ def sweep_command(
     track: Annotated[list[str], typer.Option(help=f"{TRACK_HELP} (repeat)")]
     = ["haul-road"],  # noqa: B006
     seed: Annotated[list[int], typer.Option(help="seed of a random track and of the sensors "
-                                            "(repeat)")] = [0],  # noqa: B006
+                                            "(repeat)", min=0, max=MAX_SEED)] = [0],  # noqa: B006
     site: Annotated[list[str], typer.Option(help="site whose ground the plant drives on "
                                             "(repeat)")] = ["default"],  # noqa: B006
     controllers: Annotated[str, typer.Option(
         help="comma-separated: kinematic,kinematic-slip,graybox")] = "graybox",
     feedback: Annotated[str, typer.Option(help="truth | ekf")] = "truth",
-    laps: Annotated[float, typer.Option(help="laps of a closed track", min=0.05)] = 1.0,
-    duration: Annotated[float | None, typer.Option(help="simulated seconds instead", min=1.0)]
+    laps: Annotated[float, typer.Option(help="laps of a closed track", min=0.05,
+                                        max=MAX_LAPS)] = 1.0,
+    duration: Annotated[float | None, typer.Option(help="simulated seconds instead", min=1.0,
+                                                    max=MAX_SECONDS)]
     = None,
     jobs: Annotated[int | None, typer.Option(
-        help="cases in parallel (default: 1 locally, every CPU on Ray)", min=1)] = None,
+        help="cases in parallel (default: 1 locally, every CPU on Ray)", min=1,
+        max=MAX_JOBS)] = None,
     executor: ex.Executor = "local",
     ray_address: ex.RayAddress = None,
     out: Annotated[Path | None, typer.Option(help="also write the JSON to this file")] = None,

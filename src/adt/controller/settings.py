@@ -7,7 +7,7 @@ of sideslip"); angles are stored in radians, the degree values of Table I in the
 from __future__ import annotations
 
 import math
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -25,39 +25,45 @@ is the default: docs/decisions/0001-prediction-models.md."""
 
 ControllerName = Literal["kinematic", "kinematic-slip", "graybox"]
 
+Weight = Annotated[float, Field(ge=0, le=1e9)]
+"""One diagonal weight of Q or R (the defaults are 0 to 100)."""
+
 
 class MpcSettings(BaseModel):
     """Everything the LTV-MPC needs besides the vehicle parameters."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    Ts: float = Field(0.3, gt=0, description="sample time [s] (Table I)")
+    Ts: float = Field(0.3, gt=0, le=10, description="sample time [s] (Table I)")
     N: int = Field(20, ge=2, le=200, description="horizon length [samples] (Table I)")
-    q_diag: tuple[float, float, float, float, float, float] = Field(
+    q_diag: tuple[Weight, Weight, Weight, Weight, Weight, Weight] = Field(
         (100.0, 100.0, 0.0, 0.0, 0.0, 0.0),
         description="state weights Q on [x1, y1, psi1, phi, omega, vx] (Table I)",
     )
-    r_diag: tuple[float, float] = Field(
+    r_diag: tuple[Weight, Weight] = Field(
         (1.0, 1.0), description="input-rate weights R on [v_d, omega_d] (Table I)"
     )
     state_regularisation: float = Field(
-        1e-6, ge=0, description="tiny weight added to every state so P keeps a fixed pattern"
+        1e-6, ge=0, le=1e6,
+        description="tiny weight added to every state so P keeps a fixed pattern"
     )
     phi_max: float = Field(
         math.radians(42.0), gt=0, lt=math.pi / 2, description="|phi| bound [rad] (42 deg), soft"
     )
     omega_d_max: float = Field(
-        math.radians(12.0), gt=0, description="|omega_d| bound [rad/s] (12 deg/s)"
+        math.radians(12.0), gt=0, le=math.pi, description="|omega_d| bound [rad/s] (12 deg/s)"
     )
-    v_d_max: float = Field(8.0, gt=0, description="|v_d| bound [m/s] (Table I)")
+    v_d_max: float = Field(8.0, gt=0, le=50, description="|v_d| bound [m/s] (Table I)")
     v_d_min: float = Field(
-        0.0, description="lowest speed command [m/s]: forward driving only by default"
+        0.0, ge=-50, le=50,
+        description="lowest speed command [m/s]: forward driving only by default"
     )
     slack_quadratic: float = Field(
-        1e5, gt=0, description="quadratic weight on the phi-bound slack [1/rad^2]"
+        1e5, gt=0, le=1e12, description="quadratic weight on the phi-bound slack [1/rad^2]"
     )
     slack_linear: float = Field(
-        1e4, ge=0, description="linear (exact-penalty) weight on the phi-bound slack [1/rad]"
+        1e4, ge=0, le=1e12,
+        description="linear (exact-penalty) weight on the phi-bound slack [1/rad]"
     )
     linearisation: Linearisation = Field(
         "trajectory", description="linearisation point; 'trajectory' measured better"
@@ -66,39 +72,39 @@ class MpcSettings(BaseModel):
         True, description="predict the state over the dead time with the commands already sent"
     )
     dead_time: float | None = Field(
-        None, ge=0, description="dead time the MPC compensates [s]; None: the params' T_d"
+        None, ge=0, le=5, description="dead time the MPC compensates [s]; None: the params' T_d"
     )
     delay_substep: float = Field(
-        0.25, gt=0, description="RK4 step over the dead-time prediction [s]"
+        0.25, ge=1e-3, le=5, description="RK4 step over the dead-time prediction [s]"
     )
     slip_hold: SlipHold = Field(
         "decay", description="how the kinematic-slip MPC holds the measured alpha"
     )
     slip_decay_s: float = Field(
-        0.5, gt=0, description="time constant of slip_hold='decay' [s] (T_omega)"
+        0.5, gt=0, le=60, description="time constant of slip_hold='decay' [s] (T_omega)"
     )
     slip_ratio_phi_eps: float = Field(
-        math.radians(3.0), gt=0, description="regularisation of slip_hold='ratio' [rad]"
+        math.radians(3.0), gt=0, le=1, description="regularisation of slip_hold='ratio' [rad]"
     )
     cautious: bool = Field(
         False, description="graybox: add the trusted share of the measured model error "
         "(docs/decisions/0005-cautious-mpc.md)"
     )
     cautious_fit_s: float = Field(
-        15.0, gt=0, description="memory of the cautious model-error fit [s]"
+        15.0, gt=0, le=3600, description="memory of the cautious model-error fit [s]"
     )
     cautious_trust: float = Field(
         0.5, ge=0, le=1, description="share of the fitted model error the cautious MPC uses"
     )
-    osqp_eps_abs: float = Field(1e-4, gt=0, description="OSQP absolute tolerance")
-    osqp_eps_rel: float = Field(1e-4, gt=0, description="OSQP relative tolerance")
-    osqp_max_iter: int = Field(4000, ge=10, description="OSQP iteration limit")
+    osqp_eps_abs: float = Field(1e-4, gt=0, le=1, description="OSQP absolute tolerance")
+    osqp_eps_rel: float = Field(1e-4, gt=0, le=1, description="OSQP relative tolerance")
+    osqp_max_iter: int = Field(4000, ge=10, le=1_000_000, description="OSQP iteration limit")
     osqp_polish: bool = Field(False, description="OSQP solution polishing")
     osqp_check_termination: int = Field(
-        10, ge=1, description="OSQP checks convergence every n iterations"
+        10, ge=1, le=10_000, description="OSQP checks convergence every n iterations"
     )
     osqp_adaptive_rho_interval: int = Field(
-        25, ge=1,
+        25, ge=1, le=10_000,
         description="OSQP rho update interval [iterations]; fixed, because OSQP's automatic "
         "choice depends on measured times and makes closed loops irreproducible",
     )

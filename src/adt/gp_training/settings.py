@@ -55,7 +55,7 @@ class GpSettings(BaseModel):
         "(z - mean) / std, degrees (deg, deg/s, m/s) or SI (rad, rad/s, m/s)",
     )
     noise_std_min: float = Field(
-        math.radians(0.2), gt=0,
+        math.radians(0.2), gt=0, le=1,
         description="lower bound on the learned noise std [rad] (0.2 deg; stops overfitting)",
     )
     length_scale_min: float = Field(
@@ -69,19 +69,19 @@ class GpSettings(BaseModel):
         "log-uniform draws",
     )
     restart_points: int = Field(
-        200, ge=10,
+        200, ge=10, le=20_000,
         description="size of the k-center subset the restarts run on; the best start is then "
         "refined on nested covers growing by ladder_factor up to refine_points",
     )
-    max_iter: int = Field(50, ge=1, description="L-BFGS iterations per start")
+    max_iter: int = Field(50, ge=1, le=10_000, description="L-BFGS iterations per start")
     refine_points: int = Field(
-        5000, ge=10,
+        5000, ge=10, le=20_000,
         description="size of the last k-center subset (of the support points) the "
         "hyperparameters are refined on (all of them up to this many); the posterior itself "
         "uses all support points",
     )
     refine_iter: int = Field(
-        6, ge=0,
+        6, ge=0, le=100,
         description="damped Newton steps per refinement cover (each costs one Cholesky and "
         "one inverse of that size)",
     )
@@ -92,13 +92,15 @@ class GpSettings(BaseModel):
         300, ge=8, le=4000, description="sparse: number of inducing points (k-center)"
     )
     chunk_rows: int = Field(
-        32_768, ge=256, description="sparse: rows per chunk when accumulating the SGPR terms"
+        32_768, ge=256, le=262_144,
+        description="sparse: rows per chunk when accumulating the SGPR terms"
     )
     candidate_cap: int = Field(
-        30_000, ge=100,
+        30_000, ge=100, le=1_000_000,
         description="k-center runs on a random subsample of at most this many rows",
     )
-    seed: int = Field(0, description="seed of the random subsampling and restarts")
+    seed: int = Field(0, ge=0, le=2**32 - 1,
+                      description="seed of the random subsampling and restarts")
     sideslip_lag_s: float = Field(
         0.3, ge=0.0, le=2.0,
         description="T > 0 [s] (default 0.3): alpha follows g(phi, omega, vx) with a "

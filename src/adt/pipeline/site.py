@@ -141,7 +141,8 @@ class Origin(BaseModel):
 
     latitude: float = Field(ge=-90, le=90, description="[deg]")
     longitude: float = Field(ge=-180, le=180, description="[deg]")
-    altitude: float = Field(0.0, description="[m]")
+    altitude: float = Field(0.0, ge=-12_000, le=10_000,
+                            description="[m] (the deepest trench to above the highest peak)")
 
 
 MAX_LEVER_ARM = 20.0  # [m] an antenna on a 30-t truck is within a few metres of its axle
@@ -169,13 +170,17 @@ class CleaningSettings(BaseModel):
 
     model_config = _FROZEN
 
-    gap_s: float = Field(0.5, gt=0, description="longest tolerated gap in a required signal [s]")
-    standstill_speed: float = Field(0.3, ge=0, description="below this the truck stands [m/s]")
-    standstill_min_s: float = Field(2.0, ge=0, description="standstill this long splits [s]")
+    gap_s: float = Field(0.5, gt=0, le=3600,
+                         description="longest tolerated gap in a required signal [s]")
+    standstill_speed: float = Field(0.3, ge=0, le=50,
+                                    description="below this the truck stands [m/s]")
+    standstill_min_s: float = Field(2.0, ge=0, le=86_400,
+                                    description="standstill this long splits [s]")
     resample_hz: float = Field(10.0, gt=0, le=1000, description="output grid rate [Hz]")
-    min_segment_s: float = Field(5.0, ge=0, description="shorter segments are dropped [s]")
+    min_segment_s: float = Field(5.0, ge=0, le=86_400,
+                                 description="shorter segments are dropped [s]")
     settle_s: float = Field(
-        1.0, ge=0, description="rows this close to a segment's ends are dropped [s]"
+        1.0, ge=0, le=3600, description="rows this close to a segment's ends are dropped [s]"
     )
 
 

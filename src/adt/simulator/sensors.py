@@ -35,25 +35,31 @@ class SensorSettings(BaseModel):
 
     model_config = ConfigDict(frozen=True, extra="forbid")
 
-    gnss_rate: float = Field(10.0, gt=0, description="GNSS rate [Hz]")
-    gnss_position_std: float = Field(0.02, ge=0, description="RTK position noise [m]")
-    gnss_velocity_std: float = Field(0.03, ge=0, description="GNSS velocity noise [m/s]")
-    heading_std: float = Field(math.radians(0.2), ge=0, description="dual-antenna heading [rad]")
-    imu_rate: float = Field(100.0, gt=0, description="yaw-rate rate [Hz]")
-    yaw_rate_std: float = Field(0.003, ge=0, description="yaw-rate noise [rad/s]")
-    yaw_rate_bias: float = Field(0.0005, description="constant yaw-rate bias [rad/s]")
-    articulation_rate: float = Field(50.0, gt=0, description="articulation sensor rate [Hz]")
-    articulation_std: float = Field(math.radians(0.1), ge=0, description="noise [rad]")
-    wheel_rate: float = Field(50.0, gt=0, description="wheel speed rate [Hz]")
-    wheel_speed_std: float = Field(0.02, ge=0, description="wheel speed noise [m/s]")
-    wheel_speed_scale: float = Field(1.0, gt=0, description="wheel radius scale error [-]")
+    gnss_rate: float = Field(10.0, gt=0, le=1000, description="GNSS rate [Hz]")
+    gnss_position_std: float = Field(0.02, ge=0, le=1e3, description="RTK position noise [m]")
+    gnss_velocity_std: float = Field(0.03, ge=0, le=1e3, description="GNSS velocity noise [m/s]")
+    heading_std: float = Field(math.radians(0.2), ge=0, le=1e3,
+                               description="dual-antenna heading [rad]")
+    imu_rate: float = Field(100.0, gt=0, le=1000, description="yaw-rate rate [Hz]")
+    yaw_rate_std: float = Field(0.003, ge=0, le=1e3, description="yaw-rate noise [rad/s]")
+    yaw_rate_bias: float = Field(0.0005, ge=-10, le=10,
+                                 description="constant yaw-rate bias [rad/s]")
+    articulation_rate: float = Field(50.0, gt=0, le=1000,
+                                     description="articulation sensor rate [Hz]")
+    articulation_std: float = Field(math.radians(0.1), ge=0, le=1e3, description="noise [rad]")
+    wheel_rate: float = Field(50.0, gt=0, le=1000, description="wheel speed rate [Hz]")
+    wheel_speed_std: float = Field(0.02, ge=0, le=1e3, description="wheel speed noise [m/s]")
+    wheel_speed_scale: float = Field(1.0, gt=0, le=10, description="wheel radius scale error [-]")
     dropout: float = Field(0.0, ge=0, lt=1, description="probability a sample is lost [-]")
-    lever_arm_x: float = Field(-0.8, description="GNSS antenna ahead of the front axle [m]")
-    lever_arm_y: float = Field(0.4, description="GNSS antenna left of the front axle [m]")
+    lever_arm_x: float = Field(-0.8, ge=-20, le=20,
+                               description="GNSS antenna ahead of the front axle [m]")
+    lever_arm_y: float = Field(0.4, ge=-20, le=20,
+                               description="GNSS antenna left of the front axle [m]")
     origin_latitude: float = Field(-23.36, ge=-90, le=90, description="local frame origin [deg]")
     origin_longitude: float = Field(119.73, ge=-180, le=180, description="origin [deg]")
-    origin_altitude: float = Field(520.0, description="origin altitude [m]")
-    truth_rate: float = Field(50.0, gt=0, description="rate of /truth/state [Hz]")
+    origin_altitude: float = Field(520.0, ge=-12_000, le=10_000,
+                                   description="origin altitude [m]")
+    truth_rate: float = Field(50.0, gt=0, le=1000, description="rate of /truth/state [Hz]")
 
 
 @dataclass(frozen=True)
