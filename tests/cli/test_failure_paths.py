@@ -28,7 +28,7 @@ def one_line_error(proc: Result) -> str:
     (("simulate", "--duration", "inf", "--out", "x.mcap"), "--duration"),
     (("simulate", "--duration", "nan", "--out", "x.mcap"), "--duration"),
     (("evaluate", "--controllers", ",", "--duration", "5"), "--controllers names none"),
-    (("evaluate", "--controllers", "kinematic", "--duration", "inf"), "finite"),
+    (("evaluate", "--controllers", "kinematic", "--duration", "inf"), "--duration"),
 ])
 def test_bad_values_are_one_line(tmp_path: Path, args: tuple[str, ...], expect: str) -> None:
     assert expect in one_line_error(run(*args, home=tmp_path, cwd=tmp_path))
