@@ -169,11 +169,11 @@ def main() -> None:
     import ray
 
     from adt.gp_training.settings import GpSettings
+    from adt.pipeline import ingest
     from adt.pipeline.dataset import load_dataset
     from adt.pipeline.site import load_site
     from adt.registry import open_registry
     from adt.workflows.executor import LocalExecutor, RayExecutor
-    from adt.workflows.ingest_jobs import ingest_files
     from adt.workflows.registration import train_and_register
     from adt.workflows.sweep import plan_sweep, sweep
 
@@ -190,7 +190,7 @@ def main() -> None:
 
         def ingest_timed(ex: Any, files: list[Path], tag: str) -> float:
             t0 = time.perf_counter()
-            res = ingest_files([str(f) for f in files], site, executor=ex, out=tmp / tag)
+            res = ingest([str(f) for f in files], site, executor=ex, out=tmp / tag)
             wall = time.perf_counter() - t0
             if res.rejected:
                 sys.exit(f"rejected: {res.rejected[0].reason}")
@@ -244,7 +244,7 @@ def main() -> None:
         report["ingest"] = ing
 
         # 2. the 12-case sweep with a model trained on the first recording
-        ds = ingest_files([str(rec[0])], site, executor=LocalExecutor(1), out=tmp / "ds")
+        ds = ingest([str(rec[0])], site, executor=LocalExecutor(1), out=tmp / "ds")
         assert ds.dataset is not None
         reg = tmp / "registry"
         train_and_register(open_registry(reg), [load_dataset(ds.dataset)], GpSettings(),

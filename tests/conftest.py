@@ -11,6 +11,9 @@ import cli_runner
 from adt.simulator.recording import Recording, simulate_drive
 from adt.tracks.files import load_track
 
+#: the tracks and sideslip models the MPC and closed-loop tests share
+pytest_plugins = ["mpc_fixtures"]
+
 SIM_SECONDS = 50.0
 
 

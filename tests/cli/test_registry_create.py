@@ -33,17 +33,17 @@ def adt() -> Any:
 @pytest.fixture(scope="module")
 def dataset(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A dataset of 40 s of haul-road on the default site."""
+    from adt.pipeline import ingest
     from adt.pipeline.site import load_site
     from adt.simulator.mcap_writer import write_recording_mcap
     from adt.simulator.recording import simulate_drive
     from adt.tracks.files import load_track
     from adt.workflows.executor import LocalExecutor
-    from adt.workflows.ingest_jobs import ingest_files
 
     root = tmp_path_factory.mktemp("drive")
     rec = simulate_drive(load_track("haul-road", seed=1, length=400.0), 40.0, seed=1)
     write_recording_mcap(rec, root / "drive.mcap", site="default")
-    res = ingest_files([str(root / "drive.mcap")], load_site(), executor=LocalExecutor(1),
+    res = ingest([str(root / "drive.mcap")], load_site(), executor=LocalExecutor(1),
                        out=root / "ds")
     assert res.dataset is not None
     return Path(res.dataset)

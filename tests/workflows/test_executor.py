@@ -43,8 +43,8 @@ def test_a_worker_dying_on_a_file_is_that_files_rejection(
     site_drives: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     import adt.pipeline.ingestion as ingest_mod
+    from adt.pipeline import ingest
     from adt.pipeline.site import load_site
-    from adt.workflows.ingest_jobs import ingest_files
 
     crash = tmp_path / "crash.mcap"
     crash.write_bytes(site_drives["test"].read_bytes() + b"\0")  # another sha256
@@ -56,7 +56,7 @@ def test_a_worker_dying_on_a_file_is_that_files_rejection(
         return real(path, *args)  # type: ignore[arg-type]
 
     monkeypatch.setattr(ingest_mod, "read_source", dying)  # forked workers inherit it
-    res = ingest_files([str(site_drives["default"]), str(crash), str(site_drives["test"])],
+    res = ingest([str(site_drives["default"]), str(crash), str(site_drives["test"])],
                        load_site(), executor=LocalExecutor(2, start_method="fork"),
                        out=tmp_path / "ds")
     assert res.files == [str(site_drives["default"]), str(site_drives["test"])]

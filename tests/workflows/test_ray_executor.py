@@ -44,15 +44,15 @@ def test_ray_worker_death_fails_only_its_task() -> None:
 def test_ingest_is_the_same_on_ray_and_in_a_pool(
     site_drives: dict[str, Path], tmp_path: Path
 ) -> None:
+    from adt.pipeline import ingest
     from adt.pipeline.dataset import load_dataset
     from adt.pipeline.site import load_site
-    from adt.workflows.ingest_jobs import ingest_files
 
     bad = tmp_path / "bad.mcap"
     bad.write_bytes(b"not an mcap")
     files = [str(site_drives["default"]), str(bad), str(site_drives["test"])]
-    local = ingest_files(files, load_site(), executor=LocalExecutor(1), out=tmp_path / "a")
-    on_ray = ingest_files(files, load_site(), executor=RayExecutor(), out=tmp_path / "b")
+    local = ingest(files, load_site(), executor=LocalExecutor(1), out=tmp_path / "a")
+    on_ray = ingest(files, load_site(), executor=RayExecutor(), out=tmp_path / "b")
     assert local.dataset is not None and on_ray.dataset is not None
     assert on_ray.rejected == local.rejected and len(local.rejected) == 1
     a, b = load_dataset(local.dataset), load_dataset(on_ray.dataset)
@@ -66,12 +66,12 @@ def test_ingest_is_the_same_on_ray_and_in_a_pool(
 
 
 def _datasets(site_drives: dict[str, Path], root: Path) -> dict[str, str]:
+    from adt.pipeline import ingest
     from adt.pipeline.site import load_site
-    from adt.workflows.ingest_jobs import ingest_files
 
     out = {}
     for name, site in (("default", "default"), ("soft", "soft-ground")):
-        res = ingest_files([str(site_drives[name])], load_site(site),
+        res = ingest([str(site_drives[name])], load_site(site),
                            executor=LocalExecutor(1), out=root / name)
         out[site] = str(res.dataset)
     return out

@@ -68,8 +68,8 @@ def ingest_command(
     input) and rejections are printed on stderr, one line each; a file that lacks signals is
     refused naming all of them and the file's topics.
     """
+    from adt.pipeline import ingest
     from adt.workflows.executor import executor_for  # the command's imports, when it runs
-    from adt.workflows.ingest_jobs import ingest_files
 
     ws = Workspace.resolve(home)
     cfg = _site(site, site_file, ws.home / "sites")
@@ -84,10 +84,9 @@ def ingest_command(
     site_dbc = Path(cfg.dbc) if cfg.dbc else None
     stages(f"reading {len(files)} input(s) with site '{cfg.name}' ({executor} executor)")
     with executor_for(executor, jobs=jobs, ray_address=ray_address) as pool:
-        result = ingest_files([str(f) for f in files], cfg, executor=pool,
-                              dbc=dbc or site_dbc, out=out,
-                              datasets_root=ws.home / "datasets", strict=strict,
-                              progress=step)
+        result = ingest([str(f) for f in files], cfg, executor=pool, dbc=dbc or site_dbc,
+                        out=out, datasets_root=ws.home / "datasets", strict=strict,
+                        progress=step)
     for w in result.warnings:
         stderr.print(f"warning: {w}", highlight=False, markup=False, soft_wrap=True)
     for r in result.rejected:

@@ -1,5 +1,5 @@
 """A fleet's retraining on an executor (:mod:`adt.workflows.executor`): one task per site
-(ingest, one task per file, is :mod:`adt.workflows.ingest_jobs`). Each task is a plain
+(ingest, one task per file, is :func:`adt.pipeline.ingest` given the executor). Each task is a plain
 function of serialisable inputs (paths, pydantic models) returning a serialisable result, so
 ``local`` and ``ray`` run the same code and give the same results; on a cluster the paths
 must be visible to the workers (a shared file system) and the registry a shared folder or
