@@ -151,3 +151,11 @@ def one_line(exc: BaseException, limit: int = 300) -> str:
     if isinstance(exc, AdtError) or text == type(exc).__name__:
         return text
     return f"{type(exc).__name__}: {text}"
+
+
+class ServiceError(AdtError):
+    """The training service: its database, a job or recording that does not exist."""
+
+
+class JobNotFoundError(ServiceError, LookupError):
+    """No job or recording of that id."""

@@ -17,6 +17,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -116,6 +117,22 @@ class Executor(ABC):
         """Outcomes of ``fn`` on each item, in input order; ``on_done(index, outcome)`` as
         each finishes (in completion order)."""
 
+    def submit(self, fn: Callable[[T], R], item: T) -> Future[Outcome[R]]:
+        """One task without waiting for it: its outcome as a future (never an exception).
+        This default runs :meth:`map` of the one item on a thread of its own; a long-lived
+        caller such as the training service submits as work arrives."""
+        fut: Future[Outcome[R]] = Future()
+        fut.set_running_or_notify_cancel()
+
+        def work() -> None:
+            try:
+                fut.set_result(self.map(fn, [item])[0])
+            except BaseException as exc:  # the executor itself failed: this task's failure
+                fut.set_result(Outcome(None, TaskFailure(one_line(exc), exc)))
+
+        threading.Thread(target=work, name="adt-submit", daemon=True).start()
+        return fut
+
     def close(self) -> None:  # noqa: B027 - most executors hold nothing
         """Release what the executor started."""
 
@@ -154,6 +171,49 @@ class LocalExecutor(Executor):
             raise ConfigError(f"--jobs must be at least 1, got {jobs}")
         self.workers = jobs
         self.start_method = start_method
+        self._pool: ProcessPoolExecutor | None = None
+        self._lock = threading.Lock()
+
+    def submit(self, fn: Callable[[T], R], item: T) -> Future[Outcome[R]]:
+        """One task in a long-lived pool of ``jobs`` worker processes (started on first use,
+        ended by :meth:`close`), so a caller that submits as work arrives keeps its own
+        process free; a worker's death fails the tasks it may have held and the pool is
+        started afresh for the next."""
+        with self._lock:
+            if self._pool is None:
+                context = multiprocessing.get_context(self.start_method)
+                self._pool = ProcessPoolExecutor(max_workers=self.workers, mp_context=context,
+                                                 initializer=_default_sigterm)
+            pool = self._pool
+        out: Future[Outcome[R]] = Future()
+        out.set_running_or_notify_cancel()
+
+        def settle(fut: Future[Outcome[R]]) -> None:
+            try:
+                out.set_result(fut.result())
+            except BrokenProcessPool as exc:
+                with self._lock:
+                    if self._pool is pool:
+                        self._pool = None
+                pool.shutdown(wait=False, cancel_futures=True)
+                out.set_result(Outcome(None, TaskFailure(f"worker died ({one_line(exc)})")))
+            except Exception as exc:  # the result could not be sent back (pickling)
+                out.set_result(Outcome(None, TaskFailure(one_line(exc), exc)))
+
+        try:
+            pool.submit(run_one, fn, item).add_done_callback(settle)
+        except BrokenProcessPool as exc:  # broken between the check and the submit
+            with self._lock:
+                self._pool = None
+            out.set_result(Outcome(None, TaskFailure(f"worker died ({one_line(exc)})")))
+        return out
+
+    def close(self) -> None:
+        """End the pool of :meth:`submit`, if one was started (its tasks are finished first)."""
+        with self._lock:
+            pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
 
     def map(self, fn: Callable[[T], R], items: Sequence[T],
             on_done: OnDone | None = None) -> list[Outcome[R]]:

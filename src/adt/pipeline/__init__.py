@@ -21,7 +21,7 @@ if TYPE_CHECKING:
     from adt.pipeline.dataset import Dataset, DatasetMetadata, load_dataset, write_dataset
     from adt.pipeline.ingestion import FileTask, IngestResult, ingest, ingest_file
     from adt.pipeline.mcap.reader import read_mcap
-    from adt.pipeline.site import SiteConfig, load_site, load_site_file
+    from adt.pipeline.site import RetrainingPolicy, SiteConfig, load_site, load_site_file
     from adt.pipeline.state_estimation import estimate
 
 _EXPORTS = {
@@ -29,6 +29,7 @@ _EXPORTS = {
     "DatasetMetadata": "adt.pipeline.dataset",
     "FileTask": "adt.pipeline.ingestion",
     "IngestResult": "adt.pipeline.ingestion",
+    "RetrainingPolicy": "adt.pipeline.site",
     "SiteConfig": "adt.pipeline.site",
     "estimate": "adt.pipeline.state_estimation",
     "ingest": "adt.pipeline.ingestion",
@@ -46,6 +47,7 @@ __all__ = [
     "DatasetMetadata",
     "FileTask",
     "IngestResult",
+    "RetrainingPolicy",
     "SiteConfig",
     "estimate",
     "ingest",

@@ -317,7 +317,7 @@ def ingest(
     if not accepted:
         return IngestResult(None, None, False, 0, 0, [], rejected, None, notes)
     columns, segments = _combine(results)
-    site_doc = site.model_dump(mode="json")
+    site_doc = site.model_dump(mode="json", exclude={"retraining"})  # no effect on the rows
     # the DBC in effect is part of the id whenever it exists: CAN logs and bags with CAN
     # frames decode through it (an MCAP-only run with a missing DBC has none)
     effective_dbc = Path(dbc_s) if dbc_s else default_dbc_path()

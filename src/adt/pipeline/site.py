@@ -194,6 +194,27 @@ class VehicleOverrides(BaseModel):
     J2: float | None = Field(None, gt=0, description="rear unit yaw inertia [kg m^2]")
 
 
+class RetrainingPolicy(BaseModel):
+    """The ``[retraining]`` table of a site file: when the training service (``adt serve
+    --service``) retrains the site by itself, on what, and what it may do with the result.
+    Without the table a site is retrained only when asked (``adt jobs submit retrain``)."""
+
+    model_config = _FROZEN
+
+    min_new_minutes: float = Field(
+        60.0, gt=0, le=525_600, description="retrain once this much newly accepted driving "
+        "(rows of datasets no model of the site was trained or gated on) has come in [min]")
+    datasets: Literal["all", "new"] = Field(
+        "all", description="all the site's accepted datasets, or only the new ones")
+    track: str = Field("haul-road", min_length=1, max_length=200,
+                       description="the gate's closed-loop track (a name or a file)")
+    laps: float = Field(1.0, ge=0.05, le=100, description="laps of the gate's closed loop")
+    margin_pct: float = Field(2.0, ge=0, lt=100,
+                              description="improvement the gate requires on both checks [%]")
+    promote: bool = Field(True, description="a candidate that passes the gate moves "
+                          "site-NAME by itself (production is always an admin's move)")
+
+
 class SiteConfig(BaseModel):
     """One site: the signal map, truth channel, GNSS, cleaning and EKF settings, and for
     simulation its ground and the truck's load."""
@@ -215,6 +236,8 @@ class SiteConfig(BaseModel):
     ekf: EkfSettings = EkfSettings()
     ground: GroundParams = Field(default_factory=GroundParams, description="simulated road")
     vehicle: VehicleOverrides = Field(default_factory=VehicleOverrides)
+    retraining: RetrainingPolicy | None = Field(
+        None, description="the training service's policy (not part of a dataset's id)")
 
     def vehicle_params(self) -> VehicleParams:
         """The dynamic truck on this site's ground with this site's load."""

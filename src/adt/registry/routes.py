@@ -148,6 +148,12 @@ def _parse(cls: type[ModelT], raw: bytes) -> ModelT:
         raise HttpError(422, f"bad request body at {where}: {err['msg']}") from None
 
 
+async def read_body(request: Request, cls: type[ModelT], limit: int = MAX_JSON_BYTES) -> ModelT:
+    """A JSON request body of at most ``limit`` bytes as ``cls`` (413 when larger, 422 naming
+    the place when it does not fit): what every route with a body reads it with."""
+    return _parse(cls, await _read_limited(request, limit))
+
+
 # -- the routers ------------------------------------------------------------------------
 
 

@@ -157,14 +157,16 @@ def uvicorn_server(app: FastAPI, **options: Any) -> Any:
 
 class BackgroundServer:
     """``adt serve`` in a thread of this process, on 127.0.0.1 and a free port (tests,
-    benchmarks). ``url`` once started; :meth:`stop` ends it."""
+    benchmarks): ``app``, or the registry's app of ``registry`` and ``tokens``. ``url`` once
+    started; :meth:`stop` ends it."""
 
     def __init__(self, registry: LocalRegistry, tokens: TokenStore | None = None,
-                 host: str = "127.0.0.1", **app_options: Any) -> None:
+                 host: str = "127.0.0.1", *, app: FastAPI | None = None,
+                 **app_options: Any) -> None:
         self._sock = bind_socket(host, 0)
         port = self._sock.getsockname()[1]
         self.url = f"http://{host}:{port}"
-        self._server = uvicorn_server(create_app(registry, tokens, **app_options))
+        self._server = uvicorn_server(app or create_app(registry, tokens, **app_options))
         self._thread = threading.Thread(target=self._server.run,
                                         kwargs={"sockets": [self._sock]}, daemon=True)
         self._thread.start()

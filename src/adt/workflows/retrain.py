@@ -247,10 +247,13 @@ def _gate_scores(open_loop: ValidationResult, closed: ClosedLoopScore) -> GateSc
     return GateScores(open_loop.alpha_mae_deg, closed.lat_err_rms_m, closed.completed)
 
 
-def finish_retrain(registry: Registry, plan: RetrainPlan) -> RetrainResult:
+def finish_retrain(registry: Registry, plan: RetrainPlan, *, move_alias: bool = True,
+                   who: str = "adt retrain") -> RetrainResult:
     """Register the plan's trained version (the one already registered for the same data and
     settings if there is one) and move ``site-<site>`` to it if the plan promotes it, unless
-    the alias moved since the plan was made (compare-and-set)."""
+    the alias moved since the plan was made (compare-and-set). With ``move_alias`` False a
+    candidate that passed stays where it is (the result says so); ``who`` goes into the
+    alias history."""
     if plan.trained is not None:
         version = register_version(registry, plan.trained)
     elif plan.candidate is not None:  # a registered candidate: the decision is the alias move
@@ -262,8 +265,10 @@ def finish_retrain(registry: Registry, plan: RetrainPlan) -> RetrainResult:
         promoted = False
         reason = (f"not promoted: the same data and settings gave {version.name}, which is "
                   f"already the incumbent")
+    if promoted and not move_alias:
+        promoted = False
+        reason = f"{reason}; {plan.alias} is left as it is (the site's policy: promote = false)"
     if promoted:
-        registry.set_alias(version.name, plan.alias, who="adt retrain",
-                           only_if_at=plan.alias_before)
+        registry.set_alias(version.name, plan.alias, who=who, only_if_at=plan.alias_before)
     return RetrainResult(version=version.name, promoted=promoted, reason=reason,
                          alias=plan.alias, baseline=plan.baseline, metrics=plan.metrics)

@@ -1,0 +1,237 @@
+"""The training service's HTTP routes, beside the registry's (same tokens, same errors):
+
+======  ==============================  =====  ==========================================
+method  path                            role   does
+======  ==============================  =====  ==========================================
+PUT     /v1/recordings                  write  upload a recording (``?site=&name=&sha256=
+                                               &kind=file|rosbag2``; a bag as a tar of its
+                                               folder): 201 new, 200 held already
+GET     /v1/recordings                  read   every recording (``?site=``)
+GET     /v1/recordings/{id}             read   one recording
+GET     /v1/jobs                        read   jobs (``?state=&site=&kind=&limit=``)
+POST    /v1/jobs                        write  submit a job: ``{"kind": "retrain", "site"}``
+GET     /v1/jobs/{id}                   read   one job
+GET     /v1/jobs/{id}/log               read   its log lines
+POST    /v1/jobs/{id}/cancel            write  cancel a queued or running job
+POST    /v1/jobs/{id}/retry             write  queue a failed or cancelled job again
+GET     /v1/sites                       read   every site: policy, recordings, model
+GET     /v1/sites/{name}                read   one site
+GET     /v1/events                      read   events after ``?since=`` (``&limit=``)
+======  ==============================  =====  ==========================================
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+import anyio
+from fastapi import APIRouter, Query, Request
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel, ConfigDict, Field
+
+from adt.errors import AdtError, IntegrityError, JobNotFoundError, one_line
+from adt.registry.layout import API_PREFIX, SHA256_PATTERN
+from adt.registry.routes import HttpError, Reader, Writer, read_body
+from adt.service.records import (
+    RECORDING_NAME_PATTERN,
+    Event,
+    Job,
+    JobState,
+    Recording,
+    SiteStatus,
+)
+from adt.service.runner import TrainingService
+
+#: Largest recording upload by default [bytes] (a day's bag of one truck fits).
+MAX_RECORDING_BYTES = 64 << 30
+SITE_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_\-]{0,63}$"
+
+
+class RecordingReceipt(BaseModel):
+    """Body of ``PUT /v1/recordings``: the recording and whether it is new."""
+
+    model_config = ConfigDict(frozen=True)
+
+    recording: Recording
+    created: bool
+    job: int | None = None
+    """its ingest job (new recordings)"""
+
+
+class SubmitRequest(BaseModel):
+    """Body of ``POST /v1/jobs``."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    kind: Literal["retrain"]
+    site: str = Field(pattern=SITE_PATTERN)
+    who: str | None = Field(None, max_length=200)
+
+
+class JobList(BaseModel):
+    """Body of ``GET /v1/jobs``."""
+
+    jobs: list[Job]
+
+
+class JobLog(BaseModel):
+    """Body of ``GET /v1/jobs/{id}/log``."""
+
+    lines: list[str]
+
+
+class EventList(BaseModel):
+    """Body of ``GET /v1/events``: the events and the id to ask ``since`` next."""
+
+    events: list[Event]
+    last: int
+
+
+def recordings_router(service: TrainingService, *, max_bytes: int) -> APIRouter:
+    """Recordings in (streamed to disk, checked against their sha256) and listed."""
+    router = APIRouter(prefix=API_PREFIX)
+
+    @router.put("/recordings", status_code=201, response_model=RecordingReceipt,
+                responses={200: {"model": RecordingReceipt, "description": "held already"}})
+    async def upload(
+        request: Request, entry: Writer,
+        site: Annotated[str, Query(pattern=SITE_PATTERN)],
+        name: Annotated[str, Query(pattern=RECORDING_NAME_PATTERN)],
+        sha256: Annotated[str, Query(pattern=SHA256_PATTERN.pattern)],
+        kind: Literal["file", "rosbag2"] = "file",
+    ) -> JSONResponse:
+        """Store a recording if its bytes hash to ``sha256`` and queue its ingest."""
+        who = None if entry is None else entry.name
+        try:
+            service.check_site(site)
+            declared = request.headers.get("content-length")
+            if declared is not None and (not declared.isdigit() or int(declared) > max_bytes):
+                raise HttpError(413, f"a recording may have at most {max_bytes} bytes")
+            held = service.held(sha256)
+            if held is not None:
+                if held.site != site:
+                    raise HttpError(409, f"{name}: held already as {held.id} for site "
+                                    f"'{held.site}'")
+                async for _chunk in request.stream():  # drain: keeps the connection usable
+                    pass
+                return JSONResponse(RecordingReceipt(recording=held, created=False)
+                                    .model_dump(mode="json"), status_code=200)
+            pending = await anyio.to_thread.run_sync(
+                lambda: service.store.begin(name, kind, sha256, max_bytes))
+            try:
+                async for chunk in request.stream():
+                    if pending.size + len(chunk) > max_bytes:
+                        raise HttpError(413, f"a recording may have at most {max_bytes} bytes")
+                    await anyio.to_thread.run_sync(pending.write, chunk)
+                try:
+                    path, size = await anyio.to_thread.run_sync(pending.commit)
+                except IntegrityError as exc:
+                    raise HttpError(422, str(exc)) from None
+            finally:
+                pending.abort()
+            rec, created = await anyio.to_thread.run_sync(lambda: service.keep(
+                path, site=site, name=name, kind=kind, sha256=sha256, size=size,
+                source="push", who=who))
+        except (HttpError, AdtError, OSError) as exc:
+            reason = str(exc) if isinstance(exc, HttpError) else one_line(exc)
+            service.record_event("recording.refused", site,
+                                 {"name": name, "sha256": sha256, "reason": reason, "who": who})
+            raise
+        job = next((j.id for j in service.db.jobs(kind="ingest", site=site, limit=50)
+                    if j.inputs.get("recording") == rec.id), None)
+        return JSONResponse(RecordingReceipt(recording=rec, created=created, job=job)
+                            .model_dump(mode="json"), status_code=201 if created else 200)
+
+    @router.get("/recordings", response_model=list[Recording])
+    def list_recordings(_: Reader, site: Annotated[str | None, Query(
+            pattern=SITE_PATTERN)] = None) -> list[Recording]:
+        """Every recording (of ``site``), in the order received."""
+        return service.db.recordings(site)
+
+    @router.get("/recordings/{rec_id}", response_model=Recording)
+    def show_recording(rec_id: str, _: Reader) -> Recording:
+        """One recording."""
+        got = service.db.recording(rec_id)
+        if got is None:
+            raise JobNotFoundError(f"no recording {rec_id}")
+        return got
+
+    return router
+
+
+def jobs_router(service: TrainingService) -> APIRouter:
+    """The jobs: list, show, log, submit, cancel, retry."""
+    router = APIRouter(prefix=API_PREFIX)
+
+    @router.get("/jobs", response_model=JobList)
+    def list_jobs(_: Reader, state: JobState | None = None,
+                  site: Annotated[str | None, Query(pattern=SITE_PATTERN)] = None,
+                  kind: Literal["ingest", "retrain"] | None = None,
+                  limit: Annotated[int, Query(ge=1, le=10_000)] = 1000) -> JobList:
+        """Jobs, oldest first (the newest ``limit``)."""
+        return JobList(jobs=service.db.jobs(state=state, site=site, kind=kind, limit=limit))
+
+    @router.post("/jobs", status_code=201, response_model=Job)
+    async def submit(request: Request, entry: Writer) -> Job:
+        """Queue a retrain of a site on its accepted recordings."""
+        body = await read_body(request, SubmitRequest)
+        who = body.who or (None if entry is None else entry.name)
+        return await anyio.to_thread.run_sync(
+            lambda: service.submit_retrain(body.site, who=who))
+
+    @router.get("/jobs/{job_id}", response_model=Job)
+    def show(job_id: int, _: Reader) -> Job:
+        """One job."""
+        return service.db.job(job_id)
+
+    @router.get("/jobs/{job_id}/log", response_model=JobLog)
+    def logs(job_id: int, _: Reader) -> JobLog:
+        """A job's log lines."""
+        return JobLog(lines=service.db.logs(job_id))
+
+    @router.post("/jobs/{job_id}/cancel", response_model=Job)
+    def cancel(job_id: int, _: Writer) -> Job:
+        """Cancel a queued or running job."""
+        return service.db.cancel(job_id)
+
+    @router.post("/jobs/{job_id}/retry", response_model=Job)
+    def retry(job_id: int, _: Writer) -> Job:
+        """Queue a failed or cancelled job again."""
+        job = service.db.retry(job_id)
+        service.wake()
+        return job
+
+    return router
+
+
+def sites_router(service: TrainingService) -> APIRouter:
+    """The sites as the service sees them."""
+    router = APIRouter(prefix=API_PREFIX)
+
+    @router.get("/sites", response_model=list[SiteStatus])
+    def sites(_: Reader) -> list[SiteStatus]:
+        """Every site."""
+        return service.sites()
+
+    @router.get("/sites/{name}", response_model=SiteStatus)
+    def site(name: str, _: Reader) -> SiteStatus:
+        """One site."""
+        service.check_site(name)
+        return service.site_status(name)
+
+    return router
+
+
+def events_router(service: TrainingService) -> APIRouter:
+    """``GET /v1/events``: for clients that poll."""
+    router = APIRouter(prefix=API_PREFIX)
+
+    @router.get("/events", response_model=EventList)
+    def events(_: Reader, since: Annotated[int, Query(ge=0)] = 0,
+               limit: Annotated[int, Query(ge=1, le=10_000)] = 1000) -> EventList:
+        """Events numbered above ``since``, oldest first."""
+        got = service.db.events_since(since, limit)
+        return EventList(events=got, last=got[-1].id if got else since)
+
+    return router
+
