@@ -432,9 +432,10 @@ class WebhookDispatcher:
         :class:`DeliveryResult` (delivered, failed, or given up at stop between retries);
         deliveries dropped untried are only counted. An exception it raises is logged.
 
-    Connection errors, timeouts, 5xx and 429 are retried up to the hook's ``max_attempts``;
-    a 2xx is delivered; any other status (3xx included: redirects are not followed) fails
-    at once.
+    Connection errors, timeouts, 5xx and 429 are retried up to the hook's ``max_attempts``
+    (a numeric ``Retry-After`` on such an answer is the wait, at most ``max_backoff_s``); a
+    2xx is delivered; any other status (3xx included: redirects are not followed) fails at
+    once.
 
     >>> dispatcher = WebhookDispatcher([])
     >>> dispatcher.start()
