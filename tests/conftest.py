@@ -3,6 +3,7 @@ line's workspaces (simulated, ingested, trained through the CLI)."""
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from typing import Any
 
 import pytest
@@ -72,3 +73,18 @@ def cli_trained(cli_drives: dict[str, Any], tmp_path_factory: pytest.TempPathFac
         "train", "--data", cli_drives["ids"]["haul"], "--max-points", "500", "--alias",
         "production", "--description", "haul-road baseline", "--tag", "stage=ci", home=home)
     return {"home": home, "ids": cli_drives["ids"], "train": train}
+
+
+@pytest.fixture(scope="session")
+def ray_session() -> Iterator[None]:
+    """A local Ray with 2 CPUs for the session (Ray's start costs seconds: started once)."""
+    import logging
+
+    import ray
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
+             logging_level=logging.WARNING)
+    try:
+        yield
+    finally:
+        ray.shutdown()

@@ -1,27 +1,11 @@
-"""Shared fixtures of the fleet tests: one local Ray per test process (started on first use,
-shut down at the end) and short simulated drives of two sites."""
+"""Shared fixtures of the fleet tests: short simulated drives of two sites (the local Ray is
+the session's, ``ray_session`` in tests/conftest.py)."""
 
 from __future__ import annotations
 
-from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-
-
-@pytest.fixture(scope="session")
-def ray_session() -> Iterator[None]:
-    """A local Ray with 2 CPUs for the session (Ray's start costs seconds: started once)."""
-    import logging
-
-    import ray
-
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False,
-             logging_level=logging.WARNING)
-    try:
-        yield
-    finally:
-        ray.shutdown()
 
 
 @pytest.fixture(scope="session")

@@ -32,6 +32,7 @@ from adt.cli import (
     models,
     retrain,
     serve,
+    service,
     simulate,
     sweep,
     train,
@@ -66,7 +67,7 @@ def _options(
 
 
 for _command in (simulate, ingest, train, validate, models, datasets, evaluate, retrain, demo,
-                 serve, sweep):
+                 serve, service, sweep):
     _command.register(app)
 
 

@@ -4,11 +4,13 @@ from __future__ import annotations
 
 import contextlib
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
+from adt.cli import _executor_options as ex
 from adt.cli._common import CreateRegistry, JsonOption, emit_json, help_summary, stderr, stdout
+from adt.cli._ranges import MAX_JOBS
 from adt.errors import ConfigError
 from adt.registry.layout import MAX_OBJECT_BYTES
 
@@ -46,17 +48,34 @@ def serve(
         help="largest artifact upload [MiB]", min=0.001, max=MAX_OBJECT_BYTES / (1 << 20))]
     = 1024.0,
     create: CreateRegistry = False,
+    service: Annotated[bool, typer.Option(
+        "--service", help="also run the training service on --home: recordings in (adt push, "
+        "--watch), ingest and retrain jobs by each site's [retraining] policy")] = False,
+    watch: Annotated[Path | None, typer.Option(
+        help="drop folder: DIR/<site>/<file or bag folder> is taken once complete "
+        "(implies --service)")] = None,
+    executor: ex.Executor = "local",
+    workers: Annotated[int, typer.Option(
+        help="jobs at once (worker processes, or Ray tasks)", min=1, max=MAX_JOBS)] = 2,
+    ray_address: ex.RayAddress = None,
+    webhooks: Annotated[Path | None, typer.Option(
+        help="TOML of [[webhooks]] (url, secret | secret_file | secret_env, events): the "
+        "service's events POSTed, signed")] = None,
+    max_recording_mb: Annotated[float, typer.Option(
+        help="largest recording upload [MiB]", min=1.0, max=1 << 20)] = 65536.0,
     json_out: JsonOption = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no start-up line")] = False,
 ) -> None:
     """Serve a registry folder over HTTP: list, show, resolve, history, download; with
     --tokens also register and move aliases (API docs at /docs, offline too; endpoints in
-    docs/http-api.md). Ctrl-C or SIGTERM stops it, exit 0."""
+    docs/http-api.md). With --service (or --watch) also the training service: recordings
+    pushed or dropped are ingested, and each site is retrained and gated as its policy says.
+    Ctrl-C or SIGTERM stops it, exit 0."""
     import os
 
     from adt.cli._common import Workspace
     from adt.registry import LocalRegistry
-    from adt.registry.server import bind_socket, create_app, uvicorn_server
+    from adt.registry.server import create_app
     from adt.registry.tokens import load_tokens
 
     if registry is None and os.environ.get("ADT_REGISTRY", "").lower().startswith("http"):
@@ -72,7 +91,28 @@ def serve(
             raise ConfigError(f"{tls_file}: no such file")
     store = load_tokens(tokens) if tokens is not None else None
     reg = LocalRegistry(ws.registry)
-    app = create_app(reg, store, max_object_bytes=int(max_upload_mb * (1 << 20)))
+    max_object_bytes = int(max_upload_mb * (1 << 20))
+    with contextlib.ExitStack() as running:
+        if service or watch is not None:
+            from adt.cli._service_run import start_service
+
+            app = start_service(running, ws.home, reg, store, executor=executor,
+                                workers=workers, ray_address=ray_address, watch=watch,
+                                webhooks=webhooks, max_object_bytes=max_object_bytes,
+                                max_recording_bytes=int(max_recording_mb * (1 << 20)))
+        else:
+            app = create_app(reg, store, max_object_bytes=max_object_bytes)
+        _run_server(app, reg, store, host=host, port=port, ssl_certfile=ssl_certfile,
+                    ssl_keyfile=ssl_keyfile, json_out=json_out, quiet=quiet,
+                    service=service or watch is not None)
+
+
+def _run_server(app: Any, reg: Any, store: Any, *, host: str, port: int,
+                ssl_certfile: Path | None, ssl_keyfile: Path | None, json_out: bool,
+                quiet: bool, service: bool) -> None:
+    """Bind, say where (one line, or the JSON), serve until Ctrl-C or SIGTERM."""
+    from adt.registry.server import bind_socket, uvicorn_server
+
     sock = bind_socket(host, port)
     bound = sock.getsockname()[1]
     scheme = "https" if ssl_certfile else "http"
@@ -83,8 +123,11 @@ def serve(
         options = {"ssl_certfile": str(ssl_certfile), "ssl_keyfile": str(ssl_keyfile)}
     server = uvicorn_server(app, **options)
     mode = "read-only, open" if store is None else f"{len(store.entries)} token(s)"
+    if service:
+        mode += ", training service"
     if json_out:
-        emit_json({"url": url, "registry": str(reg.root), "read_only": store is None})
+        emit_json({"url": url, "registry": str(reg.root), "read_only": store is None,
+                   "service": service})
     elif not quiet:  # one line, never wrapped (logs read it as one)
         stderr.print(f"serving {reg.root} at {url} ({mode}); Ctrl-C stops", highlight=False,
                      markup=False, soft_wrap=True)

@@ -28,8 +28,8 @@ from adt.errors import (
 from adt.http_transport import Transport
 from adt.pipeline.dataset import file_sha256
 from adt.pipeline.mcap.rosbag2 import METADATA, bag_sha256, is_rosbag2, split_files
-from adt.service.records import Event, Job, Recording, SiteStatus
 from adt.service.recordings import check_name
+from adt.service.records import Event, Job, Recording, SiteStatus
 
 #: Largest JSON answer read [bytes].
 MAX_ANSWER_BYTES = 64 << 20

@@ -13,8 +13,8 @@ JobState = Literal["queued", "running", "succeeded", "failed", "cancelled"]
 #: States a job does not leave by itself.
 FINAL_STATES: frozenset[str] = frozenset({"succeeded", "failed", "cancelled"})
 EventKind = Literal[
-    "recording.accepted", "recording.rejected", "recording.refused", "dataset.created", "version.registered",
-    "alias.moved", "job.failed", "retrain.decided", "retrain.triggered",
+    "recording.accepted", "recording.rejected", "recording.refused", "dataset.created",
+    "version.registered", "alias.moved", "job.failed", "retrain.decided", "retrain.triggered",
 ]
 #: A recording's name as kept: the pushed or dropped file's or bag folder's base name.
 RECORDING_NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._\-]{0,199}$"

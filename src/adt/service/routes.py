@@ -27,6 +27,7 @@ from typing import Annotated, Literal
 import anyio
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import JSONResponse
+from starlette.requests import ClientDisconnect
 from pydantic import BaseModel, ConfigDict, Field
 
 from adt.errors import AdtError, IntegrityError, JobNotFoundError, one_line
@@ -94,7 +95,7 @@ def recordings_router(service: TrainingService, *, max_bytes: int) -> APIRouter:
     @router.put("/recordings", status_code=201, response_model=RecordingReceipt,
                 responses={200: {"model": RecordingReceipt, "description": "held already"}})
     async def upload(
-        request: Request, entry: Writer,
+        request: Request, entry: Reader,
         site: Annotated[str, Query(pattern=SITE_PATTERN)],
         name: Annotated[str, Query(pattern=RECORDING_NAME_PATTERN)],
         sha256: Annotated[str, Query(pattern=SHA256_PATTERN.pattern)],
@@ -103,6 +104,10 @@ def recordings_router(service: TrainingService, *, max_bytes: int) -> APIRouter:
         """Store a recording if its bytes hash to ``sha256`` and queue its ingest."""
         who = None if entry is None else entry.name
         try:
+            if request.app.state.tokens is None:
+                raise HttpError(403, "this server is read-only (started without --tokens)")
+            if entry is not None and not entry.may("write"):  # known, so the refusal is kept
+                raise HttpError(403, f"token '{entry.name}' ({entry.role}) may not write")
             service.check_site(site)
             declared = request.headers.get("content-length")
             if declared is not None and (not declared.isdigit() or int(declared) > max_bytes):
@@ -119,10 +124,15 @@ def recordings_router(service: TrainingService, *, max_bytes: int) -> APIRouter:
             pending = await anyio.to_thread.run_sync(
                 lambda: service.store.begin(name, kind, sha256, max_bytes))
             try:
-                async for chunk in request.stream():
-                    if pending.size + len(chunk) > max_bytes:
-                        raise HttpError(413, f"a recording may have at most {max_bytes} bytes")
-                    await anyio.to_thread.run_sync(pending.write, chunk)
+                try:
+                    async for chunk in request.stream():
+                        if pending.size + len(chunk) > max_bytes:
+                            raise HttpError(413, f"a recording may have at most {max_bytes} "
+                                            "bytes")
+                        await anyio.to_thread.run_sync(pending.write, chunk)
+                except ClientDisconnect:
+                    raise HttpError(400, f"{name}: the upload was cut after {pending.size} "
+                                    "bytes (nothing kept)") from None
                 try:
                     path, size = await anyio.to_thread.run_sync(pending.commit)
                 except IntegrityError as exc:

@@ -11,6 +11,7 @@ service was killed while it ran) gives back the same dataset and version.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import queue
 import threading
@@ -25,8 +26,8 @@ from adt.parallel import Executor, Outcome
 from adt.pipeline.site import RetrainingPolicy, known_sites, load_site
 from adt.registry import LocalRegistry
 from adt.service.db import ServiceDb
-from adt.service.records import Event, Job, Recording, RecordingKind, SiteStatus
 from adt.service.recordings import RecordingStore, recording_id
+from adt.service.records import Event, Job, Recording, RecordingKind, SiteStatus
 from adt.service.tasks import IngestOutcome, IngestTask, ingest_recording
 from adt.workflows.retrain import site_alias
 
@@ -143,7 +144,7 @@ class TrainingService:
         from adt.service.db import utc_iso
 
         rec = Recording(id=recording_id(sha256), site=site, name=name, kind=kind,
-                        sha256=sha256, size=size, source=source,  # type: ignore[arg-type]
+                        sha256=sha256, size=size, source=source,
                         state="received", received_at=utc_iso(), who=who)
         got, created = self.db.add_recording(rec, path)
         if created:
@@ -191,8 +192,12 @@ class TrainingService:
                     "executor")
         fut = self.executor.submit(fn, task)
         self._running[job.id] = fut
-        fut.add_done_callback(lambda f, j=job: (self._done.put((j, f.result())),
-                                                self._wake.set()))
+
+        def finished(f: Future[Outcome[Any]], j: Job = job) -> None:
+            self._done.put((j, f.result()))
+            self._wake.set()
+
+        fut.add_done_callback(finished)
         return True
 
     def _apply_finished(self) -> None:
@@ -209,7 +214,7 @@ class TrainingService:
                 if outcome.failure is not None:
                     self._fail(job, outcome.failure.reason)
                 elif job.kind == "ingest":
-                    self._ingested(job, outcome.value)
+                    self._ingested(job, IngestOutcome.model_validate(outcome.value))
                 else:
                     self._retrained(job, outcome.value)
             except Exception as exc:  # applying it failed (the registry, the disk): the job's
@@ -306,10 +311,8 @@ class TrainingService:
     def _used(self, site: str) -> set[str]:
         """Datasets the site's model was trained on, or a retrain of it was given."""
         used: set[str] = set()
-        try:
+        with contextlib.suppress(ModelNotFoundError):  # no model yet: nothing used
             used |= set(self.registry.resolve(site_alias(site)).metadata.dataset_ids)
-        except ModelNotFoundError:
-            pass
         for j in self.db.jobs(kind="retrain", site=site, limit=1 << 30):
             if j.state != "cancelled":
                 used |= set(j.inputs.get("datasets", []))
