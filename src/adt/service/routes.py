@@ -27,8 +27,8 @@ from typing import Annotated, Literal
 import anyio
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import JSONResponse
-from starlette.requests import ClientDisconnect
 from pydantic import BaseModel, ConfigDict, Field
+from starlette.requests import ClientDisconnect
 
 from adt.errors import AdtError, IntegrityError, JobNotFoundError, one_line
 from adt.registry.layout import API_PREFIX, SHA256_PATTERN
