@@ -69,8 +69,9 @@ class _FlakyFeedback(TruthFeedback):
 
 def test_faults_are_counted_and_never_end_the_run(straight_track: Track,
                                                   narrow_sideslip: object) -> None:
-    # OSQP stopped after 10 iterations cannot report 'solved': every call falls back
-    st = MpcSettings(osqp_max_iter=10)
+    # OSQP stopped after 10 iterations cannot report 'solved', and no iterate meets the
+    # tolerances themselves (factor 1): every call at the cap uses the shifted plan
+    st = MpcSettings(osqp_max_iter=10, cap_residual_factor=1.0)
     mpc = LtvMpc(VP.kinematic(), make_model("graybox", st, narrow_sideslip), st)  # type: ignore[arg-type]
     cl = ClosedLoopSettings(duration=9.0)
     fb = _FlakyFeedback()
@@ -78,7 +79,9 @@ def test_faults_are_counted_and_never_end_the_run(straight_track: Track,
     m = compute_metrics(log, st)
     assert m.mpc_steps == 30
     assert m.nan_state_steps == 30 // 7
-    assert m.infeasible_steps == 30 - 30 // 7
+    assert m.capped_steps == m.capped_shifted_plan_steps == 30 - 30 // 7
+    assert m.capped_last_iterate_steps == 0 and m.infeasible_steps == 0
+    assert m.qp_iterations_max == 10
     assert m.fallback_steps == 30
     assert m.out_of_domain_steps == 30 - 30 // 7  # every query is outside the tiny box
     assert m.completed

@@ -38,7 +38,9 @@ Example:
 
 _METRIC_KEYS = (
     "lat_err_max_m", "lat_err_mean_m", "lat_err_rms_m", "lat_err_p95_m", "heading_err_max_deg",
-    "solve_ms_median", "solve_ms_p99", "infeasible_steps", "fallback_steps",
+    "solve_ms_median", "solve_ms_p99", "qp_iterations_median", "qp_iterations_p99",
+    "qp_iterations_max", "capped_steps", "capped_last_iterate_steps",
+    "capped_shifted_plan_steps", "infeasible_steps", "fallback_steps",
     "out_of_domain_steps", "out_of_domain_share", "nan_state_steps", "constraint_violations",
     "completed", "diverged", "alpha_max_deg", "realtime_factor",
 )
@@ -78,6 +80,15 @@ def evaluate_command(
     register_adapted: Annotated[bool, typer.Option(
         "--register", help="with --adapt: register the adapted model as a new version"
     )] = False,
+    qp_max_iter: Annotated[int | None, typer.Option(
+        "--qp-max-iter", min=10, max=1_000_000,
+        help="iteration budget of one MPC step's QP (MpcSettings.osqp_max_iter, default "
+        "4000)")] = None,
+    step_budget_ms: Annotated[float | None, typer.Option(
+        "--step-budget-ms", min=0.01, max=10_000,
+        help="time budget of one MPC step's QP solve [ms]; at the cap the last iterate is "
+        "used when its residuals are within MpcSettings.cap_residual_factor of the "
+        "tolerances, else the shifted previous plan (default: iterations only)")] = None,
     cautious: Annotated[bool, typer.Option(
         "--cautious", help="the gray-box MPC adds the trusted share (MpcSettings."
         "cautious_trust, default half) of the model error it measures from the estimator's "
@@ -111,7 +122,8 @@ def evaluate_command(
                           "--controllers")
     mpc = settings_from(
         MpcSettings, linearisation=linearisation.replace("-", "_") if linearisation else None,
-        cautious=cautious or None,
+        cautious=cautious or None, step_budget_ms=step_budget_ms,
+        osqp_max_iter=qp_max_iter,
     )
     cl = settings_from(ClosedLoopSettings, laps=laps, duration=duration)
     request = EvaluationRequest(
@@ -126,7 +138,10 @@ def evaluate_command(
     result, report = outcome.result, outcome.report
     payload: dict[str, Any] = {
         "track": trk.name, "model": version_name, "feedback": feedback, "site": site,
-        "linearisation": mpc.linearisation, "cautious": mpc.cautious, "report": str(report),
+        "linearisation": mpc.linearisation, "cautious": mpc.cautious,
+        "qp_budget": {"max_iterations": mpc.osqp_max_iter, "ms": mpc.step_budget_ms,
+                      "cap_residual_factor": mpc.cap_residual_factor},
+        "report": str(report),
         "wall_s": round(outcome.wall_s, 3),
         "mcap": str(mcap) if mcap is not None else None,
         "controllers": {

@@ -5,7 +5,10 @@ already sent), linearise the chosen model (analytic Jacobians of :mod:`adt.vehic
 operating point or along the previous solution shifted by one sample, discretise every
 stage with ZOH at Ts (matrix exponential of the whole horizon, with the affine term of a
 non-equilibrium linearisation point), update the fixed-structure OSQP problem and solve it
-warm-started. A QP that is not solved falls back to the previous plan, shifted.
+warm-started. A QP that is not solved falls back to the previous plan, shifted; one stopped
+at its budget (``MpcSettings.osqp_max_iter``, ``step_budget_ms``) uses its last iterate when
+the residuals are within ``cap_residual_factor`` of the tolerances, else that same
+fallback.
 
 Speed: the linearisation, discretisation and dead-time prediction run as compiled kernels
 (:mod:`adt.controller.compiled`, no Python loop over stages; the numpy implementations are
@@ -41,6 +44,10 @@ from adt.vehicle.params import KinematicParams
 
 NX, NU = 6, 2
 _NO_GRAD = np.zeros((1, 3))
+CAP_ACTIONS = ("last-iterate", "shifted-plan")
+"""What a step whose QP stopped at its budget used: the last iterate (its residuals within
+``cap_residual_factor`` of the tolerances) or the shifted previous plan (with no plan, the
+last command)."""
 
 
 @dataclass(frozen=True)
@@ -49,11 +56,14 @@ class MpcStep:
 
     ``u`` (2,) the command sent [m/s, rad/s]; ``X`` (N, 6) predicted states at
     ``t + T_d + k Ts`` (k = 1..N), ``U`` (N, 2) the plan; ``x0`` (6,) the delay-compensated
-    state; ``solved``: the QP was solved (else ``fallback``: the shifted previous plan or,
-    with no plan, the last command); ``slack_max`` [rad]; ``out_of_domain``: sideslip
+    state; ``solved``: the QP was solved; ``fallback``: it gave no plan to use (not solved, or
+    capped beyond the tolerance), so the shifted previous plan or, with no plan, the last
+    command was sent; ``slack_max`` [rad]; ``out_of_domain``: sideslip
     queries clamped to the model's box; ``step_s`` wall time of the whole call [s],
     ``step_cpu_s`` its CPU time on this thread [s] (blind to other processes on a busy
-    machine), ``qp_s`` OSQP's solve time [s], ``iterations``.
+    machine), ``qp_s`` OSQP's solve time [s], ``iterations``; ``capped``: the QP stopped at
+    its iteration or time budget, ``cap_action`` what the step used then (:data:`CAP_ACTIONS`;
+    ``""`` when not capped).
     """
 
     u: FloatArray
@@ -69,6 +79,8 @@ class MpcStep:
     qp_s: float
     iterations: int
     step_cpu_s: float = 0.0
+    capped: bool = False
+    cap_action: str = ""
 
 
 def _repeat_first(ss: Sideslip, n: int) -> Sideslip:
@@ -290,7 +302,7 @@ class LtvMpc:
                 sol: QpSolution,
                 shift: FloatArray, n_out: int) -> MpcStep:
         s = self.settings
-        if sol.solved:
+        if sol.usable:
             X = sol.X + shift
             U = sol.U
             self._plan_X, self._plan_U, self._plan_age = X, U, 1
@@ -315,7 +327,8 @@ class LtvMpc:
             u=u, X=X, U=U, x0=x0, solved=sol.solved, fallback=fallback, status=sol.status,
             slack_max=slack, out_of_domain=n_out, step_s=time.perf_counter() - t_start,
             qp_s=sol.solve_s, iterations=sol.iterations,
-            step_cpu_s=time.thread_time() - c_start,
+            step_cpu_s=time.thread_time() - c_start, capped=sol.capped,
+            cap_action=(CAP_ACTIONS[1] if fallback else CAP_ACTIONS[0]) if sol.capped else "",
         )
 
     def _clip(self, u: FloatArray) -> FloatArray:

@@ -8,10 +8,15 @@ sparsity never changes; ``x_0`` is the delay-compensated measurement). With
     s.t. x_1 - Bd_0 u_0 = Ad_0 x_0 + cd_0,  x_{k+1} - Ad_k x_k - Bd_k u_k = cd_k,
          -phi_max - s_k <= phi_k <= phi_max + s_k,  s_k >= 0,  u_min <= u_k <= u_max
 
-in OSQP's form ``1/2 z'Pz + q'z``, ``l <= Az <= u``. Ad_k and Bd_k are stored with the
-pattern of eq. (2)'s ZOH model (:data:`AD_PATTERN`, :data:`BD_PATTERN`: every entry that can
-be nonzero, explicit zeros included) so that each step only rewrites values, in place, in
-the CSC data array, and hands them to the compiled solver directly.
+in OSQP's form ``1/2 z'Pz + q'z``, ``l <= Az <= u``. A solve stops at its cap
+(``MpcSettings.osqp_max_iter`` iterations or ``step_budget_ms``); its last iterate is then
+used when the residuals are within ``cap_residual_factor`` of the stopping tolerances
+(:attr:`QpSolution.usable`), else the MPC falls back to its shifted previous plan.
+
+Ad_k and Bd_k are stored with the pattern of eq. (2)'s ZOH model (:data:`AD_PATTERN`,
+:data:`BD_PATTERN`: every entry that can be nonzero, explicit zeros included) so that each
+step only rewrites values, in place, in the CSC data array, and hands them to the compiled
+solver directly.
 """
 
 from __future__ import annotations
@@ -35,6 +40,9 @@ _INF = np.inf
 _ZERO2 = np.zeros(2)
 _SOLVED = int(osqp.SolverStatus.OSQP_SOLVED)
 _INTERRUPTED = int(osqp.SolverStatus.OSQP_SIGINT)  # OSQP caught Ctrl-C during a solve
+_AT_CAP = frozenset(int(v) for v in (  # statuses of a solve stopped by its budget
+    osqp.SolverStatus.OSQP_MAX_ITER_REACHED, osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED,
+    osqp.SolverStatus.OSQP_SOLVED_INACCURATE))
 _OSQP_INF = 1e30  # osqp's OSQP_INFTY (checked at setup)
 
 
@@ -42,7 +50,10 @@ _OSQP_INF = 1e30  # osqp's OSQP_INFTY (checked at setup)
 class QpSolution:
     """One solve: ``X`` (N, 6) predicted states x_1..x_N, ``U`` (N, 2) inputs u_0..u_{N-1},
     ``slack`` (N,) [rad], ``solved`` (status is 'solved'), ``status`` text, ``iterations``,
-    ``solve_s`` OSQP's own solve time [s], ``wall_s`` update + solve wall time [s]."""
+    ``solve_s`` OSQP's own solve time [s], ``wall_s`` update + solve wall time [s];
+    ``capped``: stopped by the iteration or time budget, ``usable``: X, U and slack hold a
+    plan to use (solved, or capped with its residuals within ``cap_residual_factor`` of the
+    tolerances; otherwise they are NaN)."""
 
     X: FloatArray
     U: FloatArray
@@ -52,6 +63,8 @@ class QpSolution:
     iterations: int
     solve_s: float
     wall_s: float
+    capped: bool = False
+    usable: bool = False
 
 
 def _reach(a: NDArray[np.bool_]) -> NDArray[np.bool_]:
@@ -111,6 +124,8 @@ class TrackingQp:
             adaptive_rho_interval=settings.osqp_adaptive_rho_interval,
             warm_starting=True,
             verbose=False,
+            **({} if settings.step_budget_ms is None
+               else {"time_limit": settings.step_budget_ms * 1e-3}),
         )
         if float(self._solver.constant("OSQP_INFTY")) != _OSQP_INF:  # pragma: no cover
             raise RuntimeError("unexpected OSQP_INFTY")
@@ -123,6 +138,7 @@ class TrackingQp:
         self._m2R = -2.0 * np.asarray(settings.r_diag)
         self._q[self._is :] = settings.slack_linear
         self._zw = np.empty(self.nz)
+        self._P_full = (self._P + sp.triu(self._P, k=1).T).tocsr()  # for the residual check
         self._z_prev: FloatArray | None = None
         self._y_prev: FloatArray | None = None
 
@@ -283,15 +299,18 @@ class TrackingQp:
         if status_val == _INTERRUPTED:
             raise KeyboardInterrupt
         solved = status_val == _SOLVED
+        capped = status_val in _AT_CAP
         z = ext.solution.x
-        if solved and np.isfinite(z).all():
+        usable = (solved or (capped and self.within_cap_tolerance(
+            z, ext.solution.y, float(info.prim_res), float(info.dual_res))))
+        if usable and np.isfinite(z).all():
             zp = z.copy()
             zp[: nxn : NX] += org[0]
             zp[1 : nxn : NX] += org[1]
             self._z_prev = zp
             self._y_prev = ext.solution.y
         else:
-            solved = False
+            solved = usable = False
             z = np.full(self.nz, np.nan)
         return QpSolution(
             X=z[:nxn].reshape(N, NX),
@@ -302,7 +321,27 @@ class TrackingQp:
             iterations=int(info.iter),
             solve_s=float(info.solve_time),
             wall_s=wall,
+            capped=capped,
+            usable=usable,
         )
+
+    def within_cap_tolerance(self, z: FloatArray, y: FloatArray, prim_res: float,
+                             dual_res: float) -> bool:
+        """Whether an iterate (z (nz,), y (m,)) with OSQP's unscaled primal and dual
+        residuals (infinity norms) meets ``cap_residual_factor`` x OSQP's stopping
+        tolerances: eps_abs + eps_rel max(|Az|, |z_c|) and eps_abs + eps_rel max(|Pz|,
+        |A'y|, |q|) (z_c: Az projected on [l, u])."""
+        s = self.settings
+        if not (np.isfinite(z).all() and np.isfinite(y).all()
+                and np.isfinite(prim_res) and np.isfinite(dual_res)):
+            return False
+        Az = self._A @ z
+        zc = np.clip(Az, self._l, self._u)
+        prim_tol = s.osqp_eps_abs + s.osqp_eps_rel * max(_inf_norm(Az), _inf_norm(zc))
+        dual_tol = s.osqp_eps_abs + s.osqp_eps_rel * max(
+            _inf_norm(self._P_full @ z), _inf_norm(self._A.T @ y), _inf_norm(self._q))
+        f = s.cap_residual_factor
+        return prim_res <= f * prim_tol and dual_res <= f * dual_tol
 
     def _shift(self, z: FloatArray) -> FloatArray:
         """The previous solution moved one stage ahead (the last stage repeated), in a
@@ -316,3 +355,7 @@ class TrackingQp:
         out[is_:-1] = z[is_ + 1 :]
         out[-1] = z[-1]
         return out
+
+
+def _inf_norm(v: FloatArray) -> float:
+    return float(np.max(np.abs(v))) if v.size else 0.0

@@ -98,7 +98,22 @@ class MpcSettings(BaseModel):
     )
     osqp_eps_abs: float = Field(1e-4, gt=0, le=1, description="OSQP absolute tolerance")
     osqp_eps_rel: float = Field(1e-4, gt=0, le=1, description="OSQP relative tolerance")
-    osqp_max_iter: int = Field(4000, ge=10, le=1_000_000, description="OSQP iteration limit")
+    osqp_max_iter: int = Field(
+        4000, ge=10, le=1_000_000,
+        description="iteration budget of one step's QP (the cap; what happens there: "
+        "cap_residual_factor)",
+    )
+    step_budget_ms: float | None = Field(
+        None, gt=0, le=10_000,
+        description="time budget of one step's QP solve [ms] (OSQP's time limit), a cap like "
+        "osqp_max_iter; None: none (a time cap makes a closed loop depend on the machine)",
+    )
+    cap_residual_factor: float = Field(
+        10.0, ge=1, le=1e6,
+        description="a QP stopped at its cap uses its last iterate when the primal and the "
+        "dual residual are within this factor of OSQP's stopping tolerances "
+        "(eps_abs + eps_rel x the norms); otherwise the step uses the shifted previous plan",
+    )
     osqp_polish: bool = Field(False, description="OSQP solution polishing")
     osqp_check_termination: int = Field(
         10, ge=1, le=10_000, description="OSQP checks convergence every n iterations"

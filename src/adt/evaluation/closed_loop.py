@@ -72,7 +72,9 @@ class RunLog:
     [rad]. MPC calls: ``t_mpc`` [s], ``u`` (m, 2) commands, ``step_ms`` (wall), ``step_cpu_ms``
     (thread CPU time), ``qp_ms``,
     ``iterations``, ``solved``, ``fallback``, ``nan_state``, ``out_of_domain`` (queries),
-    ``slack`` [rad], ``x0`` (m, 6) delay-compensated states. ``completed``: the route's end
+    ``slack`` [rad], ``x0`` (m, 6) delay-compensated states, ``capped`` (the QP stopped at
+    its budget) and ``cap_action`` (what was used then: ``adt.controller.mpc.CAP_ACTIONS``,
+    ``""`` when not capped). ``completed``: the route's end
     was reached without leaving the road; ``wall_s``: wall time of the run [s].
     """
 
@@ -94,6 +96,8 @@ class RunLog:
     nan_state: list[bool] = field(default_factory=list)
     out_of_domain: list[int] = field(default_factory=list)
     slack: list[float] = field(default_factory=list)
+    capped: list[bool] = field(default_factory=list)
+    cap_action: list[str] = field(default_factory=list)
     horizon: list[FloatArray] = field(default_factory=list)
     """per MPC call: the predicted states (N, 6), (0, 6) where none was solved for"""
     completed: bool = False
@@ -156,6 +160,8 @@ def run_closed_loop(
             log.qp_ms.append(0.0)
             log.iterations.append(0)
             log.slack.append(0.0)
+            log.capped.append(False)
+            log.cap_action.append("")
             log.horizon.append(np.zeros((0, 6)))
         else:
             hz = ref.horizon(x_meas, t_ahead)
@@ -170,6 +176,8 @@ def run_closed_loop(
             log.qp_ms.append(res.qp_s * 1e3)
             log.iterations.append(res.iterations)
             log.slack.append(res.slack_max)
+            log.capped.append(res.capped)
+            log.cap_action.append(res.cap_action)
             log.horizon.append(res.X)
         log.t_mpc.append(t)
         log.u.append(u)

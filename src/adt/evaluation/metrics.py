@@ -21,10 +21,16 @@ class ControllerMetrics(BaseModel):
     times are the whole MPC call (delay prediction, linearisation, discretisation, QP update
     and solve) [ms] of wall time, ``solve_cpu_ms_*`` of this thread's CPU time (what the
     call costs when the machine is shared); ``qp_ms_*`` OSQP's own solve time [ms].
-    ``infeasible_steps``: QP not solved (any status but solved), each of which used the
-    shifted previous plan;
-    ``nan_state_steps``: non-finite feedback, a safe command sent; ``fallback_steps`` the two
-    together; ``out_of_domain_steps``: calls with a sideslip query clamped to the model's
+    ``qp_iterations_*``: OSQP's iterations per step (median, p99, max);
+    ``capped_steps``: QPs stopped at their iteration or time budget (``MpcSettings``'s
+    ``osqp_max_iter``, ``step_budget_ms``), of which ``capped_last_iterate_steps`` used the
+    last iterate (residuals within ``cap_residual_factor`` of the tolerances) and
+    ``capped_shifted_plan_steps`` the shifted previous plan;
+    ``infeasible_steps``: QPs that ended neither solved nor at the cap (infeasible, non
+    convex, a non-finite answer), each of which used the shifted previous plan;
+    ``nan_state_steps``: non-finite feedback, a safe command sent; ``fallback_steps``: the
+    steps that sent no plan of their own (infeasible, capped beyond the tolerance, non-finite
+    feedback); ``out_of_domain_steps``: calls with a sideslip query clamped to the model's
     box; ``out_of_domain_share`` [0-1]: the share of the run's time (logged plant samples)
     whose state lay outside the model's stored training domain (box and support distance;
     an adapted model's as it was at the end) when ``outside_domain`` is given, else the
@@ -50,6 +56,11 @@ class ControllerMetrics(BaseModel):
     qp_ms_median: float
     qp_ms_p99: float
     qp_iterations_median: float
+    qp_iterations_p99: float
+    qp_iterations_max: float
+    capped_steps: int
+    capped_last_iterate_steps: int
+    capped_shifted_plan_steps: int
     mpc_steps: int
     infeasible_steps: int
     nan_state_steps: int
@@ -101,8 +112,13 @@ def compute_metrics(log: RunLog, settings: MpcSettings,
         | (np.abs(u[:, 1]) > settings.omega_d_max + tol)
     ))
     phi_viol = int(np.count_nonzero(phi > settings.phi_max + _PHI_TOL))
-    infeasible = int(sum(1 for ok, nan in zip(log.solved, log.nan_state, strict=True)
-                         if not ok and not nan))
+    capped = np.asarray(log.capped, dtype=bool)
+    actions = np.asarray(log.cap_action, dtype=str)
+    n_capped = int(np.count_nonzero(capped))
+    capped_plan = int(np.count_nonzero(capped & (actions == "shifted-plan")))
+    infeasible = int(sum(1 for ok, cap, nan in zip(log.solved, log.capped, log.nan_state,
+                                                   strict=True)
+                         if not ok and not cap and not nan))
     nan_steps = int(sum(log.nan_state))
     s = np.asarray(log.s, dtype=float)
     return ControllerMetrics(
@@ -121,10 +137,15 @@ def compute_metrics(log: RunLog, settings: MpcSettings,
         qp_ms_median=_pct(qp_ms, 50),
         qp_ms_p99=_pct(qp_ms, 99),
         qp_iterations_median=_pct(its, 50),
+        qp_iterations_p99=_pct(its, 99),
+        qp_iterations_max=float(its.max()) if its.size else math.nan,
+        capped_steps=n_capped,
+        capped_last_iterate_steps=n_capped - capped_plan,
+        capped_shifted_plan_steps=capped_plan,
         mpc_steps=len(log.t_mpc),
         infeasible_steps=infeasible,
         nan_state_steps=nan_steps,
-        fallback_steps=infeasible + nan_steps,
+        fallback_steps=infeasible + capped_plan + nan_steps,
         out_of_domain_steps=int(np.count_nonzero(np.asarray(log.out_of_domain) > 0)),
         out_of_domain_queries=int(np.sum(log.out_of_domain)),
         out_of_domain_share=(

@@ -32,6 +32,8 @@ SUMMARY_COLUMNS = (
     ("heading_err_max_deg", "max heading err [deg]", "{:.1f}"),
     ("solve_ms_median", "step median [ms]", "{:.2f}"),
     ("solve_ms_p99", "step p99 [ms]", "{:.2f}"),
+    ("qp_iterations", "QP iter", "{:.0f}/{:.0f}/{:.0f}"),
+    ("capped", "capped", "{}/{}"),
     ("infeasible_steps", "infeasible", "{}"),
     ("fallback_steps", "fallback", "{}"),
     ("out_of_domain_steps", "out of domain", "{}"),
@@ -39,12 +41,31 @@ SUMMARY_COLUMNS = (
     ("constraint_violations", "violations", "{}"),
     ("completed", "completed", "{}"),
 )
-"""(metric key, column header with its unit, format) of the summary table."""
+"""(metric key, column header with its unit, format) of the summary table; a key in
+:data:`COMBINED` stands for several metrics shown in one cell."""
+
+COMBINED = {
+    "qp_iterations": ("qp_iterations_median", "qp_iterations_p99", "qp_iterations_max"),
+    "capped": ("capped_last_iterate_steps", "capped_shifted_plan_steps"),
+}
+"""Summary cells that show several metrics (formatted together, ``/`` between them)."""
+
+
+def _cell(d: dict[str, Any], key: str, fmt: str) -> str:
+    values = [d[k] for k in COMBINED.get(key, (key,))]
+    if any(v is None or (isinstance(v, float) and not math.isfinite(v)) for v in values):
+        return "-"
+    return fmt.format(*values)
 
 LEGEND = (
     "e: signed lateral distance of the front axle from the reference path, positive left "
-    "of it. infeasible: MPC calls whose QP was not solved (the shifted previous plan was "
-    "used); fallback: those plus calls with non-finite feedback (a safe command was sent); "
+    "of it. QP iter: OSQP's iterations per MPC call, median/p99/max; capped: calls whose "
+    "QP stopped at its iteration or time budget that used its last iterate (residuals "
+    "within MpcSettings.cap_residual_factor of the tolerances) / the shifted previous "
+    "plan; infeasible: MPC calls "
+    "whose QP ended neither solved nor at the cap (the shifted previous plan was used); "
+    "fallback: calls that sent no plan of their own (infeasible, at cap with the shifted "
+    "plan, non-finite feedback: a safe command was sent); "
     "out of domain: gray-box calls with a sideslip query outside the model's training box "
     "(clamped to its edge); outside domain: the share of the drive's time with the truck's "
     "(phi, omega, vx) outside the model's training domain (its box and the stored distance "
@@ -59,8 +80,7 @@ def summary_rows(result: EvaluationResult) -> list[tuple[str, list[str]]]:
     rows = []
     for name, m in result.metrics.items():
         d = m.model_dump()
-        rows.append((name, ["-" if d[k] is None else fmt.format(d[k])
-                            for k, _, fmt in SUMMARY_COLUMNS]))
+        rows.append((name, [_cell(d, k, fmt) for k, _, fmt in SUMMARY_COLUMNS]))
     return rows
 
 
