@@ -71,3 +71,23 @@ def test_the_tolerance_check_rejects_a_far_iterate(circle_track: Track) -> None:
     assert qp.within_cap_tolerance(z, y, 0.0, 0.0)
     assert not qp.within_cap_tolerance(z, y, 1.0, 0.0)  # 1 m of dynamics residual
     assert not qp.within_cap_tolerance(z, y, 0.0, np.nan)
+
+
+def test_operating_point_uses_the_settled_lag_over_the_horizon(analytic_sideslip) -> None:  # type: ignore[no-untyped-def]
+    """One operating point stands for the whole horizon: a lagged gray box plans as the
+    unlagged one does (its 0.3 s lag settles long before the 6 s horizon ends), not with
+    the measured alpha held over the horizon."""
+    from adt.controller.models import GrayBoxPrediction
+
+    # no dead time: both start from the measured state, only the horizon's alpha differs
+    st = MpcSettings(linearisation="operating_point", delay_compensation=False)
+    x = np.array([0.0, 0.0, 0.0, 0.4, 0.1, 4.0])
+    ref = np.tile(x, (st.N, 1))
+    ref[:, 0] += 4.0 * np.arange(1, st.N + 1) * st.Ts
+    plans = {}
+    for lag in (0.0, 0.3):
+        mpc = LtvMpc(P, GrayBoxPrediction(analytic_sideslip, lag_s=lag), st)
+        mpc.reset(0.0, np.array([4.0, 0.0]))
+        plans[lag] = mpc.step(0.0, x, 0.2, ref)  # a measured alpha far from g's
+    np.testing.assert_allclose(plans[0.3].X, plans[0.0].X, atol=1e-4)
+    np.testing.assert_allclose(plans[0.3].u, plans[0.0].u, atol=1e-5)

@@ -159,6 +159,13 @@ class LtvMpc:
         # a model whose sideslip ignores tau (kinematic, graybox) is queried once for the
         # dead-time steps, which all sit at the measured state
         self._tau_dependent = bool(model.depends_on_tau)
+        # the one operating point stands for the whole horizon: a gray box's lag (0.3 s)
+        # has settled long before its end (N Ts = 6 s), so the point is queried there,
+        # where alpha = g with g's whole gradient (at the first stage the lag would hold
+        # the measured alpha over the horizon: measured 2.50 / 0.82 m max / mean against
+        # 1.57 / 0.23 m, docs/decisions/0009-bounded-qp-and-operating-point.md); a
+        # kinematic-slip hold keeps its first stage's value
+        self._op_tau = self._tau[-1:] if isinstance(model, GrayBoxPrediction) else self._tau[:1]
 
     @property
     def name(self) -> str:
@@ -222,7 +229,8 @@ class LtvMpc:
             ss_d = self.model.sideslip(x_meas, tau_d)
             x0 = self._predict(x, steps, ss_d) if n_d else x
             xbar, ubar = self._first_points(x0, u_last, x_ref)
-            ss = self.model.sideslip(xbar, self._tau[: xbar.shape[0]])
+            ss = self.model.sideslip(xbar, self._op_tau if xbar.shape[0] == 1
+                                     else self._tau[: xbar.shape[0]])
         n_out = ss_d.out_of_domain + ss.out_of_domain
         # a frame at the start position keeps the QP well scaled
         origin = x0[:2].copy()
