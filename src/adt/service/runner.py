@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from adt.atomic import remove_stale_temp_folders
 from adt.errors import AdtError, ConfigError, ModelNotFoundError, one_line
 from adt.parallel import Executor, Outcome
 from adt.pipeline.site import RetrainingPolicy, known_sites, load_site
@@ -35,6 +36,9 @@ log = logging.getLogger(__name__)
 
 #: Runs of one job before it is failed for good (a job whose worker kills the service).
 MAX_ATTEMPTS = 3
+#: Age [s] past which the registry's unreferenced objects and temporary files are removed at
+#: start (a registration takes well under a second; another writer's in progress is younger).
+REGISTRY_GC_AGE_S = 300.0
 #: How often the dispatcher looks for queued jobs when nothing woke it [s].
 POLL_S = 0.5
 
@@ -102,6 +106,9 @@ class TrainingService:
         if self.executor is None:
             raise ConfigError("the training service needs an executor to run its jobs")
         removed = self.store.cleanup(self.db.stored_paths())
+        if self.paths.datasets.is_dir():  # a killed ingest's half dataset folder
+            removed += remove_stale_temp_folders(self.paths.datasets)
+        removed += self.registry.gc(older_than_s=REGISTRY_GC_AGE_S)
         for path in removed:
             log.info("removed %s (left by a stopped service)", path)
         again = self.db.requeue_interrupted(self.max_attempts)
