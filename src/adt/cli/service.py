@@ -29,6 +29,8 @@ HomeOption = Annotated[Path | None, typer.Option(
 UrlOption = Annotated[str | None, typer.Option(
     "--registry", help="the service's http(s):// URL (default $ADT_REGISTRY; token: "
     "$ADT_REGISTRY_TOKEN); a folder or none: the home's own service database")]
+#: Largest job id (SQLite's integer).
+MAX_JOB_ID = (1 << 63) - 1
 #: Exit status of ``adt jobs wait`` when a job failed or was cancelled.
 EXIT_JOB_FAILED = 3
 
@@ -117,7 +119,7 @@ def list_jobs(
 
 
 @jobs_app.command("show")
-def show_job(job: Annotated[int, typer.Argument(help="job id", min=1)],
+def show_job(job: Annotated[int, typer.Argument(help="job id", min=1, max=MAX_JOB_ID)],
              registry: UrlOption = None, home: HomeOption = None,
              json_out: JsonOption = False) -> None:
     """One job: state, attempts, inputs, outputs, error, timings.
@@ -135,7 +137,7 @@ def show_job(job: Annotated[int, typer.Argument(help="job id", min=1)],
 
 
 @jobs_app.command("logs")
-def job_logs(job: Annotated[int, typer.Argument(help="job id", min=1)],
+def job_logs(job: Annotated[int, typer.Argument(help="job id", min=1, max=MAX_JOB_ID)],
              registry: UrlOption = None, home: HomeOption = None,
              json_out: JsonOption = False) -> None:
     """A job's log lines.
@@ -151,7 +153,7 @@ def job_logs(job: Annotated[int, typer.Argument(help="job id", min=1)],
 
 
 @jobs_app.command("cancel")
-def cancel_job(job: Annotated[int, typer.Argument(help="job id", min=1)],
+def cancel_job(job: Annotated[int, typer.Argument(help="job id", min=1, max=MAX_JOB_ID)],
                registry: UrlOption = None, home: HomeOption = None,
                json_out: JsonOption = False) -> None:
     """Cancel a queued or running job (a running one's result is dropped when it ends).
@@ -166,7 +168,7 @@ def cancel_job(job: Annotated[int, typer.Argument(help="job id", min=1)],
 
 
 @jobs_app.command("retry")
-def retry_job(job: Annotated[int, typer.Argument(help="job id", min=1)],
+def retry_job(job: Annotated[int, typer.Argument(help="job id", min=1, max=MAX_JOB_ID)],
               registry: UrlOption = None, home: HomeOption = None,
               json_out: JsonOption = False) -> None:
     """Queue a failed or cancelled job again.
@@ -183,7 +185,8 @@ def retry_job(job: Annotated[int, typer.Argument(help="job id", min=1)],
 @jobs_app.command("wait")
 def wait_jobs(
     jobs: Annotated[list[int] | None, typer.Argument(
-        metavar="[JOB...]", help="job ids (default: every queued or running job)")] = None,
+        metavar="[JOB...]", help="job ids (default: every queued or running job)", min=1,
+        max=MAX_JOB_ID)] = None,
     timeout: Annotated[float, typer.Option(help="give up after [s]", min=0.1, max=7 * 86_400)]
     = 3600.0,
     registry: UrlOption = None, home: HomeOption = None, json_out: JsonOption = False,
