@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Annotated
 
@@ -102,27 +103,55 @@ def add(
     name: Annotated[str, typer.Argument(metavar="NAME",
                                         help="token name, e.g. truck-17 or training")],
     role: Annotated[str, typer.Option(help="read | write | admin")] = "read",
+    expires: Annotated[str | None, typer.Option(
+        help="when it stops working: a date (2027-01-31: its start, UTC), a time "
+        "(2027-01-31T12:00:00Z) or a duration (30d, 12h, 90m); default never")] = None,
     tokens: TokensOption = Path("tokens.json"),
     json_out: JsonOption = False,
 ) -> None:
     """Make a token: its hash goes into the tokens file, the token is printed once.
 
-    Example: adt tokens add truck-17 --role read --tokens tokens.json
+    Example: adt tokens add truck-17 --role read --expires 90d --tokens tokens.json
     """
-    from adt.registry.tokens import add_token
+    from adt.registry.tokens import add_token, parse_expiry
 
-    token = add_token(tokens, name, role)  # type: ignore[arg-type]  # checked inside
+    expires_at = None if expires is None else parse_expiry(expires)
+    token = add_token(tokens, name, role, expires_at)  # type: ignore[arg-type]  # checked inside
+    until = "" if expires_at is None else f", expires {_utc(expires_at)}"
     if json_out:
-        emit_json({"name": name, "role": role, "token": token, "tokens": str(tokens)})
+        emit_json({"name": name, "role": role, "token": token, "tokens": str(tokens),
+                   "expires_at": None if expires_at is None else _utc(expires_at)})
     else:
-        stderr.print(f"token '{name}' ({role}) added to {tokens}; it is shown only now:",
+        stderr.print(f"token '{name}' ({role}{until}) added to {tokens}; it is shown only now:",
                      highlight=False, markup=False)
         stdout.print(token, highlight=False, markup=False)
 
 
+@tokens_app.command("revoke")
+def revoke(
+    name: Annotated[str, typer.Argument(metavar="NAME", help="the token's name")],
+    tokens: TokensOption = Path("tokens.json"),
+    json_out: JsonOption = False,
+) -> None:
+    """Remove a token from the tokens file; a server using the file refuses it within a
+    second, without a restart.
+
+    Example: adt tokens revoke truck-17 --tokens tokens.json
+    """
+    from adt.registry.tokens import revoke_token
+
+    entry = revoke_token(tokens, name)
+    if json_out:
+        emit_json({"name": entry.name, "role": entry.role, "revoked": True,
+                   "tokens": str(tokens)})
+    else:
+        stderr.print(f"token '{entry.name}' ({entry.role}) revoked in {tokens}",
+                     highlight=False, markup=False)
+
+
 @tokens_app.command("list")
 def list_tokens(tokens: TokensOption = Path("tokens.json"), json_out: JsonOption = False) -> None:
-    """The names and roles in a tokens file (never the tokens).
+    """The names, roles and expiry times in a tokens file (never the tokens).
 
     Example: adt tokens list --tokens tokens.json
     """
@@ -130,10 +159,20 @@ def list_tokens(tokens: TokensOption = Path("tokens.json"), json_out: JsonOption
 
     entries = read_token_file(tokens).tokens
     if json_out:
-        emit_json({"tokens": [{"name": t.name, "role": t.role} for t in entries]})
+        emit_json({"tokens": [{"name": t.name, "role": t.role,
+                               "expires_at": None if t.expires_at is None
+                               else _utc(t.expires_at), "expired": t.expired()}
+                              for t in entries]})
         return
     for t in entries:
-        stdout.print(f"{t.name}\t{t.role}", highlight=False, markup=False)
+        until = "never" if t.expires_at is None else _utc(t.expires_at)
+        state = "\texpired" if t.expired() else ""
+        stdout.print(f"{t.name}\t{t.role}\t{until}{state}", highlight=False, markup=False)
+
+
+def _utc(when: datetime) -> str:
+    """``when`` as ISO 8601 in UTC, to the second (``2027-01-31T00:00:00Z``)."""
+    return when.astimezone(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
 def register(app: typer.Typer) -> None:

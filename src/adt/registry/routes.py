@@ -111,6 +111,9 @@ def _require(role: Role) -> Callable[[Request], Awaitable[TokenEntry | None]]:
         entry = tokens.authenticate(presented.strip())
         if entry is None:
             raise HttpError(401, "unknown token", {"WWW-Authenticate": "Bearer"})
+        if entry.expired():
+            raise HttpError(401, "token expired",
+                            {"WWW-Authenticate": 'Bearer error="invalid_token"'})
         if not entry.may(role):
             raise HttpError(403, f"token '{entry.name}' ({entry.role}) may not {role}")
         return entry
