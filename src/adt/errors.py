@@ -109,6 +109,11 @@ class InvalidNameError(RegistryError, ValueError):
     """A model reference, alias or artifact file name is malformed or unsafe."""
 
 
+class InvalidModelError(RegistryError, ValueError):
+    """What is to be registered is no loadable model version: kernel data that does not
+    decode, a non-finite metric."""
+
+
 class ArtifactNotFoundError(RegistryError, LookupError):
     """A model version has no artifact of the requested name."""
 

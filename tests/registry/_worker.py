@@ -19,7 +19,7 @@ def run(root: str, index: int, start: object) -> None:
     metadata = ModelMetadata(
         method="exact", labels="truth", git_commit=None, extra={"worker": index}
     )
-    registry.register({"kernel.npz": f"worker {index}".encode(), "kernel.json": b"{}"}, metadata)
+    registry.register({"weights.bin": f"worker {index}".encode(), "notes.json": b"{}"}, metadata)
 
 
 if __name__ == "__main__":

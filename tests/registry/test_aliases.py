@@ -16,7 +16,7 @@ Make = Callable[..., ModelMetadata]
 
 def _three_versions(registry: Registry, make_metadata: Make) -> None:
     for i in range(3):
-        registry.register({"kernel.npz": bytes([i])}, make_metadata())
+        registry.register({"weights.bin": bytes([i])}, make_metadata())
 
 
 def _tick() -> datetime:

@@ -16,8 +16,8 @@ Make = Callable[..., ModelMetadata]
 
 @pytest.fixture
 def filled(registry: Registry, make_metadata: Make) -> Registry:
-    registry.register({"kernel.npz": b"one"}, make_metadata())
-    registry.register({"kernel.npz": b"two"}, make_metadata(site="south", parent_version=1))
+    registry.register({"weights.bin": b"one"}, make_metadata())
+    registry.register({"weights.bin": b"two"}, make_metadata(site="south", parent_version=1))
     registry.set_alias("v1", "production", who="alice")
     return registry
 
@@ -47,7 +47,7 @@ def test_list_json(filled: Registry) -> None:
     assert [m["version"] for m in payload["models"]] == ["v1", "v2"]
     assert payload["models"][0]["aliases"] == ["production"]
     assert payload["models"][1]["metadata"]["parent_version"] == 1
-    assert set(payload["models"][0]["files"]) == {"kernel.npz"}
+    assert set(payload["models"][0]["files"]) == {"weights.bin"}
 
 
 def test_list_human(filled: Registry) -> None:
@@ -61,7 +61,7 @@ def test_show_by_alias(filled: Registry) -> None:
     assert payload["model"]["version"] == "v1"
     assert payload["model"]["metadata"]["validation_metrics"]["alpha_mae_deg"] == 0.12
     human = _run(filled.location, "show", "2")
-    assert human.code == 0 and "v2" in human.stdout and "kernel.npz" in human.stdout
+    assert human.code == 0 and "v2" in human.stdout and "weights.bin" in human.stdout
 
 
 def test_alias_then_history(filled: Registry) -> None:

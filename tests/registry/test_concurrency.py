@@ -68,8 +68,8 @@ def test_eight_processes_get_consecutive_versions(
     assert sorted(v.metadata.extra["worker"] for v in versions) == list(range(8))
     for v in versions:
         worker = v.metadata.extra["worker"]
-        assert registry.read(v, "kernel.npz") == f"worker {worker}".encode()
-        assert registry.read(v, "kernel.json") == b"{}"
+        assert registry.read(v, "weights.bin") == f"worker {worker}".encode()
+        assert registry.read(v, "notes.json") == b"{}"
     assert registry.verify() == []
     conn = sqlite3.connect(registry.index_path)
     try:
@@ -84,7 +84,7 @@ def test_killed_registration_leaves_no_half_version(
 ) -> None:
     root = tmp_path / "registry"
     registry = open_registry(root)
-    registry.register({"kernel.npz": b"first"}, _metadata_of_worker(-1))
+    registry.register({"weights.bin": b"first"}, _metadata_of_worker(-1))
     monkeypatch.setenv(PAUSE_ENV, "30")  # test-only hook, inherited by the child
     child = _worker(root, 7)
     child.start()
@@ -105,7 +105,7 @@ def test_killed_registration_leaves_no_half_version(
     assert child_object.exists()
     assert registry.verify() == []
 
-    nxt = registry.register({"kernel.npz": b"after the crash"}, _metadata_of_worker(8))
+    nxt = registry.register({"weights.bin": b"after the crash"}, _metadata_of_worker(8))
     assert nxt.number == 2
     assert registry.resolve("v2").metadata.extra == {"worker": 8}
     assert [v.number for v in open_registry(root).list()] == [1, 2]

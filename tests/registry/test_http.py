@@ -35,7 +35,7 @@ from adt.registry.tokens import add_token, load_tokens
 
 from .conftest import TOKENS, token_store
 
-FILES = {"kernel.npz": b"weights " * 100, "kernel.json": b'{"format": 1}'}
+FILES = {"weights.bin": b"weights " * 100, "notes.json": b'{"format": 1}'}
 
 
 def _meta() -> ModelMetadata:
@@ -72,7 +72,7 @@ def test_roles(secured: tuple[BackgroundServer, LocalRegistry]) -> None:
         truck.register({"a.bin": b"a"}, _meta())
     with pytest.raises(RegistryAccessError, match="may not write"):
         truck.set_alias("v1", "site-north")
-    v2 = training.register({"kernel.npz": b"two"}, _meta())
+    v2 = training.register({"weights.bin": b"two"}, _meta())
     assert v2.number == 2 and local.registered_by(local.resolve("v2")) == ("training", "training")
     training.set_alias("v2", "site-north")
     with pytest.raises(RegistryAccessError, match="admin only"):
@@ -104,7 +104,7 @@ def test_without_tokens_read_only_and_open(tmp_path: Path,
     server = served(local)
     client = HttpRegistry(server.url)
     assert [v.number for v in client.list()] == [1]
-    assert client.read(client.resolve("1"), "kernel.json") == FILES["kernel.json"]
+    assert client.read(client.resolve("1"), "notes.json") == FILES["notes.json"]
     with pytest.raises(RegistryAccessError, match="read-only"):
         client.register({"a.bin": b"a"}, _meta())
     with pytest.raises(RegistryAccessError, match="read-only"):
@@ -115,18 +115,18 @@ def test_without_tokens_read_only_and_open(tmp_path: Path,
 def test_download_is_immutable_with_ranges(secured: tuple[BackgroundServer, LocalRegistry]
                                            ) -> None:
     server, local = secured
-    digest = local.resolve("v1").files["kernel.npz"]
+    digest = local.resolve("v1").files["weights.bin"]
     auth = {"Authorization": f"Bearer {TOKENS['truck-1']}"}
     status, body, headers = _raw(server.url, "GET", f"/v1/objects/{digest}", headers=auth)
-    assert status == 200 and body == FILES["kernel.npz"]
+    assert status == 200 and body == FILES["weights.bin"]
     assert headers["etag"] == f'"{digest}"' and "immutable" in headers["cache-control"]
     status, body, _ = _raw(server.url, "GET", f"/v1/objects/{digest}",
                            headers={**auth, "If-None-Match": f'"{digest}"'})
     assert status == 304 and body == b""
     status, body, headers = _raw(server.url, "GET", f"/v1/objects/{digest}",
                                  headers={**auth, "Range": "bytes=8-15"})
-    assert status == 206 and body == FILES["kernel.npz"][8:16]
-    assert headers["content-range"] == f"bytes 8-15/{len(FILES['kernel.npz'])}"
+    assert status == 206 and body == FILES["weights.bin"][8:16]
+    assert headers["content-range"] == f"bytes 8-15/{len(FILES['weights.bin'])}"
 
 
 @pytest.mark.parametrize("path", [
@@ -157,7 +157,7 @@ def test_uploads_are_checked_and_bounded(tmp_path: Path,
     status, _, _ = _raw(server.url, "POST", "/v1/models", b"{" + b" " * (1 << 20) + b"}", auth)
     assert status == 413
     status, body, _ = _raw(server.url, "POST", "/v1/models", json.dumps(
-        {"files": {"kernel.npz": digest}, "metadata": _meta().model_dump(mode="json")}
+        {"files": {"weights.bin": digest}, "metadata": _meta().model_dump(mode="json")}
     ).encode(), auth)
     assert status == 409 and b"not uploaded" in body
     assert local.list() == [] and list(local.objects.digests()) == []
@@ -170,8 +170,8 @@ def test_retried_registration_registers_once(
 ) -> None:
     server, local = secured
     client = HttpRegistry(server.url, token=TOKENS["training"])
-    a = client.register({"kernel.npz": b"once"}, _meta(), request_id="retry-1234")
-    b = client.register({"kernel.npz": b"once"}, _meta(), request_id="retry-1234")
+    a = client.register({"weights.bin": b"once"}, _meta(), request_id="retry-1234")
+    b = client.register({"weights.bin": b"once"}, _meta(), request_id="retry-1234")
     assert a == b and [v.number for v in local.list()] == [1, 2]
 
 
@@ -240,7 +240,7 @@ def test_server_killed_during_upload(tmp_path: Path) -> None:
 
     def upload() -> None:
         try:
-            done["version"] = client.register({"kernel.npz": b"uploaded"}, _meta())
+            done["version"] = client.register({"weights.bin": b"uploaded"}, _meta())
         except Exception as exc:  # reported by the assertion below
             done["error"] = exc
 
@@ -275,8 +275,8 @@ def test_server_killed_during_upload(tmp_path: Path) -> None:
         assert "error" not in done, done.get("error")
         version: ModelVersion = done["version"]
         assert version.number == 2
-        assert client.read(client.resolve("v2"), "kernel.npz") == b"uploaded"
-        assert client.register({"kernel.npz": b"next"}, _meta()).number == 3
+        assert client.read(client.resolve("v2"), "weights.bin") == b"uploaded"
+        assert client.register({"weights.bin": b"next"}, _meta()).number == 3
         assert [v.number for v in local.list()] == [1, 2, 3] and local.verify() == []
         assert local.gc(older_than_s=0) != []  # the partial upload's temporary file
     finally:

@@ -57,7 +57,7 @@ def test_bad_file_names_are_refused(
 
 @pytest.mark.parametrize("name", BAD_ALIASES)
 def test_bad_aliases_are_refused(registry: Registry, make_metadata: Make, name: str) -> None:
-    registry.register({"kernel.npz": b"x"}, make_metadata())
+    registry.register({"weights.bin": b"x"}, make_metadata())
     with pytest.raises(InvalidNameError):
         registry.set_alias("v1", name)
     assert registry.aliases() == {}

@@ -101,7 +101,7 @@ def test_the_models_router_alone_serves_versions_and_nothing_else(
     models_only: tuple[str, LocalRegistry]
 ) -> None:
     address, registry = models_only
-    version = registry.register({"kernel.json": b"{}"},
+    version = registry.register({"notes.json": b"{}"},
                                 ModelMetadata(method="exact", labels="truth"))
     registry.set_alias("v1", "production")
     status, body = _get(address, "/v1/models/production")

@@ -14,6 +14,7 @@ import pytest
 import adt
 from adt.errors import (
     ArtifactNotFoundError,
+    InvalidModelError,
     ModelNotFoundError,
     RegistryError,
     RegistryNotFoundError,
@@ -21,7 +22,7 @@ from adt.errors import (
 from adt.registry import LocalRegistry, ModelMetadata, ModelVersion, Registry, open_registry
 
 Make = Callable[..., ModelMetadata]
-FILES = {"kernel.npz": b"\x93NUMPY fake npz bytes", "kernel.json": b'{"n": 3}'}
+FILES = {"weights.bin": b"\x93NUMPY fake npz bytes", "notes.json": b'{"n": 3}'}
 
 
 def test_round_trip(registry: Registry, make_metadata: Make) -> None:
@@ -47,15 +48,23 @@ def test_metadata_defaults_are_traceable(make_metadata: Make) -> None:
     assert make_metadata(created_at=local).created_at == datetime(2026, 3, 1, 10, 0, tzinfo=UTC)
 
 
-def test_non_finite_metrics_survive(registry: Registry, make_metadata: Make) -> None:
-    version = registry.register(FILES, make_metadata(validation_metrics={"x": float("inf")}))
-    assert registry.resolve("1").metadata.validation_metrics["x"] == float("inf")
-    assert version.metadata.validation_metrics["x"] == float("inf")
+def test_non_finite_metrics_are_refused(registry: Registry, make_metadata: Make) -> None:
+    for bad in (float("inf"), float("nan")):
+        with pytest.raises(InvalidModelError, match="metric.* x not finite"):
+            registry.register(FILES, make_metadata(validation_metrics={"x": bad, "y": 1.0}))
+    assert registry.list() == []
+
+
+def test_stored_non_finite_metrics_still_read(make_metadata: Make) -> None:
+    """Versions registered before metrics had to be finite keep theirs (Infinity in JSON)."""
+    stored = make_metadata(validation_metrics={"x": float("inf")}).model_dump_json()
+    assert "Infinity" in stored
+    assert ModelMetadata.model_validate_json(stored).validation_metrics["x"] == float("inf")
 
 
 def test_refs_number_v_number_and_alias(registry: Registry, make_metadata: Make) -> None:
     for i in range(3):
-        registry.register({"kernel.npz": bytes([i])}, make_metadata())
+        registry.register({"weights.bin": bytes([i])}, make_metadata())
     registry.set_alias("v2", "production")
     assert registry.resolve("v3").number == 3
     assert registry.resolve("3").number == 3
@@ -94,8 +103,8 @@ def test_parent_version_must_exist(registry: Registry, make_metadata: Make) -> N
 
 def test_unknown_file_of_a_version(registry: Registry, make_metadata: Make) -> None:
     version = registry.register(FILES, make_metadata())
-    with pytest.raises(ArtifactNotFoundError, match=r"has: kernel\.json, kernel\.npz"):
-        registry.read(version, "weights.bin")
+    with pytest.raises(ArtifactNotFoundError, match=r"has: notes\.json, weights\.bin"):
+        registry.read(version, "kernel.npz")
 
 
 def test_identical_content_is_stored_once(
@@ -128,7 +137,7 @@ def test_versions_are_immutable_in_the_index(
 
 
 def test_index_is_wal(registry: Registry, backing: LocalRegistry, make_metadata: Make) -> None:
-    registry.register({"kernel.npz": b"x"}, make_metadata())  # the first write makes it
+    registry.register({"weights.bin": b"x"}, make_metadata())  # the first write makes it
     conn = sqlite3.connect(backing.index_path)
     try:
         assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"

@@ -13,10 +13,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from adt.registry import LocalRegistry, ModelMetadata
+from adt.registry import LocalRegistry, ModelMetadata, ModelVersion
 from adt.sideslip import SideslipRuntime
 from adt.sideslip.kernel_format import encode
-from adt.workflows.mlflow_export import INPUTS, OUTPUTS, export_to_mlflow
+from adt.workflows.mlflow_export import INPUTS, OUTPUTS, describe, export_to_mlflow
 from cli_runner import run, run_json
 
 mlflow = pytest.importorskip("mlflow")
@@ -56,10 +56,20 @@ def _registry(tmp_path: Path, n: int = 1) -> LocalRegistry:
     local = LocalRegistry(tmp_path / "registry")
     meta = ModelMetadata(method="exact", labels="truth", git_commit=None, site="pit-3",
                          dataset_ids=["ds-a", "ds-b"], hyperparameters={"noise": 0.001},
-                         validation_metrics={"alpha_mae_deg": 0.2, "bad": float("nan")})
+                         validation_metrics={"alpha_mae_deg": 0.2})
     for seed in range(3, 3 + n):
         local.register(_kernel(seed), meta)
     return local
+
+
+def test_non_finite_metrics_are_left_out() -> None:
+    """Versions registered before metrics had to be finite may hold a NaN: MLflow gets the
+    finite ones only."""
+    meta = ModelMetadata(method="exact", labels="truth", git_commit=None,
+                         validation_metrics={"alpha_mae_deg": 0.2, "bad": float("nan")})
+    version = ModelVersion(number=1, metadata=meta, files={"kernel.npz": "0" * 64},
+                           sizes={"kernel.npz": 1})
+    assert describe(version, "registry")[1] == {"alpha_mae_deg": 0.2}
 
 
 def _expected(local: LocalRegistry, ref: str) -> dict[str, list[float]]:

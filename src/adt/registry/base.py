@@ -9,25 +9,61 @@ works with either. This module imports neither backend.
 from __future__ import annotations
 
 import builtins
+import math
 from abc import ABC, abstractmethod
+from collections.abc import Callable, Collection
 from datetime import datetime
 
-from adt.errors import RegistryError
+from adt.errors import InvalidModelError, KernelDataError, RegistryError
 from adt.registry.layout import validate_file_name
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion, as_utc
 
 
 def check_registration(files: dict[str, bytes], metadata: ModelMetadata) -> None:
     """What every backend refuses before registering: no files, an unsafe file name, bytes
-    or metadata of the wrong type."""
-    if not isinstance(metadata, ModelMetadata):
-        raise TypeError(f"metadata must be a ModelMetadata, not {type(metadata).__name__}")
+    or metadata of the wrong type, a non-finite metric, kernel data that does not decode
+    (:func:`check_kernel_files`)."""
+    check_metadata(metadata)
     if not files:
         raise RegistryError("a model version needs at least one artifact file")
     for name, data in files.items():
         validate_file_name(name)
         if not isinstance(data, bytes):
             raise TypeError(f"artifact {name!r} must be bytes, not {type(data).__name__}")
+    check_kernel_files(files.keys(), files.__getitem__)
+
+
+def check_metadata(metadata: ModelMetadata) -> None:
+    """Refuse metadata of the wrong type and non-finite validation metrics
+    (:class:`InvalidModelError`; stored versions may hold them, new ones may not)."""
+    if not isinstance(metadata, ModelMetadata):
+        raise TypeError(f"metadata must be a ModelMetadata, not {type(metadata).__name__}")
+    bad = sorted(k for k, v in metadata.validation_metrics.items() if not math.isfinite(v))
+    if bad:
+        raise InvalidModelError(f"validation metric(s) {', '.join(bad)} not finite: "
+                                + ", ".join(f"{k}={metadata.validation_metrics[k]!r}"
+                                            for k in bad))
+
+
+def check_kernel_files(names: Collection[str], read: Callable[[str], bytes]) -> None:
+    """Refuse kernel data no truck could load: ``kernel.npz`` without ``kernel.json`` or the
+    other way round, or a pair that ``adt.sideslip.kernel_format.decode`` refuses (the one
+    reader of the format: the runtime's). ``names``: the version's artifact names; ``read``:
+    the bytes of one of them (called for the kernel files only). Versions without kernel
+    files pass."""
+    from adt.sideslip.kernel_format import JSON_NAME, NPZ_NAME, decode
+
+    present = [name for name in (NPZ_NAME, JSON_NAME) if name in names]
+    if not present:
+        return
+    if len(present) == 1:
+        missing = JSON_NAME if present == [NPZ_NAME] else NPZ_NAME
+        raise InvalidModelError(f"kernel data needs both {NPZ_NAME} and {JSON_NAME}: "
+                                f"{missing} is missing")
+    try:
+        decode(read(NPZ_NAME), read(JSON_NAME))
+    except KernelDataError as exc:
+        raise InvalidModelError(f"kernel data no truck can load: {exc}") from None
 
 
 class Registry(ABC):
@@ -50,7 +86,7 @@ class Registry(ABC):
     >>> from pathlib import Path
     >>> from adt.registry import ModelMetadata, open_registry
     >>> reg = open_registry(Path(tempfile.mkdtemp()) / "registry")
-    >>> v1 = reg.register({"kernel.json": b"{}"}, ModelMetadata(method="exact", labels="truth"))
+    >>> v1 = reg.register({"notes.json": b"{}"}, ModelMetadata(method="exact", labels="truth"))
     >>> _ = reg.set_alias("v1", "production")
     >>> reg.resolve("production").name
     'v1'

@@ -39,6 +39,9 @@ ALIAS_PATTERN = re.compile(r"[a-z][a-z0-9\-_.]{0,63}")
 FILE_NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9\-_.]{0,127}")
 #: A version reference: ``v3`` or ``3``.
 VERSION_PATTERN = re.compile(r"v?([0-9]{1,18})")
+#: The largest version number (what :data:`VERSION_PATTERN`'s 18 digits can name; fits
+#: SQLite's 64-bit integers).
+MAX_VERSION = 10**18 - 1
 #: A sha256 digest as stored in the index and naming an object.
 SHA256_PATTERN = re.compile(r"[0-9a-f]{64}")
 

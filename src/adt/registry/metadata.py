@@ -11,10 +11,10 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, Field, computed_field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, computed_field, field_validator
 
 import adt
-from adt.registry.layout import SHA256_PATTERN, validate_file_name
+from adt.registry.layout import MAX_VERSION, SHA256_PATTERN, validate_file_name
 
 
 def utc_now() -> datetime:
@@ -67,7 +67,7 @@ class ModelMetadata(BaseModel):
     created_at : when it was made, UTC (naive datetimes are read as UTC).
     package_version : the adt version that made it.
     git_commit : the adt source commit, when known.
-    parent_version : the version it retrains, if any.
+    parent_version : the version it retrains, if any (an integer, not a bool).
     description : what the model is for, in the words of whoever trained it.
     tags : short labels (``site-survey=2026-11``, ``candidate``), name -> value.
     extra : free-form JSON (for example a retrain comparison).
@@ -84,7 +84,7 @@ class ModelMetadata(BaseModel):
     created_at: datetime = Field(default_factory=utc_now)
     package_version: str = Field(default_factory=lambda: adt.__version__)
     git_commit: str | None = Field(default_factory=git_commit)
-    parent_version: int | None = Field(default=None, ge=1)
+    parent_version: StrictInt | None = Field(default=None, ge=1, le=MAX_VERSION)
     description: str = Field("", max_length=2000)
     tags: dict[str, str] = Field(default_factory=dict)
     extra: dict[str, Any] = Field(default_factory=dict)

@@ -13,16 +13,17 @@ import os
 import threading
 from collections.abc import Awaitable, Callable
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import Annotated, Any, Literal, TypeVar
 
 import anyio
 from fastapi import APIRouter, Depends, Request
 from fastapi.responses import FileResponse, Response
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError
 
 from adt.errors import IntegrityError
 from adt.registry.layout import (
     API_PREFIX,
+    MAX_VERSION,
     SHA256_PATTERN,
     parse_version_ref,
     validate_alias,
@@ -61,7 +62,7 @@ class AliasRequest(BaseModel):
 
     ref: str = Field(max_length=80)
     who: str | None = Field(default=None, max_length=200)
-    only_if_at: int | str | None = "any"
+    only_if_at: Annotated[StrictInt, Field(ge=1, le=MAX_VERSION)] | Literal["any"] | None = "any"
 
 
 class ModelList(BaseModel):
@@ -226,8 +227,6 @@ def aliases_router(registry: LocalRegistry) -> APIRouter:
         if name in PROTECTED_ALIASES and entry is not None and not entry.may("admin"):
             raise HttpError(403, f"token '{entry.name}' ({entry.role}) may not move '{name}' "
                             "(admin only)")
-        if isinstance(body.only_if_at, str) and body.only_if_at != "any":
-            raise HttpError(422, "only_if_at must be a version number, null or \"any\"")
         token = None if entry is None else entry.name
         who = body.who or token
 

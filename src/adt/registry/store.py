@@ -36,7 +36,12 @@ from adt.errors import (
     RegistryNotFoundError,
     first_line,
 )
-from adt.registry.base import Registry, check_registration
+from adt.registry.base import (
+    Registry,
+    check_kernel_files,
+    check_metadata,
+    check_registration,
+)
 from adt.registry.index import create_schema, initialise, opened, transaction
 from adt.registry.layout import (
     OBJECTS_DIR,
@@ -183,29 +188,31 @@ class LocalRegistry(Registry):
     ) -> ModelVersion:
         """Register a version of objects already stored (file name -> sha256), as the server
         does after the uploads: every object is re-hashed first; a missing or changed one is
-        an :class:`IntegrityError` and nothing is registered."""
-        if not isinstance(metadata, ModelMetadata):
-            raise TypeError(f"metadata must be a ModelMetadata, not {type(metadata).__name__}")
+        an :class:`IntegrityError` and nothing is registered. The metadata and the kernel
+        data are checked as :meth:`register` checks them (:func:`check_registration`)."""
+        check_metadata(metadata)
         if not files:
             raise RegistryError("a model version needs at least one artifact file")
         sizes: dict[str, int] = {}
         for name, digest in sorted(files.items()):
             validate_file_name(name)
-            try:
-                data = self.objects.get(digest)
-            except FileNotFoundError:
-                raise IntegrityError(
-                    f"artifact {name!r}: object {digest} was not uploaded"
-                ) from None
-            except ValueError as exc:
-                raise InvalidNameError(f"artifact {name!r}: {exc}") from None
-            if sha256_hex(data) != digest:
-                raise IntegrityError(
-                    f"artifact {name!r}: object {digest} does not match its sha256"
-                )
+            data = self._uploaded(name, digest)
             self.objects.touch(digest)
             sizes[name] = len(data)
+        check_kernel_files(files.keys(), lambda name: self._uploaded(name, files[name]))
         return self._commit(dict(sorted(files.items())), sizes, metadata, request_id, who, token)
+
+    def _uploaded(self, name: str, digest: str) -> bytes:
+        """The bytes of uploaded object ``digest`` (artifact ``name``), verified."""
+        try:
+            data = self.objects.get(digest)
+        except FileNotFoundError:
+            raise IntegrityError(f"artifact {name!r}: object {digest} was not uploaded") from None
+        except ValueError as exc:
+            raise InvalidNameError(f"artifact {name!r}: {exc}") from None
+        if sha256_hex(data) != digest:
+            raise IntegrityError(f"artifact {name!r}: object {digest} does not match its sha256")
+        return data
 
     def _commit(
         self,
