@@ -7,7 +7,12 @@ artifacts are kept there by their sha256 (``objects/ab/abcd...``, written to a t
 fsynced and renamed only once verified, so a partial download never looks whole) and each
 resolution is remembered (``refs/<key>.json``). If the server cannot be reached, the newest
 cached version of that reference whose files verify is used, with an
-:class:`OfflineModelWarning`; if there is none, :class:`~adt.errors.RegistryError`.
+:class:`OfflineModelWarning`; if there is none, :class:`~adt.errors.RegistryError`. A server
+that answers but not as a registry does (not JSON, a field of the wrong type, a redirect: a
+captive portal, a proxy's login page) counts as unusable, the same as unreachable. Each
+request (the resolution, each download) has a total deadline, ``timeout_s``: a server that
+trickles its answer a byte at a time is cut off there. Every local failure (a cache folder
+that cannot be made or written) is a one-line :class:`~adt.errors.RegistryError`.
 
 Standard library only plus :mod:`adt.errors`, :mod:`adt.atomic`, the one HTTP transport
 (:mod:`adt.http_transport`) and, of the registry, only its wire format and layout
@@ -19,6 +24,7 @@ from __future__ import annotations
 import contextlib
 import hashlib
 import json
+import math
 import os
 import sqlite3
 import time
@@ -39,6 +45,7 @@ from adt.registry.layout import (
     ALIAS_PATTERN,
     FILE_NAME_PATTERN,
     MAX_OBJECT_BYTES,
+    MAX_VERSION,
     OBJECTS_DIR,
     SHA256_PATTERN,
     TOKEN_ENV,
@@ -64,6 +71,13 @@ __all__ = ["FetchedKernel", "OfflineModelWarning", "fetch_kernel", "is_url"]
 
 class OfflineModelWarning(UserWarning):
     """The registry could not be reached; a verified cached version is used instead."""
+
+
+class _UnusableAnswerError(RegistryUnreachableError):
+    """The server answered, but not as a registry does: treated as unreachable."""
+
+    def __init__(self, where: str, reason: str) -> None:
+        super().__init__(f"{where}: {reason}", reason)
 
 
 @dataclass(frozen=True)
@@ -94,7 +108,11 @@ def fetch_kernel(
     timeout_s: float = 10.0,
 ) -> FetchedKernel:
     """The verified bytes of artifacts ``names`` of the version ``ref`` names at ``source``
-    (an ``http(s)://`` URL or a registry folder); see the module's description."""
+    (an ``http(s)://`` URL or a registry folder); ``timeout_s``: the total deadline of each
+    request [s] (the resolution, each download). See the module's description."""
+    if (isinstance(timeout_s, bool) or not isinstance(timeout_s, int | float)
+            or not 0.0 < timeout_s <= 3600.0):
+        raise RegistryError(f"invalid timeout_s {timeout_s!r}: give seconds in (0, 3600]")
     if not isinstance(ref, str) or not (VERSION_PATTERN.fullmatch(ref)
                                         or ALIAS_PATTERN.fullmatch(ref)):
         raise RegistryError(f"invalid model reference {ref!r}: expected v<N>, <N> or an alias")
@@ -106,7 +124,11 @@ def fetch_kernel(
                      timeout_s)
     try:
         try:
-            number, files, sizes = _parse_version(client.get_json(version_url(ref)), url)
+            path = version_url(ref)
+            try:
+                number, files, sizes = _parse_version(client.get_json(path), url)
+            except _UnreadableVersionError as exc:
+                raise _UnusableAnswerError(f"{url}{path}", str(exc)) from None
             _require(files, names, number, url)
             data = {}
             for name in names:
@@ -120,29 +142,31 @@ def fetch_kernel(
         finally:
             client.close()
     except RegistryUnreachableError as exc:
-        return _offline(url, ref, names, store, exc.reason)
+        return _offline(url, ref, names, store, exc.reason,
+                        unusable=isinstance(exc, _UnusableAnswerError))
     if store is not None:
         store.remember(url, ref, number, {n: files[n] for n in names})
     return FetchedKernel(url, ref, number, {n: files[n] for n in names}, data)
 
 
 def _offline(url: str, ref: str, names: tuple[str, ...], store: _Cache | None,
-             reason: str) -> FetchedKernel:
+             reason: str, *, unusable: bool) -> FetchedKernel:
+    state, cannot = ("unusable", "cannot use") if unusable else ("unreachable", "cannot reach")
     if store is None:
-        raise RegistryError(f"cannot reach the registry at {url} ({reason}) and no cache "
+        raise RegistryError(f"{cannot} the registry at {url} ({reason}) and no cache "
                             "was given to fall back on")
     for entry in store.recalled(url, ref):
         files = entry["files"]
         data = {name: store.get(files[name]) for name in names if name in files}
         if len(data) == len(names) and all(v is not None for v in data.values()):
             when = time.strftime("%Y-%m-%d %H:%M:%SZ", time.gmtime(entry["fetched_at"]))
-            note = (f"registry {url} unreachable ({reason}): using the cached "
+            note = (f"registry {url} {state} ({reason}): using the cached "
                     f"v{entry['number']} for {ref!r} (resolved {when})")
             warnings.warn(note, OfflineModelWarning, stacklevel=3)
             return FetchedKernel(url, ref, int(entry["number"]), dict(files),
                                  {k: v for k, v in data.items() if v is not None},
                                  offline=True, offline_reason=note)
-    raise RegistryError(f"cannot reach the registry at {url} ({reason}) and {store.root} "
+    raise RegistryError(f"{cannot} the registry at {url} ({reason}) and {store.root} "
                         f"holds no verified version of {ref!r}")
 
 
@@ -152,19 +176,30 @@ def _require(files: dict[str, str], names: tuple[str, ...], number: int, where: 
         raise RegistryError(f"v{number} at {where} has no {', '.join(missing)}")
 
 
+class _UnreadableVersionError(RegistryError):
+    """A version description with a missing field or one of the wrong type."""
+
+
+def _is_int(value: Any, low: int, high: int) -> bool:
+    """An int (a bool is not one) in ``low..high``."""
+    return type(value) is int and low <= value <= high
+
+
 def _parse_version(raw: Any, where: str) -> tuple[int, dict[str, str], dict[str, int]]:
-    """(number, files, sizes) of a version's JSON, every field checked."""
-    try:
-        number, files, sizes = raw["number"], raw["files"], raw.get("sizes", {})
-    except (TypeError, KeyError):
-        raise RegistryError(f"{where}: unreadable version description") from None
-    ok = (isinstance(number, int) and number >= 1 and isinstance(files, dict)
-          and isinstance(sizes, dict)
-          and all(isinstance(k, str) and FILE_NAME_PATTERN.fullmatch(k) and isinstance(v, str)
-                  and SHA256_PATTERN.fullmatch(v) for k, v in files.items())
-          and all(isinstance(v, int) and 0 <= v <= MAX_OBJECT_BYTES for v in sizes.values()))
-    if not ok:
-        raise RegistryError(f"{where}: unreadable version description")
+    """(number, files, sizes) of a version's JSON, every field of its exact type."""
+    if not isinstance(raw, dict):
+        raise _UnreadableVersionError(f"{where}: version description is not a JSON object")
+    number, files, sizes = raw.get("number"), raw.get("files"), raw.get("sizes", {})
+    if not _is_int(number, 1, MAX_VERSION):
+        raise _UnreadableVersionError(f"{where}: version number {number!r} is not an integer >= 1")
+    if not (isinstance(files, dict) and all(
+            isinstance(k, str) and FILE_NAME_PATTERN.fullmatch(k) and isinstance(v, str)
+            and SHA256_PATTERN.fullmatch(v) for k, v in files.items())):
+        raise _UnreadableVersionError(f"{where}: version files are not file name -> sha256")
+    if not (isinstance(sizes, dict) and all(
+            isinstance(k, str) and k in files and _is_int(v, 0, MAX_OBJECT_BYTES)
+            for k, v in sizes.items())):
+        raise _UnreadableVersionError(f"{where}: version sizes are not file name -> bytes")
     return number, files, sizes
 
 
@@ -222,23 +257,31 @@ class _Client:
 
     def __init__(self, url: str, token: str | None, timeout_s: float) -> None:
         self.url = url
-        self._transport = Transport(url, token=token, timeout_s=timeout_s, retries=0)
+        self._transport = Transport(url, token=token, timeout_s=timeout_s, retries=0,
+                                    deadline_s=timeout_s)
 
     def close(self) -> None:
         self._transport.close()
 
-    def _get(self, path: str, limit: int, accept: str = "application/json") -> bytes:
-        status, data, _ = self._transport.request("GET", path, None, {"Accept": accept},
-                                                  limit=limit)
+    def _get(self, path: str, limit: int, accept: str = "application/json"
+             ) -> tuple[bytes, dict[str, str]]:
+        status, data, headers = self._transport.request("GET", path, None, {"Accept": accept},
+                                                        limit=limit)
         if status >= 500:
             raise RegistryUnreachableError(f"HTTP {status} from {self.url}{path}",
                                            f"HTTP {status}")
         if status != 200:
-            raise self._refusal(status, data)
-        return data
+            raise self._refusal(status, data, headers, path)
+        return data, headers
 
-    def _refusal(self, status: int, data: bytes) -> RegistryError:
-        message = served_error(data, self.url)[0] or f"HTTP {status}"
+    def _refusal(self, status: int, data: bytes, headers: dict[str, str],
+                 path: str) -> RegistryError:
+        """A registry's refusal (its JSON error answer), or, for anything else (a redirect,
+        a proxy's page), an unusable server."""
+        message, kind = served_error(data, self.url)
+        if not kind or not headers.get("content-type", "").startswith("application/json"):
+            raise _UnusableAnswerError(f"{self.url}{path}", f"HTTP {status} that is no registry's "
+                                  f"answer ({_content_type(headers)})")
         if status == 404:
             return ModelNotFoundError(message)
         if status in (401, 403):
@@ -246,17 +289,22 @@ class _Client:
         return RegistryError(message)
 
     def get_json(self, path: str) -> Any:
-        data = self._get(path, MAX_JSON_BYTES)
+        data, headers = self._get(path, MAX_JSON_BYTES)
         try:
             return json.loads(data)
-        except ValueError:
-            raise RegistryError(f"{self.url}{path}: answer is not JSON") from None
+        except (ValueError, RecursionError):
+            raise _UnusableAnswerError(f"{self.url}{path}", "answer is not JSON "
+                                       f"({_content_type(headers)})") from None
 
     def get_object(self, digest: str, size: int) -> bytes:
-        data = self._get(object_url(digest), max(size, 0), "*/*")
+        data, _ = self._get(object_url(digest), max(size, 0), "*/*")
         if hashlib.sha256(data).hexdigest() != digest:
             raise IntegrityError(f"object {digest} from {self.url}: sha256 mismatch")
         return data
+
+
+def _content_type(headers: dict[str, str]) -> str:
+    return headers.get("content-type", "no content type").split(";")[0].strip()[:60]
 
 
 # -- the cache ----------------------------------------------------------------------------
@@ -269,6 +317,19 @@ class _Cache:
         self.root = root
         if root.exists() and not root.is_dir():
             raise RegistryError(f"model cache {root} is not a folder")
+        try:
+            root.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise RegistryError(f"cannot make the model cache {root}: "
+                                f"{exc.strerror or exc}") from None
+
+    def _write(self, path: Path, data: bytes) -> None:
+        """``write_atomic``, its failure (a full disk, no permission) one line."""
+        try:
+            write_atomic(path, data)
+        except OSError as exc:
+            raise RegistryError(f"cannot write the model cache {self.root} ({path.name}): "
+                                f"{exc.strerror or exc}") from None
 
     def _object(self, digest: str) -> Path:
         return object_path(self.root / OBJECTS_DIR, digest)
@@ -293,7 +354,7 @@ class _Cache:
         path = self._object(digest)
         if path.is_file():
             return
-        write_atomic(path, data)
+        self._write(path, data)
 
     def _ref_file(self, url: str, ref: str) -> Path:
         key = hashlib.sha256(f"{url}\0{ref}".encode()).hexdigest()[:32]
@@ -311,8 +372,10 @@ class _Cache:
         for entry in entries if isinstance(entries, list) else []:
             try:
                 number, files, _ = _parse_version(entry, str(self.root))
-                fetched_at = float(entry["fetched_at"])
-            except (RegistryError, KeyError, TypeError, ValueError):
+                fetched_at = entry["fetched_at"]
+            except (RegistryError, KeyError):
+                continue
+            if type(fetched_at) not in (int, float) or not math.isfinite(fetched_at):
                 continue
             good.append({"number": number, "files": files, "fetched_at": fetched_at})
         return sorted(good, key=lambda e: -e["fetched_at"])
@@ -322,4 +385,4 @@ class _Cache:
         entries = [e for e in self.recalled(url, ref) if e["number"] != number]
         entries.insert(0, {"number": number, "files": files, "fetched_at": time.time()})
         doc = {"source": url, "ref": ref, "entries": entries[:REMEMBERED]}
-        write_atomic(self._ref_file(url, ref), json.dumps(doc, indent=1).encode())
+        self._write(self._ref_file(url, ref), json.dumps(doc, indent=1).encode())
