@@ -9,7 +9,7 @@ from typing import Any
 import pytest
 
 from adt.registry import ModelMetadata, Registry
-from cli_runner import Result, run
+from cli_runner import Result, run, run_json
 
 Make = Callable[..., ModelMetadata]
 
@@ -126,3 +126,23 @@ def test_main_unknown_model_exits_2_with_one_line(filled: Registry) -> None:
     assert captured.stderr == (
         f"error: no model 'v9' in {filled.location} (have v1..v2; aliases: production)\n"
     )
+
+
+@pytest.mark.parametrize("command", [["models", "list"], ["models", "show", "v1"],
+                                     ["models", "verify"], ["models", "history", "production"],
+                                     ["models", "alias", "v1", "production"]])
+def test_a_location_that_is_no_registry_exits_2(tmp_path: Path, command: list[str]) -> None:
+    """Reads as writes: a regular file, another URL scheme, a home that is a file."""
+    a_file = tmp_path / "a-file"
+    a_file.write_text("not a registry")
+    cases = [(("--registry", str(a_file)), "a file, not a folder"),
+             (("--registry", "ftp://example.org/registry"), "not a registry location"),
+             (("--home", str(a_file)), "is a file, not a folder")]
+    for options, says in cases:
+        code, out, err = run(*command, *options)
+        assert code == 2 and says in err and out == "", (command, options, err)
+        assert len(err.strip().splitlines()) == 1
+
+
+def test_a_fresh_home_still_lists_nothing(tmp_path: Path) -> None:
+    assert run_json("models", "list", home=tmp_path / "new-home") == {"models": []}

@@ -50,7 +50,7 @@ def test_metadata_defaults_are_traceable(make_metadata: Make) -> None:
 
 def test_non_finite_metrics_are_refused(registry: Registry, make_metadata: Make) -> None:
     for bad in (float("inf"), float("nan")):
-        with pytest.raises(InvalidModelError, match="metric.* x not finite"):
+        with pytest.raises(InvalidModelError, match=r"metric.* x not finite"):
             registry.register(FILES, make_metadata(validation_metrics={"x": bad, "y": 1.0}))
     assert registry.list() == []
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,6 +20,9 @@ from rich.table import Table
 #: one JSON object of ``--json`` (or the human-readable summary without it).
 stderr = Console(stderr=True)
 stdout = Console()
+
+#: A URL's scheme (``ftp://``, ``s3://``): what a registry location that is no folder starts with.
+_SCHEME = re.compile(r"[A-Za-z][A-Za-z0-9+.\-]*://")
 
 JsonOption = Annotated[bool, typer.Option("--json", help="Print one JSON object on stdout.")]
 """``--json``, the option every command takes."""
@@ -37,20 +41,42 @@ class Workspace:
     ) -> Workspace:
         """``--home``/``ADT_HOME`` (default ``./.adt``), ``--registry``/``ADT_REGISTRY``
         (a folder, default ``<home>/registry``, or ``http(s)://...`` of an ``adt serve``)."""
+        from adt.errors import ConfigError
+
         h = home or Path(os.environ.get("ADT_HOME", ".adt"))
+        if h.exists() and not h.is_dir():
+            raise ConfigError(f"{h}: the workspace (--home, $ADT_HOME) is a file, not a folder")
         r = registry or os.environ.get("ADT_REGISTRY") or h / "registry"
         url = isinstance(r, str) and r.lower().startswith(("http://", "https://"))
+        if isinstance(r, str) and not url and _SCHEME.match(r):
+            return cls(home=h, registry=r)  # refused where a registry is used
         return cls(home=h, registry=r if url else Path(r))
 
     @property
     def registry_is_url(self) -> bool:
         """True if the registry is a server (``http(s)://``), not a folder."""
-        return isinstance(self.registry, str)
+        return isinstance(self.registry, str) and self.registry.lower().startswith(
+            ("http://", "https://"))
+
+    def check_location(self) -> None:
+        """Refuse a registry location that can be no registry: a URL of another scheme
+        (``ftp://``), a regular file (:class:`~adt.errors.RegistryNotFoundError`)."""
+        from adt.errors import ConfigError, RegistryNotFoundError
+
+        if isinstance(self.registry, str):
+            if not self.registry.lower().startswith(("http://", "https://")):
+                raise ConfigError(f"{self.registry}: not a registry location; give a folder "
+                                  "or the http(s):// URL of an adt serve")
+            return
+        if self.registry.exists() and not self.registry.is_dir():
+            raise RegistryNotFoundError(f"{self.registry}: no model registry there (a file, "
+                                        "not a folder)")
 
     def open_registry(self, *, create: bool = True) -> Any:
         """The workspace's :class:`adt.registry.Registry` (token: ``$ADT_REGISTRY_TOKEN``)."""
         from adt.registry import open_registry
 
+        self.check_location()
         return open_registry(self.registry, create=create)
 
     @property
@@ -67,6 +93,7 @@ class Workspace:
         from adt.errors import RegistryNotFoundError
         from adt.registry import open_registry
 
+        self.check_location()
         if create or self.registry_is_url or self.is_default_registry:
             return
         path = Path(self.registry)

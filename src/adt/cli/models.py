@@ -173,6 +173,7 @@ def list_models(
     Example: adt models list --json
     """
     ws = Workspace.resolve(home, registry)
+    ws.check_location()  # a file or an ftp:// URL is an error, not an empty list
     if isinstance(ws.registry, Path) and not index_path(ws.registry).exists():
         # a fresh workspace: nothing yet
         if json_out:
