@@ -189,7 +189,9 @@ def _parse_version(raw: Any, where: str) -> tuple[int, dict[str, str], dict[str,
     """(number, files, sizes) of a version's JSON, every field of its exact type."""
     if not isinstance(raw, dict):
         raise _UnreadableVersionError(f"{where}: version description is not a JSON object")
-    number, files, sizes = raw.get("number"), raw.get("files"), raw.get("sizes", {})
+    number: Any = raw.get("number")
+    files: Any = raw.get("files")
+    sizes: Any = raw.get("sizes", {})
     if not _is_int(number, 1, MAX_VERSION):
         raise _UnreadableVersionError(f"{where}: version number {number!r} is not an integer >= 1")
     if not (isinstance(files, dict) and all(
