@@ -70,7 +70,8 @@ class Workspace:
             return
         if self.registry.exists() and not self.registry.is_dir():
             raise RegistryNotFoundError(f"{self.registry}: no model registry there (a file, "
-                                        "not a folder)")
+                                        "not a folder); check --registry, or give --create "
+                                        "to start a new one")
 
     def open_registry(self, *, create: bool = True) -> Any:
         """The workspace's :class:`adt.registry.Registry` (token: ``$ADT_REGISTRY_TOKEN``)."""
