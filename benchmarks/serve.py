@@ -195,7 +195,7 @@ def load(port: int, token: str | None, clients: int, duration_s: float, *,
 def _register_one(url: str, token: str, index: int, start: Any) -> None:
     start.wait(30)
     HttpRegistry(url, token=token).register(
-        {"kernel.npz": f"writer {index}".encode()},
+        {"weights.bin": f"writer {index}".encode()},  # not kernel data: any bytes
         ModelMetadata(method="exact", labels="truth", git_commit=None, extra={"w": index}))
 
 
