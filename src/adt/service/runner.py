@@ -34,8 +34,11 @@ from adt.workflows.retrain import site_alias
 
 log = logging.getLogger(__name__)
 
-#: Runs of one job before it is failed for good (a job whose worker kills the service).
-MAX_ATTEMPTS = 3
+#: Starts of one job before it is failed for good. A job's worker that dies fails the job at
+#: once (a worker's death is its own outcome); this bounds a job that the service itself
+#: never survives, while a service killed now and then from outside (a power cut, an
+#: operator) still finishes its jobs.
+MAX_ATTEMPTS = 12
 #: Age [s] past which the registry's unreferenced objects and temporary files are removed at
 #: start (a registration takes well under a second; another writer's in progress is younger).
 REGISTRY_GC_AGE_S = 300.0
