@@ -2,15 +2,20 @@
 
     .venv/bin/python benchmarks/mpc.py [--quick] [--no-dompc] [--json OUT]
 
+Every gray-box row uses a trained model, built first in a temporary workspace (a few
+seconds): 300 s of simulated ``haul-road`` (seed 0, truth labels), default ``GpSettings``
+(2000 support points, lagged 0.3 s), and the same with ``--sideslip-lag 0`` (the paper's
+static map). The output's first line says which.
+
 1. One MPC step (delay prediction, linearise, discretise, QP update, solve) of the gray-box
-   MPC with a 2000-support-point GP stand-in (an RBF mean + gradient in numpy, random
-   support points and weights), timed inside a closed loop on ``haul-road`` (realistic
-   warm starts). Both linearisations; the kinematic MPC beside it.
+   MPC, timed inside a closed loop on ``haul-road`` (realistic warm starts), the kinematic
+   MPC right after it; both linearisations; the gray-box step median over the kinematic
+   one (wall and CPU time); the static map, ``--adapt`` and ``--cautious``.
 2. The same tracking task (haul-road, the dynamic truck, the same dead-time compensation)
    with do-mpc (CasADi + IPOPT, nonlinear MPC on the kinematic model): step time and
    lateral error beside the LTV-MPC's kinematic one.
-3. The whole evaluation of haul-road with the three controllers (the gray-box one with a
-   2000-point RBF fitted to a kinematic run's true sideslip) as a multiple of real time.
+3. The whole evaluation of haul-road with the three controllers (the gray box on the
+   default model) as a multiple of real time, with each controller's tracking.
 """
 
 from __future__ import annotations
@@ -19,13 +24,16 @@ import argparse
 import json
 import os
 import sys
+import tempfile
 import time
+from pathlib import Path
 from typing import Any
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np
+from adapt import _dataset  # benchmarks/adapt.py: a simulated drive, ingested
 from numpy.typing import NDArray
 
 from adt.controller.delay import CommandBuffer, predict_with_model
@@ -34,8 +42,13 @@ from adt.controller.mpc import LtvMpc, MpcStep, make_model
 from adt.controller.settings import MpcSettings
 from adt.evaluation.closed_loop import RunLog, run_closed_loop
 from adt.evaluation.comparison import evaluate
+from adt.evaluation.ekf_feedback import EkfFeedback
 from adt.evaluation.metrics import compute_metrics
 from adt.evaluation.settings import ClosedLoopSettings
+from adt.gp_training.settings import GpSettings
+from adt.gp_training.train import train_model
+from adt.sideslip import SideslipRuntime
+from adt.sideslip.adapt import AdaptSettings
 from adt.tracks.files import load_track
 from adt.vehicle.params import KinematicParams, VehicleParams
 from adt.vehicle.truck import DynamicTruck
@@ -43,54 +56,24 @@ from adt.vehicle.truck import DynamicTruck
 FloatArray = NDArray[np.float64]
 
 
-class RbfSideslip:
-    """A GP posterior mean stand-in: alpha = sum_i w_i exp(-|z - Z_i|^2_L / 2) + gradient."""
+TRAIN_SECONDS = 300.0  # of haul-road driving (seed 0) for the benchmark's models
+TRAIN_SEED = 0
 
-    def __init__(self, Z: FloatArray, w: FloatArray, length_scales: FloatArray,
-                 lo: FloatArray, hi: FloatArray) -> None:
-        self.Z = Z
-        self.w = w
-        self.il = 1.0 / np.asarray(length_scales) ** 2
-        self.ZsT = np.ascontiguousarray((Z * self.il).T)
-        self.c = -0.5 * np.sum(Z * Z * self.il, axis=1)
-        self.lo, self.hi = lo, hi
 
-    @classmethod
-    def random(cls, n: int = 2000, seed: int = 0) -> RbfSideslip:
-        """Random support points over the training box and small random weights."""
-        r = np.random.default_rng(seed)
-        lo, hi = np.array([-0.8, -0.3, 0.0]), np.array([0.8, 0.3, 6.0])
-        Z = r.uniform(lo, hi, size=(n, 3))
-        return cls(Z, r.normal(0.0, 2e-3, n), np.array([0.3, 0.1, 1.5]), lo, hi)
-
-    @classmethod
-    def fit(cls, z: FloatArray, alpha: FloatArray, n: int = 2000, seed: int = 0,
-            length_scales: tuple[float, float, float] = (0.15, 0.1, 1.0),
-            noise: float = 1e-4) -> RbfSideslip:
-        """Kernel ridge regression on n points drawn from (z (m, 3), alpha (m,))."""
-        r = np.random.default_rng(seed)
-        idx = r.choice(len(z), min(n, len(z)), replace=False)
-        Z, y = z[idx], alpha[idx]
-        il = 1.0 / np.asarray(length_scales) ** 2
-        d2 = np.sum((Z[:, None, :] - Z[None, :, :]) ** 2 * il, axis=-1)
-        K = np.exp(-0.5 * d2) + noise * np.eye(len(Z))
-        w = np.linalg.solve(K, y)
-        return cls(Z, w, np.asarray(length_scales), z.min(axis=0), z.max(axis=0))
-
-    def mean_and_gradient(self, z: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """alpha (n,), d alpha / dz (n, 3) for z (n, 3)."""
-        e = z @ self.ZsT
-        e += self.c
-        e -= 0.5 * np.sum(z * z * self.il, axis=1)[:, None]
-        kw = np.exp(e, out=e)
-        kw *= self.w
-        m = kw.sum(axis=1)
-        return m, (kw @ self.Z - z * m[:, None]) * self.il
-
-    def clamp(self, z: FloatArray) -> tuple[FloatArray, NDArray[np.bool_]]:
-        """z clipped to the box and the out-of-box mask."""
-        zc = np.clip(z, self.lo, self.hi)
-        return zc, np.any(zc != z, axis=1)
+def trained_models(seconds: float = TRAIN_SECONDS,
+                   seed: int = TRAIN_SEED) -> tuple[SideslipRuntime, SideslipRuntime, str]:
+    """The default model (lagged 0.3 s) and the paper's static map (lag 0), both with default
+    ``GpSettings`` otherwise, trained on ``seconds`` of simulated haul-road (``seed``, truth
+    labels) in a temporary workspace; and a line that says so."""
+    t0 = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="adt-bench-mpc-") as tmp:
+        haul = _dataset(Path(tmp), "haul-road", seconds, seed, "default")
+        lagged = train_model([haul], GpSettings()).kernel.runtime()
+        static = train_model([haul], GpSettings(sideslip_lag_s=0.0)).kernel.runtime()
+    about = (f"models: trained on {seconds:.0f} s of haul-road (seed {seed}, truth labels, "
+             f"default GpSettings): {lagged.n_support} support points, lag {lagged.lag_s} s "
+             f"(the default) and 0 s (static map), built in {time.perf_counter() - t0:.0f} s")
+    return lagged, static, about
 
 
 def _stats(ms: list[float]) -> dict[str, float]:
@@ -235,6 +218,7 @@ def table(out: dict[str, Any]) -> str:
     """The results side by side: step times [ms] (wall and this thread's CPU time), do-mpc
     beside the LTV-MPC, the evaluation as a multiple of real time."""
     lines = [f"machine load (1, 5, 15 min): {out.get('machine_load')}",
+             str(out.get("models")),
              f"{'one MPC step [ms]':50s} wall med  wall p99   cpu med   cpu p99    qp med"]
     steps = out.get("step", {})
     assert isinstance(steps, dict)
@@ -244,6 +228,11 @@ def table(out: dict[str, Any]) -> str:
             lines.append(f"{'    learning per control step (0.3 s)':50s}"
                          f"{v['learning_ms_per_step']:9.3f}   ({v['support_points_added']} "
                          "points learnt)")
+    ratio = out.get("graybox_over_kinematic_step")
+    if isinstance(ratio, dict):
+        lines.append(f"gray-box step / kinematic step (trajectory, median, "
+                     f"{ratio['support_points']} support points): "
+                     f"{ratio['wall_median']:.2f}x wall, {ratio['cpu_median']:.2f}x cpu")
     dm = out.get("do_mpc")
     if isinstance(dm, dict):
         d, lt = dm["do_mpc"], dm["ltv_kinematic"]
@@ -263,7 +252,9 @@ def table(out: dict[str, Any]) -> str:
             for name, m in v["controllers"].items():
                 lines.append(f"    {name:34s} lat max {m['lat_err_max_m']:.3f} m, mean "
                              f"{m['lat_err_mean_m']:.4f} m, step med {m['solve_ms_median']:.3f}"
-                             f" ms wall / {m['solve_cpu_ms_median']:.3f} ms cpu")
+                             f" ms wall / {m['solve_cpu_ms_median']:.3f} ms cpu, "
+                             f"{m['infeasible_steps']} infeasible, "
+                             f"{m['out_of_domain_steps']} out of domain")
     return "\n".join(lines)
 
 
@@ -276,67 +267,49 @@ def main(argv: list[str] | None = None) -> int:
     duration = 40.0 if args.quick else None
     out: dict[str, object] = {"machine_load": os.getloadavg()}
 
-    # 1. step time of the gray-box MPC with a 2000-point stand-in (after a short warm-up
-    # run that loads the compiled kernels, which a truck does once at start)
-    gp = RbfSideslip.random(2000)
-    _closed("graybox", MpcSettings(), gp, "haul-road", 1.5)
+    # the models every gray-box row uses (trained here, a few seconds)
+    lagged, static, about = trained_models()
+    out["models"] = about
+    print(about, file=sys.stderr)
+
+    # 1. step time of the gray-box MPC with the trained model (after a short warm-up run
+    # that loads the compiled kernels, which a truck does once at start); the kinematic MPC
+    # right after each, so the ratio is measured under the same load
+    _closed("graybox", MpcSettings(), lagged, "haul-road", 1.5)
     steps: dict[str, object] = {}
     for lin in ("trajectory", "operating_point"):
         st = MpcSettings(linearisation=lin)
-        log = _closed("graybox", st, gp, "haul-road", duration)
+        log = _closed("graybox", st, lagged, "haul-road", duration)
         steps[f"graybox/{lin}"] = {**_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms),
                                    "qp": _stats(log.qp_ms), "steps": len(log.step_ms)}
         log = _closed("kinematic", st, None, "haul-road", duration)
         steps[f"kinematic/{lin}"] = {**_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms),
                                      "qp": _stats(log.qp_ms)}
-    try:
-        from adt.sideslip import (
-            KERNEL_FORMAT,
-            KERNEL_FORMAT_VERSION,
-            SideslipRuntime,
-        )
-
-        n = 2000
-        arrays = {
-            "support": gp.Z, "weights": gp.w, "mean": np.array(0.0),
-            "length_scales": np.array([0.3, 0.1, 1.5]), "signal_variance": np.array(1.0),
-            "noise_variance": np.array(1e-3), "input_offset": np.zeros(3),
-            "input_scale": np.ones(3), "var_neg": np.zeros((1, n)), "var_pos": np.zeros((0, n)),
-            "box_min": gp.lo, "box_max": gp.hi,
-        }
-        rt = SideslipRuntime(arrays, {"format": KERNEL_FORMAT,
-                                      "format_version": KERNEL_FORMAT_VERSION})
-        log = _closed("graybox", MpcSettings(), rt, "haul-road", duration)
-        steps["graybox/trajectory/SideslipRuntime"] = {
-            **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms)}
-        # the default model is lagged (alpha' = (g - alpha) / 0.3 s): the same GP, filtered
-        lagged = SideslipRuntime(arrays, {"format": KERNEL_FORMAT,
-                                          "format_version": KERNEL_FORMAT_VERSION,
-                                          "sideslip_lag_s": 0.3})
-        log = _closed("graybox", MpcSettings(), lagged, "haul-road", duration)
-        steps["graybox/trajectory/SideslipRuntime/lag"] = {
-            **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms)}
-        # --adapt (EKF feedback, the gate open throughout: the residual GP fills its budget,
-        # the worst case of the cost) and --cautious, on the same lagged model
-        from adt.evaluation.ekf_feedback import EkfFeedback
-        from adt.sideslip.adapt import AdaptSettings
-
-        vp = VehicleParams()
-        cl = ClosedLoopSettings(duration=duration)
-        res = evaluate(load_track("haul-road"), ["graybox"], sideslip_model=lagged,
-                       feedback=lambda: EkfFeedback(vp), closed_loop=cl,
-                       adapt=AdaptSettings(discrepancy_rms=0.0))
-        log = res.logs["graybox"]
-        learn = res.adaptation["graybox"]
-        steps["graybox/trajectory/SideslipRuntime/lag/--adapt"] = {
-            **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms),
-            "learning_ms_per_step": 1e3 * learn.learn_s / max(len(log.step_ms), 1),
-            "support_points_added": learn.support_points}
-        log = _closed("graybox", MpcSettings(cautious=True), lagged, "haul-road", duration)
-        steps["graybox/trajectory/SideslipRuntime/lag/--cautious"] = {
-            **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms)}
-    except ImportError as exc:  # the runtime is another module's; the stand-in suffices
-        steps["graybox/trajectory/SideslipRuntime"] = f"not available: {exc}"
+    gray, kin = steps["graybox/trajectory"], steps["kinematic/trajectory"]
+    assert isinstance(gray, dict) and isinstance(kin, dict)
+    out["graybox_over_kinematic_step"] = {
+        "wall_median": gray["median_ms"] / kin["median_ms"],
+        "cpu_median": gray["cpu"]["median_ms"] / kin["cpu"]["median_ms"],
+        "support_points": lagged.n_support}
+    log = _closed("graybox", MpcSettings(), static, "haul-road", duration)
+    steps["graybox/trajectory/static-map"] = {
+        **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms)}
+    # --adapt (EKF feedback, the gate open throughout: the residual GP fills its budget, the
+    # worst case of the cost) and --cautious, on the default (lagged) model
+    vp = VehicleParams()
+    cl = ClosedLoopSettings(duration=duration)
+    res = evaluate(load_track("haul-road"), ["graybox"], sideslip_model=lagged,
+                   feedback=lambda: EkfFeedback(vp), closed_loop=cl,
+                   adapt=AdaptSettings(discrepancy_rms=0.0))
+    log = res.logs["graybox"]
+    learn = res.adaptation["graybox"]
+    steps["graybox/trajectory/--adapt"] = {
+        **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms),
+        "learning_ms_per_step": 1e3 * learn.learn_s / max(len(log.step_ms), 1),
+        "support_points_added": learn.support_points}
+    log = _closed("graybox", MpcSettings(cautious=True), lagged, "haul-road", duration)
+    steps["graybox/trajectory/--cautious"] = {
+        **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms)}
     out["step"] = steps
     print(json.dumps({"step": steps}, indent=1), file=sys.stderr)
 
@@ -370,11 +343,6 @@ def main(argv: list[str] | None = None) -> int:
     # 3. the whole evaluation of haul-road, three controllers, vs real time
     vp = VehicleParams()
     st = MpcSettings()
-    # training data: one lap of each white-box MPC's linearisation (truth alpha)
-    runs = [_closed("kinematic", MpcSettings(linearisation=lin), None, "haul-road", None)
-            for lin in ("trajectory", "operating_point")]
-    zs = np.vstack([np.asarray(r.state)[:, 3:6] for r in runs])
-    fitted = RbfSideslip.fit(zs, np.concatenate([np.asarray(r.alpha) for r in runs]), n=2000)
     track = load_track("haul-road")
     fields = ("lat_err_max_m", "lat_err_mean_m", "lat_err_rms_m", "lat_err_p95_m",
               "solve_ms_median", "solve_ms_p99", "solve_cpu_ms_median", "solve_cpu_ms_p99",
@@ -383,7 +351,7 @@ def main(argv: list[str] | None = None) -> int:
         st = MpcSettings(linearisation=lin)
         t0 = time.perf_counter()
         c0 = time.process_time()
-        res = evaluate(track, sideslip_model=fitted, settings=st, plant_params=vp,
+        res = evaluate(track, sideslip_model=lagged, settings=st, plant_params=vp,
                        closed_loop=ClosedLoopSettings(duration=duration))
         wall = time.perf_counter() - t0
         cpu = time.process_time() - c0
