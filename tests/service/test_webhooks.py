@@ -1,9 +1,12 @@
 """Webhooks against real receivers on 127.0.0.1 (``http.server`` threads on free ports): the
 signature a receiver checks, retries and what is never retried, a hanging hook that holds up
-nothing else, event filtering, the bounded queue, stop, and the webhooks file."""
+nothing else, event filtering, the bounded queue, stop, the webhooks file, and the service's
+events reaching a hook."""
 
 from __future__ import annotations
 
+import contextlib
+import json
 import re
 import socket
 import threading
@@ -17,7 +20,11 @@ from typing import Any
 import pytest
 from pydantic import ValidationError
 
+from adt.cli._service_run import start_service
 from adt.errors import AdtError, ConfigError
+from adt.registry import LocalRegistry
+from adt.registry.server import BackgroundServer
+from adt.service.client import ServiceClient
 from adt.service.webhooks import (
     DeliveryResult,
     WebhookConfig,
@@ -26,6 +33,7 @@ from adt.service.webhooks import (
     sign,
     verify_signature,
 )
+from service_home import TOKENS, WRITE_TOKEN, make_home
 
 SECRET = "s3cret-key-of-16+chars"
 FAST: dict[str, Any] = {"backoff_s": 0.01, "max_backoff_s": 0.05}  # tests' back-off [s]
@@ -478,3 +486,35 @@ def test_an_unreadable_or_invalid_file_is_one_line(tmp_path: Path) -> None:
         load_webhooks(tmp_path / "absent.toml")
     with pytest.raises(ConfigError, match="not valid TOML"):
         load_webhooks(write(tmp_path, "[[webhooks]\n"))
+
+
+# -- through the service --
+
+
+def test_the_service_sends_its_events_signed_to_a_hook_of_its_webhooks_file(
+        tmp_path: Path, receiver: Callable[..., Receiver],
+        service_drives: dict[str, Path]) -> None:
+    """``adt serve --service --webhooks FILE``'s wiring: a push of a site whose policy
+    moves its alias arrives at the hook as signed events, each body the event's JSON."""
+    rec = receiver()
+    hooks_file = tmp_path / "webhooks.toml"
+    hooks_file.write_text(f'[[webhooks]]\nurl = "{rec.url}"\nsecret = "{SECRET}"\n'
+                          'events = ["recording.accepted", "dataset.created", '
+                          '"version.registered", "alias.moved"]\n')
+    home = make_home(tmp_path)
+    registry = LocalRegistry(home / "registry")
+    with contextlib.ExitStack() as stack:
+        app = start_service(stack, home, registry, TOKENS, executor="local", workers=1,
+                            ray_address=None, watch=None, webhooks=hooks_file,
+                            max_object_bytes=1 << 26, max_recording_bytes=1 << 30)
+        server = BackgroundServer(registry, app=app)
+        stack.callback(server.stop)
+        ServiceClient(server.url, WRITE_TOKEN).push(service_drives["quarry"], "quarry")
+        assert rec.wait_for(4, timeout_s=300.0), [r.body for r in rec.received]
+    kinds = []
+    for got in rec.received:
+        assert verify_signature(got.body, SECRET, got.headers.get("X-Adt-Signature-256"))
+        kinds.append(json.loads(got.body)["kind"])
+    assert sorted(kinds) == sorted(["recording.accepted", "dataset.created",
+                                    "version.registered", "alias.moved"]), kinds
+    assert registry.aliases()["site-quarry"] == 1
