@@ -193,8 +193,14 @@ def test_a_drop_folder_gives_what_a_push_gives(
     expected = ingest([staging], load_site("bags", run.home / "sites"),
                       out=tmp_path / "check").id
     assert run.client.site("bags").datasets == [expected]
-    # pushing what the drop folder took is recognised
+    # pushing what the drop folder took is recognised, a bag folder as one recording
     assert not run.client.push(service_drives["quarry"], "quarry").created
+    pushed = run.client.push(staging, "bags")
+    assert not pushed.created and pushed.recording.id == bag_rec.id
+    other = run.client.push(write_rosbag2(tmp_path / "bag_c", rec, splits=1), "bags")
+    assert other.created and other.recording.kind == "rosbag2" and other.job
+    (done,) = wait_for(run.client, [other.job], WAIT_S)
+    assert done.state == "succeeded", done
 
 
 @pytest.mark.usefixtures("ray_session")
