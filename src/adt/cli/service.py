@@ -5,12 +5,15 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
 from adt.cli._common import JsonOption, Workspace, emit_json, help_summary, stderr, stdout
 from adt.errors import ConfigError
+
+if TYPE_CHECKING:
+    from adt.service.records import Job
 
 jobs_app = typer.Typer(
     rich_markup_mode=None, name="jobs", no_args_is_help=True,
@@ -31,6 +34,7 @@ UrlOption = Annotated[str | None, typer.Option(
     "$ADT_REGISTRY_TOKEN); a folder or none: the home's own service database")]
 #: Largest job id (SQLite's integer).
 MAX_JOB_ID = (1 << 63) - 1
+JobArgument = Annotated[int, typer.Argument(help="job id", min=1, max=MAX_JOB_ID)]
 #: Exit status of ``adt jobs wait`` when a job failed or was cancelled.
 EXIT_JOB_FAILED = 3
 
@@ -119,7 +123,7 @@ def list_jobs(
 
 
 @jobs_app.command("show")
-def show_job(job: Annotated[int, typer.Argument(help="job id", min=1, max=MAX_JOB_ID)],
+def show_job(job: JobArgument,
              registry: UrlOption = None, home: HomeOption = None,
              json_out: JsonOption = False) -> None:
     """One job: state, attempts, inputs, outputs, error, timings.
@@ -137,7 +141,7 @@ def show_job(job: Annotated[int, typer.Argument(help="job id", min=1, max=MAX_JO
 
 
 @jobs_app.command("logs")
-def job_logs(job: Annotated[int, typer.Argument(help="job id", min=1, max=MAX_JOB_ID)],
+def job_logs(job: JobArgument,
              registry: UrlOption = None, home: HomeOption = None,
              json_out: JsonOption = False) -> None:
     """A job's log lines.
@@ -152,34 +156,34 @@ def job_logs(job: Annotated[int, typer.Argument(help="job id", min=1, max=MAX_JO
         stdout.print(line, highlight=False, markup=False, soft_wrap=True)
 
 
+def _print_state(job: Job, json_out: bool) -> None:
+    """A job after an action: its JSON, or one line of its state on stderr."""
+    if json_out:
+        emit_json(job.model_dump(mode="json"))
+    else:
+        stderr.print(f"job {job.id}: {job.state}", highlight=False, markup=False)
+
+
 @jobs_app.command("cancel")
-def cancel_job(job: Annotated[int, typer.Argument(help="job id", min=1, max=MAX_JOB_ID)],
+def cancel_job(job: JobArgument,
                registry: UrlOption = None, home: HomeOption = None,
                json_out: JsonOption = False) -> None:
     """Cancel a queued or running job (a running one's result is dropped when it ends).
 
     Example: adt jobs cancel 12
     """
-    j = _service(home, registry).cancel(job)
-    if json_out:
-        emit_json(j.model_dump(mode="json"))
-    else:
-        stderr.print(f"job {j.id}: {j.state}", highlight=False, markup=False)
+    _print_state(_service(home, registry).cancel(job), json_out)
 
 
 @jobs_app.command("retry")
-def retry_job(job: Annotated[int, typer.Argument(help="job id", min=1, max=MAX_JOB_ID)],
+def retry_job(job: JobArgument,
               registry: UrlOption = None, home: HomeOption = None,
               json_out: JsonOption = False) -> None:
     """Queue a failed or cancelled job again.
 
     Example: adt jobs retry 12
     """
-    j = _service(home, registry).retry(job)
-    if json_out:
-        emit_json(j.model_dump(mode="json"))
-    else:
-        stderr.print(f"job {j.id}: {j.state}", highlight=False, markup=False)
+    _print_state(_service(home, registry).retry(job), json_out)
 
 
 @jobs_app.command("wait")
