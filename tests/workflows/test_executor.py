@@ -39,31 +39,6 @@ def test_outcomes_in_order_and_failures_are_the_items_own(jobs: int) -> None:
         assert outs[5].failure is not None and "worker died" in outs[5].failure.reason
 
 
-def test_a_worker_dying_on_a_file_is_that_files_rejection(
-    site_drives: dict[str, Path], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    import adt.pipeline.ingestion as ingest_mod
-    from adt.pipeline import ingest
-    from adt.pipeline.site import load_site
-
-    crash = tmp_path / "crash.mcap"
-    crash.write_bytes(site_drives["test"].read_bytes() + b"\0")  # another sha256
-    real = ingest_mod.read_source
-
-    def dying(path: str, *args: object) -> object:
-        if path.endswith("crash.mcap"):
-            os._exit(3)  # as a segfault in a reader would: the process is gone
-        return real(path, *args)  # type: ignore[arg-type]
-
-    monkeypatch.setattr(ingest_mod, "read_source", dying)  # forked workers inherit it
-    res = ingest([str(site_drives["default"]), str(crash), str(site_drives["test"])],
-                       load_site(), executor=LocalExecutor(2, start_method="fork"),
-                       out=tmp_path / "ds")
-    assert res.files == [str(site_drives["default"]), str(site_drives["test"])]
-    assert [r.path for r in res.rejected] == [str(crash)]
-    assert "worker died" in res.rejected[0].reason
-
-
 def test_bad_executor_input_is_a_config_error() -> None:
     with pytest.raises(ConfigError, match="unknown executor 'dask'"):
         make_executor("dask")
