@@ -1,5 +1,5 @@
 """The local executor: outcomes in input order, a raising task or a dying worker fails only
-its item, a dying worker during ingest is that file's rejection; bad executor input."""
+its item (ingest's dying worker: tests/pipeline/test_ingest_executor.py); bad executor input."""
 
 from __future__ import annotations
 
