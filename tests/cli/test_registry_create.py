@@ -145,7 +145,8 @@ def test_serve_json_stops_cleanly_on_a_signal(tmp_path: Path, stop: signal.Signa
             break
         except ValueError:
             continue
-    assert info == {"url": info["url"], "registry": str(tmp_path / "new"), "read_only": True}
+    assert info == {"url": info["url"], "registry": str(tmp_path / "new"), "read_only": True,
+                    "service": False}
     assert _health(info["url"], proc) == {"status": "ok", "read_only": True}
     proc.send_signal(stop)
     out, err = proc.communicate(timeout=30)
