@@ -246,8 +246,9 @@ def cli_day(root: Path, drives: dict[str, list[Path]], minutes: float) -> dict[s
             out = subprocess.run([_ADT, "ingest", str(p), "--site", site, "--json"],
                                  env=env, capture_output=True, text=True, check=True)
             ids[site].append(json.loads(out.stdout)["id"])
-    for site in drives:
-        subprocess.run([_ADT, "retrain", "--site", site, "--data", *ids[site], "--quiet"],
+    for site in drives:  # in id order, as the service gives a site's datasets (not arrival)
+        subprocess.run([_ADT, "retrain", "--site", site, "--data", *sorted(ids[site]),
+                        "--quiet"],
                        env=env, check=True, capture_output=True)
     return {"wall_s": round(time.perf_counter() - t0, 2), "outcome": outcome(home)}
 
