@@ -14,11 +14,13 @@ One run prints, each as a row:
    random moments, each followed by a restart; the clients push again what was refused by
    the dead server. The final datasets, versions (by site, datasets and artifact sha256) and
    aliases against the uninterrupted run's; every job's end; leftovers (temporary files);
-3. one upload of ``--upload-mb`` on loopback: throughput [MB/s] (target >= 200) and the
+3. one upload of ``--upload-mb`` on loopback: throughput [MB/s] (target >= 200) end to end and
+   after the client's own sha256 pass (it hashes before it sends), and the
    server's peak memory growth (VmHWM, target < 100 MB);
 4. bad input: a lying sha256, a cut upload, an unknown site, a bag folder missing a split,
    a push with a read token, a recording that fails its quality checks: each one's answer.
-Recordings are simulated once into ``--cache``. Ends with the report as JSON.
+Recordings are simulated once into ``--cache``; ``--parts`` picks rows. Ends with the report
+as JSON.
 """
 
 from __future__ import annotations
@@ -257,7 +259,7 @@ def upload(root: Path, megabytes: int) -> dict[str, Any]:
     """One upload of ``megabytes`` (not a recording: its ingest is refused, which is not
     timed) and the server's memory."""
     from adt.registry.tokens import add_token
-    from adt.service.client import ServiceClient
+    from adt.service.client import ServiceClient, identify
 
     home = make_home(root, 1, 1.0)
     tokens = root / "tokens.json"
@@ -273,6 +275,9 @@ def upload(root: Path, megabytes: int) -> dict[str, Any]:
     time.sleep(1.0)
     before = _rss_mib(served.proc.pid)
     t0 = time.perf_counter()
+    identify(big)  # the client's own sha256 pass, which push makes again before sending
+    hashed = time.perf_counter() - t0
+    t0 = time.perf_counter()
     ServiceClient(served.url, token, timeout_s=600).push(big, "quarry")
     took = time.perf_counter() - t0
     peak = _hwm_mib(served.proc.pid)
@@ -280,8 +285,9 @@ def upload(root: Path, megabytes: int) -> dict[str, Any]:
     big.unlink()
     size_mb = megabytes * (1 << 20) / 1e6
     return {"megabytes": round(size_mb, 1), "seconds": round(took, 2),
-            "mb_per_s": round(size_mb / took, 1), "rss_before_mib": round(before, 1),
-            "peak_growth_mib": round(peak - before, 1)}
+            "mb_per_s": round(size_mb / took, 1), "client_sha256_s": round(hashed, 2),
+            "sent_mb_per_s": round(size_mb / max(took - hashed, 1e-9), 1),
+            "rss_before_mib": round(before, 1), "peak_growth_mib": round(peak - before, 1)}
 
 
 def bad_input(root: Path, drive: Path) -> dict[str, str]:
@@ -351,38 +357,52 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="4 x 2 min, 3 kills, 100 MB")
     ap.add_argument("--cache", type=Path, default=Path("/tmp/adt-bench-service"))
     ap.add_argument("--out", type=Path, default=Path("/tmp/adt-bench-service-run"))
+    ap.add_argument("--parts", default="day,kills,upload,bad",
+                    help="which rows, comma-separated (kills needs day)")
     a = ap.parse_args()
     if a.quick:
         a.recordings, a.minutes, a.kills, a.upload_mb = 4, 2.0, 3, 100
+    parts = set(a.parts.split(","))
     import shutil
 
     shutil.rmtree(a.out, ignore_errors=True)
     a.out.mkdir(parents=True)
-    drives = simulate(a.cache, a.recordings, a.minutes)
     rng = random.Random(a.seed)
     report: dict[str, Any] = {"load_avg": os.getloadavg()}
-    cli = cli_day(a.out / "cli", drives, a.minutes)
-    served = service_day(a.out / "service", drives, a.minutes, 0, rng, None)
-    ratio = served["wall_s"] / cli["wall_s"]
-    print(f"depot's day: {a.recordings} x {a.minutes:g} min, 2 sites: service "
-          f"{served['wall_s']:.1f} s, CLI in sequence {cli['wall_s']:.1f} s: ratio "
-          f"{ratio:.2f} (target <= 1.2); same datasets and versions as the CLI: "
-          f"{served['outcome'] == cli['outcome']}", flush=True)
-    killed = service_day(a.out / "killed", drives, a.minutes, a.kills, rng, served["wall_s"])
-    same = killed["outcome"] == served["outcome"]
-    print(f"killed {len(killed['killed_at_s'])} times (at {killed['killed_at_s']} s): final "
-          f"state identical to the uninterrupted run: {same}; jobs {killed['jobs']}, "
-          f"{killed['retried_jobs']} run again; leftovers: {len(killed['leftovers'])}",
-          flush=True)
-    up = upload(a.out / "upload", a.upload_mb)
-    print(f"upload of {up['megabytes']} MB: {up['mb_per_s']} MB/s (target >= 200), server "
-          f"peak memory growth {up['peak_growth_mib']} MiB (target < 100)", flush=True)
-    bad = bad_input(a.out / "bad", drives["quarry"][0])
-    for label, answer in bad.items():
-        print(f"bad input, {label}: {answer}", flush=True)
-    report.update({"cli": cli, "service": served, "ratio": round(ratio, 3), "killed": killed,
-                   "killed_identical": same, "upload": up, "bad_input": bad,
-                   "service_matches_cli": served["outcome"] == cli["outcome"]})
+    if "day" in parts or "bad" in parts:
+        drives = simulate(a.cache, a.recordings, a.minutes)
+    if "day" in parts:
+        cli = cli_day(a.out / "cli", drives, a.minutes)
+        served = service_day(a.out / "service", drives, a.minutes, 0, rng, None)
+        ratio = served["wall_s"] / cli["wall_s"]
+        matches = served["outcome"] == cli["outcome"]
+        print(f"depot's day: {a.recordings} x {a.minutes:g} min, 2 sites: service "
+              f"{served['wall_s']:.1f} s, CLI in sequence {cli['wall_s']:.1f} s: ratio "
+              f"{ratio:.2f} (target <= 1.2); same datasets and versions as the CLI: "
+              f"{matches}", flush=True)
+        report.update({"cli": cli, "service": served, "ratio": round(ratio, 3),
+                       "service_matches_cli": matches})
+    if "kills" in parts and "day" in parts:
+        killed = service_day(a.out / "killed", drives, a.minutes, a.kills, rng,
+                             served["wall_s"])
+        same = killed["outcome"] == served["outcome"]
+        print(f"killed {len(killed['killed_at_s'])} times (at {killed['killed_at_s']} s): "
+              f"final state identical to the uninterrupted run: {same}; jobs "
+              f"{killed['jobs']}, {killed['retried_jobs']} run again; leftovers: "
+              f"{len(killed['leftovers'])}", flush=True)
+        report.update({"killed": killed, "killed_identical": same})
+    if "upload" in parts:
+        up = upload(a.out / "upload", a.upload_mb)
+        print(f"upload of {up['megabytes']} MB: {up['mb_per_s']} MB/s end to end, "
+              f"{up['sent_mb_per_s']} MB/s after the client's own sha256 pass "
+              f"({up['client_sha256_s']} s) (target >= 200); server peak memory growth "
+              f"{up['peak_growth_mib']} MiB (target < 100)", flush=True)
+        report["upload"] = up
+    if "bad" in parts:
+        bad = bad_input(a.out / "bad", drives["quarry"][0])
+        for label, answer in bad.items():
+            print(f"bad input, {label}: {answer}", flush=True)
+        report["bad_input"] = bad
     print(json.dumps(report, indent=1, default=str))
 
 

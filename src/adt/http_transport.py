@@ -26,6 +26,10 @@ from adt.errors import RegistryError, RegistryUnreachableError
 
 __all__ = ["Answer", "RegistryUnreachableError", "Transport", "check_url"]
 
+#: Bytes read from a streamed request body per send (http.client's default, 8 KiB, caps a
+#: loopback upload near 100 MB/s).
+SEND_BLOCK_BYTES = 1 << 20
+
 
 class Answer(NamedTuple):
     """One answer: HTTP status, body, headers (names in lower case)."""
@@ -110,9 +114,10 @@ class Transport:
             if self._https:
                 conn = http.client.HTTPSConnection(
                     self._host, self._port, timeout=self.timeout_s,
-                    context=ssl.create_default_context())
+                    context=ssl.create_default_context(), blocksize=SEND_BLOCK_BYTES)
             else:
-                conn = http.client.HTTPConnection(self._host, self._port, timeout=self.timeout_s)
+                conn = http.client.HTTPConnection(self._host, self._port, timeout=self.timeout_s,
+                                                  blocksize=SEND_BLOCK_BYTES)
             self._local.conn = conn
         return conn
 

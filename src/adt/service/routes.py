@@ -45,6 +45,9 @@ from adt.service.runner import TrainingService
 
 #: Largest recording upload by default [bytes] (a day's bag of one truck fits).
 MAX_RECORDING_BYTES = 64 << 30
+#: Bytes of an upload gathered before they are written and hashed in a worker thread (a
+#: thread hop per received chunk, often 64 KiB, halves the throughput).
+WRITE_BATCH_BYTES = 4 << 20
 SITE_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_\-]{0,63}$"
 
 
@@ -124,15 +127,24 @@ def recordings_router(service: TrainingService, *, max_bytes: int) -> APIRouter:
             pending = await anyio.to_thread.run_sync(
                 lambda: service.store.begin(name, kind, sha256, max_bytes))
             try:
+                batch: list[bytes] = []
+                held_bytes = 0  # received, not yet written: one thread hop per batch
                 try:
                     async for chunk in request.stream():
-                        if pending.size + len(chunk) > max_bytes:
+                        if pending.size + held_bytes + len(chunk) > max_bytes:
                             raise HttpError(413, f"a recording may have at most {max_bytes} "
                                             "bytes")
-                        await anyio.to_thread.run_sync(pending.write, chunk)
+                        batch.append(chunk)
+                        held_bytes += len(chunk)
+                        if held_bytes >= WRITE_BATCH_BYTES:
+                            await anyio.to_thread.run_sync(pending.write, b"".join(batch))
+                            batch, held_bytes = [], 0
+                    if batch:
+                        await anyio.to_thread.run_sync(pending.write, b"".join(batch))
                 except ClientDisconnect:
-                    raise HttpError(400, f"{name}: the upload was cut after {pending.size} "
-                                    "bytes (nothing kept)") from None
+                    raise HttpError(400, f"{name}: the upload was cut after "
+                                    f"{pending.size + held_bytes} bytes (nothing kept)"
+                                    ) from None
                 try:
                     path, size = await anyio.to_thread.run_sync(pending.commit)
                 except IntegrityError as exc:
