@@ -53,7 +53,12 @@ class CommandBuffer:
         """The plant's inputs over ``[t, t + dead_time]``: (duration [s], v_d, omega_d)."""
         if dead_time <= 0.0:
             return []
-        start, end = t, t + dead_time
+        return self.applied(t, t + dead_time, dead_time)
+
+    def applied(self, start: float, end: float,
+                dead_time: float) -> list[tuple[float, float, float]]:
+        """The plant's inputs over ``[start, end]`` [s] when a command sent at ``t_s`` acts
+        from ``t_s + dead_time`` on: (duration [s], v_d, omega_d), oldest first."""
         out: list[tuple[float, float, float]] = []
         b = math.inf  # when the next (later) command takes over
         for ts, v, w in reversed(self._q):

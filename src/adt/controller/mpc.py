@@ -23,6 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adt.controller.actuator import ArticulationRateObserver
 from adt.controller.cautious import CautiousGrayBoxPrediction
 from adt.controller.compiled import linearise_discretise
 from adt.controller.delay import CommandBuffer, predict_over_delay, substeps
@@ -149,6 +150,8 @@ class LtvMpc:
         self.dead_time = params.T_d if s.dead_time is None else s.dead_time
         self._delay = self.dead_time if s.delay_compensation else 0.0
         self._qp = TrackingQp(s)
+        self._omega_observer = ArticulationRateObserver(
+            params, self.dead_time, s.omega_feedback_gain, max_gap=4.0 * s.Ts)
         self._tau: FloatArray = self._delay + s.Ts * np.arange(s.N, dtype=np.float64)
         # (stage start times after the measurement [s])
         self.buffer = CommandBuffer(0.0, np.zeros(NU))
@@ -176,6 +179,7 @@ class LtvMpc:
         """Start a run at ``t0`` [s]; ``u0`` (2,) is what the plant has been receiving."""
         self.buffer.reset(t0, np.asarray(u0, dtype=float))
         self.model.reset()
+        self._omega_observer.reset()
         self._plan_X = None
         self._plan_U = None
         self._plan_age = 0
@@ -194,7 +198,9 @@ class LtvMpc:
         t_start = time.perf_counter()
         c_start = time.thread_time()
         s = self.settings
-        x = np.asarray(x, dtype=float)
+        x = np.array(x, dtype=float)  # a copy: the articulation rate is replaced below
+        if s.omega_feedback_gain < 1.0:
+            x[4] = self._omega_observer.update(t, float(x[4]), self.buffer)
         self.model.measure(x, alpha)
         u_last = self.buffer.last
         steps = substeps(self.buffer.segments(t, self._delay), s.delay_substep)

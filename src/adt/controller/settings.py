@@ -86,6 +86,12 @@ class MpcSettings(BaseModel):
     slip_ratio_phi_eps: float = Field(
         math.radians(3.0), gt=0, le=1, description="regularisation of slip_hold='ratio' [rad]"
     )
+    omega_feedback_gain: float = Field(
+        1.0, gt=0, le=1,
+        description="the MPC starts from the steering actuator's predicted articulation rate "
+        "moved by this share toward the measured one per call (1: the measured rate as it "
+        "is; adt.controller.actuator)",
+    )
     cautious: bool = Field(
         False, description="graybox: add the trusted share of the measured model error "
         "(docs/decisions/0005-cautious-mpc.md)"
