@@ -22,6 +22,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 from numpy.typing import NDArray
 
+from adt.controller.graybox_compiled import CompiledGrayBox
 from adt.controller.settings import MpcSettings, SlipHold
 from adt.numeric import FloatArray
 from adt.sideslip import follow_lag
@@ -194,7 +195,7 @@ class GrayBoxPrediction:
 
     def __init__(self, model: SideslipModel,
                  box: tuple[FloatArray, FloatArray] | None = None,
-                 lag_s: float | None = None) -> None:
+                 lag_s: float | None = None, compiled: bool = True) -> None:
         self.model = model
         self.box = None if box is None else (np.asarray(box[0], float), np.asarray(box[1], float))
         # decided once: a runtime-checkable Protocol's isinstance costs ~50 us per call
@@ -206,6 +207,10 @@ class GrayBoxPrediction:
         """the sideslip's lag behind g [s] (default: the model's own ``lag_s``, else 0)"""
         self.depends_on_tau = lag > 0.0  # a lagged alpha depends on the time since measuring
         self._alpha_meas = 0.0
+        # a plain SideslipRuntime: clamp, mean, gradient and lag in one compiled call
+        # (adt.controller.graybox_compiled); the numpy path stays the reference
+        self._fast = CompiledGrayBox.of(model) if compiled else None
+        self._fast_target = type(self)._target is GrayBoxPrediction._target
 
     def reset(self) -> None:
         """Forget the measured alpha (0 until the first measurement)."""
@@ -219,6 +224,10 @@ class GrayBoxPrediction:
     def sideslip(self, x: FloatArray, tau: FloatArray) -> Sideslip:
         """g (or the lagged alpha) and its gradient at points x (n, 6), ``tau`` (n,) [s]
         after the measurement (nondecreasing for a lagged model)."""
+        if self._fast is not None and self._fast_target and x.shape[0]:
+            a, gr, outside, n_out = self._fast.sideslip(
+                x, tau, self.lag_s if self.depends_on_tau else 0.0, self._alpha_meas)
+            return Sideslip(a, a, gr, True, n_out, outside)
         if not self.depends_on_tau or x.shape[0] == 0:
             ss = self._static(x)
             if x.shape[0] == 0:
@@ -254,6 +263,9 @@ class GrayBoxPrediction:
 
     def _static(self, x: FloatArray) -> Sideslip:
         """g and its gradient at points x (n, 6), clamped to the box."""
+        if self._fast is not None and x.shape[0]:
+            a, gr, outside, n_out = self._fast.sideslip(x, np.zeros(x.shape[0]), 0.0, 0.0)
+            return Sideslip(a, a, gr, True, n_out, outside)
         z = np.ascontiguousarray(x[:, 3:6])
         clipped: BoolArray | None = None
         outside: BoolArray | None = None

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -44,6 +45,24 @@ from adt.sideslip.kernel_format import (
 )
 
 CACHED_ROWS = 256  # batches up to this size reuse preallocated work arrays
+
+
+@dataclass(frozen=True)
+class KernelTerms:
+    """The posterior mean as a sum of exponentials in scaled inputs (what a compiled
+    evaluator needs): alpha(z) = ``prior_mean`` + sum_i ``weights``_i exp(``log_coefficient``_i
+    + u . s_i - |u|^2 / 2), u = (z - ``offset``) * ``inv_scale`` (z = (phi [rad], omega
+    [rad/s], vx [m/s])), s_i = ``support_scaled`` (n, 3); d alpha / dz = inv_scale * sum_i
+    k_i w_i (s_i - u). ``box`` (lo (3,), hi (3,)) is the training box the runtime clamps to.
+    Read-only copies."""
+
+    offset: FloatArray
+    inv_scale: FloatArray
+    support_scaled: FloatArray
+    log_coefficient: FloatArray
+    weights: FloatArray
+    prior_mean: float
+    box: tuple[FloatArray, FloatArray]
 
 
 class _Registry(Protocol):
@@ -216,6 +235,20 @@ class SideslipRuntime:
     def n_support(self) -> int:
         """Number of support (or inducing) points."""
         return int(self._w.shape[0])
+
+    def kernel_terms(self) -> KernelTerms:
+        """The mean's terms in scaled inputs, for a compiled evaluator (:class:`KernelTerms`:
+        the same sum :meth:`mean_and_gradient` computes)."""
+        def ro(a: FloatArray) -> FloatArray:
+            out = np.array(a, dtype=np.float64)
+            out.flags.writeable = False
+            return out
+
+        return KernelTerms(
+            offset=ro(self._offset), inv_scale=ro(self._inv_cscale),
+            support_scaled=ro(self._xaT[:3].T), log_coefficient=ro(self._xaT[3]),
+            weights=ro(self._w), prior_mean=self.prior_mean,
+            box=(ro(self.box[0]), ro(self.box[1])))
 
     # ---- evaluation ------------------------------------------------------------------------
     def _exp_part(self, z: FloatArray) -> tuple[FloatArray, FloatArray]:
