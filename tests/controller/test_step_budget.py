@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
-from adt.controller.mpc import CAP_ACTIONS, LtvMpc, make_model
+from adt.controller.mpc import CAP_ACTIONS, LtvMpc, MpcStep, make_model
 from adt.controller.settings import MpcSettings
 from adt.tracks.track import Track
 from adt.vehicle.params import KinematicParams
@@ -12,9 +13,11 @@ from adt.vehicle.params import KinematicParams
 P = KinematicParams()
 
 
-def _first_call(circle_track: Track, st: MpcSettings) -> tuple[LtvMpc, np.ndarray, np.ndarray]:
-    """An MPC after one solved call on the circle (its plan exists), the state and the
-    reference of the second call (a jump of 0.8 m sideways: a QP far from its warm start)."""
+def _first_call(circle_track: Track, st: MpcSettings
+                ) -> tuple[LtvMpc, MpcStep, np.ndarray, np.ndarray]:
+    """An MPC after one solved call on the circle (its plan exists, the call's outcome
+    returned), the state and the reference of the second call (a jump of 0.8 m sideways: a
+    QP far from its warm start)."""
     mpc = LtvMpc(P, make_model("kinematic", st), st)
     mpc.reset(0.0, np.array([3.0, 0.0]))
     x = np.array([circle_track.x[0], circle_track.y[0], 0.0, 0.0, 0.0, 3.0])
@@ -25,47 +28,50 @@ def _first_call(circle_track: Track, st: MpcSettings) -> tuple[LtvMpc, np.ndarra
     x2 = x.copy()
     x2[0] += 0.9
     x2[1] += 0.8
-    return mpc, x2, ref + np.array([0.9, 0.0, 0.0, 0.0, 0.0, 0.0])
-
-
-def _with_budget(mpc: LtvMpc, st: MpcSettings) -> LtvMpc:
-    """``mpc`` (its plan from a full solve kept) with a fresh QP under the budget ``st``."""
-    mpc.settings = st
-    mpc._qp = type(mpc._qp)(st)
-    return mpc
+    return mpc, first, x2, ref + np.array([0.9, 0.0, 0.0, 0.0, 0.0, 0.0])
 
 
 def test_a_step_at_the_cap_beyond_the_tolerance_sends_the_shifted_plan(
         circle_track: Track) -> None:
-    mpc, x2, ref2 = _first_call(circle_track, MpcSettings())
-    plan_u = mpc._plan_U.copy()  # type: ignore[union-attr]
-    res = _with_budget(mpc, MpcSettings(osqp_max_iter=10, cap_residual_factor=1.0)).step(
-        0.3, x2, 0.0, ref2)
+    mpc, first, x2, ref2 = _first_call(circle_track, MpcSettings())
+    mpc.set_qp_budget(10, cap_residual_factor=1.0)
+    assert mpc.settings.osqp_max_iter == 10 and mpc.settings.cap_residual_factor == 1.0
+    res = mpc.step(0.3, x2, 0.0, ref2)
     assert res.capped and not res.solved and res.fallback
     assert res.iterations == 10 and res.cap_action == CAP_ACTIONS[1] == "shifted-plan"
-    np.testing.assert_array_equal(res.u, plan_u[1])  # the previous plan's next command
-    np.testing.assert_array_equal(mpc.buffer.last, plan_u[1])
+    np.testing.assert_array_equal(res.u, first.U[1])  # the previous plan's next command
+    np.testing.assert_array_equal(mpc.buffer.last, first.U[1])
 
 
 def test_a_step_at_the_cap_within_the_tolerance_sends_its_last_iterate(
         circle_track: Track) -> None:
-    mpc_full, x2, ref2 = _first_call(circle_track, MpcSettings())
-    exact = _with_budget(mpc_full, MpcSettings()).step(0.3, x2, 0.0, ref2)
-    assert exact.solved and exact.iterations > 20
+    st = MpcSettings()
+    exact = _first_call(circle_track, st)
+    full = exact[0].step(0.3, exact[2], 0.0, exact[3])
+    assert full.solved and full.iterations > 20
     # a cap short of what the full solve needs, and a factor that accepts its iterate
-    st = MpcSettings(osqp_max_iter=exact.iterations - 10, cap_residual_factor=1e3)
-    mpc = _with_budget(_first_call(circle_track, MpcSettings())[0], st)
+    mpc, _, x2, ref2 = _first_call(circle_track, st)
+    mpc.set_qp_budget(full.iterations - 10, cap_residual_factor=1e3)
     res = mpc.step(0.3, x2, 0.0, ref2)
     assert res.capped and not res.solved and not res.fallback
     assert res.cap_action == CAP_ACTIONS[0] == "last-iterate"
-    assert res.iterations == st.osqp_max_iter
-    np.testing.assert_array_equal(res.u, mpc._clip(res.U[0]))
+    assert res.iterations == full.iterations - 10
+    # the command is the iterate's first input, within the input bounds
+    lo, hi = np.array([st.v_d_min, -st.omega_d_max]), np.array([st.v_d_max, st.omega_d_max])
+    np.testing.assert_array_equal(res.u, np.clip(res.U[0], lo, hi))
     # the iterate is close to the exact answer
-    np.testing.assert_allclose(res.u, exact.u, atol=0.05)
+    np.testing.assert_allclose(res.u, full.u, atol=0.05)
+
+
+def test_a_budget_set_at_run_time_is_validated(circle_track: Track) -> None:
+    mpc = _first_call(circle_track, MpcSettings())[0]
+    with pytest.raises(ValueError, match="osqp_max_iter"):
+        mpc.set_qp_budget(0)
+    assert mpc.settings.osqp_max_iter == MpcSettings().osqp_max_iter  # unchanged
 
 
 def test_the_tolerance_check_rejects_a_far_iterate(circle_track: Track) -> None:
-    qp = _first_call(circle_track, MpcSettings())[0]._qp
+    qp = _first_call(circle_track, MpcSettings())[0].qp
     z = np.zeros(qp.nz)
     y = np.zeros(qp.constraint_matrix.shape[0])
     assert qp.within_cap_tolerance(z, y, 0.0, 0.0)

@@ -9,9 +9,10 @@ to the MPC as it is, that noise makes plans ride the 12 deg/s rate bound with la
 jumping multipliers, which OSQP rebuilds over hundreds of iterations
 (docs/decisions/0010-articulation-rate-feedback.md). :class:`ArticulationRateObserver`
 predicts omega from its last value with the commands that acted since, and moves the
-prediction toward the measured omega by a gain K per call: a complementary filter whose
-noise is sqrt(K / (2 - K)) of the estimate's (white noise), and which follows a model error
-with the time constant Ts / K.
+prediction toward the measured omega by a gain K per call: a complementary filter that
+leaves K / sqrt(1 - (1 - K)^2 a^2) of the estimate's white noise (a = exp(-Ts / T_omega):
+0.22 for K = 0.2, Ts = 0.3 s, T_omega = 0.5 s) and works off a model error with the time
+constant of about Ts / K.
 """
 
 from __future__ import annotations

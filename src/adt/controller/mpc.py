@@ -175,6 +175,22 @@ class LtvMpc:
         """The model's name."""
         return self.model.name
 
+    @property
+    def qp(self) -> TrackingQp:
+        """The QP each step solves (its structure and its cap tolerance check; it is solved
+        through :meth:`step`)."""
+        return self._qp
+
+    def set_qp_budget(self, osqp_max_iter: int, step_budget_ms: float | None = None,
+                      cap_residual_factor: float | None = None) -> None:
+        """Change the QP's budget from the next step on (``MpcSettings``'s
+        ``osqp_max_iter``, ``step_budget_ms`` [ms] or None, ``cap_residual_factor``, the
+        current one when None); the plan and the warm start are kept."""
+        s = self.settings
+        factor = s.cap_residual_factor if cap_residual_factor is None else cap_residual_factor
+        self._qp.set_budget(osqp_max_iter, step_budget_ms, factor)
+        self.settings = self._qp.settings
+
     def reset(self, t0: float, u0: FloatArray) -> None:
         """Start a run at ``t0`` [s]; ``u0`` (2,) is what the plant has been receiving."""
         self.buffer.reset(t0, np.asarray(u0, dtype=float))

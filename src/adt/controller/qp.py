@@ -44,6 +44,7 @@ _AT_CAP = frozenset(int(v) for v in (  # statuses of a solve stopped by its budg
     osqp.SolverStatus.OSQP_MAX_ITER_REACHED, osqp.SolverStatus.OSQP_TIME_LIMIT_REACHED,
     osqp.SolverStatus.OSQP_SOLVED_INACCURATE))
 _OSQP_INF = 1e30  # osqp's OSQP_INFTY (checked at setup)
+_NO_TIME_LIMIT = 1e10  # osqp's default time_limit [s]: none
 
 
 @dataclass(frozen=True)
@@ -245,6 +246,19 @@ class TrackingQp:
         # OSQP's Python wrapper clips the bounds to +-OSQP_INFTY on every update: done once
         self._l = np.maximum(self._l, -_OSQP_INF)
         self._u = np.minimum(self._u, _OSQP_INF)
+
+    def set_budget(self, max_iter: int, step_budget_ms: float | None,
+                   cap_residual_factor: float) -> None:
+        """A new budget for the next solves (``MpcSettings``'s ``osqp_max_iter``,
+        ``step_budget_ms`` [ms] or None, ``cap_residual_factor``), validated like them; the
+        warm start is kept."""
+        st = MpcSettings.model_validate({
+            **self.settings.model_dump(), "osqp_max_iter": max_iter,
+            "step_budget_ms": step_budget_ms, "cap_residual_factor": cap_residual_factor})
+        self.settings = st
+        self._solver.update_settings(
+            max_iter=st.osqp_max_iter,
+            time_limit=_NO_TIME_LIMIT if st.step_budget_ms is None else st.step_budget_ms * 1e-3)
 
     @property
     def constraint_matrix(self) -> sp.csc_matrix:
