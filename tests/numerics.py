@@ -242,3 +242,14 @@ def runtime_bounds(arrays: Mapping[str, NDArray[np.float64]], z: NDArray[np.floa
             d += gamma(n) * (((k @ np.abs(v).T) @ np.abs(np.linalg.inv(v)).T) @ np.abs(v).T)
         var = var + 2 * (np.abs(vk) * d).sum(1) + (gamma(n) + gamma(2)) * (vk**2).sum(1)
     return mean, grad, var
+
+
+def poly_exp_bound(e: ArrayLike, squarings: int = 6, degree: int = 8) -> NDArray[np.float64]:
+    """Relative error bound of ``adt.controller.graybox_compiled``'s exp(e) =
+    p(e / 2^s)^(2^s), p the degree-d Taylor polynomial by Horner (FMA or not), for e >= -2^s
+    (below, the term is at most e^(-2^s) and counted absolutely by the caller): the remainder
+    |r|^(d+1) / (d+1)! e^|r| and Horner's gamma_2d, both 2^s-fold through the squarings,
+    and the squarings' own roundings (2^s - 1) U."""
+    r = np.maximum(np.asarray(e, dtype=np.float64), -(2.0**squarings)) / 2.0**squarings
+    trunc = np.abs(r) ** (degree + 1) / math.factorial(degree + 1) * np.exp(np.abs(r))
+    return 2.0**squarings * (trunc + gamma(2 * degree)) + (2.0**squarings - 1) * U
