@@ -83,7 +83,7 @@ def evaluate_command(
     qp_max_iter: Annotated[int | None, typer.Option(
         "--qp-max-iter", min=10, max=1_000_000,
         help="iteration budget of one MPC step's QP (MpcSettings.osqp_max_iter, default "
-        "4000)")] = None,
+        "150)")] = None,
     step_budget_ms: Annotated[float | None, typer.Option(
         "--step-budget-ms", min=0.01, max=10_000,
         help="time budget of one MPC step's QP solve [ms]; at the cap the last iterate is "

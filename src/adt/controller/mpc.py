@@ -1,7 +1,8 @@
 """The linear time-varying MPC of the paper's section IV.
 
-Each call: compensate the dead time (predict the state at ``t + T_d`` with the commands
-already sent), linearise the chosen model (analytic Jacobians of :mod:`adt.vehicle`) at the
+Each call: take the articulation rate from the steering actuator's model corrected by the
+measured one (:mod:`adt.controller.actuator`), compensate the dead time (predict the state
+at ``t + T_d`` with the commands already sent), linearise the chosen model (analytic Jacobians of :mod:`adt.vehicle`) at the
 operating point or along the previous solution shifted by one sample, discretise every
 stage with ZOH at Ts (matrix exponential of the whole horizon, with the affine term of a
 non-equilibrium linearisation point), update the fixed-structure OSQP problem and solve it

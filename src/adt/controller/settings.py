@@ -87,10 +87,12 @@ class MpcSettings(BaseModel):
         math.radians(3.0), gt=0, le=1, description="regularisation of slip_hold='ratio' [rad]"
     )
     omega_feedback_gain: float = Field(
-        1.0, gt=0, le=1,
+        0.2, gt=0, le=1,
         description="the MPC starts from the steering actuator's predicted articulation rate "
         "moved by this share toward the measured one per call (1: the measured rate as it "
-        "is; adt.controller.actuator)",
+        "is; adt.controller.actuator): 0.2 leaves 0.22 of an estimate's white noise and "
+        "follows a model error within about 1.5 s "
+        "(docs/decisions/0010-articulation-rate-feedback.md)",
     )
     cautious: bool = Field(
         False, description="graybox: add the trusted share of the measured model error "
@@ -105,9 +107,10 @@ class MpcSettings(BaseModel):
     osqp_eps_abs: float = Field(1e-4, gt=0, le=1, description="OSQP absolute tolerance")
     osqp_eps_rel: float = Field(1e-4, gt=0, le=1, description="OSQP relative tolerance")
     osqp_max_iter: int = Field(
-        4000, ge=10, le=1_000_000,
+        150, ge=10, le=1_000_000,
         description="iteration budget of one step's QP (the cap; what happens there: "
-        "cap_residual_factor)",
+        "cap_residual_factor); 150 tracks as an unbounded solve under EKF feedback "
+        "(docs/decisions/0010-articulation-rate-feedback.md)",
     )
     step_budget_ms: float | None = Field(
         None, gt=0, le=10_000,
