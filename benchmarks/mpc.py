@@ -10,7 +10,8 @@ static map). The output's first line says which.
 1. One MPC step (delay prediction, linearise, discretise, QP update, solve) of the gray-box
    MPC, timed inside a closed loop on ``haul-road`` (realistic warm starts), the kinematic
    MPC right after it; both linearisations; the gray-box step median over the kinematic
-   one (wall and CPU time); the static map, ``--adapt`` and ``--cautious``.
+   one (wall and CPU time), also with a 4000-point model (800 s of haul-road, seed 0,
+   ``max_points=4000``); the static map, ``--adapt`` and ``--cautious``.
 2. The same tracking task (haul-road, the dynamic truck, the same dead-time compensation)
    with do-mpc (CasADi + IPOPT, nonlinear MPC on the kinematic model): step time and
    lateral error beside the LTV-MPC's kinematic one.
@@ -74,6 +75,15 @@ def trained_models(seconds: float = TRAIN_SECONDS,
              f"default GpSettings): {lagged.n_support} support points, lag {lagged.lag_s} s "
              f"(the default) and 0 s (static map), built in {time.perf_counter() - t0:.0f} s")
     return lagged, static, about
+
+
+def large_model(points: int = 4000, seconds: float = 800.0,
+                seed: int = TRAIN_SEED) -> SideslipRuntime:
+    """The default model with ``points`` support points (``GpSettings.max_points``), trained
+    on ``seconds`` of haul-road (a 300 s drive has fewer rows than 4000)."""
+    with tempfile.TemporaryDirectory(prefix="adt-bench-mpc-") as tmp:
+        haul = _dataset(Path(tmp), "haul-road", seconds, seed, "default")
+        return train_model([haul], GpSettings(max_points=points)).kernel.runtime()
 
 
 def _stats(ms: list[float]) -> dict[str, float]:
@@ -228,11 +238,12 @@ def table(out: dict[str, Any]) -> str:
             lines.append(f"{'    learning per control step (0.3 s)':50s}"
                          f"{v['learning_ms_per_step']:9.3f}   ({v['support_points_added']} "
                          "points learnt)")
-    ratio = out.get("graybox_over_kinematic_step")
-    if isinstance(ratio, dict):
-        lines.append(f"gray-box step / kinematic step (trajectory, median, "
-                     f"{ratio['support_points']} support points): "
-                     f"{ratio['wall_median']:.2f}x wall, {ratio['cpu_median']:.2f}x cpu")
+    for key in ("graybox_over_kinematic_step", "graybox_over_kinematic_step_large"):
+        ratio = out.get(key)
+        if isinstance(ratio, dict):
+            lines.append(f"gray-box step / kinematic step (trajectory, median, "
+                         f"{ratio['support_points']} support points): "
+                         f"{ratio['wall_median']:.2f}x wall, {ratio['cpu_median']:.2f}x cpu")
     dm = out.get("do_mpc")
     if isinstance(dm, dict):
         d, lt = dm["do_mpc"], dm["ltv_kinematic"]
@@ -291,6 +302,26 @@ def main(argv: list[str] | None = None) -> int:
         "wall_median": gray["median_ms"] / kin["median_ms"],
         "cpu_median": gray["cpu"]["median_ms"] / kin["cpu"]["median_ms"],
         "support_points": lagged.n_support}
+    # the same ratio with 4000 support points (the support's growth, issue 25): the gray
+    # box and the kinematic MPC alternately, twice, so both see the same load
+    big = large_model()
+    _closed("graybox", MpcSettings(), big, "haul-road", 1.5)
+    st = MpcSettings()
+    for rep in range(2):
+        log = _closed("graybox", st, big, "haul-road", duration)
+        steps[f"graybox/trajectory/{big.n_support}-points/{rep}"] = {
+            **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms)}
+        log = _closed("kinematic", st, None, "haul-road", duration)
+        steps[f"kinematic/trajectory/beside-{big.n_support}/{rep}"] = {
+            **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms)}
+    g4 = [steps[f"graybox/trajectory/{big.n_support}-points/{r}"] for r in range(2)]
+    k4 = [steps[f"kinematic/trajectory/beside-{big.n_support}/{r}"] for r in range(2)]
+    out["graybox_over_kinematic_step_large"] = {
+        "wall_median": float(np.median([g["median_ms"] for g in g4]))
+        / float(np.median([k["median_ms"] for k in k4])),
+        "cpu_median": float(np.median([g["cpu"]["median_ms"] for g in g4]))
+        / float(np.median([k["cpu"]["median_ms"] for k in k4])),
+        "support_points": big.n_support}
     log = _closed("graybox", MpcSettings(), static, "haul-road", duration)
     steps["graybox/trajectory/static-map"] = {
         **_stats(log.step_ms), "cpu": _stats(log.step_cpu_ms), "qp": _stats(log.qp_ms)}

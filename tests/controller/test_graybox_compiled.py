@@ -7,11 +7,11 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from numerics import FN, assert_within, follow_lag_bound, gamma, poly_exp_bound, runtime_bounds
 
 from adt.controller.graybox_compiled import CompiledGrayBox
 from adt.controller.models import GrayBoxPrediction
 from adt.sideslip import SideslipRuntime
+from numerics import FN, assert_within, follow_lag_bound, gamma, poly_exp_bound, runtime_bounds
 
 
 def _runtime(n: int, seed: int) -> tuple[SideslipRuntime, dict[str, np.ndarray]]:

@@ -149,10 +149,11 @@ class CompiledGrayBox:
         """The compiled evaluator of ``model`` when it is a plain
         :class:`~adt.sideslip.SideslipRuntime` (its mean and clamp not overridden), else
         None."""
+        if not isinstance(model, SideslipRuntime):
+            return None
         t = type(model)
-        if not (isinstance(model, SideslipRuntime)
-                and t.mean_and_gradient is SideslipRuntime.mean_and_gradient
-                and t.clamp is SideslipRuntime.clamp):
+        if (t.mean_and_gradient is not SideslipRuntime.mean_and_gradient
+                or t.clamp is not SideslipRuntime.clamp):
             return None
         return cls(model.kernel_terms())
 

@@ -225,9 +225,9 @@ class GrayBoxPrediction:
         """g (or the lagged alpha) and its gradient at points x (n, 6), ``tau`` (n,) [s]
         after the measurement (nondecreasing for a lagged model)."""
         if self._fast is not None and self._fast_target and x.shape[0]:
-            a, gr, outside, n_out = self._fast.sideslip(
+            a, gr, out_c, n_c = self._fast.sideslip(
                 x, tau, self.lag_s if self.depends_on_tau else 0.0, self._alpha_meas)
-            return Sideslip(a, a, gr, True, n_out, outside)
+            return Sideslip(a, a, gr, True, n_c, out_c)
         if not self.depends_on_tau or x.shape[0] == 0:
             ss = self._static(x)
             if x.shape[0] == 0:
@@ -264,8 +264,8 @@ class GrayBoxPrediction:
     def _static(self, x: FloatArray) -> Sideslip:
         """g and its gradient at points x (n, 6), clamped to the box."""
         if self._fast is not None and x.shape[0]:
-            a, gr, outside, n_out = self._fast.sideslip(x, np.zeros(x.shape[0]), 0.0, 0.0)
-            return Sideslip(a, a, gr, True, n_out, outside)
+            a, gr, out_c, n_c = self._fast.sideslip(x, np.zeros(x.shape[0]), 0.0, 0.0)
+            return Sideslip(a, a, gr, True, n_c, out_c)
         z = np.ascontiguousarray(x[:, 3:6])
         clipped: BoolArray | None = None
         outside: BoolArray | None = None

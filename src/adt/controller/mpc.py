@@ -2,11 +2,11 @@
 
 Each call: take the articulation rate from the steering actuator's model corrected by the
 measured one (:mod:`adt.controller.actuator`), compensate the dead time (predict the state
-at ``t + T_d`` with the commands already sent), linearise the chosen model (analytic Jacobians of :mod:`adt.vehicle`) at the
-operating point or along the previous solution shifted by one sample, discretise every
-stage with ZOH at Ts (matrix exponential of the whole horizon, with the affine term of a
-non-equilibrium linearisation point), update the fixed-structure OSQP problem and solve it
-warm-started. A QP that is not solved falls back to the previous plan, shifted; one stopped
+at ``t + T_d`` with the commands already sent), linearise the chosen model (analytic
+Jacobians of :mod:`adt.vehicle`) at the operating point or along the previous solution
+shifted by one sample, discretise every stage with ZOH at Ts (matrix exponential of the
+whole horizon, with the affine term of a non-equilibrium linearisation point), update the
+fixed-structure OSQP problem and solve it warm-started. A QP that is not solved falls back to the previous plan, shifted; one stopped
 at its budget (``MpcSettings.osqp_max_iter``, ``step_budget_ms``) uses its last iterate when
 the residuals are within ``cap_residual_factor`` of the tolerances, else that same
 fallback.
