@@ -6,10 +6,10 @@ at ``t + T_d`` with the commands already sent), linearise the chosen model (anal
 Jacobians of :mod:`adt.vehicle`) at the operating point or along the previous solution
 shifted by one sample, discretise every stage with ZOH at Ts (matrix exponential of the
 whole horizon, with the affine term of a non-equilibrium linearisation point), update the
-fixed-structure OSQP problem and solve it warm-started. A QP that is not solved falls back to the previous plan, shifted; one stopped
-at its budget (``MpcSettings.osqp_max_iter``, ``step_budget_ms``) uses its last iterate when
-the residuals are within ``cap_residual_factor`` of the tolerances, else that same
-fallback.
+fixed-structure OSQP problem and solve it warm-started. A QP that is not solved falls back
+to the previous plan, shifted; one stopped at its budget (``MpcSettings.osqp_max_iter``,
+``step_budget_ms``) uses its last iterate when the residuals are within
+``cap_residual_factor`` of the tolerances, else that same fallback.
 
 Speed: the linearisation, discretisation and dead-time prediction run as compiled kernels
 (:mod:`adt.controller.compiled`, no Python loop over stages; the numpy implementations are
