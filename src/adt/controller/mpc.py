@@ -1,14 +1,15 @@
 """The linear time-varying MPC of the paper's section IV.
 
-Each call: compensate the dead time (predict the state at ``t + T_d`` with the commands
-already sent), linearise the chosen model (analytic Jacobians of :mod:`adt.vehicle`) at the
-operating point or along the previous solution shifted by one sample, discretise every
-stage with ZOH at Ts (matrix exponential of the whole horizon, with the affine term of a
-non-equilibrium linearisation point), update the fixed-structure OSQP problem and solve it
-warm-started. A QP that is not solved falls back to the previous plan, shifted; one stopped
-at its budget (``MpcSettings.osqp_max_iter``, ``step_budget_ms``) uses its last iterate when
-the residuals are within ``cap_residual_factor`` of the tolerances, else that same
-fallback.
+Each call: take the articulation rate from the steering actuator's model corrected by the
+measured one (:mod:`adt.controller.actuator`), compensate the dead time (predict the state
+at ``t + T_d`` with the commands already sent), linearise the chosen model (analytic
+Jacobians of :mod:`adt.vehicle`) at the operating point or along the previous solution
+shifted by one sample, discretise every stage with ZOH at Ts (matrix exponential of the
+whole horizon, with the affine term of a non-equilibrium linearisation point), update the
+fixed-structure OSQP problem and solve it warm-started. A QP that is not solved falls back
+to the previous plan, shifted; one stopped at its budget (``MpcSettings.osqp_max_iter``,
+``step_budget_ms``) uses its last iterate when the residuals are within
+``cap_residual_factor`` of the tolerances, else that same fallback.
 
 Speed: the linearisation, discretisation and dead-time prediction run as compiled kernels
 (:mod:`adt.controller.compiled`, no Python loop over stages; the numpy implementations are
@@ -23,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from adt.controller.actuator import ArticulationRateObserver
 from adt.controller.cautious import CautiousGrayBoxPrediction
 from adt.controller.compiled import linearise_discretise
 from adt.controller.delay import CommandBuffer, predict_over_delay, substeps
@@ -149,6 +151,8 @@ class LtvMpc:
         self.dead_time = params.T_d if s.dead_time is None else s.dead_time
         self._delay = self.dead_time if s.delay_compensation else 0.0
         self._qp = TrackingQp(s)
+        self._omega_observer = ArticulationRateObserver(
+            params, self.dead_time, s.omega_feedback_gain, max_gap=4.0 * s.Ts)
         self._tau: FloatArray = self._delay + s.Ts * np.arange(s.N, dtype=np.float64)
         # (stage start times after the measurement [s])
         self.buffer = CommandBuffer(0.0, np.zeros(NU))
@@ -172,10 +176,27 @@ class LtvMpc:
         """The model's name."""
         return self.model.name
 
+    @property
+    def qp(self) -> TrackingQp:
+        """The QP each step solves (its structure and its cap tolerance check; it is solved
+        through :meth:`step`)."""
+        return self._qp
+
+    def set_qp_budget(self, osqp_max_iter: int, step_budget_ms: float | None = None,
+                      cap_residual_factor: float | None = None) -> None:
+        """Change the QP's budget from the next step on (``MpcSettings``'s
+        ``osqp_max_iter``, ``step_budget_ms`` [ms] or None, ``cap_residual_factor``, the
+        current one when None); the plan and the warm start are kept."""
+        s = self.settings
+        factor = s.cap_residual_factor if cap_residual_factor is None else cap_residual_factor
+        self._qp.set_budget(osqp_max_iter, step_budget_ms, factor)
+        self.settings = self._qp.settings
+
     def reset(self, t0: float, u0: FloatArray) -> None:
         """Start a run at ``t0`` [s]; ``u0`` (2,) is what the plant has been receiving."""
         self.buffer.reset(t0, np.asarray(u0, dtype=float))
         self.model.reset()
+        self._omega_observer.reset()
         self._plan_X = None
         self._plan_U = None
         self._plan_age = 0
@@ -194,7 +215,9 @@ class LtvMpc:
         t_start = time.perf_counter()
         c_start = time.thread_time()
         s = self.settings
-        x = np.asarray(x, dtype=float)
+        x = np.array(x, dtype=float)  # a copy: the articulation rate is replaced below
+        if s.omega_feedback_gain < 1.0:
+            x[4] = self._omega_observer.update(t, float(x[4]), self.buffer)
         self.model.measure(x, alpha)
         u_last = self.buffer.last
         steps = substeps(self.buffer.segments(t, self._delay), s.delay_substep)
