@@ -47,8 +47,14 @@ def _check(settings: MpcSettings, qp: TrackingQp, x0, Ad, Bd, cd, sol) -> None: 
     assert np.all(np.abs(sol.X[:, 3]) <= settings.phi_max + sol.slack + tol)
 
 
+# These solves start cold (no previous solution to warm-start from): they get more than the
+# closed loop's warm-started budget (MpcSettings.osqp_max_iter), whose cap the step-budget
+# tests exercise.
+COLD = MpcSettings(osqp_max_iter=4000)
+
+
 def test_solution_satisfies_dynamics_and_bounds() -> None:
-    st = MpcSettings()
+    st = COLD
     qp = TrackingQp(st)
     for curvature in (0.0, 1 / 15.0, -1 / 8.0):  # the last one needs phi at its bound
         x0, Ad, Bd, cd, ref, u = _problem(st, 0.0, curvature)
@@ -59,7 +65,7 @@ def test_solution_satisfies_dynamics_and_bounds() -> None:
 
 
 def test_state_bound_is_soft_when_the_start_violates_it() -> None:
-    st = MpcSettings()
+    st = COLD
     qp = TrackingQp(st)
     x0, Ad, Bd, cd, ref, u = _problem(st, np.radians(47.0), 1 / 8.0)
     sol = qp.solve(x0, Ad, Bd, cd, ref, u)
