@@ -11,7 +11,7 @@ feedback (``adt evaluate --feedback ekf``: the online EKF on simulated sensors),
 linearisations (trajectory, operating point); the kinematic MPC does not depend on the
 model, so it runs once per case. ``--set`` overrides ``MpcSettings`` (e.g. ``--set
 osqp_max_iter=4000 --set omega_feedback_gain=1`` for the settings before
-docs/decisions/0010-articulation-rate-feedback.md). ``--quick``: 200 s of training drives
+docs/decisions/0011-articulation-rate-feedback.md). ``--quick``: 200 s of training drives
 (seeds 0 and 7 only) and 60 s closed loops, a smoke run.
 
 Prints one row per closed loop: lateral error max / mean [m], QP iterations median / p99 /
@@ -159,8 +159,9 @@ def main(argv: list[str] | None = None) -> int:
     st = MpcSettings(**overrides)
     print(f"models: {', '.join(models)} of haul-road (truth labels, default GpSettings, "
           f"{next(iter(models.values())).n_support} support points), trained in "
-          f"{time.perf_counter() - t0:.0f} s; MPC settings: cap {st.osqp_max_iter} "
-          f"iterations, omega_feedback_gain {getattr(st, 'omega_feedback_gain', 'absent')}"
+          f"{time.perf_counter() - t0:.0f} s; MPC settings: cap "
+          f"{st.osqp_max_iter or 'by linearisation (MpcSettings.iteration_cap)'} iterations, "
+          f"omega_feedback_gain {getattr(st, 'omega_feedback_gain', 'absent')}"
           + (f", overrides {overrides}" if overrides else ""), flush=True)
     rows = sweep(models, overrides, 60.0 if args.quick else None)
     print(table(rows))

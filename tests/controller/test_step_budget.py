@@ -67,7 +67,7 @@ def test_a_budget_set_at_run_time_is_validated(circle_track: Track) -> None:
     mpc = _first_call(circle_track, MpcSettings())[0]
     with pytest.raises(ValueError, match="osqp_max_iter"):
         mpc.set_qp_budget(0)
-    assert mpc.settings.osqp_max_iter == MpcSettings().osqp_max_iter  # unchanged
+    assert mpc.settings.iteration_cap == MpcSettings().iteration_cap  # unchanged
 
 
 def test_the_tolerance_check_rejects_a_far_iterate(circle_track: Track) -> None:
@@ -97,3 +97,13 @@ def test_operating_point_uses_the_settled_lag_over_the_horizon(analytic_sideslip
         plans[lag] = mpc.step(0.0, x, 0.2, ref)  # a measured alpha far from g's
     np.testing.assert_allclose(plans[0.3].X, plans[0.0].X, atol=1e-4)
     np.testing.assert_allclose(plans[0.3].u, plans[0.0].u, atol=1e-5)
+
+
+def test_the_default_cap_follows_the_linearisation() -> None:
+    # along the trajectory 150 iterations track as an unbounded solve; the operating point's
+    # plans need more (docs/decisions/0011-articulation-rate-feedback.md)
+    assert MpcSettings().iteration_cap == 150
+    assert MpcSettings(linearisation="operating_point").iteration_cap == 4000
+    assert MpcSettings(linearisation="operating_point", osqp_max_iter=200).iteration_cap == 200
+    with pytest.raises(ValueError, match="osqp_max_iter"):
+        MpcSettings(osqp_max_iter=5)

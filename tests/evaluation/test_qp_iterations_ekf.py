@@ -1,5 +1,5 @@
 """Bounded solver work under EKF feedback: the QP's iterations stay low when the state comes
-from the estimator (docs/decisions/0010-articulation-rate-feedback.md).
+from the estimator (docs/decisions/0011-articulation-rate-feedback.md).
 
 40 s of haul-road with the kinematic MPC and the online EKF on simulated sensors: with the
 measured articulation rate used as it is (``omega_feedback_gain=1``, the behaviour before)
@@ -31,7 +31,7 @@ def _iterations(settings: MpcSettings) -> tuple[np.ndarray, float]:
 def test_ekf_feedback_keeps_the_iterations_bounded() -> None:
     st = MpcSettings()
     its, mean_default = _iterations(st)
-    assert np.percentile(its, 99) <= 100 and its.max() <= st.osqp_max_iter
+    assert np.percentile(its, 99) <= 100 and its.max() <= st.iteration_cap
     # the estimate's rate as it is: the iterations grow (what the default removed), and the
     # tracking is no better
     before, mean_before = _iterations(MpcSettings(omega_feedback_gain=1.0, osqp_max_iter=4000))

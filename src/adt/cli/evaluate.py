@@ -82,8 +82,8 @@ def evaluate_command(
     )] = False,
     qp_max_iter: Annotated[int | None, typer.Option(
         "--qp-max-iter", min=10, max=1_000_000,
-        help="iteration budget of one MPC step's QP (MpcSettings.osqp_max_iter, default "
-        "150)")] = None,
+        help="iteration budget of one MPC step's QP (MpcSettings.osqp_max_iter; "
+        "default 150 with trajectory linearisation, 4000 at the operating point)")] = None,
     step_budget_ms: Annotated[float | None, typer.Option(
         "--step-budget-ms", min=0.01, max=10_000,
         help="time budget of one MPC step's QP solve [ms]; at the cap the last iterate is "
@@ -139,7 +139,7 @@ def evaluate_command(
     payload: dict[str, Any] = {
         "track": trk.name, "model": version_name, "feedback": feedback, "site": site,
         "linearisation": mpc.linearisation, "cautious": mpc.cautious,
-        "qp_budget": {"max_iterations": mpc.osqp_max_iter, "ms": mpc.step_budget_ms,
+        "qp_budget": {"max_iterations": mpc.iteration_cap, "ms": mpc.step_budget_ms,
                       "cap_residual_factor": mpc.cap_residual_factor},
         "report": str(report),
         "wall_s": round(outcome.wall_s, 3),

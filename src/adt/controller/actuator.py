@@ -7,7 +7,7 @@ input (the EKF of :mod:`adt.estimation`, where omega is a random walk) gets omeg
 differencing noisy articulation readings: 1.4 deg/s rms, 4 deg/s at worst on haul-road. Fed
 to the MPC as it is, that noise makes plans ride the 12 deg/s rate bound with large and
 jumping multipliers, which OSQP rebuilds over hundreds of iterations
-(docs/decisions/0010-articulation-rate-feedback.md). :class:`ArticulationRateObserver`
+(docs/decisions/0011-articulation-rate-feedback.md). :class:`ArticulationRateObserver`
 predicts omega from its last value with the commands that acted since, and moves the
 prediction toward the measured omega by a gain K per call: a complementary filter that
 leaves K / sqrt(1 - (1 - K)^2 a^2) of the estimate's white noise (a = exp(-Ts / T_omega):

@@ -119,7 +119,7 @@ class TrackingQp:
             self._u,
             eps_abs=settings.osqp_eps_abs,
             eps_rel=settings.osqp_eps_rel,
-            max_iter=settings.osqp_max_iter,
+            max_iter=settings.iteration_cap,
             polishing=settings.osqp_polish,
             check_termination=settings.osqp_check_termination,
             adaptive_rho_interval=settings.osqp_adaptive_rho_interval,
@@ -257,7 +257,7 @@ class TrackingQp:
             "step_budget_ms": step_budget_ms, "cap_residual_factor": cap_residual_factor})
         self.settings = st
         self._solver.update_settings(
-            max_iter=st.osqp_max_iter,
+            max_iter=st.iteration_cap,
             time_limit=_NO_TIME_LIMIT if st.step_budget_ms is None else st.step_budget_ms * 1e-3)
 
     @property

@@ -29,6 +29,13 @@ Weight = Annotated[float, Field(ge=0, le=1e9)]
 """One diagonal weight of Q or R (the defaults are 0 to 100)."""
 
 
+#: The QP's iteration budget per step by linearisation when ``osqp_max_iter`` is None:
+#: along the trajectory 150 tracks as an unbounded solve under EKF feedback (its cap's last
+#: iterates are within tolerance); at the one operating point the plans need up to ~4000 and
+#: 150 loses to the kinematic MPC (docs/decisions/0011-articulation-rate-feedback.md).
+DEFAULT_ITERATION_CAP: dict[str, int] = {"trajectory": 150, "operating_point": 4000}
+
+
 class MpcSettings(BaseModel):
     """Everything the LTV-MPC needs besides the vehicle parameters."""
 
@@ -92,7 +99,7 @@ class MpcSettings(BaseModel):
         "moved by this share toward the measured one per call (1: the measured rate as it "
         "is; adt.controller.actuator): 0.2 leaves 0.22 of an estimate's white noise and "
         "follows a model error within about 1.5 s "
-        "(docs/decisions/0010-articulation-rate-feedback.md)",
+        "(docs/decisions/0011-articulation-rate-feedback.md)",
     )
     cautious: bool = Field(
         False, description="graybox: add the trusted share of the measured model error "
@@ -106,11 +113,13 @@ class MpcSettings(BaseModel):
     )
     osqp_eps_abs: float = Field(1e-4, gt=0, le=1, description="OSQP absolute tolerance")
     osqp_eps_rel: float = Field(1e-4, gt=0, le=1, description="OSQP relative tolerance")
-    osqp_max_iter: int = Field(
-        150, ge=10, le=1_000_000,
+    osqp_max_iter: int | None = Field(
+        None, ge=10, le=1_000_000,
         description="iteration budget of one step's QP (the cap; what happens there: "
-        "cap_residual_factor); 150 tracks as an unbounded solve under EKF feedback "
-        "(docs/decisions/0010-articulation-rate-feedback.md)",
+        "cap_residual_factor); None: by linearisation (iteration_cap), 150 along the "
+        "trajectory, where it tracks as an unbounded solve under EKF feedback, 4000 at the "
+        "operating point, whose plans need them "
+        "(docs/decisions/0011-articulation-rate-feedback.md)",
     )
     step_budget_ms: float | None = Field(
         None, gt=0, le=10_000,
@@ -132,6 +141,14 @@ class MpcSettings(BaseModel):
         description="OSQP rho update interval [iterations]; fixed, because OSQP's automatic "
         "choice depends on measured times and makes closed loops irreproducible",
     )
+
+    @property
+    def iteration_cap(self) -> int:
+        """The QP's iteration budget per step: ``osqp_max_iter``, or the linearisation's
+        default (:data:`DEFAULT_ITERATION_CAP`)."""
+        if self.osqp_max_iter is not None:
+            return self.osqp_max_iter
+        return DEFAULT_ITERATION_CAP[self.linearisation]
 
     @model_validator(mode="after")
     def _check_bounds(self) -> MpcSettings:
