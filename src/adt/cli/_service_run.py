@@ -14,9 +14,12 @@ from adt.registry.tokens import TokenStore
 def start_service(stack: contextlib.ExitStack, home: Path, registry: LocalRegistry,
                   tokens: TokenStore | None, *, executor: str, workers: int,
                   ray_address: str | None, watch: Path | None, webhooks: Path | None,
-                  max_object_bytes: int, max_recording_bytes: int) -> Any:
+                  max_object_bytes: int, max_recording_bytes: int, dashboard: bool = True
+                  ) -> Any:
     """Start the service on ``home`` (its jobs on ``executor`` with ``workers``), the drop
-    folder ``watch`` and the ``webhooks``; each is stopped by ``stack``. The app to serve."""
+    folder ``watch`` and the ``webhooks``; each is stopped by ``stack``. The app to serve
+    (with the web UI unless ``dashboard`` is False)."""
+    from adt.dashboard import dashboard_app
     from adt.service.app import create_service_app
     from adt.service.records import Event
     from adt.service.runner import TrainingService
@@ -41,5 +44,8 @@ def start_service(stack: contextlib.ExitStack, home: Path, registry: LocalRegist
         drop = DropFolder(watch, service)
         drop.start()
         stack.callback(drop.stop)
-    return create_service_app(service, tokens, max_object_bytes=max_object_bytes,
-                              max_recording_bytes=max_recording_bytes)
+    options = {"max_object_bytes": max_object_bytes, "max_recording_bytes": max_recording_bytes}
+    if dashboard:
+        return dashboard_app(registry, tokens, service=service, datasets=service.paths.datasets,
+                             **options)
+    return create_service_app(service, tokens, **options)

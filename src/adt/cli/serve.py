@@ -64,14 +64,17 @@ def serve(
         "service's events POSTed, signed")] = None,
     max_recording_mb: Annotated[float, typer.Option(
         help="largest recording upload [MiB]", min=1.0, max=1 << 20)] = 65536.0,
+    dashboard: Annotated[bool, typer.Option(
+        help="the web UI at / (read-only without a token; admin actions with one typed into "
+        "the page): docs/dashboard.md")] = True,
     json_out: JsonOption = False,
     quiet: Annotated[bool, typer.Option("--quiet", help="no start-up line")] = False,
 ) -> None:
     """Serve a registry folder over HTTP: list, show, resolve, history, download; with
     --tokens also register and move aliases (API docs at /docs, offline too; endpoints in
-    docs/http-api.md). With --service (or --watch) also the training service: recordings
-    pushed or dropped are ingested, and each site is retrained and gated as its policy says.
-    Ctrl-C or SIGTERM stops it, exit 0."""
+    docs/http-api.md; the web UI at /). With --service (or --watch) also the training
+    service: recordings pushed or dropped are ingested, and each site is retrained and gated
+    as its policy says. Ctrl-C or SIGTERM stops it, exit 0."""
     import os
 
     from adt.cli._common import Workspace
@@ -100,7 +103,13 @@ def serve(
             app = start_service(running, ws.home, reg, store, executor=executor,
                                 workers=workers, ray_address=ray_address, watch=watch,
                                 webhooks=webhooks, max_object_bytes=max_object_bytes,
-                                max_recording_bytes=int(max_recording_mb * (1 << 20)))
+                                max_recording_bytes=int(max_recording_mb * (1 << 20)),
+                                dashboard=dashboard)
+        elif dashboard:
+            from adt.dashboard import dashboard_app
+
+            app = dashboard_app(reg, store, datasets=ws.home / "datasets",
+                                max_object_bytes=max_object_bytes)
         else:
             app = create_app(reg, store, max_object_bytes=max_object_bytes)
         _run_server(app, reg, store, host=host, port=port, ssl_certfile=ssl_certfile,

@@ -249,14 +249,23 @@ class ServiceDb:
         return _job(row)
 
     def jobs(self, *, state: str | None = None, site: str | None = None,
-             kind: str | None = None, limit: int = 1000) -> list[Job]:
-        """Jobs, newest last, filtered by state, site and kind."""
+             kind: str | None = None, limit: int = 1000, before: int | None = None
+             ) -> list[Job]:
+        """The newest ``limit`` jobs (numbered below ``before``, if given), newest last,
+        filtered by state, site and kind."""
         with self._conn() as conn:
             rows = conn.execute(
                 "SELECT * FROM (SELECT * FROM jobs WHERE (? IS NULL OR state = ?) AND "
-                "(? IS NULL OR site = ?) AND (? IS NULL OR kind = ?) ORDER BY id DESC LIMIT ?)"
-                " ORDER BY id", (state, state, site, site, kind, kind, limit)).fetchall()
+                "(? IS NULL OR site = ?) AND (? IS NULL OR kind = ?) AND (? IS NULL OR id < ?)"
+                " ORDER BY id DESC LIMIT ?) ORDER BY id",
+                (state, state, site, site, kind, kind, before, before, limit)).fetchall()
         return [_job(r) for r in rows]
+
+    def job_counts(self) -> dict[str, int]:
+        """How many jobs are in each state (states without jobs left out)."""
+        with self._conn() as conn:
+            rows = conn.execute("SELECT state, COUNT(*) FROM jobs GROUP BY state").fetchall()
+        return {str(state): int(n) for state, n in rows}
 
     def set_recording_result(self, rec_id: str, state: str, dataset: str | None,
                              reason: str | None) -> None:
@@ -303,4 +312,14 @@ class ServiceDb:
         with self._conn() as conn:
             rows = conn.execute("SELECT * FROM events WHERE id > ? ORDER BY id LIMIT ?",
                                 (since, limit)).fetchall()
+        return [_event(r) for r in rows]
+
+    def latest_events(self, limit: int = 100, *, before: int | None = None,
+                      kind: str | None = None) -> list[Event]:
+        """The newest ``limit`` events (numbered below ``before``, if given; of ``kind``),
+        newest first."""
+        with self._conn() as conn:
+            rows = conn.execute(
+                "SELECT * FROM events WHERE (? IS NULL OR id < ?) AND (? IS NULL OR kind = ?) "
+                "ORDER BY id DESC LIMIT ?", (before, before, kind, kind, limit)).fetchall()
         return [_event(r) for r in rows]
