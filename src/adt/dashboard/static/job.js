@@ -1,8 +1,8 @@
 /* A job's page: while the job is queued or running, its state, times, outputs and log tail
-   are fetched again every second (from /ui/data/jobs/ID, what the page was rendered from). */
+   are fetched again every half second (from /ui/data/jobs/ID, what the page was rendered from). */
 "use strict";
 (function () {
-  var POLL_MS = 1000;
+  var POLL_MS = 500;
 
   function set(id, text) {
     var el = document.getElementById(id);
