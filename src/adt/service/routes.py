@@ -33,6 +33,7 @@ from starlette.requests import ClientDisconnect
 from adt.errors import AdtError, IntegrityError, JobNotFoundError, one_line
 from adt.registry.layout import API_PREFIX, SHA256_PATTERN
 from adt.registry.routes import HttpError, Reader, Writer, read_body
+from adt.registry.tokens import TokenEntry
 from adt.service.records import (
     RECORDING_NAME_PATTERN,
     Event,
@@ -200,18 +201,25 @@ def jobs_router(service: TrainingService) -> APIRouter:
         return JobLog(lines=service.db.logs(job_id))
 
     @router.post("/jobs/{job_id}/cancel", response_model=Job)
-    def cancel(job_id: int, _: Writer) -> Job:
-        """Cancel a queued or running job."""
-        return service.db.cancel(job_id)
+    def cancel(job_id: int, entry: Writer) -> Job:
+        """Cancel a queued or running job (the job's log names the token)."""
+        job = service.db.cancel(job_id)
+        service.db.log(job_id, f"cancelled by {_token_name(entry)}")
+        return job
 
     @router.post("/jobs/{job_id}/retry", response_model=Job)
-    def retry(job_id: int, _: Writer) -> Job:
-        """Queue a failed or cancelled job again."""
+    def retry(job_id: int, entry: Writer) -> Job:
+        """Queue a failed or cancelled job again (the job's log names the token)."""
         job = service.db.retry(job_id)
+        service.db.log(job_id, f"queued again by {_token_name(entry)}")
         service.wake()
         return job
 
     return router
+
+
+def _token_name(entry: TokenEntry | None) -> str:
+    return "a request without a token" if entry is None else f"token '{entry.name}'"
 
 
 def sites_router(service: TrainingService) -> APIRouter:
