@@ -117,7 +117,7 @@ def site_page(service: TrainingService, name: str, datasets_dir: Path | None) ->
     status = service.site_status(name)
     registry = service.registry
     aliases = registry.aliases()
-    recs = service.db.recordings(name)[::-1][:MAX_LISTED]
+    recs = service.db.recordings(name, newest=MAX_LISTED)[::-1]
     ingests = service.db.jobs(kind="ingest", site=name, limit=MAX_LISTED * 2)
     retrains = service.db.jobs(kind="retrain", site=name, limit=20)[::-1]
     history = registry.alias_history(status.alias) if status.alias in aliases else []

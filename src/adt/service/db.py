@@ -28,6 +28,8 @@ MAX_LOG_LINES = 2000
 #: Longest log line kept [characters].
 MAX_LOG_LINE = 1000
 
+#: A site's jobs of a kind without a scan of every job (the sites' pages and policies).
+_SITE_INDEX = "CREATE INDEX IF NOT EXISTS jobs_by_site ON jobs(site, kind, state, id)"
 _SCHEMA = (
     """CREATE TABLE IF NOT EXISTS recordings (
         id TEXT PRIMARY KEY, sha256 TEXT NOT NULL UNIQUE, site TEXT NOT NULL,
@@ -40,6 +42,7 @@ _SCHEMA = (
         outputs TEXT NOT NULL DEFAULT '{}', error TEXT, created_at TEXT NOT NULL,
         started_at TEXT, finished_at TEXT, who TEXT, key TEXT UNIQUE)""",
     "CREATE INDEX IF NOT EXISTS jobs_by_state ON jobs(state, id)",
+    _SITE_INDEX,
     """CREATE TABLE IF NOT EXISTS job_log (
         job INTEGER NOT NULL REFERENCES jobs(id), n INTEGER NOT NULL, at TEXT NOT NULL,
         line TEXT NOT NULL, PRIMARY KEY (job, n))""",
@@ -63,7 +66,7 @@ def _job(row: sqlite3.Row) -> Job:
 
 
 def _recording(row: sqlite3.Row) -> Recording:
-    return Recording(**{k: row[k] for k in row.keys() if k != "path"})  # noqa: SIM118
+    return Recording(**{k: row[k] for k in row.keys() if k not in ("path", "r")})  # noqa: SIM118
 
 
 def _event(row: sqlite3.Row) -> Event:
@@ -89,6 +92,10 @@ class ServiceDb:
                     for statement in _SCHEMA:
                         conn.execute(statement)
                     conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+            if conn.execute("SELECT 1 FROM sqlite_master WHERE name = 'jobs_by_site'"
+                            ).fetchone() is None:  # a database made before the index
+                with transaction(conn, write=True):
+                    conn.execute(_SITE_INDEX)
 
     @contextmanager
     def _conn(self) -> Iterator[sqlite3.Connection]:
@@ -130,13 +137,28 @@ class ServiceDb:
             raise JobNotFoundError(f"no recording {rec_id}")
         return Path(row["path"])
 
-    def recordings(self, site: str | None = None) -> list[Recording]:
-        """Every recording (of ``site``), in the order received."""
+    def recordings(self, site: str | None = None, *, newest: int | None = None
+                   ) -> list[Recording]:
+        """Every recording (of ``site``; only the ``newest`` ones, if given), in the order
+        received."""
         with self._conn() as conn:
             rows = conn.execute(
-                "SELECT * FROM recordings WHERE ? IS NULL OR site = ? ORDER BY rowid",
-                (site, site)).fetchall()
+                "SELECT * FROM (SELECT rowid AS r, * FROM recordings WHERE ? IS NULL OR "
+                "site = ? ORDER BY rowid DESC LIMIT ?) ORDER BY r",
+                (site, site, -1 if newest is None else newest)).fetchall()
         return [_recording(r) for r in rows]
+
+    def recording_counts(self, site: str) -> dict[str, int]:
+        """How many recordings of ``site`` are in each state (states without any left out)."""
+        with self._conn() as conn:
+            rows = conn.execute("SELECT state, COUNT(*) FROM recordings WHERE site = ? "
+                                "GROUP BY state", (site,)).fetchall()
+        return {str(state): int(n) for state, n in rows}
+
+    def recording_sites(self) -> set[str]:
+        """The sites any recording names."""
+        with self._conn() as conn:
+            return {str(r[0]) for r in conn.execute("SELECT DISTINCT site FROM recordings")}
 
     def stored_paths(self) -> set[str]:
         """The paths of every recording held (what the store must keep)."""
@@ -260,6 +282,31 @@ class ServiceDb:
                 " ORDER BY id DESC LIMIT ?) ORDER BY id",
                 (state, state, site, site, kind, kind, before, before, limit)).fetchall()
         return [_job(r) for r in rows]
+
+    def accepted_datasets(self, site: str) -> dict[str, float]:
+        """The datasets the succeeded ingests of ``site`` made whose quality did not fail,
+        in the order ingested, each with its driving [min] (read in SQL: a site's thousands
+        of jobs are not parsed one by one)."""
+        with self._conn() as conn:
+            rows = conn.execute(  # one parse of each row's outputs: the three as a list
+                "SELECT json_extract(outputs, '$.dataset', '$.minutes', '$.quality') FROM jobs "
+                "WHERE kind = 'ingest' AND site = ? AND state = 'succeeded' ORDER BY id",
+                (site,)).fetchall()
+        out: dict[str, float] = {}
+        for (triple,) in rows:
+            dataset, minutes, quality = json.loads(triple)
+            if dataset and quality != "fail":
+                out.setdefault(str(dataset), float(minutes or 0.0))
+        return out
+
+    def retrain_datasets(self, site: str) -> set[str]:
+        """The datasets any retrain of ``site`` not cancelled was given."""
+        with self._conn() as conn:
+            rows = conn.execute(
+                "WITH j AS MATERIALIZED (SELECT inputs FROM jobs WHERE kind = 'retrain' AND "
+                "site = ? AND state != 'cancelled') SELECT DISTINCT d.value FROM j, "
+                "json_each(j.inputs, '$.datasets') AS d", (site,)).fetchall()
+        return {str(r[0]) for r in rows}
 
     def job_counts(self) -> dict[str, int]:
         """How many jobs are in each state (states without jobs left out)."""

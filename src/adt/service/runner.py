@@ -311,22 +311,14 @@ class TrainingService:
 
     def _accepted(self, site: str) -> dict[str, float]:
         """The site's accepted datasets and their driving [min], in the order ingested."""
-        out: dict[str, float] = {}
-        for j in self.db.jobs(kind="ingest", site=site, state="succeeded", limit=1 << 30):
-            ds = j.outputs.get("dataset")
-            if ds and j.outputs.get("quality") != "fail":
-                out.setdefault(str(ds), float(j.outputs.get("minutes", 0.0)))
-        return out
+        return self.db.accepted_datasets(site)
 
     def _used(self, site: str) -> set[str]:
         """Datasets the site's model was trained on, or a retrain of it was given."""
         used: set[str] = set()
         with contextlib.suppress(ModelNotFoundError):  # no model yet: nothing used
             used |= set(self.registry.resolve(site_alias(site)).metadata.dataset_ids)
-        for j in self.db.jobs(kind="retrain", site=site, limit=1 << 30):
-            if j.state != "cancelled":
-                used |= set(j.inputs.get("datasets", []))
-        return used
+        return used | self.db.retrain_datasets(site)
 
     def new_minutes(self, site: str) -> float:
         """Accepted driving of ``site`` that no model or retrain of it has used [min]."""
@@ -383,7 +375,7 @@ class TrainingService:
 
     def site_status(self, site: str) -> SiteStatus:
         """What the service knows of ``site``."""
-        recs = self.db.recordings(site)
+        counts = self.db.recording_counts(site)
         error = None
         policy = None
         try:
@@ -396,6 +388,7 @@ class TrainingService:
         except ModelNotFoundError:
             version = None
         last = self.db.jobs(kind="retrain", site=site, state="succeeded", limit=1)
+        accepted, used = self._accepted(site), self._used(site)
         decision = None
         if last:
             o = last[-1].outputs
@@ -403,13 +396,13 @@ class TrainingService:
                         "promoted": o.get("promoted"), "reason": o.get("reason"),
                         "metrics": o.get("metrics"), "at": last[-1].finished_at}
         return SiteStatus(
-            name=site, policy=policy, recordings=len(recs),
-            accepted=sum(r.state == "accepted" for r in recs),
-            rejected=sum(r.state == "rejected" for r in recs),
-            datasets=list(self._accepted(site)), new_minutes=round(self.new_minutes(site), 3),
+            name=site, policy=policy, recordings=sum(counts.values()),
+            accepted=counts.get("accepted", 0), rejected=counts.get("rejected", 0),
+            datasets=list(accepted), new_minutes=round(sum(
+                m for d, m in accepted.items() if d not in used), 3),
             alias=site_alias(site), version=version, last_decision=decision, error=error)
 
     def sites(self) -> list[SiteStatus]:
         """Every known site (files of the home, built in, and any a recording names)."""
-        names = set(known_sites(self.paths.sites)) | {r.site for r in self.db.recordings()}
+        names = set(known_sites(self.paths.sites)) | self.db.recording_sites()
         return [self.site_status(n) for n in sorted(names)]
