@@ -142,11 +142,11 @@ class Browser:
         page.on("request", lambda r: self.requests.append(r.url))
         page.on("pageerror", lambda e: self.errors.append(str(e)))
 
-    def shot(self, name: str) -> Path:
-        """A full-page screenshot into :data:`SHOTS`."""
+    def shot(self, name: str, *, full_page: bool = True) -> Path:
+        """A screenshot (of the whole page, or of the viewport) into :data:`SHOTS`."""
         SHOTS.mkdir(parents=True, exist_ok=True)
         path = SHOTS / f"{name}.png"
-        self.page.screenshot(path=str(path), full_page=True)
+        self.page.screenshot(path=str(path), full_page=full_page)
         return path
 
     def outside_loopback(self) -> list[str]:

@@ -91,6 +91,7 @@ def test_each_page_loads_with_its_content(world: World, open_browser: Callable[.
     expect(page.locator("tr.differs", has_text="max_points")).to_have_count(1)
     expect(page.locator("#alpha-chart")).to_have_attribute("data-drawn", world.dataset)
     b.shot("compare")
+    b.shot("compare-viewport", full_page=False)  # what a 1280x800 screen shows (README's)
 
     _visit(b, world.url + "/ui/aliases")
     for name in ("production", "site-quarry", "site-quarry-canary"):
