@@ -167,7 +167,7 @@ def build_service(home: Path, jobs: int) -> int:
     (home / "sites").mkdir(parents=True, exist_ok=True)
     for site in SITES:
         (home / "sites" / f"{site}.toml").write_text(
-            f'extends = "default"\nname = "{site}"\n[retraining]\nmin_new_minutes = 1e9\n')
+            f'extends = "default"\nname = "{site}"\n[retraining]\nmin_new_minutes = 500000\n')
     return jobs
 
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import sqlite3
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from datetime import UTC, datetime
@@ -28,8 +29,13 @@ MAX_LOG_LINES = 2000
 #: Longest log line kept [characters].
 MAX_LOG_LINE = 1000
 
-#: A site's jobs of a kind without a scan of every job (the sites' pages and policies).
-_SITE_INDEX = "CREATE INDEX IF NOT EXISTS jobs_by_site ON jobs(site, kind, state, id)"
+#: A site's jobs and recordings without a scan of every one (the sites' pages and policies);
+#: made also in a database made before them.
+_SITE_INDEXES = {
+    "jobs_by_site": "CREATE INDEX IF NOT EXISTS jobs_by_site ON jobs(site, kind, state, id)",
+    "recordings_by_site": "CREATE INDEX IF NOT EXISTS recordings_by_site ON recordings(site, "
+                          "state)",
+}
 _SCHEMA = (
     """CREATE TABLE IF NOT EXISTS recordings (
         id TEXT PRIMARY KEY, sha256 TEXT NOT NULL UNIQUE, site TEXT NOT NULL,
@@ -42,7 +48,7 @@ _SCHEMA = (
         outputs TEXT NOT NULL DEFAULT '{}', error TEXT, created_at TEXT NOT NULL,
         started_at TEXT, finished_at TEXT, who TEXT, key TEXT UNIQUE)""",
     "CREATE INDEX IF NOT EXISTS jobs_by_state ON jobs(state, id)",
-    _SITE_INDEX,
+    *_SITE_INDEXES.values(),
     """CREATE TABLE IF NOT EXISTS job_log (
         job INTEGER NOT NULL REFERENCES jobs(id), n INTEGER NOT NULL, at TEXT NOT NULL,
         line TEXT NOT NULL, PRIMARY KEY (job, n))""",
@@ -79,6 +85,10 @@ class ServiceDb:
 
     def __init__(self, path: Path) -> None:
         self.path = path
+        #: Each site's accepted datasets with the (count, last id) of its succeeded ingests
+        #: they were read at: a succeeded job never changes, so an equal key is the same set.
+        self._accepted: dict[str, tuple[tuple[int, int], dict[str, float]]] = {}
+        self._accepted_lock = threading.Lock()
         path.parent.mkdir(parents=True, exist_ok=True)
         with self._conn() as conn:
             if str(conn.execute("PRAGMA journal_mode").fetchone()[0]).lower() != "wal":
@@ -92,10 +102,11 @@ class ServiceDb:
                     for statement in _SCHEMA:
                         conn.execute(statement)
                     conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
-            if conn.execute("SELECT 1 FROM sqlite_master WHERE name = 'jobs_by_site'"
-                            ).fetchone() is None:  # a database made before the index
+            have = {r[0] for r in conn.execute("SELECT name FROM sqlite_master")}
+            if set(_SITE_INDEXES) - have:  # a database made before these indexes
                 with transaction(conn, write=True):
-                    conn.execute(_SITE_INDEX)
+                    for statement in _SITE_INDEXES.values():
+                        conn.execute(statement)
 
     @contextmanager
     def _conn(self) -> Iterator[sqlite3.Connection]:
@@ -286,18 +297,27 @@ class ServiceDb:
     def accepted_datasets(self, site: str) -> dict[str, float]:
         """The datasets the succeeded ingests of ``site`` made whose quality did not fail,
         in the order ingested, each with its driving [min] (read in SQL: a site's thousands
-        of jobs are not parsed one by one)."""
+        of jobs are not parsed one by one; again only once another ingest succeeded)."""
         with self._conn() as conn:
-            rows = conn.execute(  # one parse of each row's outputs: the three as a list
-                "SELECT json_extract(outputs, '$.dataset', '$.minutes', '$.quality') FROM jobs "
-                "WHERE kind = 'ingest' AND site = ? AND state = 'succeeded' ORDER BY id",
+            n, last = conn.execute(  # from the index alone
+                "SELECT COUNT(*), COALESCE(MAX(id), 0) FROM jobs WHERE site = ? AND "
+                "kind = 'ingest' AND state = 'succeeded'", (site,)).fetchone()
+            with self._accepted_lock:
+                known = self._accepted.get(site)
+            if known is not None and known[0] == (n, last):
+                return dict(known[1])
+            rows = conn.execute(
+                "SELECT d, m FROM (SELECT id, json_extract(outputs, '$.dataset') AS d, "
+                "json_extract(outputs, '$.minutes') AS m, json_extract(outputs, '$.quality') "
+                "AS q FROM jobs WHERE kind = 'ingest' AND site = ? AND state = 'succeeded') "
+                "WHERE d IS NOT NULL AND d != '' AND q IS NOT 'fail' ORDER BY id",
                 (site,)).fetchall()
         out: dict[str, float] = {}
-        for (triple,) in rows:
-            dataset, minutes, quality = json.loads(triple)
-            if dataset and quality != "fail":
-                out.setdefault(str(dataset), float(minutes or 0.0))
-        return out
+        for dataset, minutes in rows:
+            out.setdefault(str(dataset), float(minutes or 0.0))
+        with self._accepted_lock:
+            self._accepted[site] = ((int(n), int(last)), out)
+        return dict(out)
 
     def retrain_datasets(self, site: str) -> set[str]:
         """The datasets any retrain of ``site`` not cancelled was given."""
