@@ -209,6 +209,8 @@ def timed(conn: http.client.HTTPConnection, path: str, warmup: int, repeat: int
         ms = (time.perf_counter() - t) * 1000.0
         if ans.status not in (200,):
             raise SystemExit(f"{path}: HTTP {ans.status}: {body[:200]!r}")
+        if b"cannot be read" in body or b'class="badge failed" title=' in body:
+            raise SystemExit(f"{path}: the page shows a site file it cannot read")
         size = len(body)
         if k >= warmup:
             out.append(ms)
