@@ -3,6 +3,7 @@ helpers and what they build: tests/dashboard_world.py)."""
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
@@ -103,9 +104,14 @@ def idle_service(tmp_path: Path, world: World) -> Iterator[Idle]:
 @pytest.fixture(scope="session")
 def chromium() -> Iterator[Any]:
     """Headless Chromium, once per session."""
-    from playwright.sync_api import sync_playwright
-
     path = chromium_path()
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError as exc:  # the dev extra installs it (make install)
+        message = f"no playwright ({exc}): pip install -e '.[dev]'"
+        if os.environ.get("CI"):
+            pytest.fail(message)
+        pytest.skip(message)
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=path, headless=True,
                                      args=["--no-sandbox", "--disable-dev-shm-usage"])
