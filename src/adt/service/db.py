@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import sqlite3
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 from datetime import UTC, datetime
@@ -28,6 +29,13 @@ MAX_LOG_LINES = 2000
 #: Longest log line kept [characters].
 MAX_LOG_LINE = 1000
 
+#: A site's jobs and recordings without a scan of every one (the sites' pages and policies);
+#: made also in a database made before them.
+_SITE_INDEXES = {
+    "jobs_by_site": "CREATE INDEX IF NOT EXISTS jobs_by_site ON jobs(site, kind, state, id)",
+    "recordings_by_site": "CREATE INDEX IF NOT EXISTS recordings_by_site ON recordings(site, "
+                          "state)",
+}
 _SCHEMA = (
     """CREATE TABLE IF NOT EXISTS recordings (
         id TEXT PRIMARY KEY, sha256 TEXT NOT NULL UNIQUE, site TEXT NOT NULL,
@@ -40,6 +48,7 @@ _SCHEMA = (
         outputs TEXT NOT NULL DEFAULT '{}', error TEXT, created_at TEXT NOT NULL,
         started_at TEXT, finished_at TEXT, who TEXT, key TEXT UNIQUE)""",
     "CREATE INDEX IF NOT EXISTS jobs_by_state ON jobs(state, id)",
+    *_SITE_INDEXES.values(),
     """CREATE TABLE IF NOT EXISTS job_log (
         job INTEGER NOT NULL REFERENCES jobs(id), n INTEGER NOT NULL, at TEXT NOT NULL,
         line TEXT NOT NULL, PRIMARY KEY (job, n))""",
@@ -63,7 +72,7 @@ def _job(row: sqlite3.Row) -> Job:
 
 
 def _recording(row: sqlite3.Row) -> Recording:
-    return Recording(**{k: row[k] for k in row.keys() if k != "path"})  # noqa: SIM118
+    return Recording(**{k: row[k] for k in row.keys() if k not in ("path", "r")})  # noqa: SIM118
 
 
 def _event(row: sqlite3.Row) -> Event:
@@ -76,6 +85,10 @@ class ServiceDb:
 
     def __init__(self, path: Path) -> None:
         self.path = path
+        #: Each site's accepted datasets with the (count, last id) of its succeeded ingests
+        #: they were read at: a succeeded job never changes, so an equal key is the same set.
+        self._accepted: dict[str, tuple[tuple[int, int], dict[str, float]]] = {}
+        self._accepted_lock = threading.Lock()
         path.parent.mkdir(parents=True, exist_ok=True)
         with self._conn() as conn:
             if str(conn.execute("PRAGMA journal_mode").fetchone()[0]).lower() != "wal":
@@ -89,6 +102,11 @@ class ServiceDb:
                     for statement in _SCHEMA:
                         conn.execute(statement)
                     conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+            have = {r[0] for r in conn.execute("SELECT name FROM sqlite_master")}
+            if set(_SITE_INDEXES) - have:  # a database made before these indexes
+                with transaction(conn, write=True):
+                    for statement in _SITE_INDEXES.values():
+                        conn.execute(statement)
 
     @contextmanager
     def _conn(self) -> Iterator[sqlite3.Connection]:
@@ -130,13 +148,28 @@ class ServiceDb:
             raise JobNotFoundError(f"no recording {rec_id}")
         return Path(row["path"])
 
-    def recordings(self, site: str | None = None) -> list[Recording]:
-        """Every recording (of ``site``), in the order received."""
+    def recordings(self, site: str | None = None, *, newest: int | None = None
+                   ) -> list[Recording]:
+        """Every recording (of ``site``; only the ``newest`` ones, if given), in the order
+        received."""
         with self._conn() as conn:
             rows = conn.execute(
-                "SELECT * FROM recordings WHERE ? IS NULL OR site = ? ORDER BY rowid",
-                (site, site)).fetchall()
+                "SELECT * FROM (SELECT rowid AS r, * FROM recordings WHERE ? IS NULL OR "
+                "site = ? ORDER BY rowid DESC LIMIT ?) ORDER BY r",
+                (site, site, -1 if newest is None else newest)).fetchall()
         return [_recording(r) for r in rows]
+
+    def recording_counts(self, site: str) -> dict[str, int]:
+        """How many recordings of ``site`` are in each state (states without any left out)."""
+        with self._conn() as conn:
+            rows = conn.execute("SELECT state, COUNT(*) FROM recordings WHERE site = ? "
+                                "GROUP BY state", (site,)).fetchall()
+        return {str(state): int(n) for state, n in rows}
+
+    def recording_sites(self) -> set[str]:
+        """The sites any recording names."""
+        with self._conn() as conn:
+            return {str(r[0]) for r in conn.execute("SELECT DISTINCT site FROM recordings")}
 
     def stored_paths(self) -> set[str]:
         """The paths of every recording held (what the store must keep)."""
@@ -249,14 +282,57 @@ class ServiceDb:
         return _job(row)
 
     def jobs(self, *, state: str | None = None, site: str | None = None,
-             kind: str | None = None, limit: int = 1000) -> list[Job]:
-        """Jobs, newest last, filtered by state, site and kind."""
+             kind: str | None = None, limit: int = 1000, before: int | None = None
+             ) -> list[Job]:
+        """The newest ``limit`` jobs (numbered below ``before``, if given), newest last,
+        filtered by state, site and kind."""
         with self._conn() as conn:
             rows = conn.execute(
                 "SELECT * FROM (SELECT * FROM jobs WHERE (? IS NULL OR state = ?) AND "
-                "(? IS NULL OR site = ?) AND (? IS NULL OR kind = ?) ORDER BY id DESC LIMIT ?)"
-                " ORDER BY id", (state, state, site, site, kind, kind, limit)).fetchall()
+                "(? IS NULL OR site = ?) AND (? IS NULL OR kind = ?) AND (? IS NULL OR id < ?)"
+                " ORDER BY id DESC LIMIT ?) ORDER BY id",
+                (state, state, site, site, kind, kind, before, before, limit)).fetchall()
         return [_job(r) for r in rows]
+
+    def accepted_datasets(self, site: str) -> dict[str, float]:
+        """The datasets the succeeded ingests of ``site`` made whose quality did not fail,
+        in the order ingested, each with its driving [min] (read in SQL: a site's thousands
+        of jobs are not parsed one by one; again only once another ingest succeeded)."""
+        with self._conn() as conn:
+            n, last = conn.execute(  # from the index alone
+                "SELECT COUNT(*), COALESCE(MAX(id), 0) FROM jobs WHERE site = ? AND "
+                "kind = 'ingest' AND state = 'succeeded'", (site,)).fetchone()
+            with self._accepted_lock:
+                known = self._accepted.get(site)
+            if known is not None and known[0] == (n, last):
+                return dict(known[1])
+            rows = conn.execute(
+                "SELECT d, m FROM (SELECT id, json_extract(outputs, '$.dataset') AS d, "
+                "json_extract(outputs, '$.minutes') AS m, json_extract(outputs, '$.quality') "
+                "AS q FROM jobs WHERE kind = 'ingest' AND site = ? AND state = 'succeeded') "
+                "WHERE d IS NOT NULL AND d != '' AND q IS NOT 'fail' ORDER BY id",
+                (site,)).fetchall()
+        out: dict[str, float] = {}
+        for dataset, minutes in rows:
+            out.setdefault(str(dataset), float(minutes or 0.0))
+        with self._accepted_lock:
+            self._accepted[site] = ((int(n), int(last)), out)
+        return dict(out)
+
+    def retrain_datasets(self, site: str) -> set[str]:
+        """The datasets any retrain of ``site`` not cancelled was given."""
+        with self._conn() as conn:
+            rows = conn.execute(
+                "WITH j AS MATERIALIZED (SELECT inputs FROM jobs WHERE kind = 'retrain' AND "
+                "site = ? AND state != 'cancelled') SELECT DISTINCT d.value FROM j, "
+                "json_each(j.inputs, '$.datasets') AS d", (site,)).fetchall()
+        return {str(r[0]) for r in rows}
+
+    def job_counts(self) -> dict[str, int]:
+        """How many jobs are in each state (states without jobs left out)."""
+        with self._conn() as conn:
+            rows = conn.execute("SELECT state, COUNT(*) FROM jobs GROUP BY state").fetchall()
+        return {str(state): int(n) for state, n in rows}
 
     def set_recording_result(self, rec_id: str, state: str, dataset: str | None,
                              reason: str | None) -> None:
@@ -303,4 +379,14 @@ class ServiceDb:
         with self._conn() as conn:
             rows = conn.execute("SELECT * FROM events WHERE id > ? ORDER BY id LIMIT ?",
                                 (since, limit)).fetchall()
+        return [_event(r) for r in rows]
+
+    def latest_events(self, limit: int = 100, *, before: int | None = None,
+                      kind: str | None = None) -> list[Event]:
+        """The newest ``limit`` events (numbered below ``before``, if given; of ``kind``),
+        newest first."""
+        with self._conn() as conn:
+            rows = conn.execute(
+                "SELECT * FROM events WHERE (? IS NULL OR id < ?) AND (? IS NULL OR kind = ?) "
+                "ORDER BY id DESC LIMIT ?", (before, before, kind, kind, limit)).fetchall()
         return [_event(r) for r in rows]
