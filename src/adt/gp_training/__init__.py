@@ -14,6 +14,7 @@ from adt.lazy import attach
 
 if TYPE_CHECKING:
     from adt.gp_training.calibration import calibrate_kernel
+    from adt.gp_training.compact import compact_variance
     from adt.gp_training.data import ArrayDataset, SideslipData, SideslipSamples, gather
     from adt.gp_training.export import KernelData
     from adt.gp_training.model import SelectionRecord, SideslipGP
@@ -41,6 +42,7 @@ _EXPORTS = {
     "TrainResult": "adt.gp_training.train",
     "ValidationResult": "adt.gp_training.validation",
     "calibrate_kernel": "adt.gp_training.calibration",
+    "compact_variance": "adt.gp_training.compact",
     "gather": "adt.gp_training.data",
     "split_rows": "adt.gp_training.validation",
     "train_model": "adt.gp_training.train",
@@ -61,6 +63,7 @@ __all__ = [
     "TrainResult",
     "ValidationResult",
     "calibrate_kernel",
+    "compact_variance",
     "gather",
     "split_rows",
     "train_model",

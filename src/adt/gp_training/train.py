@@ -7,6 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from adt.gp_training.calibration import calibrate_kernel
+from adt.gp_training.compact import compact_variance
 from adt.gp_training.data import SideslipData, gather
 from adt.gp_training.export import KernelData
 from adt.gp_training.model import SideslipGP
@@ -63,7 +64,10 @@ def train_model(
     Notes
     -----
     The split and the label source are recorded in the kernel data's metadata. The
-    predictive std is calibrated and the training domain measured on the held-out rows
+    variance factor is made compact for the truck
+    (:func:`~adt.gp_training.compact.compact_variance`; ``kernel.json``'s
+    ``variance_factor`` says how), then the predictive std is calibrated and the training
+    domain measured on the held-out rows
     (:func:`~adt.gp_training.calibration.calibrate_kernel`; ``kernel.json``'s
     ``calibration`` says how), so the held-out ``calibration_95`` is in-sample for that fit.
 
@@ -89,7 +93,7 @@ def train_model(
         test = gather(validate_on, train.label_source if s.labels is None else s.labels)
     say(f"fitting the sideslip GP ({s.method}, {s.hyperparameters}) on {len(train)} rows")
     model = SideslipGP(s).fit_samples(train)
-    kernel = calibrate_kernel(model.export(), test, train)
+    kernel = calibrate_kernel(compact_variance(model.export(), train.z), test, train)
     cal = kernel.metadata["calibration"]
     if "skipped" in cal:
         say(f"std not calibrated: {cal['skipped']}")

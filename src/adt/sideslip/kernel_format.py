@@ -14,15 +14,20 @@ noise_variance      ()         s^2 [rad^2]
 input_offset        (3,)       standardisation: z_std = (z - input_offset) / input_scale
 input_scale         (3,)
 var_neg             (p, n)     latent variance = sigma_F^2 - |var_neg k|^2 + |var_pos k|^2
-var_pos             (q, n)     (exact GP: var_neg = L^-1, q = 0; SGPR: Lu^-1, LB^-1 Lu^-1)
+var_pos             (q, n)     (exact GP: var_neg = L^-1, q = 0; SGPR: Lu^-1, LB^-1 Lu^-1;
+                               low rank: var_neg = F (p << n), q = 0, float32 or float64)
 box_min, box_max    (3,)       the training inputs' range
 ==================  =========  ====================================================
 
 ``kernel.json`` holds at least ``format`` and ``format_version``, and optionally
 ``sideslip_lag_s`` [s] (see :mod:`adt.sideslip.lag`), ``variance_scale`` (> 0, default 1),
 ``std_calibration`` (:class:`StdCalibration`'s fields: the calibrated predictive std) and
-``domain`` (:class:`Domain`'s fields: the training domain beyond the box). Files without
-the last two keep the raw std and the box as their domain. The reader checks every declared shape
+``domain`` (:class:`Domain`'s fields: the training domain beyond the box) and
+``variance_factor`` (format 2: how ``var_neg`` was made compact, see
+:func:`read_variance_factor`). Files without ``std_calibration`` and ``domain`` keep the raw
+std and the box as their domain. Format 2 (written since the compact variance factor) may
+store ``var_neg`` and ``var_pos`` in float32, every other array is float64; format 1 files
+load as before. The reader checks every declared shape
 and dtype before it decompresses anything, so a crafted file cannot make it allocate more
 than :data:`MAX_ELEMENTS` numbers; it never unpickles.
 """
@@ -44,12 +49,16 @@ import numpy as np
 from adt.errors import KernelDataError
 
 KERNEL_FORMAT = "adt.sideslip-kernel"
-KERNEL_FORMAT_VERSION = 1
+KERNEL_FORMAT_VERSION = 2
 NPZ_NAME = "kernel.npz"
 JSON_NAME = "kernel.json"
 MAX_ELEMENTS = 50_000_000
 """The most numbers all arrays together may declare (400 MB of float64; an exact GP on
 5000 points needs 25 M)."""
+
+#: the arrays that may be stored in float32 (format 2): the variance factors, never the mean's
+FACTORS = ("var_neg", "var_pos")
+VARIANCE_FACTOR_KIND = "low-rank"
 
 #: name -> number of dimensions ("n" rows must agree between support, weights, var_*).
 ARRAYS: dict[str, int] = {
@@ -186,6 +195,32 @@ def read_calibration(metadata: Mapping[str, Any]) -> tuple[StdCalibration | None
     return cal, dom
 
 
+def read_variance_factor(metadata: Mapping[str, Any],
+                         shapes: Mapping[str, tuple[int, ...]]) -> dict[str, Any] | None:
+    """``kernel.json``'s ``variance_factor`` (None where absent: the factor is dense), checked
+    against the arrays' ``shapes``: ``{"kind": "low-rank", "rank": p, "of": n, "dtype":
+    "float32" | "float64", "tolerance", "max_change", "checked_at"}``, with ``var_neg`` (p, n)
+    and ``var_pos`` empty. The tolerance and the largest change are relative to the latent
+    variance at the points it was checked at (dimensionless)."""
+    vf = metadata.get("variance_factor")
+    if vf is None:
+        return None
+    n = shapes["support"][0]
+    if (not isinstance(vf, dict) or vf.get("kind") != VARIANCE_FACTOR_KIND
+            or vf.get("dtype") not in ("float32", "float64")):
+        raise KernelDataError(f"{JSON_NAME}: variance_factor must be an object of kind "
+                              f"{VARIANCE_FACTOR_KIND!r} with a dtype float32 or float64")
+    rank, of = vf.get("rank"), vf.get("of")
+    if (isinstance(rank, bool) or not isinstance(rank, int) or rank != shapes["var_neg"][0]
+            or of != n or shapes["var_pos"][0] != 0):
+        raise KernelDataError(f"{JSON_NAME}: variance_factor's rank {rank!r} of {of!r} does "
+                              f"not match var_neg {shapes['var_neg']} and var_pos "
+                              f"{shapes['var_pos']} on {n} support points")
+    for key in ("tolerance", "max_change"):
+        _number(vf, key, "variance_factor", positive=False)
+    return dict(vf)
+
+
 def with_header(metadata: Mapping[str, Any]) -> dict[str, Any]:
     """``metadata`` with the format header first (what the writer stores)."""
     return {"format": KERNEL_FORMAT, "format_version": KERNEL_FORMAT_VERSION,
@@ -194,16 +229,23 @@ def with_header(metadata: Mapping[str, Any]) -> dict[str, Any]:
 
 def encode(arrays: Mapping[str, np.ndarray], metadata: Mapping[str, Any]) -> dict[str, bytes]:
     """``{'kernel.npz': ..., 'kernel.json': ...}`` for checked arrays and JSON metadata."""
-    floats = {k: np.asarray(v, dtype=np.float64) for k, v in arrays.items() if k in ARRAYS}
+    floats = {k: np.asarray(v, dtype=_dtype(k, v)) for k, v in arrays.items() if k in ARRAYS}
     check_arrays(floats)
     full = with_header(metadata)
     check_metadata(full)
     read_variance_scale(full)
     read_calibration(full)
+    read_variance_factor(full, {k: v.shape for k, v in floats.items()})
     buf = io.BytesIO()
     np.savez_compressed(buf, **floats)  # type: ignore[arg-type]
     meta = json.dumps(full, indent=2, allow_nan=False) + "\n"
     return {NPZ_NAME: buf.getvalue(), JSON_NAME: meta.encode("utf-8")}
+
+
+def _dtype(name: str, value: Any) -> type[np.floating[Any]]:
+    """float32 for a variance factor given in float32, else float64."""
+    return (np.float32 if name in FACTORS and getattr(value, "dtype", None) == np.float32
+            else np.float64)
 
 
 def decode(npz: bytes, meta: bytes) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -219,6 +261,7 @@ def decode(npz: bytes, meta: bytes) -> tuple[dict[str, np.ndarray], dict[str, An
     read_calibration(metadata)
     arrays = _read_npz(npz)
     check_arrays(arrays)
+    read_variance_factor(metadata, {k: v.shape for k, v in arrays.items()})
     return arrays, metadata
 
 

@@ -21,6 +21,7 @@ from adt.gp_training import (
     TrainResult,
     ValidationResult,
     calibrate_kernel,
+    compact_variance,
     gather,
     split_rows,
     validate_samples,
@@ -235,7 +236,8 @@ def _candidate(registry: Registry, ref: str | None, incumbent: ModelVersion | No
         runtime = SideslipRuntime.from_registry(registry, version.name)
         return _Candidate(runtime, validate_samples(runtime, test), registered=version.name)
     model = SideslipGP(settings).fit_samples(train)
-    kernel = calibrate_kernel(model.export(), test, train)  # the std as adt train's
+    # as adt train: the compact variance factor, the calibrated std
+    kernel = calibrate_kernel(compact_variance(model.export(), train.z), test, train)
     runtime = kernel.runtime()
     open_loop = validate_samples(runtime, test)
     train_metrics = validate_samples(model.export().runtime(), train)
