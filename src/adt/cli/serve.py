@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
@@ -14,6 +14,9 @@ from adt.cli._common import CreateRegistry, JsonOption, emit_json, help_summary,
 from adt.cli._ranges import MAX_JOBS
 from adt.errors import ConfigError
 from adt.registry.layout import MAX_OBJECT_BYTES
+
+if TYPE_CHECKING:
+    from adt.registry.bounds import ServerLimits
 
 _SERVE_EXAMPLE = """
 
@@ -45,6 +48,24 @@ def serve(
     = None,
     ssl_certfile: Annotated[Path | None, typer.Option(help="TLS certificate (PEM)")] = None,
     ssl_keyfile: Annotated[Path | None, typer.Option(help="TLS private key (PEM)")] = None,
+    allow_plain_http: Annotated[bool, typer.Option(
+        "--allow-plain-http", help="serve tokens over plain HTTP beyond this machine (the "
+        "bearer tokens then cross the network readable by anyone on it); without it such a "
+        "--host with --tokens needs --ssl-certfile and --ssl-keyfile")] = False,
+    max_connections: Annotated[int, typer.Option(
+        help="open connections at once; the next is answered 503", min=1, max=100_000)]
+    = 1000,
+    header_timeout: Annotated[float, typer.Option(
+        help="seconds a client has from connecting (or a request's first byte) to the end "
+        "of its headers; then 408 and closed", min=0.1, max=3600.0)] = 10.0,
+    body_timeout: Annotated[float, typer.Option(
+        help="longest pause [s] between two chunks of a request body; then 408 and closed",
+        min=0.1, max=3600.0)] = 30.0,
+    max_header_kb: Annotated[int, typer.Option(
+        help="all header lines of one request together [KiB] (431 beyond)", min=1, max=1024)]
+    = 64,
+    max_headers: Annotated[int, typer.Option(
+        help="header lines of one request (431 beyond)", min=1, max=10_000)] = 100,
     max_upload_mb: Annotated[float, typer.Option(
         help="largest artifact upload [MiB]", min=0.001, max=MAX_OBJECT_BYTES / (1 << 20))]
     = 1024.0,
@@ -76,6 +97,7 @@ def serve(
 
     from adt.cli._common import Workspace
     from adt.registry import LocalRegistry
+    from adt.registry.bounds import ServerLimits
     from adt.registry.server import create_app
     from adt.registry.tokens import load_tokens
 
@@ -85,12 +107,13 @@ def serve(
     if not isinstance(ws.registry, Path):
         raise ConfigError("adt serve serves a folder: give --registry DIR")
     ws.check_registry(create=create)
-    if (ssl_certfile is None) != (ssl_keyfile is None):
-        raise ConfigError("give both --ssl-certfile and --ssl-keyfile, or neither")
-    for tls_file in (ssl_certfile, ssl_keyfile):
-        if tls_file is not None and not tls_file.is_file():
-            raise ConfigError(f"{tls_file}: no such file")
+    _check_tls(ssl_certfile, ssl_keyfile)
     store = load_tokens(tokens) if tokens is not None else None
+    plain_note = _check_plain_http(host, store is not None, ssl_certfile is not None,
+                                   allow_plain_http)
+    limits = ServerLimits(max_header_bytes=max_header_kb * 1024, max_headers=max_headers,
+                          header_timeout_s=header_timeout, body_idle_timeout_s=body_timeout,
+                          max_connections=max_connections)
     reg = LocalRegistry(ws.registry)
     max_object_bytes = int(max_upload_mb * (1 << 20))
     with contextlib.ExitStack() as running:
@@ -103,14 +126,63 @@ def serve(
                                 max_recording_bytes=int(max_recording_mb * (1 << 20)))
         else:
             app = create_app(reg, store, max_object_bytes=max_object_bytes)
+        if plain_note is not None:
+            stderr.print(plain_note, highlight=False, markup=False, soft_wrap=True)
         _run_server(app, reg, store, host=host, port=port, ssl_certfile=ssl_certfile,
                     ssl_keyfile=ssl_keyfile, json_out=json_out, quiet=quiet,
-                    service=service or watch is not None)
+                    service=service or watch is not None, limits=limits)
+
+
+def _check_tls(certfile: Path | None, keyfile: Path | None) -> None:
+    """Both files or neither; each a PEM file that TLS can load as a certificate and its key
+    (one line naming the file otherwise)."""
+    import ssl
+
+    if (certfile is None) != (keyfile is None):
+        raise ConfigError("give both --ssl-certfile and --ssl-keyfile, or neither")
+    if certfile is None or keyfile is None:
+        return
+    for tls_file in (certfile, keyfile):
+        if not tls_file.is_file():
+            raise ConfigError(f"{tls_file}: no such file")
+    context = ssl.SSLContext(ssl.PROTOCOL_TLS_SERVER)
+    try:
+        context.load_cert_chain(str(certfile), str(keyfile))
+    except ssl.SSLError as exc:
+        reason = exc.reason or str(exc)
+        raise ConfigError(f"{certfile}, {keyfile}: not a PEM certificate and its private key "
+                          f"({reason})") from None
+    except OSError as exc:
+        raise ConfigError(f"{certfile}: {exc.strerror or exc}") from None
+
+
+def _is_loopback(host: str) -> bool:
+    import ipaddress
+
+    if host.lower() == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False  # a host name: it may resolve beyond this machine
+
+
+def _check_plain_http(host: str, tokens: bool, tls: bool, allowed: bool) -> str | None:
+    """Refuse tokens over plain HTTP beyond loopback unless ``allowed``; then the warning
+    line to print (None where there is nothing to say)."""
+    if not tokens or tls or _is_loopback(host):
+        return None
+    why = (f"--host {host} with --tokens over plain HTTP: the bearer tokens cross the "
+           "network in clear text, readable and reusable by anyone on it")
+    if not allowed:
+        raise ConfigError(f"{why}; give --ssl-certfile and --ssl-keyfile, or "
+                          "--allow-plain-http to accept that")
+    return f"warning: {why} (--allow-plain-http)"
 
 
 def _run_server(app: Any, reg: Any, store: Any, *, host: str, port: int,
                 ssl_certfile: Path | None, ssl_keyfile: Path | None, json_out: bool,
-                quiet: bool, service: bool) -> None:
+                quiet: bool, service: bool, limits: ServerLimits) -> None:
     """Bind, say where (one line, or the JSON), serve until Ctrl-C or SIGTERM."""
     from adt.registry.server import bind_socket, uvicorn_server
 
@@ -122,7 +194,7 @@ def _run_server(app: Any, reg: Any, store: Any, *, host: str, port: int,
     options: dict[str, object] = {}
     if ssl_certfile is not None:
         options = {"ssl_certfile": str(ssl_certfile), "ssl_keyfile": str(ssl_keyfile)}
-    server = uvicorn_server(app, **options)
+    server = uvicorn_server(app, limits, **options)
     mode = "read-only, open" if store is None else f"{len(store.entries)} token(s)"
     if service:
         mode += ", training service"

@@ -27,6 +27,13 @@ def sha256_hex(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
+def file_sha256(path: Path) -> str:
+    """The sha256 digest of the file at ``path`` in lower-case hex, read in 1 MiB blocks (the
+    memory it takes does not grow with the file)."""
+    with path.open("rb") as handle:
+        return hashlib.file_digest(handle, "sha256").hexdigest()
+
+
 def _fsync_dir(folder: Path) -> None:
     """Make a rename in ``folder`` durable (a no-op where folders cannot be opened)."""
     if os.name != "posix":
@@ -97,7 +104,7 @@ class ObjectStore:
 
     def _intact(self, target: Path, digest: str) -> bool:
         try:
-            return sha256_hex(target.read_bytes()) == digest
+            return file_sha256(target) == digest
         except FileNotFoundError:
             return False
 

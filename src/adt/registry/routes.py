@@ -30,7 +30,7 @@ from adt.registry.layout import (
     validate_ref,
 )
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion
-from adt.registry.objects import sha256_hex
+from adt.registry.objects import file_sha256
 from adt.registry.store import LocalRegistry
 from adt.registry.tokens import PROTECTED_ALIASES, Role, TokenEntry, TokenStore
 
@@ -282,7 +282,7 @@ class _VerifiedObjects:
         with self._lock:
             if self._ok.get(digest) == key:
                 return path, st
-        if sha256_hex(path.read_bytes()) != digest:
+        if file_sha256(path) != digest:
             raise IntegrityError(f"object {digest} was changed on the server: sha256 mismatch")
         with self._lock:
             self._ok[digest] = key

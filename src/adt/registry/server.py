@@ -33,7 +33,7 @@ from __future__ import annotations
 
 import errno
 import threading
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from fastapi import FastAPI, Request
 from fastapi.responses import JSONResponse, Response
@@ -59,6 +59,9 @@ from adt.registry.routes import (
 )
 from adt.registry.store import LocalRegistry
 from adt.registry.tokens import TokenStore
+
+if TYPE_CHECKING:
+    from adt.registry.bounds import ServerLimits
 
 #: Where the Swagger UI and ReDoc scripts and styles are served (from ``fastapi-offline``).
 DOCS_ASSETS_URL = "/docs-assets"
@@ -147,28 +150,36 @@ def bind_socket(host: str, port: int) -> Any:
     return sock
 
 
-def uvicorn_server(app: FastAPI, **options: Any) -> Any:
-    """A ``uvicorn.Server`` of ``app`` (quiet, no access log unless ``options`` say)."""
+def uvicorn_server(app: FastAPI, limits: ServerLimits | None = None, **options: Any) -> Any:
+    """A ``uvicorn.Server`` of ``app`` (quiet, no access log unless ``options`` say) whose
+    connections keep ``limits`` (default :class:`~adt.registry.bounds.ServerLimits`)."""
     import uvicorn
 
+    from adt.registry.bounds import ServerLimits, bounded_protocol
+
     settings: dict[str, Any] = {"log_level": "warning", "access_log": False,
-                                "timeout_keep_alive": 30, "backlog": 2048}
+                                "timeout_keep_alive": 30, "backlog": 2048,
+                                "http": bounded_protocol(limits or ServerLimits())}
     settings.update(options)
     return uvicorn.Server(uvicorn.Config(app, **settings))
 
 
 class BackgroundServer:
     """``adt serve`` in a thread of this process, on 127.0.0.1 and a free port (tests,
-    benchmarks): ``app``, or the registry's app of ``registry`` and ``tokens``. ``url`` once
-    started; :meth:`stop` ends it."""
+    benchmarks): ``app``, or the registry's app of ``registry`` and ``tokens``, with
+    ``limits`` and ``server_options`` (uvicorn's: ``ssl_certfile``, ``ssl_keyfile`` make it
+    https). ``url`` once started; :meth:`stop` ends it."""
 
     def __init__(self, registry: LocalRegistry, tokens: TokenStore | None = None,
                  host: str = "127.0.0.1", *, app: FastAPI | None = None,
-                 **app_options: Any) -> None:
+                 limits: ServerLimits | None = None,
+                 server_options: dict[str, Any] | None = None, **app_options: Any) -> None:
         self._sock = bind_socket(host, 0)
         port = self._sock.getsockname()[1]
-        self.url = f"http://{host}:{port}"
-        self._server = uvicorn_server(app or create_app(registry, tokens, **app_options))
+        scheme = "https" if (server_options or {}).get("ssl_certfile") else "http"
+        self.url = f"{scheme}://{host}:{port}"
+        self._server = uvicorn_server(app or create_app(registry, tokens, **app_options),
+                                      limits, **(server_options or {}))
         self._thread = threading.Thread(target=self._server.run,
                                         kwargs={"sockets": [self._sock]}, daemon=True)
         self._thread.start()

@@ -54,7 +54,7 @@ from adt.registry.layout import (
     version_number,
 )
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion, as_utc, utc_now
-from adt.registry.objects import ObjectStore, sha256_hex
+from adt.registry.objects import ObjectStore, file_sha256, sha256_hex
 
 #: Test-only: seconds to sleep between writing the objects and committing the version.
 PAUSE_ENV = "ADT_REGISTRY_TEST_PAUSE_AFTER_OBJECTS"
@@ -196,11 +196,24 @@ class LocalRegistry(Registry):
         sizes: dict[str, int] = {}
         for name, digest in sorted(files.items()):
             validate_file_name(name)
-            data = self._uploaded(name, digest)
+            sizes[name] = self._uploaded_size(name, digest)
             self.objects.touch(digest)
-            sizes[name] = len(data)
         check_kernel_files(files.keys(), lambda name: self._uploaded(name, files[name]))
         return self._commit(dict(sorted(files.items())), sizes, metadata, request_id, who, token)
+
+    def _uploaded_size(self, name: str, digest: str) -> int:
+        """The size of uploaded object ``digest`` (artifact ``name``), its sha256 verified by
+        streaming it (an artifact of any size takes no more memory)."""
+        try:
+            path = self.objects.path(digest)
+            ok = file_sha256(path) == digest
+        except FileNotFoundError:
+            raise IntegrityError(f"artifact {name!r}: object {digest} was not uploaded") from None
+        except ValueError as exc:
+            raise InvalidNameError(f"artifact {name!r}: {exc}") from None
+        if not ok:
+            raise IntegrityError(f"artifact {name!r}: object {digest} does not match its sha256")
+        return path.stat().st_size
 
     def _uploaded(self, name: str, digest: str) -> bytes:
         """The bytes of uploaded object ``digest`` (artifact ``name``), verified."""
@@ -400,11 +413,14 @@ class LocalRegistry(Registry):
         """Check every artifact of every version; one line per problem (empty: all good)."""
         problems: builtins.list[str] = []
         for version in self.list():
-            for name in version.files:
+            for name, digest in version.files.items():
+                path = self.objects.path(digest)
                 try:
-                    self.read(version, name)
-                except IntegrityError as exc:
-                    problems.append(str(exc))
+                    if file_sha256(path) != digest:
+                        problems.append(f"artifact {name!r} of {version.name} was changed: "
+                                        f"sha256 mismatch ({path})")
+                except FileNotFoundError:
+                    problems.append(f"artifact {name!r} of {version.name} is missing ({path})")
         return problems
 
     def gc(self, older_than_s: float = 3600.0) -> builtins.list[Path]:
