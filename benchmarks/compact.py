@@ -10,7 +10,7 @@ calibration coefficients; `compact_variance`'s rows: recalibrated, as `adt train
 prints the download (kernel.npz + kernel.json) [MB], the largest relative change of the
 calibrated std against the dense factor's on the held-out rows and on held-out haul-road
 seeds 1 and 2, whether the mean is bit for bit the same, the 95 % band's coverage on those
-drives, and the time of one batch of 256 variance queries [ms].
+drives, and the time of one batch of 256 variance queries [ms] (best of 7, one thread).
 """
 
 from __future__ import annotations
@@ -54,11 +54,16 @@ def _packed_triangle_mb(var_neg: np.ndarray) -> float:
 
 
 def _query_ms(rt: SideslipRuntime, z: np.ndarray) -> float:
+    """The best of 7 timings of 10 batches of 256 variance queries, per batch [ms] (the best:
+    a shared machine's other work only adds)."""
     rt.variance(z[:256])
-    t0 = time.perf_counter()
-    for _ in range(20):
-        rt.variance(z[:256])
-    return (time.perf_counter() - t0) / 20 * 1e3
+    best = float("inf")
+    for _ in range(7):
+        t0 = time.perf_counter()
+        for _ in range(10):
+            rt.variance(z[:256])
+        best = min(best, (time.perf_counter() - t0) / 10 * 1e3)
+    return best
 
 
 def _row(name: str, size_mb: float, rt: SideslipRuntime, dense: SideslipRuntime,

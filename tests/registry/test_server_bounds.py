@@ -12,6 +12,7 @@ import ipaddress
 import json
 import socket
 import ssl
+import subprocess
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -217,3 +218,82 @@ def test_tokens_in_clear_text_beyond_loopback_need_a_flag(tmp_path: Path) -> Non
         assert _check_plain_http(host, tokens=True, tls=False, allowed=False) is None
     assert _check_plain_http("10.0.0.5", tokens=False, tls=False, allowed=False) is None
     assert _check_plain_http("10.0.0.5", tokens=True, tls=True, allowed=False) is None
+
+
+# -- bounded memory for large artifacts (a real `adt serve` process) ----------------------
+
+
+def _peak_rss_mib(pid: int) -> float:
+    for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+        if line.startswith("VmHWM:"):
+            return int(line.split()[1]) / 1024
+    raise AssertionError("no VmHWM in /proc")
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc")
+def test_large_artifacts_stream_both_ways_in_bounded_memory(tmp_path: Path) -> None:
+    """A 96 MiB artifact uploaded, registered and downloaded three times at once grows the
+    server's peak memory by far less than the artifact (it held each whole before)."""
+    import http.client
+    import threading
+
+    size = 96 << 20
+    block = hashlib.sha256(b"seed").digest() * (1 << 15)  # 1 MiB
+    digest = hashlib.sha256(block * (size // len(block))).hexdigest()
+    tokens = tmp_path / "tokens.json"
+    token = add_token(tokens, "training", "write")
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    proc = cli_runner.start("serve", "--registry", str(tmp_path / "r"), "--create",
+                            "--tokens", str(tokens), "--port", str(port), "--quiet",
+                            stdout=subprocess.DEVNULL)
+    auth = {"Authorization": f"Bearer {token}"}
+
+    def request(method: str, path: str, body: object = None,
+                headers: dict[str, str] | None = None) -> tuple[int, int]:
+        conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
+        try:
+            conn.request(method, path, body=body, headers={**auth, **(headers or {})})  # type: ignore[arg-type]
+            response = conn.getresponse()
+            got = 0
+            while chunk := response.read(1 << 20):
+                got += len(chunk)
+            return response.status, got
+        finally:
+            conn.close()
+
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                if request("GET", "/v1/health")[0] == 200:
+                    break
+            except OSError:
+                assert time.monotonic() < deadline and proc.poll() is None
+                time.sleep(0.05)
+        small = b"warm-up"
+        request("PUT", f"/v1/objects/{hashlib.sha256(small).hexdigest()}", small)
+        before = _peak_rss_mib(proc.pid)
+        chunks = (block for _ in range(size // len(block)))
+        status, _ = request("PUT", f"/v1/objects/{digest}", chunks,
+                            {"Content-Length": str(size)})
+        assert status == 201
+        body = json.dumps({"files": {"weights.bin": digest}, "metadata": {
+            "method": "exact", "labels": "truth", "git_commit": None}}).encode()
+        assert request("POST", "/v1/models", body,
+                       {"Content-Type": "application/json"})[0] == 201
+        got: list[tuple[int, int]] = []
+        threads = [threading.Thread(target=lambda: got.append(
+            request("GET", f"/v1/objects/{digest}"))) for _ in range(3)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join(120)
+        assert got == [(200, size)] * 3
+        grown = _peak_rss_mib(proc.pid) - before
+        print(f"peak memory grew by {grown:.1f} MiB")
+        assert grown < 24, f"the server's peak memory grew by {grown:.0f} MiB"
+    finally:
+        proc.terminate()
+        proc.wait(10)

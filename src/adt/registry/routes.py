@@ -258,9 +258,10 @@ def verify_router(registry: LocalRegistry) -> APIRouter:
 
 
 class _ObjectResponse(FileResponse):
-    """A file response in large chunks (64 KiB chunks cost a thread hop each)."""
+    """A file response in 1 MiB chunks (64 KiB chunks cost a thread hop each; each download
+    holds about two chunks in memory)."""
 
-    chunk_size = 4 << 20
+    chunk_size = 1 << 20
 
 
 class _VerifiedObjects:
