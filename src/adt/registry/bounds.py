@@ -59,7 +59,7 @@ def _answer(status: int, phrase: str, message: str) -> bytes:
             f"content-length: {len(body)}\r\nconnection: close\r\n\r\n").encode() + body
 
 
-class _Bounded(HttpToolsProtocol):  # type: ignore[misc]
+class _Bounded(HttpToolsProtocol):
     """uvicorn's httptools protocol with :class:`ServerLimits` (``limits`` set by
     :func:`bounded_protocol`)."""
 

@@ -16,8 +16,9 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar
 
 import anyio
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Depends, Request, Security
 from fastapi.responses import FileResponse, Response
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError
 
 from adt.errors import IntegrityError
@@ -96,10 +97,15 @@ class HttpError(Exception):
 # -- who may: the bearer token ----------------------------------------------------------
 
 
-def _require(role: Role) -> Callable[[Request], Awaitable[TokenEntry | None]]:
+BEARER = HTTPBearer(auto_error=False, description="a named token (adt tokens add)")
+"""The bearer scheme as OpenAPI shows it; the check itself reads the header (below)."""
+
+
+def _require(role: Role) -> Callable[..., Awaitable[TokenEntry | None]]:
     """A dependency: the token entry of the request if its role allows ``role``."""
 
-    async def check(request: Request) -> TokenEntry | None:
+    async def check(request: Request, _scheme: Annotated[
+            HTTPAuthorizationCredentials | None, Security(BEARER)] = None) -> TokenEntry | None:
         tokens: TokenStore | None = request.app.state.tokens
         scheme, _, presented = request.headers.get("authorization", "").partition(" ")
         if tokens is None:

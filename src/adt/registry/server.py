@@ -44,11 +44,13 @@ from adt.errors import (
     IntegrityError,
     InvalidModelError,
     InvalidNameError,
+    JobNotFoundError,
     ModelNotFoundError,
     RegistryError,
     first_line,
 )
 from adt.registry.layout import MAX_OBJECT_BYTES, SERVED_NAME
+from adt.registry.openapi import describe
 from adt.registry.routes import (
     HttpError,
     aliases_router,
@@ -70,6 +72,7 @@ DOCS_ASSETS_URL = "/docs-assets"
 _STATUS: tuple[tuple[type[AdtError], int], ...] = (
     (ModelNotFoundError, 404),
     (ArtifactNotFoundError, 404),
+    (JobNotFoundError, 404),
     (InvalidNameError, 422),
     (InvalidModelError, 422),
     (IntegrityError, 409),
@@ -130,6 +133,7 @@ def create_app(
     app.include_router(aliases_router(registry))
     app.include_router(verify_router(registry))
     app.include_router(objects_router(registry, max_object_bytes=max_object_bytes))
+    describe(app)
     return app
 
 

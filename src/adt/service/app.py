@@ -9,6 +9,7 @@ from adt.registry.server import create_app
 from adt.registry.tokens import TokenStore
 from adt.service.routes import (
     MAX_RECORDING_BYTES,
+    describe_service,
     events_router,
     jobs_router,
     recordings_router,
@@ -28,4 +29,5 @@ def create_service_app(service: TrainingService, tokens: TokenStore | None = Non
     app.include_router(jobs_router(service))
     app.include_router(sites_router(service))
     app.include_router(events_router(service))
+    describe_service(app)
     return app

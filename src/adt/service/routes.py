@@ -25,7 +25,7 @@ from __future__ import annotations
 from typing import Annotated, Literal
 
 import anyio
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, FastAPI, Query, Request
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, ConfigDict, Field
 from starlette.requests import ClientDisconnect
@@ -245,3 +245,26 @@ def events_router(service: TrainingService) -> APIRouter:
 
     return router
 
+
+def describe_service(app: FastAPI) -> None:
+    """What the service's routes answer beyond their signatures, for the app's OpenAPI
+    description (:mod:`adt.registry.openapi`): the bodies they read themselves, their
+    statuses, their path parameters' patterns."""
+    app.state.request_bodies.update({("put", "/v1/recordings"): "binary",
+                                     ("post", "/v1/jobs"): SubmitRequest})
+    bad = "a setting, site or parameter is invalid"
+    app.state.statuses.update({
+        ("put", "/v1/recordings"): {
+            200: "held already", 400: "the upload was cut, or an unknown site",
+            409: "held already for another site", 422: "the bytes do not hash to sha256",
+            507: "the server's disk is full"},
+        ("get", "/v1/recordings/{rec_id}"): {404: "no such recording"},
+        ("post", "/v1/jobs"): {400: bad, 422: "a bad body"},
+        ("get", "/v1/jobs/{job_id}"): {404: "no such job"},
+        ("get", "/v1/jobs/{job_id}/log"): {404: "no such job"},
+        ("post", "/v1/jobs/{job_id}/cancel"): {404: "no such job"},
+        ("post", "/v1/jobs/{job_id}/retry"): {404: "no such job",
+                                              400: "the job is neither failed nor cancelled"},
+        ("get", "/v1/sites/{name}"): {400: "no such site"},
+    })
+    app.state.path_patterns.update({("/v1/sites/{name}", "name"): SITE_PATTERN})
