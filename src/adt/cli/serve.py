@@ -208,6 +208,8 @@ def _run_server(app: Any, reg: Any, store: Any, *, host: str, port: int,
     # KeyboardInterrupt (SIGTERM too: adt.cli.main raises it as one). A server's normal end.
     with contextlib.suppress(KeyboardInterrupt):
         server.run(sockets=[sock])
+    if store is not None:
+        store.uses.flush()  # the last uses noted since the last batch
     if not (json_out or quiet):
         stderr.print(f"stopped serving {reg.root}", highlight=False, markup=False,
                      soft_wrap=True)
@@ -266,23 +268,29 @@ def revoke(
 
 @tokens_app.command("list")
 def list_tokens(tokens: TokensOption = Path("tokens.json"), json_out: JsonOption = False) -> None:
-    """The names, roles and expiry times in a tokens file (never the tokens).
+    """The names, roles, expiry and last-used times in a tokens file (never the tokens;
+    a server writes the last uses at most every 30 s and when it stops).
 
     Example: adt tokens list --tokens tokens.json
     """
+    from adt.registry.token_use import read_last_used
     from adt.registry.tokens import read_token_file
 
     entries = read_token_file(tokens).tokens
+    used = read_last_used(tokens)
     if json_out:
         emit_json({"tokens": [{"name": t.name, "role": t.role,
                                "expires_at": None if t.expires_at is None
-                               else _utc(t.expires_at), "expired": t.expired()}
+                               else _utc(t.expires_at), "expired": t.expired(),
+                               "last_used_at": _utc(used[t.name]) if t.name in used else None}
                               for t in entries]})
         return
     for t in entries:
         until = "never" if t.expires_at is None else _utc(t.expires_at)
+        last = f"used {_utc(used[t.name])}" if t.name in used else "never used"
         state = "\texpired" if t.expired() else ""
-        stdout.print(f"{t.name}\t{t.role}\t{until}{state}", highlight=False, markup=False)
+        stdout.print(f"{t.name}\t{t.role}\t{until}\t{last}{state}", highlight=False,
+                     markup=False)
 
 
 def _utc(when: datetime) -> str:

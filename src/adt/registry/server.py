@@ -196,7 +196,10 @@ class BackgroundServer:
             time.sleep(0.005)
 
     def stop(self) -> None:
-        """Stop serving and wait for the thread."""
+        """Stop serving and wait for the thread; the tokens' last uses are written."""
         self._server.should_exit = True
         self._thread.join(10.0)
         self._sock.close()
+        tokens = getattr(self._server.config.app.state, "tokens", None)
+        if tokens is not None:
+            tokens.uses.flush()

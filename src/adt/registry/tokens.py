@@ -15,7 +15,8 @@ Changes (add, revoke) hold an exclusive lock on ``<tokens file>.lock`` while the
 atomically replace the file, so concurrent changes lose none. A tokens file that group or
 others may write is refused: whoever can write it can let themselves in. A server reads the
 file again when it changes (:class:`TokenStore` of :func:`load_tokens`), so a revoked token
-stops working without a restart.
+stops working without a restart. When each token was last used is written beside the file,
+in batches (:mod:`adt.registry.token_use`).
 """
 
 from __future__ import annotations
@@ -40,6 +41,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from adt.atomic import write_atomic
 from adt.errors import ConfigError
+from adt.registry.token_use import UseLog
 
 Role = Literal["read", "write", "admin"]
 #: Each role's rank: a role may do what every lower one may.
@@ -177,6 +179,8 @@ class TokenStore:
         self._lock = threading.Lock()
         #: The last error of rereading the file (None: it read fine).
         self.reload_error: str | None = None
+        #: When each token was last used, written in batches beside the file.
+        self.uses = UseLog(path, _locked)
 
     @property
     def entries(self) -> list[TokenEntry]:
@@ -210,6 +214,8 @@ class TokenStore:
         for entry in self.entries:  # compare every entry in constant time
             if hmac.compare_digest(entry.sha256, digest):
                 found = entry
+        if found is not None and not found.expired():
+            self.uses.note(found.name)
         return found
 
 
