@@ -30,6 +30,7 @@ from adt.cli import (
     evaluate,
     ingest,
     models,
+    registry_ops,
     retrain,
     serve,
     service,
@@ -66,8 +67,8 @@ def _options(
     """Learn how an articulated dump truck slides, and prove the model in a gray-box MPC."""
 
 
-for _command in (simulate, ingest, train, validate, models, datasets, evaluate, retrain, demo,
-                 serve, service, sweep):
+for _command in (simulate, ingest, train, validate, models, registry_ops, datasets, evaluate,
+                 retrain, demo, serve, service, sweep):
     _command.register(app)
 
 

@@ -125,12 +125,31 @@ def serve(
                                 webhooks=webhooks, max_object_bytes=max_object_bytes,
                                 max_recording_bytes=int(max_recording_mb * (1 << 20)))
         else:
+            if store is not None and reg.exists():  # a writable server: a killed one's leftovers
+                _collect_garbage(reg, quiet=quiet or json_out)
             app = create_app(reg, store, max_object_bytes=max_object_bytes)
         if plain_note is not None:
             stderr.print(plain_note, highlight=False, markup=False, soft_wrap=True)
         _run_server(app, reg, store, host=host, port=port, ssl_certfile=ssl_certfile,
                     ssl_keyfile=ssl_keyfile, json_out=json_out, quiet=quiet,
                     service=service or watch is not None, limits=limits)
+
+
+def _collect_garbage(reg: Any, *, quiet: bool) -> None:
+    """Remove what writers killed before this start left (``adt registry gc --apply``'s
+    default age); say so in one line where there was any, or why it could not."""
+    from adt.registry.maintenance import garbage
+
+    try:
+        found = garbage(reg, apply=True)
+    except OSError as exc:
+        stderr.print(f"warning: {reg.root}: leftovers not removed ({exc.strerror or exc})",
+                     highlight=False, markup=False, soft_wrap=True)
+        return
+    if found.paths and not quiet:
+        stderr.print(f"removed {len(found.paths)} leftover file(s) of killed writers "
+                     f"({found.bytes} bytes) from {reg.root}", highlight=False, markup=False,
+                     soft_wrap=True)
 
 
 def _check_tls(certfile: Path | None, keyfile: Path | None) -> None:

@@ -423,12 +423,13 @@ class LocalRegistry(Registry):
                     problems.append(f"artifact {name!r} of {version.name} is missing ({path})")
         return problems
 
-    def gc(self, older_than_s: float = 3600.0) -> builtins.list[Path]:
+    def gc(self, older_than_s: float = 3600.0, *, dry_run: bool = False
+           ) -> builtins.list[Path]:
         """Delete objects no version refers to, and temporary files of interrupted writes.
 
         Only files older than ``older_than_s`` seconds are touched, so that a registration in
         progress (objects written, row not yet committed) keeps its objects. Returns the
-        paths removed.
+        paths removed (with ``dry_run``: that would be, and nothing is removed).
         """
         with self._reading() as conn:
             referenced = {d for (d,) in conn.execute("SELECT DISTINCT sha256 FROM artifacts")}
@@ -443,10 +444,12 @@ class LocalRegistry(Registry):
                     continue
             except FileNotFoundError:
                 continue  # removed by a concurrent gc
-            self.objects.remove(digest)
+            if not dry_run:
+                self.objects.remove(digest)
             removed.append(path)
         for tmp in self.objects.stale_temp_files(older_than_s):
-            tmp.unlink(missing_ok=True)
+            if not dry_run:
+                tmp.unlink(missing_ok=True)
             removed.append(tmp)
         return removed
 
