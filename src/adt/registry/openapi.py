@@ -65,7 +65,8 @@ BODIES: dict[tuple[str, str], Body] = {
 #: Statuses an operation answers beyond 200/201, 401/403 (a token) and 413 (a body), with
 #: why; an app adds those of its own routes to ``app.state.statuses``.
 STATUSES: dict[tuple[str, str], dict[int, str]] = {
-    ("get", "/v1/models/{ref}"): {404: "no such version or alias",
+    ("get", "/v1/models/{ref}"): {304: "If-None-Match: the client has this description",
+                                  404: "no such version or alias",
                                   422: "ref is neither a version nor an alias"},
     ("post", "/v1/models"): {
         404: "the parent version does not exist",

@@ -31,7 +31,7 @@ from adt.registry.layout import (
     validate_ref,
 )
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion
-from adt.registry.objects import file_sha256
+from adt.registry.objects import file_sha256, sha256_hex
 from adt.registry.store import LocalRegistry
 from adt.registry.tokens import PROTECTED_ALIASES, Role, TokenEntry, TokenStore
 
@@ -191,8 +191,10 @@ def models_router(registry: LocalRegistry) -> APIRouter:
 
     @router.get("/models/{ref}", response_model=None,
                 responses={200: {"model": ModelVersion, "description": "the version"}})
-    def show(ref: str, _: Reader) -> Response:
-        """The version ``ref`` names (``v3``, ``3`` or an alias)."""
+    def show(ref: str, request: Request, _: Reader) -> Response:
+        """The version ``ref`` names (``v3``, ``3`` or an alias); ETag names the version's
+        description, so a truck's poll with ``If-None-Match`` is answered 304 until the
+        alias moves."""
         validate_ref(ref)
         number = parse_version_ref(ref)
         if number is None:
@@ -201,8 +203,7 @@ def models_router(registry: LocalRegistry) -> APIRouter:
         if body is None:
             version = registry.resolve(ref)
             body = versions_json[version.number] = version.model_dump_json().encode()
-        return Response(body, media_type="application/json",
-                        headers={"Cache-Control": "no-store"})
+        return _conditional(request, body)
 
     @router.post("/models", status_code=201, response_model=ModelVersion)
     async def register(request: Request, entry: Writer) -> ModelVersion:
@@ -215,6 +216,20 @@ def models_router(registry: LocalRegistry) -> APIRouter:
                                               request_id=body.request_id, who=who, token=name))
 
     return router
+
+
+def version_etag(body: bytes) -> str:
+    """The ETag of a version's description: its sha256's first 32 hex digits, quoted."""
+    return f'"{sha256_hex(body)[:32]}"'
+
+
+def _conditional(request: Request, body: bytes) -> Response:
+    """``body`` (a version's JSON) with its ETag, or 304 where the client has it already
+    (``If-None-Match``); revalidated on every request (``Cache-Control: no-cache``)."""
+    headers = {"Cache-Control": "no-cache", "ETag": version_etag(body)}
+    if headers["ETag"] in request.headers.get("if-none-match", ""):
+        return Response(status_code=304, headers=headers)
+    return Response(body, media_type="application/json", headers=headers)
 
 
 def aliases_router(registry: LocalRegistry) -> APIRouter:

@@ -5,7 +5,9 @@
 ``kernel.json``, each checked against its sha256 before it is returned. With a cache folder,
 artifacts are kept there by their sha256 (``objects/ab/abcd...``, written to a temporary file,
 fsynced and renamed only once verified, so a partial download never looks whole) and each
-resolution is remembered (``refs/<key>.json``). If the server cannot be reached, the newest
+resolution is remembered (``refs/<key>.json``, with the server's ETag, so that the next
+resolution of the same reference is a conditional request answered 304 while the version
+is unchanged: a warm truck's poll moves ~200 bytes). If the server cannot be reached, the newest
 cached version of that reference whose files verify is used, with an
 :class:`OfflineModelWarning`; if there is none, :class:`~adt.errors.RegistryError`. A server
 that answers but not as a registry does (not JSON, a field of the wrong type, a redirect: a
@@ -125,10 +127,15 @@ def fetch_kernel(
     try:
         try:
             path = version_url(ref)
-            try:
-                number, files, sizes = _parse_version(client.get_json(path), url)
-            except _UnreadableVersionError as exc:
-                raise _UnusableAnswerError(f"{url}{path}", str(exc)) from None
+            known = _latest(store, url, ref, names)
+            raw, etag = client.get_version(path, None if known is None else known.get("etag"))
+            if raw is None and known is not None:  # 304: the version the cache holds
+                number, files, sizes = known["number"], known["files"], dict[str, int]()
+            else:
+                try:
+                    number, files, sizes = _parse_version(raw, url)
+                except _UnreadableVersionError as exc:
+                    raise _UnusableAnswerError(f"{url}{path}", str(exc)) from None
             _require(files, names, number, url)
             data = {}
             for name in names:
@@ -144,9 +151,19 @@ def fetch_kernel(
     except RegistryUnreachableError as exc:
         return _offline(url, ref, names, store, exc.reason,
                         unusable=isinstance(exc, _UnusableAnswerError))
-    if store is not None:
-        store.remember(url, ref, number, {n: files[n] for n in names})
+    if store is not None and raw is not None:  # a 304 leaves the record as it was
+        store.remember(url, ref, number, {n: files[n] for n in names}, etag)
     return FetchedKernel(url, ref, number, {n: files[n] for n in names}, data)
+
+
+def _latest(store: _Cache | None, url: str, ref: str, names: tuple[str, ...]
+            ) -> dict[str, Any] | None:
+    """The latest remembered resolution of ``ref`` at ``url`` if it names ``names`` (its
+    ETag makes the next resolution conditional), else None."""
+    recalled = store.recalled(url, ref) if store is not None else []
+    if not recalled or any(n not in recalled[0]["files"] for n in names):
+        return None
+    return recalled[0]
 
 
 def _offline(url: str, ref: str, names: tuple[str, ...], store: _Cache | None,
@@ -290,13 +307,26 @@ class _Client:
             return RegistryError(f"{self.url}: {message}")
         return RegistryError(message)
 
-    def get_json(self, path: str) -> Any:
-        data, headers = self._get(path, MAX_JSON_BYTES)
+    def get_version(self, path: str, etag: str | None) -> tuple[Any, str | None]:
+        """(the JSON at ``path``, its ETag), or (None, ``etag``) where the server answers 304
+        to ``If-None-Match: etag`` (the version the client has)."""
+        headers = {"Accept": "application/json"}
+        if etag is not None:
+            headers["If-None-Match"] = etag
+        status, data, got = self._transport.request("GET", path, None, headers,
+                                                     limit=MAX_JSON_BYTES)
+        if status == 304 and etag is not None:
+            return None, etag
+        if status >= 500:
+            raise RegistryUnreachableError(f"HTTP {status} from {self.url}{path}",
+                                           f"HTTP {status}")
+        if status != 200:
+            raise self._refusal(status, data, got, path)
         try:
-            return json.loads(data)
+            return json.loads(data), got.get("etag")
         except (ValueError, RecursionError):
             raise _UnusableAnswerError(f"{self.url}{path}", "answer is not JSON "
-                                       f"({_content_type(headers)})") from None
+                                       f"({_content_type(got)})") from None
 
     def get_object(self, digest: str, size: int) -> bytes:
         data, _ = self._get(object_url(digest), max(size, 0), "*/*")
@@ -379,12 +409,17 @@ class _Cache:
                 continue
             if type(fetched_at) not in (int, float) or not math.isfinite(fetched_at):
                 continue
-            good.append({"number": number, "files": files, "fetched_at": fetched_at})
+            etag = entry.get("etag")
+            good.append({"number": number, "files": files, "fetched_at": fetched_at,
+                         "etag": etag if isinstance(etag, str) and len(etag) <= 200 else None})
         return sorted(good, key=lambda e: -e["fetched_at"])
 
-    def remember(self, url: str, ref: str, number: int, files: dict[str, str]) -> None:
-        """Record that ``ref`` at ``url`` resolved to ``number`` now."""
+    def remember(self, url: str, ref: str, number: int, files: dict[str, str],
+                 etag: str | None = None) -> None:
+        """Record that ``ref`` at ``url`` resolved to ``number`` now (``etag``: the server's
+        ETag of that answer, for the next conditional resolution)."""
         entries = [e for e in self.recalled(url, ref) if e["number"] != number]
-        entries.insert(0, {"number": number, "files": files, "fetched_at": time.time()})
+        entries.insert(0, {"number": number, "files": files, "fetched_at": time.time(),
+                           "etag": etag})
         doc = {"source": url, "ref": ref, "entries": entries[:REMEMBERED]}
         self._write(self._ref_file(url, ref), json.dumps(doc, indent=1).encode())
