@@ -62,6 +62,8 @@ def test_show_by_alias(filled: Registry) -> None:
     assert payload["model"]["metadata"]["validation_metrics"]["alpha_mae_deg"] == 0.12
     human = _run(filled.location, "show", "2")
     assert human.code == 0 and "v2" in human.stdout and "weights.bin" in human.stdout
+    assert "3 B, sha256" in human.stdout  # each artifact's size: b"two"
+    assert payload["model"]["sizes"] == {"weights.bin": 3}
 
 
 def test_alias_then_history(filled: Registry) -> None:

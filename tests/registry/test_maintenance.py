@@ -5,9 +5,12 @@ from __future__ import annotations
 
 import hashlib
 import os
+import socket
 import sqlite3
+import subprocess
 import threading
 import time
+import urllib.request
 from pathlib import Path
 
 import pytest
@@ -18,6 +21,7 @@ from adt.registry import LocalRegistry, ModelMetadata
 from adt.registry.index import SCHEMA_VERSION
 from adt.registry.maintenance import backup, garbage, restore
 from adt.registry.objects import TEMP_PREFIX
+from adt.registry.tokens import add_token
 
 
 def _meta() -> ModelMetadata:
@@ -55,6 +59,40 @@ def test_gc_is_a_dry_run_unless_applied(tmp_path: Path) -> None:
     assert not orphan.exists() and not temp.exists() and fresh.exists()
     assert reg.verify() == [] and len(reg.list()) == 3
     assert garbage(reg).paths == []
+
+
+def test_a_writable_server_removes_killed_writers_leftovers_at_start(tmp_path: Path) -> None:
+    """What kill -9 during uploads leaves (a temp file, an object no version refers to) is
+    gone once ``adt serve --tokens`` has started, and it says so; a version's objects stay."""
+    reg = _filled(tmp_path / "registry")
+    orphan = reg.objects.path(reg.objects.put(b"uploaded, never registered"))
+    temp = orphan.parent / f"{TEMP_PREFIX}killed-writer"
+    temp.write_bytes(b"half an upload")
+    _age(orphan, 7200)
+    _age(temp, 7200)
+    tokens = tmp_path / "tokens.json"
+    add_token(tokens, "training", "write")
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+    proc = cli_runner.start("serve", "--registry", str(reg.root), "--tokens", str(tokens),
+                            "--port", str(port), stdout=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 30
+        while True:
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{port}/v1/health", timeout=2):
+                    break
+            except OSError:
+                assert proc.poll() is None, proc.stderr.read() if proc.stderr else ""
+                assert time.monotonic() < deadline, "adt serve did not start"
+                time.sleep(0.05)
+        assert not orphan.exists() and not temp.exists()
+        assert reg.verify() == [] and len(reg.list()) == 3
+    finally:
+        proc.terminate()
+        _, err = proc.communicate(timeout=20)
+    assert "removed 2 leftover file(s) of killed writers" in err, err
 
 
 def test_backup_while_writers_register_is_consistent_and_verified(tmp_path: Path) -> None:
