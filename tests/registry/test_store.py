@@ -176,3 +176,22 @@ def test_model_version_rejects_unsafe_digests(make_metadata: Make) -> None:
 def test_registry_does_not_import_torch() -> None:
     code = "import sys, adt.registry; sys.exit('torch' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+
+
+def test_kept_readers_see_every_commit_of_another_process(tmp_path: Path,
+                                                          make_metadata: Make) -> None:
+    """A server's registry keeps one read connection per thread: reused, and each read still
+    sees what another writer (here a separate process) committed in between."""
+    served = LocalRegistry(tmp_path / "registry")
+    for _ in range(2):
+        served.register({"notes.txt": b"x"}, make_metadata())
+    served.set_alias("v1", "production")
+    served.keep_readers = True
+    assert served.aliases() == {"production": 1}
+    kept = served._readers.conn
+    script = ("import sys; from adt.registry import LocalRegistry; "
+              "LocalRegistry(sys.argv[1]).set_alias('v2', 'production')")
+    subprocess.run([sys.executable, "-c", script, str(served.root)], check=True)
+    assert served.aliases() == {"production": 2}
+    assert served.resolve("production").number == 2
+    assert served._readers.conn is kept

@@ -117,6 +117,7 @@ def create_app(
 ) -> FastAPI:
     """The ASGI app serving ``registry``; ``tokens`` None: read-only and open."""
     registry.display_name = SERVED_NAME
+    registry.keep_readers = True  # a poll's resolution: no connection opened per request
     from fastapi_offline import FastAPIOffline
 
     app = FastAPIOffline(  # /docs and /redoc with their scripts from the package, no CDN

@@ -21,6 +21,7 @@ import builtins
 import getpass
 import os
 import sqlite3
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -42,7 +43,7 @@ from adt.registry.base import (
     check_metadata,
     check_registration,
 )
-from adt.registry.index import create_schema, initialise, opened, transaction
+from adt.registry.index import connect, create_schema, initialise, opened, transaction
 from adt.registry.layout import (
     OBJECTS_DIR,
     alias_target,
@@ -115,6 +116,10 @@ class LocalRegistry(Registry):
         if self.root.exists() and not self.root.is_dir():
             raise RegistryError(f"registry root {self.root} is not a folder")
         self._ready = False
+        #: Keep one read connection per thread open (a long-lived server): opening one costs
+        #: ~0.7 ms of CPU, a read on an open one ~15 us; each read still sees every commit.
+        self.keep_readers = False
+        self._readers = threading.local()
         if self.index_path.is_file():
             self._ensure()  # migrates an older schema in place
         elif not create:
@@ -135,8 +140,19 @@ class LocalRegistry(Registry):
         """A connection for reading: the index, or an empty one in memory if none exists."""
         if self.index_path.is_file():
             self._ensure()  # another process may still be writing the schema
-            with opened(self.index_path) as conn:
+            if not self.keep_readers:
+                with opened(self.index_path) as conn:
+                    yield conn
+                return
+            conn = getattr(self._readers, "conn", None)
+            if conn is None:
+                conn = self._readers.conn = connect(self.index_path)
+            try:
                 yield conn
+            except sqlite3.Error:
+                self._readers.conn = None  # a fresh one next time
+                conn.close()
+                raise
             return
         conn = sqlite3.connect(":memory:")
         try:
