@@ -243,15 +243,36 @@ def _truck_process(kind: str, port: int, token: str | None, cache_root: str,
     queue.put(out)
 
 
+def tree_cpu_s(pid: int) -> float:
+    """CPU time [s] of process ``pid`` and all its descendants (Linux /proc; 0 elsewhere)."""
+    tick = os.sysconf("SC_CLK_TCK") if hasattr(os, "sysconf") else 100
+    parents: dict[int, int] = {}
+    times: dict[int, float] = {}
+    for entry in Path("/proc").glob("[0-9]*"):
+        try:
+            fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # gone meanwhile
+        parents[int(entry.name)] = int(fields[1])
+        times[int(entry.name)] = sum(int(f) for f in fields[11:15]) / tick
+    tree, grown = {pid}, True
+    while grown:
+        more = {c for c, p in parents.items() if p in tree} - tree
+        tree |= more
+        grown = bool(more)
+    return sum(times.get(p, 0.0) for p in tree)
+
+
 def _p(values: list[float], q: float) -> float:
     s = sorted(values)
     return 1e3 * s[min(len(s) - 1, int(q * (len(s) - 1) + 0.5))] if s else float("nan")
 
 
 def fleet(kind: str, port: int, token: str | None, trucks: int, morning_s: float,
-          day_s: float, poll_s: float, promote: Any, new_version: int,
+          day_s: float, poll_s: float, promote: Any, new_version: int, server_pid: int,
           processes: int = 4) -> dict[str, Any]:
-    """The morning, the day and the promotion for ``trucks`` trucks of ``kind``."""
+    """The morning, the day and the promotion for ``trucks`` trucks of ``kind``; the
+    server's CPU time over the day (``server_pid`` and its descendants)."""
     ctx = multiprocessing.get_context("spawn")
     queue = ctx.Queue()
     now = time.time()
@@ -265,10 +286,18 @@ def fleet(kind: str, port: int, token: str | None, trucks: int, morning_s: float
                                                       spec, queue)) for g in groups if g]
     for p in procs:
         p.start()
+    while time.time() < spec["day_at"]:
+        time.sleep(0.01)
+    cpu_at_dawn = tree_cpu_s(server_pid)
+    load = [os.getloadavg()[0]]  # how busy the machine was (its other work included)
     while time.time() < spec["day_at"] + day_s / 2:
         time.sleep(0.01)
     promoted_at = time.time()
     promote()
+    while time.time() < spec["day_at"] + day_s:
+        time.sleep(0.01)
+    day_cpu_s = tree_cpu_s(server_pid) - cpu_at_dawn
+    load.append(os.getloadavg()[0])
     results: dict[int, Any] = {}
     for _ in procs:
         results.update(queue.get(timeout=morning_s + day_s + 300))
@@ -290,7 +319,10 @@ def fleet(kind: str, port: int, token: str | None, trucks: int, morning_s: float
                     "errors": sum(e.startswith("morning") for e in errors)},
         "day": {"polls": len(poll), "p50_ms": round(_p(poll, 0.5), 1),
                 "p99_ms": round(_p(poll, 0.99), 1), "max_ms": round(_p(poll, 1.0), 1),
-                "errors": sum(e.startswith("day") for e in errors)},
+                "errors": sum(e.startswith("day") for e in errors),
+                "server_cpu_ms_per_poll": round(1e3 * day_cpu_s / max(1, len(poll) + len(switch)),
+                                                2),
+                "load_avg_1min": [round(x, 1) for x in load], "cpus": os.cpu_count()},
         "promotion": {"trucks_with_new": len(lags), "of": len(recs),
                       "max_lag_s": round(max(lags), 2) if lags else None,
                       "within_2_polls": len(lags) == len(recs) and max(lags) <= 2 * poll_s,
@@ -451,7 +483,8 @@ def _verdict(report: dict[str, Any], poll_s: float) -> list[str]:
             f"p99 pull-and-verify {m['p99_pull_verify_ms']} ms (< 2000: "
             f"{'met' if m['p99_pull_verify_ms'] < 2000 else 'MISSED'})",
             f"morning errors {m['errors']}, day errors {d['errors']}",
-            f"day p99 {d['p99_ms']} ms (< 50: {'met' if d['p99_ms'] < 50 else 'MISSED'})",
+            f"day p99 {d['p99_ms']} ms (< 50: {'met' if d['p99_ms'] < 50 else 'MISSED'}), "
+            f"server CPU {d['server_cpu_ms_per_poll']} ms per poll",
             f"promotion: {p['trucks_with_new']}/{p['of']} trucks have v2, max lag "
             f"{p['max_lag_s']} s (<= {2 * poll_s:g}: "
             f"{'met' if p['within_2_polls'] else 'MISSED'}), sha256 failures "
@@ -500,7 +533,7 @@ def main() -> None:
                 HttpRegistry(url, token=admin).set_alias(v2.name, "production", who="bench")
 
             report["ours"] = fleet("ours", port, truck, args.trucks, args.morning, args.day,
-                                   args.poll, promote_ours, v2.number)
+                                   args.poll, promote_ours, v2.number, proc.pid)
             print("ours (adt serve):", json.dumps(report["ours"]), flush=True)
         finally:
             stop(proc)
@@ -513,7 +546,7 @@ def main() -> None:
                 mlflow_alias(peer_port, n1)
                 report["peer"] = fleet("peer", peer_port, None, args.trucks, args.morning,
                                        args.day, args.poll,
-                                       lambda: mlflow_alias(peer_port, n2), n2)
+                                       lambda: mlflow_alias(peer_port, n2), n2, peer.pid)
                 print("peer (mlflow server --serve-artifacts):", json.dumps(report["peer"]),
                       flush=True)
             finally:
