@@ -14,7 +14,10 @@ registered before the day and promoted in the middle of it.
    truck's fetch, a conditional request answered 304 while nothing changed; the peer: the
    alias, 200, compared with the cached version). Target: p99 < 50 ms, zero errors, over
    the polls that found the version unchanged (the one poll per truck that pulls the
-   promoted version is timed apart: the promotion's ``p99_pull_ms``).
+   promoted version is timed apart: the promotion's ``p99_pull_ms``). Beside them the
+   server's CPU time over the day per poll (its process and their descendants, so MLflow's
+   workers count) and the machine's 1-minute load average at the day's start and end: on a
+   shared machine the latencies measure the machine as much as the server.
 3. Mid-day (at D/2) ``production`` moves to v2: every truck has v2, verified, within 2 poll
    periods (the lag from the move to each truck's first verified v2); bytes that failed
    their sha256 are counted (target: none loaded).
