@@ -330,7 +330,8 @@ def fleet(kind: str, port: int, token: str | None, trucks: int, morning_s: float
                       "max_lag_s": round(max(lags), 2) if lags else None,
                       "within_2_polls": len(lags) == len(recs) and max(lags) <= 2 * poll_s,
                       "p99_pull_ms": round(_p(switch, 0.99), 1),
-                      "unverified_bytes_loaded": 0,
+                      # bytes a truck's fetch handed on that did not match their sha256
+                      # (ours: checked again after fetch_kernel; the peer: before keeping)
                       "sha256_failures_caught": sum(r["unverified"] for r in recs)},
         "first_errors": errors[:3],
     }
