@@ -16,8 +16,9 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar
 
 import anyio
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Depends, Request, Security
 from fastapi.responses import FileResponse, Response
+from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError
 
 from adt.errors import IntegrityError
@@ -30,7 +31,7 @@ from adt.registry.layout import (
     validate_ref,
 )
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion
-from adt.registry.objects import sha256_hex
+from adt.registry.objects import file_sha256, sha256_hex
 from adt.registry.store import LocalRegistry
 from adt.registry.tokens import PROTECTED_ALIASES, Role, TokenEntry, TokenStore
 
@@ -96,10 +97,15 @@ class HttpError(Exception):
 # -- who may: the bearer token ----------------------------------------------------------
 
 
-def _require(role: Role) -> Callable[[Request], Awaitable[TokenEntry | None]]:
+BEARER = HTTPBearer(auto_error=False, description="a named token (adt tokens add)")
+"""The bearer scheme as OpenAPI shows it; the check itself reads the header (below)."""
+
+
+def _require(role: Role) -> Callable[..., Awaitable[TokenEntry | None]]:
     """A dependency: the token entry of the request if its role allows ``role``."""
 
-    async def check(request: Request) -> TokenEntry | None:
+    async def check(request: Request, _scheme: Annotated[
+            HTTPAuthorizationCredentials | None, Security(BEARER)] = None) -> TokenEntry | None:
         tokens: TokenStore | None = request.app.state.tokens
         scheme, _, presented = request.headers.get("authorization", "").partition(" ")
         if tokens is None:
@@ -185,8 +191,10 @@ def models_router(registry: LocalRegistry) -> APIRouter:
 
     @router.get("/models/{ref}", response_model=None,
                 responses={200: {"model": ModelVersion, "description": "the version"}})
-    def show(ref: str, _: Reader) -> Response:
-        """The version ``ref`` names (``v3``, ``3`` or an alias)."""
+    def show(ref: str, request: Request, _: Reader) -> Response:
+        """The version ``ref`` names (``v3``, ``3`` or an alias); ETag names the version's
+        description, so a truck's poll with ``If-None-Match`` is answered 304 until the
+        alias moves."""
         validate_ref(ref)
         number = parse_version_ref(ref)
         if number is None:
@@ -195,8 +203,7 @@ def models_router(registry: LocalRegistry) -> APIRouter:
         if body is None:
             version = registry.resolve(ref)
             body = versions_json[version.number] = version.model_dump_json().encode()
-        return Response(body, media_type="application/json",
-                        headers={"Cache-Control": "no-store"})
+        return _conditional(request, body)
 
     @router.post("/models", status_code=201, response_model=ModelVersion)
     async def register(request: Request, entry: Writer) -> ModelVersion:
@@ -209,6 +216,20 @@ def models_router(registry: LocalRegistry) -> APIRouter:
                                               request_id=body.request_id, who=who, token=name))
 
     return router
+
+
+def version_etag(body: bytes) -> str:
+    """The ETag of a version's description: its sha256's first 32 hex digits, quoted."""
+    return f'"{sha256_hex(body)[:32]}"'
+
+
+def _conditional(request: Request, body: bytes) -> Response:
+    """``body`` (a version's JSON) with its ETag, or 304 where the client has it already
+    (``If-None-Match``); revalidated on every request (``Cache-Control: no-cache``)."""
+    headers = {"Cache-Control": "no-cache", "ETag": version_etag(body)}
+    if headers["ETag"] in request.headers.get("if-none-match", ""):
+        return Response(status_code=304, headers=headers)
+    return Response(body, media_type="application/json", headers=headers)
 
 
 def aliases_router(registry: LocalRegistry) -> APIRouter:
@@ -258,9 +279,10 @@ def verify_router(registry: LocalRegistry) -> APIRouter:
 
 
 class _ObjectResponse(FileResponse):
-    """A file response in large chunks (64 KiB chunks cost a thread hop each)."""
+    """A file response in 1 MiB chunks (64 KiB chunks cost a thread hop each; each download
+    holds about two chunks in memory)."""
 
-    chunk_size = 4 << 20
+    chunk_size = 1 << 20
 
 
 class _VerifiedObjects:
@@ -282,7 +304,7 @@ class _VerifiedObjects:
         with self._lock:
             if self._ok.get(digest) == key:
                 return path, st
-        if sha256_hex(path.read_bytes()) != digest:
+        if file_sha256(path) != digest:
             raise IntegrityError(f"object {digest} was changed on the server: sha256 mismatch")
         with self._lock:
             self._ok[digest] = key

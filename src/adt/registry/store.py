@@ -21,6 +21,7 @@ import builtins
 import getpass
 import os
 import sqlite3
+import threading
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -42,7 +43,7 @@ from adt.registry.base import (
     check_metadata,
     check_registration,
 )
-from adt.registry.index import create_schema, initialise, opened, transaction
+from adt.registry.index import connect, create_schema, initialise, opened, transaction
 from adt.registry.layout import (
     OBJECTS_DIR,
     alias_target,
@@ -54,7 +55,7 @@ from adt.registry.layout import (
     version_number,
 )
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion, as_utc, utc_now
-from adt.registry.objects import ObjectStore, sha256_hex
+from adt.registry.objects import ObjectStore, file_sha256, sha256_hex
 
 #: Test-only: seconds to sleep between writing the objects and committing the version.
 PAUSE_ENV = "ADT_REGISTRY_TEST_PAUSE_AFTER_OBJECTS"
@@ -115,6 +116,10 @@ class LocalRegistry(Registry):
         if self.root.exists() and not self.root.is_dir():
             raise RegistryError(f"registry root {self.root} is not a folder")
         self._ready = False
+        #: Keep one read connection per thread open (a long-lived server): opening one costs
+        #: ~0.7 ms of CPU, a read on an open one ~15 us; each read still sees every commit.
+        self.keep_readers = False
+        self._readers = threading.local()
         if self.index_path.is_file():
             self._ensure()  # migrates an older schema in place
         elif not create:
@@ -135,8 +140,19 @@ class LocalRegistry(Registry):
         """A connection for reading: the index, or an empty one in memory if none exists."""
         if self.index_path.is_file():
             self._ensure()  # another process may still be writing the schema
-            with opened(self.index_path) as conn:
+            if not self.keep_readers:
+                with opened(self.index_path) as conn:
+                    yield conn
+                return
+            conn = getattr(self._readers, "conn", None)
+            if conn is None:
+                conn = self._readers.conn = connect(self.index_path)
+            try:
                 yield conn
+            except sqlite3.Error:
+                self._readers.conn = None  # a fresh one next time
+                conn.close()
+                raise
             return
         conn = sqlite3.connect(":memory:")
         try:
@@ -196,11 +212,24 @@ class LocalRegistry(Registry):
         sizes: dict[str, int] = {}
         for name, digest in sorted(files.items()):
             validate_file_name(name)
-            data = self._uploaded(name, digest)
+            sizes[name] = self._uploaded_size(name, digest)
             self.objects.touch(digest)
-            sizes[name] = len(data)
         check_kernel_files(files.keys(), lambda name: self._uploaded(name, files[name]))
         return self._commit(dict(sorted(files.items())), sizes, metadata, request_id, who, token)
+
+    def _uploaded_size(self, name: str, digest: str) -> int:
+        """The size of uploaded object ``digest`` (artifact ``name``), its sha256 verified by
+        streaming it (an artifact of any size takes no more memory)."""
+        try:
+            path = self.objects.path(digest)
+            ok = file_sha256(path) == digest
+        except FileNotFoundError:
+            raise IntegrityError(f"artifact {name!r}: object {digest} was not uploaded") from None
+        except ValueError as exc:
+            raise InvalidNameError(f"artifact {name!r}: {exc}") from None
+        if not ok:
+            raise IntegrityError(f"artifact {name!r}: object {digest} does not match its sha256")
+        return path.stat().st_size
 
     def _uploaded(self, name: str, digest: str) -> bytes:
         """The bytes of uploaded object ``digest`` (artifact ``name``), verified."""
@@ -400,19 +429,23 @@ class LocalRegistry(Registry):
         """Check every artifact of every version; one line per problem (empty: all good)."""
         problems: builtins.list[str] = []
         for version in self.list():
-            for name in version.files:
+            for name, digest in version.files.items():
+                path = self.objects.path(digest)
                 try:
-                    self.read(version, name)
-                except IntegrityError as exc:
-                    problems.append(str(exc))
+                    if file_sha256(path) != digest:
+                        problems.append(f"artifact {name!r} of {version.name} was changed: "
+                                        f"sha256 mismatch ({path})")
+                except FileNotFoundError:
+                    problems.append(f"artifact {name!r} of {version.name} is missing ({path})")
         return problems
 
-    def gc(self, older_than_s: float = 3600.0) -> builtins.list[Path]:
+    def gc(self, older_than_s: float = 3600.0, *, dry_run: bool = False
+           ) -> builtins.list[Path]:
         """Delete objects no version refers to, and temporary files of interrupted writes.
 
         Only files older than ``older_than_s`` seconds are touched, so that a registration in
         progress (objects written, row not yet committed) keeps its objects. Returns the
-        paths removed.
+        paths removed (with ``dry_run``: that would be, and nothing is removed).
         """
         with self._reading() as conn:
             referenced = {d for (d,) in conn.execute("SELECT DISTINCT sha256 FROM artifacts")}
@@ -427,10 +460,12 @@ class LocalRegistry(Registry):
                     continue
             except FileNotFoundError:
                 continue  # removed by a concurrent gc
-            self.objects.remove(digest)
+            if not dry_run:
+                self.objects.remove(digest)
             removed.append(path)
         for tmp in self.objects.stale_temp_files(older_than_s):
-            tmp.unlink(missing_ok=True)
+            if not dry_run:
+                tmp.unlink(missing_ok=True)
             removed.append(tmp)
         return removed
 
