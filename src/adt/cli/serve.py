@@ -119,6 +119,8 @@ def serve(
                           max_connections=max_connections)
     reg = LocalRegistry(ws.registry)
     max_object_bytes = int(max_upload_mb * (1 << 20))
+    if store is not None and reg.exists():  # a writable server: a killed one's leftovers
+        _collect_garbage(reg, quiet=quiet or json_out)
     with contextlib.ExitStack() as running:
         if service or watch is not None:
             from adt.cli._service_run import start_service
@@ -134,8 +136,6 @@ def serve(
             app = dashboard_app(reg, store, datasets=ws.home / "datasets",
                                 max_object_bytes=max_object_bytes)
         else:
-            if store is not None and reg.exists():  # a writable server: a killed one's leftovers
-                _collect_garbage(reg, quiet=quiet or json_out)
             app = create_app(reg, store, max_object_bytes=max_object_bytes)
         if plain_note is not None:
             stderr.print(plain_note, highlight=False, markup=False, soft_wrap=True)
