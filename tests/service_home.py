@@ -18,6 +18,9 @@ from adt.service.runner import TrainingService
 
 WRITE_TOKEN = "adt_test-depot-write-token"
 READ_TOKEN = "adt_test-truck-read-token"
+#: The ``truck`` role's token of truck T01 (reads models, reports its own telemetry).
+TRUCK_TOKEN = "adt_test-truck-T01-token"
+ADMIN_TOKEN = "adt_test-lead-admin-token"
 
 #: Two sites with policies: quarry (default's truck and ground) moves its alias by itself,
 #: mud (soft ground) leaves it to an admin; badunits declares the wheel speed in km/h
@@ -57,7 +60,9 @@ class Running:
 
 
 TOKENS = TokenStore([TokenEntry(name="depot", role="write", sha256=hash_token(WRITE_TOKEN)),
-                     TokenEntry(name="truck-07", role="read", sha256=hash_token(READ_TOKEN))])
+                     TokenEntry(name="truck-07", role="read", sha256=hash_token(READ_TOKEN)),
+                     TokenEntry(name="T01", role="truck", sha256=hash_token(TRUCK_TOKEN)),
+                     TokenEntry(name="lead", role="admin", sha256=hash_token(ADMIN_TOKEN))])
 
 
 @contextmanager

@@ -145,7 +145,7 @@ def _run_server(app: Any, reg: Any, store: Any, *, host: str, port: int,
 def add(
     name: Annotated[str, typer.Argument(metavar="NAME",
                                         help="token name, e.g. truck-17 or training")],
-    role: Annotated[str, typer.Option(help="read | write | admin")] = "read",
+    role: Annotated[str, typer.Option(help="read | truck | write | admin")] = "read",
     expires: Annotated[str | None, typer.Option(
         help="when it stops working: a date (2027-01-31: its start, UTC), a time "
         "(2027-01-31T12:00:00Z) or a duration (30d, 12h, 90m); default never")] = None,

@@ -7,6 +7,7 @@ writes, on the MCAP side and on the CAN side.
 
 from __future__ import annotations
 
+import re
 import tomllib
 from importlib import resources
 from pathlib import Path
@@ -64,6 +65,9 @@ SI_UNIT: dict[str, str] = {
 }
 
 _FROZEN = ConfigDict(frozen=True, extra="forbid", allow_inf_nan=False)  # a site is finite
+#: A truck's id: ``adt.registry.layout.TRUCK_PATTERN`` (pipeline may not import registry;
+#: a test keeps the two equal).
+_TRUCK_ID = re.compile(r"[A-Za-z0-9][A-Za-z0-9\-_.]{0,63}")
 
 
 class McapField(BaseModel):
@@ -212,7 +216,55 @@ class RetrainingPolicy(BaseModel):
     margin_pct: float = Field(2.0, ge=0, lt=100,
                               description="improvement the gate requires on both checks [%]")
     promote: bool = Field(True, description="a candidate that passes the gate moves "
-                          "site-NAME by itself (production is always an admin's move)")
+                          "site-NAME by itself (production is always an admin's move), or "
+                          "with canary_trucks goes to site-NAME-canary first")
+    # -- the trucks' telemetry: drift rules (adt.service.fleet) --------------------------
+    drift_drives: int = Field(
+        0, ge=0, le=1000, description="the telemetry rules look at the site's last N ended "
+        "drives on its model (0: no telemetry rules)")
+    drift_discrepancy_rad: float | None = Field(
+        None, gt=0, le=0.5, description="drift when the median over those drives of the "
+        "label-minus-model discrepancy RMS is above this [rad]")
+    drift_outside_share: float | None = Field(
+        None, gt=0, le=1, description="drift when the median share of driving outside the "
+        "model's domain over those drives is above this")
+    drift_min_labels: int = Field(
+        10, ge=1, le=1_000_000, description="a drive counts for the discrepancy rule with at "
+        "least this many labels")
+    drift_min_minutes: float = Field(
+        5.0, ge=0, le=525_600, description="accepted driving recorded after a drift was "
+        "detected that its retrain waits for [min]")
+    # -- staged rollout: the canary ------------------------------------------------------
+    canary_trucks: tuple[str, ...] = Field(
+        (), max_length=100, description="trucks that run a candidate that passed the gate "
+        "first (site-NAME-canary); empty: the candidate moves site-NAME at once")
+    canary_drives: int = Field(
+        10, ge=1, le=100_000, description="ended canary drives before the canary's telemetry "
+        "is compared with the incumbent's")
+    canary_metric: Literal["discrepancy_rms_rad", "prequential_rms_rad", "lat_err_rms_m",
+                           "lat_err_mean_m", "outside_share"] = Field(
+        "discrepancy_rms_rad", description="the per-drive figure compared (its median over "
+        "the drives; lower is better)")
+    canary_margin_pct: float = Field(
+        5.0, ge=0, lt=100, description="the canary moves site-NAME when its median is lower "
+        "than the incumbent's by this much [%], else it is rolled back")
+
+    @field_validator("canary_trucks")
+    @classmethod
+    def _truck_ids(cls, v: tuple[str, ...]) -> tuple[str, ...]:
+        bad = [t for t in v if not _TRUCK_ID.fullmatch(t)]
+        if bad:
+            raise ValueError(f"invalid truck id {bad[0]!r}: use 1-64 of A-Z a-z 0-9 - _ .")
+        if len(set(v)) != len(v):
+            raise ValueError("a truck is named twice")
+        return v
+
+    @model_validator(mode="after")
+    def _drift_rule(self) -> RetrainingPolicy:
+        if self.drift_drives and self.drift_discrepancy_rad is None \
+                and self.drift_outside_share is None:
+            raise ValueError("drift_drives needs drift_discrepancy_rad or drift_outside_share")
+        return self
 
 
 class SiteConfig(BaseModel):

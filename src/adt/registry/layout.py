@@ -44,6 +44,12 @@ VERSION_PATTERN = re.compile(r"v?([0-9]{1,18})")
 MAX_VERSION = 10**18 - 1
 #: A sha256 digest as stored in the index and naming an object.
 SHA256_PATTERN = re.compile(r"[0-9a-f]{64}")
+#: A truck's id (``T07``, ``truck-17``): what a truck names itself by when it resolves a
+#: model (``?truck=``) and reports telemetry.
+TRUCK_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9\-_.]{0,63}")
+#: The query parameter of a truck's resolve: a served training service answers a truck of
+#: a site's canary with the canary's version.
+TRUCK_QUERY = "truck"
 
 
 def is_url(location: str | Path | None) -> bool:

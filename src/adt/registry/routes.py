@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal, TypeVar
 
 import anyio
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Depends, Query, Request
 from fastapi.responses import FileResponse, Response
 from pydantic import BaseModel, ConfigDict, Field, StrictInt, ValidationError
 
@@ -25,6 +25,7 @@ from adt.registry.layout import (
     API_PREFIX,
     MAX_VERSION,
     SHA256_PATTERN,
+    TRUCK_PATTERN,
     parse_version_ref,
     validate_alias,
     validate_ref,
@@ -32,7 +33,7 @@ from adt.registry.layout import (
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion
 from adt.registry.objects import sha256_hex
 from adt.registry.store import LocalRegistry
-from adt.registry.tokens import PROTECTED_ALIASES, Role, TokenEntry, TokenStore
+from adt.registry.tokens import PROTECTED_ALIASES, Permission, TokenEntry, TokenStore
 
 ModelT = TypeVar("ModelT", bound=BaseModel)
 
@@ -96,7 +97,7 @@ class HttpError(Exception):
 # -- who may: the bearer token ----------------------------------------------------------
 
 
-def _require(role: Role) -> Callable[[Request], Awaitable[TokenEntry | None]]:
+def _require(role: Permission) -> Callable[[Request], Awaitable[TokenEntry | None]]:
     """A dependency: the token entry of the request if its role allows ``role``."""
 
     async def check(request: Request) -> TokenEntry | None:
@@ -124,6 +125,10 @@ def _require(role: Role) -> Callable[[Request], Awaitable[TokenEntry | None]]:
 
 Reader = Annotated[TokenEntry | None, Depends(_require("read"))]
 Writer = Annotated[TokenEntry | None, Depends(_require("write"))]
+#: A token that may report telemetry (``truck``, ``write``, ``admin``).
+Reporter = Annotated[TokenEntry | None, Depends(_require("report"))]
+#: An admin's token.
+Admin = Annotated[TokenEntry | None, Depends(_require("admin"))]
 
 
 # -- request bodies ---------------------------------------------------------------------
@@ -185,9 +190,15 @@ def models_router(registry: LocalRegistry) -> APIRouter:
 
     @router.get("/models/{ref}", response_model=None,
                 responses={200: {"model": ModelVersion, "description": "the version"}})
-    def show(ref: str, _: Reader) -> Response:
-        """The version ``ref`` names (``v3``, ``3`` or an alias)."""
+    def show(ref: str, request: Request, _: Reader,
+             truck: Annotated[str | None, Query(pattern=f"^{TRUCK_PATTERN.pattern}$",
+                                                max_length=64)] = None) -> Response:
+        """The version ``ref`` names (``v3``, ``3`` or an alias); with ``truck``, the one
+        that truck is to run (a training service answers a canary truck its canary)."""
         validate_ref(ref)
+        for_truck = getattr(request.app.state, "truck_ref", None)
+        if truck is not None and for_truck is not None:
+            ref = for_truck(ref, truck) or ref
         number = parse_version_ref(ref)
         if number is None:
             number = registry.aliases().get(ref)

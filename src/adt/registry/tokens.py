@@ -6,7 +6,9 @@ and such a token never expires). Only the sha256 of each token is kept (tokens a
 random strings, so a plain hash is enough); the token itself is shown once, when it is made.
 Roles:
 
-- ``read``: list, show, resolve, history, download (trucks);
+- ``read``: list, show, resolve, history, download;
+- ``truck``: what ``read`` may, and report telemetry (``POST /v1/telemetry``), for its own
+  name only: a truck's token may read models and report, nothing else;
 - ``write``: also upload and register versions and move aliases other than the protected
   ones (training);
 - ``admin``: also move the protected aliases (``production``).
@@ -41,9 +43,19 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from adt.atomic import write_atomic
 from adt.errors import ConfigError
 
-Role = Literal["read", "write", "admin"]
-#: Each role's rank: a role may do what every lower one may.
-RANK: dict[str, int] = {"read": 0, "write": 1, "admin": 2}
+Role = Literal["read", "truck", "write", "admin"]
+#: What a route may ask of a token: a role's name, or ``report`` (telemetry).
+Permission = Literal["read", "report", "write", "admin"]
+#: What each role may: ``truck`` reads and reports, ``write`` and ``admin`` may all that
+#: ``read`` and ``truck`` may.
+GRANTS: dict[str, frozenset[str]] = {
+    "read": frozenset({"read"}),
+    "truck": frozenset({"read", "report"}),
+    "write": frozenset({"read", "report", "write"}),
+    "admin": frozenset({"read", "report", "write", "admin"}),
+}
+#: Each role's rank (``truck`` ranks with ``read``: it may not write).
+RANK: dict[str, int] = {"read": 0, "truck": 0, "write": 1, "admin": 2}
 #: Aliases whose moves need the ``admin`` role.
 PROTECTED_ALIASES = frozenset({"production"})
 #: A token's name: printable, safe in a log line and in the alias history.
@@ -80,9 +92,9 @@ class TokenEntry(BaseModel):
             return value.replace(tzinfo=UTC)  # a naive time is UTC
         return value
 
-    def may(self, role: Role) -> bool:
-        """True if this token's role includes ``role``."""
-        return RANK[self.role] >= RANK[role]
+    def may(self, what: Permission) -> bool:
+        """True if this token's role allows ``what`` (:data:`GRANTS`)."""
+        return what in GRANTS[self.role]
 
     def expired(self, now: datetime | None = None) -> bool:
         """True if the token has an expiry and ``now`` (default: the current time) is past it."""
@@ -247,8 +259,8 @@ def add_token(path: Path, name: str, role: Role, expires_at: datetime | None = N
     cannot be read back)."""
     if TOKEN_NAME_PATTERN.fullmatch(name) is None:
         raise ConfigError(f"invalid token name {name!r}: use 1-64 of A-Z a-z 0-9 - _ . @")
-    if role not in RANK:
-        raise ConfigError(f"invalid role {role!r}: use read, write or admin")
+    if role not in GRANTS:
+        raise ConfigError(f"invalid role {role!r}: use read, truck, write or admin")
     token = "adt_" + secrets.token_urlsafe(32)
     with _locked(path):
         current = read_token_file(path)

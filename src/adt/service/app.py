@@ -7,6 +7,7 @@ from fastapi import FastAPI
 from adt.registry.layout import MAX_OBJECT_BYTES
 from adt.registry.server import create_app
 from adt.registry.tokens import TokenStore
+from adt.service.fleet_routes import rollouts_router, telemetry_router
 from adt.service.routes import (
     MAX_RECORDING_BYTES,
     events_router,
@@ -21,11 +22,15 @@ def create_service_app(service: TrainingService, tokens: TokenStore | None = Non
                        max_object_bytes: int = MAX_OBJECT_BYTES,
                        max_recording_bytes: int = MAX_RECORDING_BYTES) -> FastAPI:
     """The registry's app (:func:`adt.registry.server.create_app`) of ``service``'s registry
-    with the recordings, jobs, sites and events routes; ``tokens`` None: read-only."""
+    with the recordings, jobs, sites, events, telemetry and rollouts routes, and a truck's
+    resolve answered by the site's rollout; ``tokens`` None: read-only."""
     app = create_app(service.registry, tokens, max_object_bytes=max_object_bytes)
     app.title = "adt model registry and training service"
     app.include_router(recordings_router(service, max_bytes=max_recording_bytes))
     app.include_router(jobs_router(service))
     app.include_router(sites_router(service))
     app.include_router(events_router(service))
+    app.include_router(telemetry_router(service))
+    app.include_router(rollouts_router(service))
+    app.state.truck_ref = service.fleet.ref_for_truck  # ?truck= on a resolve: its canary
     return app

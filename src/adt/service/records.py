@@ -15,6 +15,8 @@ FINAL_STATES: frozenset[str] = frozenset({"succeeded", "failed", "cancelled"})
 EventKind = Literal[
     "recording.accepted", "recording.rejected", "recording.refused", "dataset.created",
     "version.registered", "alias.moved", "job.failed", "retrain.decided", "retrain.triggered",
+    "drift.detected", "site.waiting", "rollout.started", "rollout.promoted",
+    "rollout.rolled_back", "rollout.stopped",
 ]
 #: A recording's name as kept: the pushed or dropped file's or bag folder's base name.
 RECORDING_NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9._\-]{0,199}$"
@@ -99,3 +101,6 @@ class SiteStatus(BaseModel):
     """the last retrain job's decision (version, promoted, reason, figures)"""
     error: str | None = None
     """why the site file could not be read"""
+    fleet: dict[str, Any] | None = None
+    """the trucks' telemetry on the site's model (drives, medians of the last ones), the
+    last drift and the last rollout (:meth:`adt.service.fleet.FleetControl.site_fleet`)"""

@@ -100,6 +100,10 @@ class TrainingService:
         self._thread: threading.Thread | None = None
         self._last_event = 0
         self._event_lock = threading.Lock()
+        from adt.service.fleet import FleetControl
+
+        self.fleet = FleetControl(self)
+        """the trucks' telemetry, drift and rollouts (:mod:`adt.service.fleet`)"""
 
     # -- life --------------------------------------------------------------------------
 
@@ -119,6 +123,7 @@ class TrainingService:
             log.info("jobs %s were interrupted: queued again", again)
         events = self.db.events_since(0, limit=1 << 30)
         self._last_event = events[-1].id if events else 0
+        self.fleet.resume()
         self._thread = threading.Thread(target=self._dispatch, name="adt-service", daemon=True)
         self._thread.start()
 
@@ -258,7 +263,10 @@ class TrainingService:
             self.db.set_recording_result(rec, "rejected", None, reason)
             events.insert(0, ("recording.rejected", job.site,
                               {"recording": rec, "job": job.id, "reason": reason}))
-        self.db.finish(job.id, "failed", error=reason, events=events)
+        if self.db.finish(job.id, "failed", error=reason, events=events) \
+                and job.kind == "retrain":
+            self.fleet.retrain_ended(job.site, job.inputs, "failed", {}, reason)
+            self.fleet.kick(job.site)
 
     def _ingested(self, job: Job, out: IngestOutcome) -> None:
         rec = job.inputs["recording"]
@@ -277,6 +285,7 @@ class TrainingService:
                            {"dataset": out.dataset, "rows": out.rows, "recording": rec}))
         if self.db.finish(job.id, "succeeded", outputs=out.model_dump(), events=events):
             self._apply_policy(job.site)
+            self.fleet.kick(job.site)
 
     def _retrained(self, job: Job, plan: Any) -> None:
         from adt.workflows.retrain import finish_retrain
@@ -284,9 +293,18 @@ class TrainingService:
         pol = RetrainingPolicy(**job.inputs["policy"])
         before = self.registry.aliases().get(plan.alias)
         known = {v.number for v in self.registry.list()}
-        result = finish_retrain(self.registry, plan, move_alias=pol.promote,
+        canary = self.fleet.wants_canary(pol, job.site)
+        result = finish_retrain(self.registry, plan, move_alias=pol.promote and not canary,
                                 who=f"adt service (job {job.id})")
         version = self.registry.resolve(result.version)
+        rollout = None
+        if canary and plan.promoted and version.number != plan.baseline_number:
+            rollout = self.fleet.start_rollout(
+                job.site, version.number, list(pol.canary_trucks), pol, job=job.id,
+                who=f"adt service (job {job.id}: passed the gate)")
+            result = result.model_copy(update={"reason": (
+                f"{plan.reason}; on canary first: {rollout.canary_alias} for "
+                f"{', '.join(rollout.trucks)} (rollout {rollout.id})")})
         events: list[tuple[str, str | None, dict[str, Any]]] = []
         if version.number not in known:
             events.append(("version.registered", job.site,
@@ -297,12 +315,16 @@ class TrainingService:
                 "alias": plan.alias, "from": None if before is None else f"v{before}",
                 "to": version.name, "job": job.id}))
         decision = {"version": result.version, "promoted": result.promoted,
-                    "reason": result.reason, "baseline": result.baseline}
+                    "reason": result.reason, "baseline": result.baseline,
+                    "rollout": None if rollout is None else rollout.id}
         events.append(("retrain.decided", job.site, {**decision, "job": job.id}))
         self.db.log(job.id, f"{result.version}: {result.reason}")
-        if self.db.finish(job.id, "succeeded", outputs=result.model_dump(mode="json"),
-                          events=events):
+        outputs = {**result.model_dump(mode="json"),
+                   "rollout": None if rollout is None else rollout.id}
+        if self.db.finish(job.id, "succeeded", outputs=outputs, events=events):
+            self.fleet.retrain_ended(job.site, job.inputs, "succeeded", outputs, None)
             self._apply_policy(job.site)
+            self.fleet.kick(job.site)
 
     # -- the policy --------------------------------------------------------------------
 
@@ -401,13 +423,15 @@ class TrainingService:
             o = last[-1].outputs
             decision = {"job": last[-1].id, "version": o.get("version"),
                         "promoted": o.get("promoted"), "reason": o.get("reason"),
-                        "metrics": o.get("metrics"), "at": last[-1].finished_at}
+                        "metrics": o.get("metrics"), "at": last[-1].finished_at,
+                        "rollout": o.get("rollout")}
         return SiteStatus(
             name=site, policy=policy, recordings=len(recs),
             accepted=sum(r.state == "accepted" for r in recs),
             rejected=sum(r.state == "rejected" for r in recs),
             datasets=list(self._accepted(site)), new_minutes=round(self.new_minutes(site), 3),
-            alias=site_alias(site), version=version, last_decision=decision, error=error)
+            alias=site_alias(site), version=version, last_decision=decision, error=error,
+            fleet=self.fleet.site_fleet(site))
 
     def sites(self) -> list[SiteStatus]:
         """Every known site (files of the home, built in, and any a recording names)."""

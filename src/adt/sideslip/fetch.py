@@ -49,6 +49,8 @@ from adt.registry.layout import (
     OBJECTS_DIR,
     SHA256_PATTERN,
     TOKEN_ENV,
+    TRUCK_PATTERN,
+    TRUCK_QUERY,
     VERSION_PATTERN,
     artifact_rows,
     connect_read_only,
@@ -106,16 +108,22 @@ def fetch_kernel(
     cache: str | Path | None = None,
     token: str | None = None,
     timeout_s: float = 10.0,
+    truck: str | None = None,
 ) -> FetchedKernel:
     """The verified bytes of artifacts ``names`` of the version ``ref`` names at ``source``
     (an ``http(s)://`` URL or a registry folder); ``timeout_s``: the total deadline of each
-    request [s] (the resolution, each download). See the module's description."""
+    request [s] (the resolution, each download); ``truck``: the truck's id, sent with the
+    resolution (``?truck=``) so that a training service answers a canary truck its canary
+    (a folder has no rollouts: there it changes nothing). See the module's description."""
     if (isinstance(timeout_s, bool) or not isinstance(timeout_s, int | float)
             or not 0.0 < timeout_s <= 3600.0):
         raise RegistryError(f"invalid timeout_s {timeout_s!r}: give seconds in (0, 3600]")
     if not isinstance(ref, str) or not (VERSION_PATTERN.fullmatch(ref)
                                         or ALIAS_PATTERN.fullmatch(ref)):
         raise RegistryError(f"invalid model reference {ref!r}: expected v<N>, <N> or an alias")
+    if truck is not None and (not isinstance(truck, str)
+                              or not TRUCK_PATTERN.fullmatch(truck)):
+        raise RegistryError(f"invalid truck id {truck!r}: use 1-64 of A-Z a-z 0-9 - _ .")
     store = _Cache(Path(cache)) if cache is not None else None
     if not is_url(source):
         return _from_folder(Path(source), ref, names, store)
@@ -125,6 +133,8 @@ def fetch_kernel(
     try:
         try:
             path = version_url(ref)
+            if truck is not None:
+                path = f"{path}?{TRUCK_QUERY}={truck}"  # the pattern needs no quoting
             try:
                 number, files, sizes = _parse_version(client.get_json(path), url)
             except _UnreadableVersionError as exc:

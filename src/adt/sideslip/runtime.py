@@ -167,6 +167,7 @@ class SideslipRuntime:
         cache: str | Path | None = None,
         token: str | None = None,
         timeout_s: float = 10.0,
+        truck: str | None = None,
     ) -> SideslipRuntime:
         """From a registry version.
 
@@ -186,6 +187,11 @@ class SideslipRuntime:
             The bearer token for a served registry (default ``$ADT_REGISTRY_TOKEN``).
         timeout_s
             The bound on each request [s].
+        truck
+            This truck's id (``T07``): a served training service answers a truck of a
+            site's canary (``site-NAME-canary``) the canary's version when ``ref`` is
+            ``site-NAME``, and the incumbent to every other truck. Sent to a served
+            registry only (a folder or registry object has no rollouts).
 
         Returns
         -------
@@ -206,7 +212,7 @@ class SideslipRuntime:
             rt.source = str(getattr(registry, "location", registry))
             return rt
         fetched = fetch_kernel(registry, ref, (NPZ_NAME, JSON_NAME), cache=cache, token=token,
-                               timeout_s=timeout_s)
+                               timeout_s=timeout_s, truck=truck)
         rt = cls.from_bytes(fetched.data[NPZ_NAME], fetched.data[JSON_NAME])
         rt.version, rt.source = fetched.version, fetched.source
         rt.offline, rt.offline_reason = fetched.offline, fetched.offline_reason
