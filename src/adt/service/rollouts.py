@@ -14,7 +14,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from adt.errors import JobNotFoundError, ServiceError
+from adt.errors import ConfigError, JobNotFoundError, ServiceError
 from adt.registry.index import opened, transaction
 from adt.service.db import utc_iso
 
@@ -147,7 +147,7 @@ class RolloutStore:
             if row is not None:
                 if row["candidate"] == candidate:
                     return _rollout(row), False
-                raise ServiceError(f"site '{site}' has a rollout of v{row['candidate']} "
+                raise ConfigError(f"site '{site}' has a rollout of v{row['candidate']} "
                                    f"active already (rollout {row['id']}): stop it first")
             cur = conn.execute(
                 "INSERT INTO rollouts (site, alias, canary_alias, candidate, incumbent, "
