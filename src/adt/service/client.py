@@ -30,6 +30,8 @@ from adt.pipeline.dataset import file_sha256
 from adt.pipeline.mcap.rosbag2 import METADATA, bag_sha256, is_rosbag2, split_files
 from adt.service.recordings import check_name
 from adt.service.records import Event, Job, Recording, SiteStatus
+from adt.service.rollouts import Rollout
+from adt.service.telemetry import DriveFigures
 
 #: Largest JSON answer read [bytes].
 MAX_ANSWER_BYTES = 64 << 20
@@ -175,6 +177,46 @@ class ServiceClient:
         doc = self._call("GET", f"/v1/events?{urlencode({'since': since, 'limit': limit})}")
         return [Event.model_validate(e) for e in doc["events"]]
 
+    def rollouts(self, *, site: str | None = None, state: str | None = None,
+                 limit: int = 1000) -> list[Rollout]:
+        """Rollouts, oldest first."""
+        q = {k: v for k, v in (("site", site), ("state", state), ("limit", limit))
+             if v is not None}
+        return [Rollout.model_validate(r) for r in
+                self._call("GET", f"/v1/rollouts?{urlencode(q)}")["rollouts"]]
+
+    def rollout(self, rollout_id: int) -> Rollout:
+        """One rollout."""
+        return Rollout.model_validate(self._call("GET", f"/v1/rollouts/{int(rollout_id)}"))
+
+    def start_rollout(self, site: str, version: str, trucks: list[str] | None = None, *,
+                      who: str | None = None) -> Rollout:
+        """Put a registered version on a site's canary (an admin's token)."""
+        body: dict[str, Any] = {"site": site, "version": version}
+        if trucks:
+            body["trucks"] = trucks
+        if who:
+            body["who"] = who
+        return Rollout.model_validate(self._call("POST", "/v1/rollouts", body))
+
+    def stop_rollout(self, rollout_id: int, *, who: str | None = None) -> Rollout:
+        """End a rollout: its canary trucks go back (an admin's token)."""
+        return Rollout.model_validate(self._call(
+            "POST", f"/v1/rollouts/{int(rollout_id)}/stop", {"who": who} if who else None))
+
+    def promote_rollout(self, rollout_id: int, *, who: str | None = None) -> Rollout:
+        """End a rollout by moving site-NAME to its candidate now (an admin's token)."""
+        return Rollout.model_validate(self._call(
+            "POST", f"/v1/rollouts/{int(rollout_id)}/promote", {"who": who} if who else None))
+
+    def drives(self, *, site: str | None = None, truck: str | None = None,
+               limit: int = 1000) -> list[DriveFigures]:
+        """Drives' figures from the trucks' telemetry, oldest first."""
+        q = {k: v for k, v in (("site", site), ("truck", truck), ("limit", limit))
+             if v is not None}
+        return [DriveFigures.model_validate(d) for d in
+                self._call("GET", f"/v1/telemetry/drives?{urlencode(q)}")["drives"]]
+
 
 class LocalService:
     """The service's database in workspace ``home`` (no server needed); a submitted job is
@@ -228,6 +270,44 @@ class LocalService:
     def events(self, since: int = 0, limit: int = 1000) -> list[Event]:
         """Events after ``since``."""
         return self.db.events_since(since, limit)
+
+    def rollouts(self, *, site: str | None = None, state: str | None = None,
+                 limit: int = 1000) -> list[Rollout]:
+        """Rollouts, oldest first."""
+        return self._svc.fleet.store.rollouts(site=site, state=state, limit=limit)
+
+    def rollout(self, rollout_id: int) -> Rollout:
+        """One rollout."""
+        return self._svc.fleet.store.rollout(rollout_id)
+
+    def start_rollout(self, site: str, version: str, trucks: list[str] | None = None, *,
+                      who: str | None = None) -> Rollout:
+        """Put a registered version on a site's canary."""
+        return self._svc.fleet.start(site, version, trucks, who=who or _login())
+
+    def stop_rollout(self, rollout_id: int, *, who: str | None = None) -> Rollout:
+        """End a rollout: its canary trucks go back."""
+        return self._svc.fleet.stop(rollout_id, who=who or _login())
+
+    def promote_rollout(self, rollout_id: int, *, who: str | None = None) -> Rollout:
+        """End a rollout by moving site-NAME to its candidate now."""
+        return self._svc.fleet.promote(rollout_id, who=who or _login())
+
+    def drives(self, *, site: str | None = None, truck: str | None = None,
+               limit: int = 1000) -> list[DriveFigures]:
+        """Drives' figures from the trucks' telemetry, oldest first."""
+        return self._svc.fleet.telemetry.drives(site=site, truck=truck, final=None,
+                                                limit=limit)
+
+
+def _login() -> str:
+    """Who acts on the home's own database: the login name."""
+    import getpass
+
+    try:
+        return getpass.getuser()
+    except (KeyError, OSError):
+        return "admin"
 
 
 def wait_for(service: Service, job_ids: list[int], timeout_s: float,
