@@ -28,9 +28,11 @@ from adt.cli import (
     datasets,
     demo,
     evaluate,
+    fleet,
     ingest,
     models,
     retrain,
+    rollouts,
     serve,
     service,
     simulate,
@@ -67,7 +69,7 @@ def _options(
 
 
 for _command in (simulate, ingest, train, validate, models, datasets, evaluate, retrain, demo,
-                 serve, service, sweep):
+                 serve, service, sweep, rollouts, fleet):
     _command.register(app)
 
 

@@ -1,0 +1,29 @@
+"""adt.fleetsim: a simulated fleet against a running training service (``adt fleet
+simulate``): trucks that drive days on their sites with the model they resolve through the
+cache, report telemetry and upload their recordings at the end of each day, and a site whose
+ground changes on a given day; the service's drift, retrain, canary and promotion as they
+happen, in a timeline and a table of tracking error per site and day.
+
+Public names are loaded on first use.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from adt.lazy import attach
+
+if TYPE_CHECKING:
+    from adt.fleetsim.run import simulate_fleet
+    from adt.fleetsim.settings import FleetSettings, GroundChange, parse_change
+
+_EXPORTS = {
+    "FleetSettings": "adt.fleetsim.settings",
+    "GroundChange": "adt.fleetsim.settings",
+    "parse_change": "adt.fleetsim.settings",
+    "simulate_fleet": "adt.fleetsim.run",
+}
+
+__all__ = ["FleetSettings", "GroundChange", "parse_change", "simulate_fleet"]
+
+__getattr__, __dir__ = attach(__name__, _EXPORTS)
