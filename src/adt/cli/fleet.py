@@ -75,8 +75,8 @@ def simulate(
         help="the recording each site's first model is made of on day 0 [s]", min=30.0,
         max=7200.0)] = 240.0,
     gate_laps: Annotated[float, typer.Option(
-        help="laps of the service's closed-loop gate on a retrain", min=0.05,
-        max=10.0)] = 0.3,
+        help="laps of the service's closed-loop gate on a retrain (a short run sees only "
+        "the track's easy part)", min=0.05, max=10.0)] = 1.0,
     home: Annotated[Path | None, typer.Option(
         help="the service's workspace, whose sites/ gets the simulated sites' files "
         "(default $ADT_HOME or ./.adt)")] = None,

@@ -85,7 +85,7 @@ class FleetSettings(BaseModel):
                                       description="default: two per canary truck")
     canary_metric: str = "discrepancy_rms_rad"
     canary_margin_pct: float = Field(10.0, ge=0, lt=100)
-    gate_laps: float = Field(0.3, ge=0.05, le=10)
+    gate_laps: float = Field(1.0, ge=0.05, le=10)
     gate_margin_pct: float = Field(2.0, ge=0, lt=100)
     worse_factor: float = Field(3.0, gt=1.0, le=100.0)
 
