@@ -1,0 +1,155 @@
+"""Benchmark of the fleet loop: ``adt fleet simulate`` against a fresh ``adt serve --service``.
+
+    python benchmarks/fleet_loop.py            # 6 trucks, sites A,B, 4 days, A soft from day 2
+    python benchmarks/fleet_loop.py --quick    # 2 trucks, site A, 3 days of two 10 s drives
+    python benchmarks/fleet_loop.py --worse    # also the run with a worse-on-purpose canary
+
+Each run starts the service (``--workers 2``) on a new workspace with an admin token, runs
+the simulation with ``--json`` and checks the targets: the drift at A detected on the change's
+day, a retrain on that day's recordings, the canary on two thirds of A's trucks from the next
+day, ``site-A`` moved by the last day, B's alias never moved after its first model; with
+``--worse``: the canary rolled back and no truck outside it ever ran the worse version.
+Prints one row per check and the wall times, then the report as JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+FULL = ["--trucks", "6", "--sites", "A,B", "--days", "4", "--change", "A:soft-ground@2",
+        "--seed", "0"]
+QUICK = ["--trucks", "2", "--sites", "A", "--days", "3", "--change", "A:soft-ground@2",
+         "--seed", "3", "--drives-per-day", "2", "--drive-seconds", "10",
+         "--record-seconds", "30", "--bootstrap-seconds", "40", "--gate-laps", "0.05"]
+ADT = [sys.executable, "-m", "adt.cli.main"]
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def _serve(root: Path) -> tuple[subprocess.Popen[bytes], str, str]:
+    """A fresh service on ``root``: its process, URL and an admin token."""
+    tokens = root / "tokens.json"
+    got = subprocess.run([*ADT, "tokens", "add", "bench", "--role", "admin", "--tokens",
+                          str(tokens), "--json"], check=True, capture_output=True, text=True)
+    token = json.loads(got.stdout)["token"]
+    (root / "home" / "sites").mkdir(parents=True)
+    port = _free_port()
+    proc = subprocess.Popen([*ADT, "serve", "--home", str(root / "home"), "--tokens",
+                             str(tokens), "--service", "--port", str(port), "--workers", "2",
+                             "--quiet"], stdout=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        try:
+            with socket.create_connection(("127.0.0.1", port), timeout=1) as sock:
+                sock.sendall(b"GET /v1/health HTTP/1.0\r\n\r\n")
+                if sock.recv(100).startswith(b"HTTP/1.1 200"):
+                    return proc, f"http://127.0.0.1:{port}", token
+        except OSError:
+            pass
+        if proc.poll() is not None:
+            raise SystemExit("adt serve --service ended at its start")
+        time.sleep(0.2)
+    raise SystemExit("adt serve --service did not start within 120 s")
+
+
+def _simulate(args: list[str]) -> tuple[dict[str, Any], float]:
+    with tempfile.TemporaryDirectory(prefix="adt-fleet-bench-") as tmp:
+        root = Path(tmp)
+        proc, url, token = _serve(root)
+        try:
+            t0 = time.perf_counter()
+            got = subprocess.run([*ADT, "fleet", "simulate", *args, "--registry", url,
+                                  "--home", str(root / "home"), "--json"],
+                                 env={**os.environ, "ADT_REGISTRY_TOKEN": token},
+                                 capture_output=True, text=True)
+            wall = time.perf_counter() - t0
+            if got.returncode != 0:
+                raise SystemExit(f"adt fleet simulate: {got.stderr.strip()}")
+            return json.loads(got.stdout), wall
+        finally:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(60)
+
+
+def _first(doc: dict[str, Any], kind: str, site: str = "a") -> dict[str, Any] | None:
+    return next((e for e in doc["timeline"] if e["kind"] == kind and e["site"] == site), None)
+
+
+def _checks(doc: dict[str, Any], change_day: int, days: int) -> list[tuple[str, bool, str]]:
+    drift = _first(doc, "drift.detected")
+    retrain = _first(doc, "retrain.triggered")
+    canary = _first(doc, "rollout.started")
+    promoted = _first(doc, "rollout.promoted")
+    a_trucks = [t for t, s in doc["trucks"].items() if s == "a"]
+    b_moves = [e for e in doc["timeline"] if e["site"] == "b" and e["kind"] == "alias.moved"
+               and e["day"] > 0]
+    rows = [
+        ("drift at A on the change's day", drift is not None and drift["day"] == change_day,
+         "-" if drift is None else f"day {drift['day']}: {drift['text']}"),
+        ("retrain on that day's recordings", retrain is not None
+         and retrain["day"] == change_day and retrain["round"] is None,
+         "-" if retrain is None else retrain["text"]),
+        ("canary to 2/3 of A's trucks", canary is not None
+         and len(canary["subject"]["trucks"]) == max(1, (2 * len(a_trucks)) // 3),
+         "-" if canary is None else canary["text"]),
+        ("site-A moved by the last day", promoted is not None and promoted["day"] <= days,
+         "-" if promoted is None else f"day {promoted['day']}: {promoted['text']}"),
+    ]
+    if "b" in doc["trucks"].values():
+        rows.append(("B's alias never moved after day 0", not b_moves, f"{len(b_moves)} moves"))
+    return rows
+
+
+def _worse_checks(doc: dict[str, Any]) -> list[tuple[str, bool, str]]:
+    worse = doc["worse_version"]
+    back = _first(doc, "rollout.rolled_back")
+    outside = [d for d in doc["drives"] if d["version"] == worse
+               and d["truck"] not in doc["canary_trucks"][d["site"]]]
+    return [("worse canary rolled back", back is not None, "-" if back is None else back["text"]),
+            ("no truck outside the canary ran it", worse is not None and not outside,
+             f"{len(outside)} drives outside")]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="the tiny fleet of the tests")
+    ap.add_argument("--worse", action="store_true", help="also a worse-on-purpose canary")
+    ns = ap.parse_args()
+    args = QUICK if ns.quick else FULL
+    days = int(args[args.index("--days") + 1])
+    change_day = int(args[args.index("--change") + 1].rsplit("@", 1)[1])
+    report: dict[str, Any] = {"args": args}
+    doc, wall = _simulate(args)
+    checks = _checks(doc, change_day, days)
+    report.update(wall_s=round(wall, 1), table=doc["table"], aliases=doc["aliases"])
+    if ns.worse:
+        worse_doc, worse_wall = _simulate([*args, "--worse-candidate"])
+        checks += _worse_checks(worse_doc)
+        report["worse_wall_s"] = round(worse_wall, 1)
+    truck_days = int(args[args.index("--trucks") + 1]) * days
+    print(f"{'check':<38} {'ok':<4} figures")
+    for name, ok, text in checks:
+        print(f"{name:<38} {'yes' if ok else 'NO':<4} {text}")
+    print(f"wall time {wall:.0f} s ({wall / truck_days:.1f} s per truck-day)")
+    report["checks"] = [{"check": n, "ok": ok, "figures": t} for n, ok, t in checks]
+    print(json.dumps(report, indent=1))
+    if not all(ok for _, ok, _ in checks):
+        raise SystemExit(1)
+
+
+if __name__ == "__main__":
+    main()
