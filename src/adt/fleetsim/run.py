@@ -160,7 +160,7 @@ class _Fleet:
 
     def collect(self, day: int, round_: int | None) -> list[Event]:
         """The service's events since the last look, into the timeline."""
-        out = []
+        out: list[Event] = []
         while True:
             got = self.client.events(self.last_event, limit=1000)
             if not got:
