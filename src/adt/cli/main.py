@@ -28,10 +28,12 @@ from adt.cli import (
     datasets,
     demo,
     evaluate,
+    fleet,
     ingest,
     models,
     registry_ops,
     retrain,
+    rollouts,
     serve,
     service,
     simulate,
@@ -68,7 +70,7 @@ def _options(
 
 
 for _command in (simulate, ingest, train, validate, models, registry_ops, datasets, evaluate,
-                 retrain, demo, serve, service, sweep):
+                 retrain, demo, serve, service, sweep, rollouts, fleet):
     _command.register(app)
 
 
