@@ -70,7 +70,9 @@ def test_ctrl_c_prints_interrupted_exits_130_and_leaves_no_output(tmp_path: Path
     sent = time.monotonic()
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=30)
-    assert time.monotonic() - sent < 1.0
+    # promptly (a simulation step is milliseconds; 5 s leaves room for a loaded machine's
+    # scheduling, measured 1.3 s at load 10), not after the 20000 s drive
+    assert time.monotonic() - sent < 5.0
     assert proc.returncode == 130
     assert err.strip().splitlines()[-1] == "error: interrupted"
     assert list(tmp_path.iterdir()) == []

@@ -8,8 +8,10 @@ import pytest
 from adt.errors import ConfigError
 from adt.gp_training import GpSettings, SideslipGP
 from adt.gp_training.synthetic import sideslip, synthetic_dataset
+from adt.gp_training.train import train_model
 from adt.sideslip import SideslipRuntime
 from adt.sideslip.adapt import AdaptiveSideslip, AdaptSettings, LagLabeller
+from adt.sideslip.kernel_format import encode
 from numerics import U, assert_within, gamma, runtime_bounds, solve_rel_bound
 
 
@@ -119,6 +121,29 @@ def test_export_is_ordinary_kernel_data(base: SideslipRuntime) -> None:
     assert_within(rt.mean_and_gradient(q)[1], ad.mean_and_gradient(q)[1], 3 * bg, "gradient")
     assert rt.n_support == base.n_support + ad.n
     assert meta["adaptation"]["parent"] == "v1"
+
+
+def test_export_of_a_compact_base_is_stored_and_keeps_its_variance() -> None:
+    # what adt train stores (a low-rank, float32 variance factor): the adapted model's factor
+    # is padded for the new points and still says what it is, so it encodes and loads
+    settings = GpSettings(max_points=400, sideslip_lag_s=0.0)
+    base = train_model(synthetic_dataset(3000, seed=4), settings).kernel.runtime()
+    assert base.metadata["variance_factor"]["of"] == base.n_support
+    ad = AdaptiveSideslip(base)
+    z = _points(base, 60, 12)
+    for zi, yi in zip(z, _shifted(z), strict=True):
+        ad.observe(zi, float(yi))
+    assert ad.n > 0
+    arrays, meta = ad.export({"parent": "v1"})
+    files = encode(arrays, meta)
+    rt = SideslipRuntime.from_bytes(files["kernel.npz"], files["kernel.json"])
+    assert rt.n_support == base.n_support + ad.n
+    assert rt.metadata["variance_factor"]["of"] == rt.n_support
+    assert arrays["var_neg"].dtype == base._var_neg.dtype
+    # the variance rows are the base's, zero on r's points: the latent variance is the base's
+    q = _points(base, 30, 13)
+    np.testing.assert_allclose(rt.variance(q), base.variance(q), rtol=1e-5,
+                               atol=1e-6 * base.signal_variance)
 
 
 def test_calibration_scale_follows_the_errors(base: SideslipRuntime) -> None:

@@ -492,10 +492,11 @@ class AdaptiveSideslip:
         """(arrays, metadata) of the adapted model as ordinary kernel data
         (:mod:`adt.sideslip.kernel_format`): the support points of g0 and r together, r's
         weights rescaled to g0's kernel; the variance rows are g0's (``var_neg`` padded with
-        zeros for r's points), the box is the base's. The metadata say how it was adapted
-        (``adaptation``); its std is what :meth:`predictive_std` gives: with 20 or more
-        prequential errors the raw std times the online factor (``variance_scale``, the
-        base's ``std_calibration`` dropped), else the base's calibration as it is."""
+        zeros for r's points, a compact ``variance_factor`` too), the box is the base's. The
+        metadata say how it was adapted (``adaptation``); its std is what
+        :meth:`predictive_std` gives: with 20 or more prequential errors the raw std times
+        the online factor (``variance_scale``, the base's ``std_calibration`` dropped), else
+        the base's calibration as it is."""
         b = self.base
         n = self.n
         ls_b = b.length_scales.copy()
@@ -513,12 +514,17 @@ class AdaptiveSideslip:
             "noise_variance": np.asarray(b.noise_variance),
             "input_offset": b._offset.copy(),
             "input_scale": b.input_scale.copy(),
-            "var_neg": np.hstack([b._var_neg, np.zeros((b._var_neg.shape[0], n))]),
-            "var_pos": np.hstack([b._var_pos, np.zeros((b._var_pos.shape[0], n))]),
+            "var_neg": np.hstack([b._var_neg, np.zeros((b._var_neg.shape[0], n),
+                                                       dtype=b._var_neg.dtype)]),
+            "var_pos": np.hstack([b._var_pos, np.zeros((b._var_pos.shape[0], n),
+                                                       dtype=b._var_pos.dtype)]),
             "box_min": self.box[0].copy(),
             "box_max": self.box[1].copy(),
         }
         meta = {k: v for k, v in b.metadata.items() if k not in ("format", "format_version")}
+        if isinstance(meta.get("variance_factor"), dict):  # a compact factor, padded as above
+            meta["variance_factor"] = {**meta["variance_factor"],
+                                       "of": int(arrays["support"].shape[0])}
         if len(self._zerr) >= 20:
             # the online factor applies to the raw std, not to the base's calibration
             meta.pop("std_calibration", None)
