@@ -158,3 +158,24 @@ def test_the_truck_role_reads_and_reports_but_never_writes(tmp_path: Path) -> No
             assert status == 403
     finally:
         ex.close()
+
+
+def test_the_trucks_are_summed_from_their_reports(tmp_path: Path) -> None:
+    """Each truck once, the last heard from first, with the site and version of its newest
+    report and its drives (an unended one counted apart)."""
+    from adt.service.telemetry import TelemetryStore, parse_report
+
+    store = TelemetryStore(tmp_path / "service.sqlite")
+    reports = [_good("T01", "d1"), _good("T02", "d1"), _good("T01", "d2")]
+    late = DriveTelemetry("T01", "d3", "pit", "v4", canary=True)
+    late.add_motion(5.0, 20.0)
+    reports.append(late.report(final=False))
+    for k, r in enumerate(reports):
+        store.add([parse_report(r)], who=r["truck"], received_at=f"2026-12-22T08:0{k}:00+00:00")
+    t01, t02 = store.trucks()
+    assert (t01.truck, t01.site, t01.model_version, t01.canary) == ("T01", "pit", "v4", True)
+    assert (t01.drives, t01.ended_drives, t01.last_report_at) == (3, 2, "2026-12-22T08:03:00+00:00")
+    assert (t02.truck, t02.site, t02.model_version, t02.drives) == ("T02", "quarry", "v1", 1)
+    (only,) = store.trucks(site="quarry", limit=1)
+    assert (only.truck, only.drives) == ("T01", 2)  # its quarry drives, newest quarry report
+    assert store.trucks(site="nowhere") == []

@@ -156,6 +156,23 @@ class DriveFigures(BaseModel):
         return None if value is None else float(value)
 
 
+class TruckSummary(BaseModel):
+    """A truck as its telemetry tells: where and on what its newest report was, when it
+    came, and how many drives it reported."""
+
+    model_config = ConfigDict(frozen=True)
+
+    truck: str
+    site: str
+    model_version: str
+    canary: bool
+    """its newest report ran a canary"""
+    last_report_at: str
+    """when the server received its newest report (UTC, ISO 8601)"""
+    drives: int
+    ended_drives: int
+
+
 def parse_report(item: Any) -> TelemetryReport:
     """One report of a batch, validated strictly (a ValidationError otherwise; a
     non-finite number is refused there, naming its field)."""
@@ -296,6 +313,26 @@ class TelemetryStore:
                  None if final is None else int(final), None if final is None else int(final),
                  limit)).fetchall()
         return [_figures(r) for r in rows]
+
+    def trucks(self, *, site: str | None = None, limit: int = 1000) -> list[TruckSummary]:
+        """The trucks that reported (at ``site``, if given), the ``limit`` last heard from
+        first: each one's site and version of its newest report, when that came, and its
+        drives (ended ones)."""
+        with self._conn() as conn:
+            rows = conn.execute(
+                "SELECT t.truck, t.site, t.model, t.received_at, t.canary, d.n, d.ended "
+                "FROM (SELECT truck, site, model, received_at, "
+                "json_extract(report, '$.canary') AS canary, ROW_NUMBER() OVER ("
+                "PARTITION BY truck ORDER BY id DESC) AS k FROM telemetry "
+                "WHERE ? IS NULL OR site = ?) AS t "
+                "JOIN (SELECT truck, COUNT(*) AS n, SUM(final) AS ended FROM drives "
+                "WHERE ? IS NULL OR site = ? GROUP BY truck) AS d ON d.truck = t.truck "
+                "WHERE t.k = 1 ORDER BY t.received_at DESC, t.truck LIMIT ?",
+                (site, site, site, site, limit)).fetchall()
+        return [TruckSummary(truck=r["truck"], site=r["site"], model_version=f"v{r['model']}",
+                             canary=bool(r["canary"]), last_report_at=r["received_at"],
+                             drives=int(r["n"]), ended_drives=int(r["ended"] or 0))
+                for r in rows]
 
     def counts(self) -> dict[str, int]:
         """Reports and drives held."""
