@@ -1,6 +1,7 @@
 """The dashboard tests' world (fixtures in tests/dashboard/conftest.py): a served workspace
 with recordings ingested by the training service, two trained versions (one a site's, one its
-canary), a retrain job's gate decision, a rejected recording; an idle service whose jobs wait;
+canary), a retrain job's gate decision, a rejected recording, two trucks' telemetry sent
+through the API and a rollout of the canary to one of them; an idle service whose jobs wait;
 headless Chromium (Debian's ``chromium``, driven by Playwright) that records every request.
 
 The world is built once per session (about 20 s: two short drives, the service's ingests
@@ -13,6 +14,7 @@ from __future__ import annotations
 import os
 import shutil
 from dataclasses import dataclass, field
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlsplit
@@ -25,6 +27,8 @@ from adt.registry.server import BackgroundServer
 from adt.registry.tokens import TokenEntry, TokenStore, hash_token
 from adt.service.client import ServiceClient
 from adt.service.runner import TrainingService
+from adt.sideslip.telemetry import DriveTelemetry
+from adt.sideslip.telemetry_buffer import TelemetryBuffer, TelemetrySender
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Where each page's screenshot goes (a test artifact; ``runs/`` is not committed).
@@ -32,8 +36,12 @@ SHOTS = Path(os.environ.get("ADT_DASHBOARD_SHOTS", ROOT / "runs" / "dashboard-sc
 WAIT_S = 300.0
 
 TOKENS = {"lead": "adt_test-dashboard-admin", "depot": "adt_test-dashboard-write",
-          "truck-07": "adt_test-dashboard-read"}
-ROLES = {"lead": "admin", "depot": "write", "truck-07": "read"}
+          "truck-07": "adt_test-dashboard-read", "truck-12": "adt_test-dashboard-truck-12",
+          "truck-14": "adt_test-dashboard-truck-14"}
+ROLES = {"lead": "admin", "depot": "write", "truck-07": "read", "truck-12": "truck",
+         "truck-14": "truck"}
+#: The canary truck of the world's rollout (v2 on site-quarry-canary), and the other truck.
+CANARY, OTHER = "truck-12", "truck-14"
 
 #: quarry: retrained only when asked (the policy's threshold is far), its gate short;
 #: badunits declares the wheel speed in km/h although the MCAP carries m/s (rejected).
@@ -110,6 +118,55 @@ def train_versions(world: World) -> None:
     v2, _ = train_and_register(reg, data, GpSettings(max_points=200), site="quarry",
                                description="more support points", tags={"stage": "canary"})
     reg.set_alias(v2.name, "site-quarry-canary", who="lead")
+
+
+def _drive_report(truck: str, drive: str, version: str, *, canary: bool, disc_rad: float,
+                  lat_m: float, outside: int, ended: datetime, final: bool = True
+                  ) -> dict[str, Any]:
+    """One drive's report as the truck's :class:`DriveTelemetry` makes it, 10 min long and
+    ending at ``ended`` (the world's drives spread over the last hours)."""
+    t = DriveTelemetry(truck, drive, "quarry", version, model_ref="site-quarry",
+                       canary=canary)
+    t.add_motion(600.0, 4000.0)
+    t.add_samples([k < outside for k in range(100)])
+    for k in range(40):
+        t.add_label(disc_rad * (1.0 if k % 2 else -1.0), prequential=0.8 * disc_rad)
+    t.add_lateral_errors([lat_m, -lat_m])
+    report = t.report(final=final)
+    report.update(started_at=(ended - timedelta(minutes=10)).isoformat(),
+                  ended_at=ended.isoformat())
+    return report
+
+
+def report_telemetry(world: World, root: Path) -> None:
+    """The trucks' telemetry sent by their own buffers and tokens through the API: six
+    drives of quarry's model (four of truck-14, two of truck-12), then a rollout of v2 to
+    truck-12 started by the admin, two canary drives of truck-12 on v2 and one it is still
+    on (not ended)."""
+    site_model = f"v{world.registry.aliases()['site-quarry']}"
+    now = datetime.now(UTC).replace(microsecond=0)
+    buffers = {truck: TelemetryBuffer(root / truck, truck) for truck in (CANARY, OTHER)}
+
+    def send(truck: str, version: str, hours_ago: float, disc: float, lat: float,
+             outside: int, *, canary: bool = False, final: bool = True) -> None:
+        buf = buffers[truck]
+        buf.add(_drive_report(truck, buf.new_drive(), version, canary=canary, disc_rad=disc,
+                              lat_m=lat, outside=outside, final=final,
+                              ended=now - timedelta(hours=hours_ago)))
+        got = TelemetrySender(buf, world.url, TOKENS[truck]).flush()
+        assert (got.accepted, got.error) == (1, None), got
+
+    for k, (disc, lat) in enumerate([(0.010, 0.12), (0.012, 0.15), (0.016, 0.18),
+                                     (0.021, 0.22)]):
+        send(OTHER, site_model, 8.0 - 2 * k, disc, lat, outside=2 + 2 * k)
+    send(CANARY, site_model, 7.0, 0.011, 0.13, outside=3)
+    send(CANARY, site_model, 5.0, 0.015, 0.17, outside=5)
+    rollout = ServiceClient(world.url, TOKENS["lead"]).start_rollout(
+        "quarry", "v2", [CANARY], who="lead: v2 to one truck first")
+    world.jobs["rollout"] = rollout.id
+    send(CANARY, "v2", 3.0, 0.008, 0.11, outside=1, canary=True)
+    send(CANARY, "v2", 1.0, 0.007, 0.10, outside=1, canary=True)
+    send(CANARY, "v2", 0.1, 0.006, 0.09, outside=0, canary=True, final=False)
 
 
 @dataclass

@@ -23,6 +23,7 @@ from dashboard_world import (
     World,
     chromium_path,
     make_home,
+    report_telemetry,
     token_store,
     train_versions,
 )
@@ -51,7 +52,7 @@ def world(tmp_path_factory: pytest.TempPathFactory, drives: dict[str, Path]
           ) -> Iterator[World]:
     """The service on a fresh workspace, served with the dashboard and tokens; quarry's
     recording ingested, v1 and v2 trained, one retrain of quarry decided, badunits'
-    recording rejected."""
+    recording rejected, two trucks' telemetry in and v2 rolled out to one of them."""
     from adt.dashboard import dashboard_app
 
     home = make_home(tmp_path_factory.mktemp("dashboard-world"))
@@ -75,6 +76,7 @@ def world(tmp_path_factory: pytest.TempPathFactory, drives: dict[str, Path]
         (decided,) = wait_for(client, [retrain.id], WAIT_S)
         assert decided.state == "succeeded", decided
         w.jobs["retrain"] = retrain.id
+        report_telemetry(w, home.parent / "trucks")
         yield w
     finally:
         server.stop()

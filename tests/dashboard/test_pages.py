@@ -121,8 +121,7 @@ def test_each_page_loads_with_its_content(world: World, open_browser: Callable[.
     b.shot("events")
 
     _visit(b, world.url + "/ui/trucks")
-    expect(page.locator("#no-telemetry")).to_contain_text("No telemetry yet")
-    b.shot("trucks")
+    expect(page.locator("#trucks tr[data-truck]")).to_have_count(2)  # tests/dashboard/test_fleet.py
 
     _visit(b, world.url + "/ui/models/v9", status=404)
     expect(page.locator("#error-message")).to_contain_text("v9")

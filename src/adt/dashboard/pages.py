@@ -11,7 +11,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal, get_args
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import HTMLResponse, JSONResponse, Response
 
-from adt.dashboard import jobs_view, models_view, sites_view
+from adt.dashboard import fleet_view, jobs_view, models_view, sites_view
 from adt.dashboard.models_view import MAX_FILTER, VersionFilter
 from adt.dashboard.sources import DashboardSources
 from adt.dashboard.templating import render
@@ -211,8 +211,12 @@ def pages_router(sources: DashboardSources) -> APIRouter:
                     kind=kind, kinds=get_args(EventKind))
 
     @router.get("/ui/trucks", response_class=HTMLResponse)
-    def trucks(request: Request) -> HTMLResponse:
-        return page(request, "trucks.html", "trucks", "Trucks")
+    def trucks(request: Request, site: Filter = "") -> HTMLResponse:
+        service = need_service()
+        with _as_page_error():
+            got = fleet_view.trucks_page(service, site)
+        return page(request, "trucks.html", "trucks", f"Trucks of {site}" if site else "Trucks",
+                    t=got)
 
     return router
 

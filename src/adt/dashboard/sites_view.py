@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 from adt.dashboard.models_view import GateFigures, dataset_folder, gate_figures
 from adt.registry.metadata import AliasMove, ModelVersion
 from adt.service.records import Job, Recording, SiteStatus
+from adt.service.rollouts import Rollout
 
 if TYPE_CHECKING:
     from adt.service.runner import TrainingService
@@ -109,6 +110,8 @@ class SitePage:
     datasets: list[DatasetRow]
     retrains: list[Job]
     history: list[AliasMove]
+    rollouts: list[Rollout]
+    """its rollouts of a canary, newest first"""
 
 
 def site_page(service: TrainingService, name: str, datasets_dir: Path | None) -> SitePage:
@@ -129,7 +132,8 @@ def site_page(service: TrainingService, name: str, datasets_dir: Path | None) ->
         recordings=recs,
         datasets=dataset_rows(ingests, registry.list(), datasets_dir)[:MAX_LISTED],
         retrains=retrains,
-        history=history[::-1][:50])
+        history=history[::-1][:50],
+        rollouts=service.fleet.store.rollouts(site=name, limit=10)[::-1])
 
 
 def site_rows(service: TrainingService) -> list[tuple[SiteStatus, list[tuple[str, int]]]]:

@@ -79,6 +79,10 @@
       var verb = action === "cancel-job" ? "cancel" : "retry";
       api("POST", "/v1/jobs/" + encodeURIComponent(id) + "/" + verb)
         .then(function (job) { done("job " + job.id + " is " + job.state); }, failed);
+    } else if (action === "stop-rollout") {
+      var rollout = el.getAttribute("data-rollout");
+      api("POST", "/v1/rollouts/" + encodeURIComponent(rollout) + "/stop")
+        .then(function (r) { done("rollout " + r.id + " is " + r.state + ": the canary trucks are back on " + (r.incumbent || "the incumbent")); }, failed);
     }
   }
 

@@ -116,7 +116,33 @@
     draw();
   }
 
+  /* the trucks page: one plot per figure, one line per truck, x the drives' end */
+  function fleetCharts() {
+    var src = document.getElementById("fleet-data");
+    if (!src || !window.uPlot) { return; }
+    var d = JSON.parse(src.textContent);
+    var palette = ["#1f5fa8", "#d9480f", "#2b8a3e", "#7048e8", "#c2255c", "#0b7285", "#e67700", "#495057"];
+    d.metrics.forEach(function (m) {
+      var el = document.getElementById("fleet-" + m.key);
+      if (!el) { return; }
+      var series = [{label: "drive ended", value: function (u, v, si, i) {
+        return v == null ? "" : new Date(v * 1000).toISOString().replace("T", " ").slice(0, 19) + "Z " + (i == null ? "" : d.drives[i]);
+      }}];
+      var data = [d.t];
+      d.series.forEach(function (s, i) {
+        series.push({label: s.label, stroke: palette[i % palette.length], width: 1.5,
+                     spanGaps: true, points: {size: 6}});
+        data.push(s[m.key]);
+      });
+      make(el, {height: 180, scales: {x: {time: true}},
+                tzDate: function (ts) { return window.uPlot.tzDate(new Date(ts * 1000), "Etc/UTC"); },
+                axes: [{label: "drive ended (UTC)"}, {label: m.label}], series: series}, data, "fleet");
+      el.setAttribute("data-drawn", String(d.t.length));
+    });
+  }
+
   document.addEventListener("DOMContentLoaded", function () {
+    fleetCharts();
     metricChart();
     traceCharts();
   });
