@@ -168,7 +168,7 @@ def test_plots_zoom_together(world: World, open_browser: Callable[..., Browser])
     assert b.errors == [] and b.outside_loopback() == []
 
 
-@pytest.mark.parametrize("path", ["/ui/models/v1", "/ui/sites/quarry", "/ui/jobs"])
+@pytest.mark.parametrize("path", ["/ui/models/v1", "/ui/sites/quarry", "/ui/jobs", "/ui/trucks"])
 def test_a_tablet_needs_no_sideways_scrolling(world: World,
                                               open_browser: Callable[..., Browser],
                                               path: str) -> None:

@@ -50,26 +50,28 @@ def _epoch(value: str) -> float | None:
 
 
 def plot_data(drives: list[DriveFigures]) -> dict[str, Any]:
-    """The drives as uPlot's columns: ``t`` (each drive's end [s since 1970], ascending)
-    and, per truck, each of :data:`PLOTTED` shown scaled at its own drives (null at the
-    others'); ``drives``: each point's ``truck/drive`` and version."""
+    """The drives as plot series, one per truck: ``t`` (its drives' ends [s since 1970],
+    ascending), each of :data:`PLOTTED` shown scaled (null where a drive had nothing to
+    measure it by), and ``drives`` (each point's ``drive version``); the page's script
+    aligns the trucks' series (``uPlot.join``)."""
     timed = sorted(((t, d) for d in drives if (t := _epoch(d.ended_at)) is not None),
                    key=lambda td: td[0])
-    trucks = sorted({d.truck for _, d in timed})
-    column = {truck: k for k, truck in enumerate(trucks)}
-    series: list[dict[str, Any]] = []
-    for truck in trucks:
-        site = sorted({d.site for _, d in timed if d.truck == truck})
-        series.append({"label": f"{truck} ({', '.join(site)})",
-                       **{key: [None] * len(timed) for key, *_ in PLOTTED}})
-    for i, (_, d) in enumerate(timed):
-        s = series[column[d.truck]]
+    by_truck: dict[str, list[tuple[float, DriveFigures]]] = {}
+    for t, d in timed:
+        by_truck.setdefault(d.truck, []).append((t, d))
+    series = []
+    for truck in sorted(by_truck):
+        own = by_truck[truck]
+        sites = sorted({d.site for _, d in own})
+        entry: dict[str, Any] = {
+            "label": f"{truck} ({', '.join(sites)})", "t": [t for t, _ in own],
+            "drives": [f"{d.drive} {d.model_version}{' canary' if d.canary else ''}"
+                       for _, d in own]}
         for key, _, _, factor in PLOTTED:
-            v = d.metric(key)
-            s[key][i] = None if v is None or not math.isfinite(v) else round(v * factor, 6)
-    return {"t": [t for t, _ in timed], "series": series,
-            "drives": [f"{d.truck}/{d.drive} {d.model_version}{' canary' if d.canary else ''}"
-                       for _, d in timed],
+            entry[key] = [None if (v := d.metric(key)) is None or not math.isfinite(v)
+                          else round(v * factor, 6) for _, d in own]
+        series.append(entry)
+    return {"series": series, "drives": len(timed),
             "metrics": [{"key": k, "label": label, "title": title}
                         for k, label, title, _ in PLOTTED]}
 

@@ -116,28 +116,31 @@
     draw();
   }
 
-  /* the trucks page: one plot per figure, one line per truck, x the drives' end */
+  /* the trucks page: one plot per figure, one line per truck, x the drives' end [s] */
   function fleetCharts() {
     var src = document.getElementById("fleet-data");
     if (!src || !window.uPlot) { return; }
     var d = JSON.parse(src.textContent);
     var palette = ["#1f5fa8", "#d9480f", "#2b8a3e", "#7048e8", "#c2255c", "#0b7285", "#e67700", "#495057"];
+    var names = {};  /* a time -> the drives that ended then */
+    d.series.forEach(function (s) {
+      s.t.forEach(function (t, i) { names[t] = (names[t] ? names[t] + ", " : "") + s.label.split(" ")[0] + " " + s.drives[i]; });
+    });
     d.metrics.forEach(function (m) {
       var el = document.getElementById("fleet-" + m.key);
       if (!el) { return; }
-      var series = [{label: "drive ended", value: function (u, v, si, i) {
-        return v == null ? "" : new Date(v * 1000).toISOString().replace("T", " ").slice(0, 19) + "Z " + (i == null ? "" : d.drives[i]);
+      var data = window.uPlot.join(d.series.map(function (s) { return [s.t, s[m.key]]; }));
+      var series = [{label: "drive ended", value: function (u, v) {
+        return v == null ? "" : new Date(v * 1000).toISOString().replace("T", " ").slice(0, 19) + "Z " + (names[v] || "");
       }}];
-      var data = [d.t];
       d.series.forEach(function (s, i) {
         series.push({label: s.label, stroke: palette[i % palette.length], width: 1.5,
                      spanGaps: true, points: {size: 6}});
-        data.push(s[m.key]);
       });
       make(el, {height: 180, scales: {x: {time: true}},
                 tzDate: function (ts) { return window.uPlot.tzDate(new Date(ts * 1000), "Etc/UTC"); },
                 axes: [{label: "drive ended (UTC)"}, {label: m.label}], series: series}, data, "fleet");
-      el.setAttribute("data-drawn", String(d.t.length));
+      el.setAttribute("data-drawn", String(data[0].length));
     });
   }
 
