@@ -1,5 +1,5 @@
 """The web UI's target: every page rendered by the server in under 300 ms for a registry of
-500 versions and a service of 10 000 jobs.
+500 versions and a service of 10 000 jobs (and 4000 drives' telemetry of 40 trucks).
 
 Builds a workspace fast (the registry through ``LocalRegistry.register`` with tiny kernel
 data; the service's jobs, their logs, recordings and events written straight into its
@@ -9,7 +9,8 @@ keep-alive client, ``--warmup`` requests then ``--repeat`` timed ones, median an
 time to the last byte [ms]. The peer is the JSON API's answer of the same data where there
 is one (the ratio: page / API).
 
-    python benchmarks/dashboard.py [--versions 500] [--jobs 10000] [--repeat 40]
+    python benchmarks/dashboard.py [--versions 500] [--jobs 10000] [--trucks 40]
+        [--drives 100] [--repeat 40]
 """
 
 from __future__ import annotations
@@ -34,7 +35,10 @@ import numpy as np
 
 from adt.registry import LocalRegistry, ModelMetadata
 from adt.service.db import ServiceDb
+from adt.service.rollouts import RolloutStore
+from adt.service.telemetry import TelemetryStore, parse_report
 from adt.sideslip.kernel_format import encode
+from adt.sideslip.telemetry import DriveTelemetry
 
 TARGET_MS = 300.0
 SITES = ("quarry-a", "quarry-b", "pit-3", "north", "mud")
@@ -171,6 +175,45 @@ def build_service(home: Path, jobs: int) -> int:
     return jobs
 
 
+def build_fleet(home: Path, trucks: int, drives: int) -> int:
+    """``drives`` ended drives of each of ``trucks`` trucks (reports made by the truck's
+    :class:`DriveTelemetry`, stored by the service's :class:`TelemetryStore`), spread over
+    the last weeks; an active rollout at the first site, a stopped one at the second. The
+    number of drives."""
+    db = home / "service" / "service.sqlite3"
+    store = TelemetryStore(db)
+    rng = random.Random(2)
+    t0 = datetime(2026, 11, 1, tzinfo=UTC)
+    reports = []
+    for k in range(trucks):
+        truck, site = f"truck-{k:03d}", SITES[k % len(SITES)]
+        for n in range(drives):
+            t = DriveTelemetry(truck, f"d{n:06d}", site, f"v{4 + 20 * (k % len(SITES))}",
+                               model_ref=f"site-{site}")
+            t.add_motion(900.0, 6000.0)
+            t.add_samples([rng.random() < 0.03 for _ in range(50)])
+            for _ in range(20):
+                t.add_label(rng.gauss(0.0, 0.015), prequential=rng.gauss(0.0, 0.01))
+            t.add_lateral_errors([rng.gauss(0.0, 0.15) for _ in range(10)])
+            r = t.report(final=True)
+            ended = t0 + timedelta(hours=6 * n + k * 0.1)
+            r.update(started_at=(ended - timedelta(minutes=15)).isoformat(),
+                     ended_at=ended.isoformat())
+            reports.append(parse_report(r))
+    for i in range(0, len(reports), 1000):
+        store.add(reports[i:i + 1000], who="bench", received_at=t0.isoformat())
+    rollouts = RolloutStore(db)
+    for site, state in ((SITES[0], None), (SITES[1], "stopped")):
+        r, _ = rollouts.start(site=site, alias=f"site-{site}", canary_alias=f"site-{site}-canary",
+                              candidate=7, incumbent=4, trucks=["truck-000", "truck-005"],
+                              drives=10, metric="discrepancy_rms_rad", margin_pct=5.0,
+                              start_telemetry=store.last_id(), job=None, who="lead")
+        if state is not None:
+            rollouts.end(r.id, "stopped", reason="lead: stopped by an admin", figures={},
+                         end_telemetry=store.last_id())
+    return len(reports)
+
+
 def free_port() -> int:
     with socket.socket() as sock:
         sock.bind(("127.0.0.1", 0))
@@ -221,6 +264,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--versions", type=int, default=500)
     ap.add_argument("--jobs", type=int, default=10_000)
+    ap.add_argument("--trucks", type=int, default=40)
+    ap.add_argument("--drives", type=int, default=100, help="ended drives per truck")
     ap.add_argument("--warmup", type=int, default=3)
     ap.add_argument("--repeat", type=int, default=40)
     args = ap.parse_args()
@@ -231,7 +276,9 @@ def main() -> None:
         t = time.perf_counter()
         build_registry(home / "registry", args.versions)
         last = build_service(home, args.jobs)
-        print(f"built {args.versions} versions and {args.jobs} jobs in "
+        drives = build_fleet(home, args.trucks, args.drives)
+        print(f"built {args.versions} versions, {args.jobs} jobs and {drives} drives of "
+              f"{args.trucks} trucks in "
               f"{time.perf_counter() - t:.1f} s ({root})", flush=True)
         port = free_port()
         proc = serve(home, port)
@@ -254,7 +301,9 @@ def main() -> None:
             ("job", f"/ui/jobs/{last}", f"/v1/jobs/{last}"),
             ("job poll (JSON)", f"/ui/data/jobs/{last}", f"/v1/jobs/{last}/log"),
             ("events", "/ui/events", "/v1/events?since=0&limit=100"),
-            ("trucks", "/ui/trucks", None),
+            ("trucks", "/ui/trucks", f"/v1/telemetry/drives?limit={min(drives, 5000)}"),
+            ("trucks of a site", f"/ui/trucks?site={SITES[0]}",
+             f"/v1/telemetry/drives?site={SITES[0]}"),
         ]
         print(f"\nserver-side rendering, {args.versions} versions, {args.jobs} jobs "
               f"(median and p99 of {args.repeat} requests, one keep-alive client; "

@@ -179,3 +179,12 @@ def test_the_trucks_are_summed_from_their_reports(tmp_path: Path) -> None:
     (only,) = store.trucks(site="quarry", limit=1)
     assert (only.truck, only.drives) == ("T01", 2)  # its quarry drives, newest quarry report
     assert store.trucks(site="nowhere") == []
+    # the plot points are the drives' figures, read lighter
+    points = store.points()
+    full = store.drives(final=None)
+    assert [(p.truck, p.drive, p.model_version, p.canary) for p in points] == [
+        (d.truck, d.drive, d.model_version, d.canary) for d in full]
+    for p, d in zip(points, full, strict=True):
+        for key in ("discrepancy_rms_rad", "lat_err_rms_m", "outside_share"):
+            assert getattr(p, key) == d.metric(key)
+    assert [p.drive for p in store.points(site="quarry", limit=1)] == ["d2"]

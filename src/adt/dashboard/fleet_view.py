@@ -9,8 +9,9 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from adt.dashboard.formatting import parse_time
+from adt.pipeline.site import known_sites
 from adt.service.rollouts import Rollout
-from adt.service.telemetry import DriveFigures, TruckSummary
+from adt.service.telemetry import DrivePoint, TruckSummary
 
 if TYPE_CHECKING:
     from adt.service.runner import TrainingService
@@ -49,14 +50,14 @@ def _epoch(value: str) -> float | None:
     return None if t is None else t.timestamp()
 
 
-def plot_data(drives: list[DriveFigures]) -> dict[str, Any]:
+def plot_data(drives: list[DrivePoint]) -> dict[str, Any]:
     """The drives as plot series, one per truck: ``t`` (its drives' ends [s since 1970],
     ascending), each of :data:`PLOTTED` shown scaled (null where a drive had nothing to
     measure it by), and ``drives`` (each point's ``drive version``); the page's script
     aligns the trucks' series (``uPlot.join``)."""
     timed = sorted(((t, d) for d in drives if (t := _epoch(d.ended_at)) is not None),
                    key=lambda td: td[0])
-    by_truck: dict[str, list[tuple[float, DriveFigures]]] = {}
+    by_truck: dict[str, list[tuple[float, DrivePoint]]] = {}
     for t, d in timed:
         by_truck.setdefault(d.truck, []).append((t, d))
     series = []
@@ -68,7 +69,7 @@ def plot_data(drives: list[DriveFigures]) -> dict[str, Any]:
             "drives": [f"{d.drive} {d.model_version}{' canary' if d.canary else ''}"
                        for _, d in own]}
         for key, _, _, factor in PLOTTED:
-            entry[key] = [None if (v := d.metric(key)) is None or not math.isfinite(v)
+            entry[key] = [None if (v := getattr(d, key)) is None or not math.isfinite(v)
                           else round(v * factor, 6) for _, d in own]
         series.append(entry)
     return {"series": series, "drives": len(timed),
@@ -81,8 +82,8 @@ def trucks_page(service: TrainingService, site: str = "") -> TrucksPage:
     if site:
         service.check_site(site)
     fleet = service.fleet
-    names = [s.name for s in service.sites()]
-    drives = fleet.telemetry.drives(site=site or None, final=None, limit=MAX_PLOTTED)
+    names = known_sites(service.paths.sites)
+    drives = fleet.telemetry.points(site=site or None, limit=MAX_PLOTTED)
     shown = [site] if site else sorted({d.site for d in drives})
     return TrucksPage(
         site=site, sites=names,

@@ -18,7 +18,7 @@ import sqlite3
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, NamedTuple
 
 from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, ValidationError
 
@@ -173,6 +173,21 @@ class TruckSummary(BaseModel):
     ended_drives: int
 
 
+class DrivePoint(NamedTuple):
+    """A drive as a plot draws it: whose, where, on what, when it ended and three of its
+    figures (as :class:`DriveFigures` has them)."""
+
+    truck: str
+    drive: str
+    site: str
+    model_version: str
+    canary: bool
+    ended_at: str
+    discrepancy_rms_rad: float | None
+    lat_err_rms_m: float | None
+    outside_share: float | None
+
+
 def parse_report(item: Any) -> TelemetryReport:
     """One report of a batch, validated strictly (a ValidationError otherwise; a
     non-finite number is refused there, naming its field)."""
@@ -320,19 +335,30 @@ class TelemetryStore:
         drives (ended ones)."""
         with self._conn() as conn:
             rows = conn.execute(
-                "SELECT t.truck, t.site, t.model, t.received_at, t.canary, d.n, d.ended "
-                "FROM (SELECT truck, site, model, received_at, "
-                "json_extract(report, '$.canary') AS canary, ROW_NUMBER() OVER ("
-                "PARTITION BY truck ORDER BY id DESC) AS k FROM telemetry "
-                "WHERE ? IS NULL OR site = ?) AS t "
-                "JOIN (SELECT truck, COUNT(*) AS n, SUM(final) AS ended FROM drives "
-                "WHERE ? IS NULL OR site = ? GROUP BY truck) AS d ON d.truck = t.truck "
-                "WHERE t.k = 1 ORDER BY t.received_at DESC, t.truck LIMIT ?",
-                (site, site, site, site, limit)).fetchall()
+                "SELECT d.truck, d.site, d.model, d.canary, t.received_at, a.n, a.ended FROM "
+                "(SELECT truck, MAX(last_id) AS newest, COUNT(*) AS n, SUM(final) AS ended "
+                "FROM drives WHERE ? IS NULL OR site = ? GROUP BY truck) AS a "
+                "JOIN drives AS d ON d.truck = a.truck AND d.last_id = a.newest "
+                "JOIN telemetry AS t ON t.id = a.newest "
+                "ORDER BY a.newest DESC LIMIT ?", (site, site, limit)).fetchall()
         return [TruckSummary(truck=r["truck"], site=r["site"], model_version=f"v{r['model']}",
                              canary=bool(r["canary"]), last_report_at=r["received_at"],
                              drives=int(r["n"]), ended_drives=int(r["ended"] or 0))
                 for r in rows]
+
+    def points(self, *, site: str | None = None, limit: int = 5000) -> list[DrivePoint]:
+        """The newest ``limit`` drives (ended or not) as plot points, oldest first: the
+        figures of :meth:`drives` a plot draws, read without the rest (thousands at once)."""
+        with self._conn() as conn:
+            rows = conn.execute(
+                "SELECT * FROM (SELECT truck, drive, site, model, canary, ended_at, labels, "
+                "disc_s2, lat_n, lat_s2, samples, outside, last_id FROM drives "
+                "WHERE ? IS NULL OR site = ? ORDER BY last_id DESC LIMIT ?) ORDER BY last_id",
+                (site, site, limit)).fetchall()
+        return [DrivePoint(r[0], r[1], r[2], f"v{r[3]}", bool(r[4]), r[5],
+                           math.sqrt(r[7] / r[6]) if r[6] else None,
+                           math.sqrt(r[9] / r[8]) if r[8] else None,
+                           r[11] / r[10] if r[10] else None) for r in rows]
 
     def counts(self) -> dict[str, int]:
         """Reports and drives held."""
