@@ -204,12 +204,12 @@ def build_fleet(home: Path, trucks: int, drives: int) -> int:
         store.add(reports[i:i + 1000], who="bench", received_at=t0.isoformat())
     rollouts = RolloutStore(db)
     for site, state in ((SITES[0], None), (SITES[1], "stopped")):
-        r, _ = rollouts.start(site=site, alias=f"site-{site}", canary_alias=f"site-{site}-canary",
+        got, _ = rollouts.start(site=site, alias=f"site-{site}", canary_alias=f"site-{site}-canary",
                               candidate=7, incumbent=4, trucks=["truck-000", "truck-005"],
                               drives=10, metric="discrepancy_rms_rad", margin_pct=5.0,
                               start_telemetry=store.last_id(), job=None, who="lead")
         if state is not None:
-            rollouts.end(r.id, "stopped", reason="lead: stopped by an admin", figures={},
+            rollouts.end(got.id, "stopped", reason="lead: stopped by an admin", figures={},
                          end_telemetry=store.last_id())
     return len(reports)
 
