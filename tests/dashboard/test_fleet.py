@@ -72,6 +72,9 @@ def test_the_trucks_page_shows_each_trucks_telemetry(
     answer = page.goto(world.url + "/ui/trucks?site=nowhere")
     assert answer is not None and answer.status == 400
 
+    page.goto(world.url + "/ui/sites")
+    expect(page.locator("#sites tr[data-site=quarry]")).to_contain_text(
+        f"rollout {rollout.id} active to {CANARY}")
     page.goto(world.url + "/ui/sites/quarry")
     row = page.locator(f"#site-rollouts tr[data-rollout='{rollout.id}']")
     expect(row).to_contain_text("v2 on site-quarry-canary")

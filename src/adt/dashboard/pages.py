@@ -175,8 +175,9 @@ def pages_router(sources: DashboardSources) -> APIRouter:
     @router.get("/ui/sites", response_class=HTMLResponse)
     def sites(request: Request) -> HTMLResponse:
         service = need_service()
+        active = {r.site: r for r in service.fleet.store.rollouts(state="active")}
         return page(request, "sites.html", "sites", "Sites",
-                    rows=sites_view.site_rows(service))
+                    rows=sites_view.site_rows(service), active=active)
 
     @router.get("/ui/sites/{name}", response_class=HTMLResponse)
     def site_page(request: Request, name: str) -> HTMLResponse:
