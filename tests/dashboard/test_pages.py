@@ -121,8 +121,7 @@ def test_each_page_loads_with_its_content(world: World, open_browser: Callable[.
     b.shot("events")
 
     _visit(b, world.url + "/ui/trucks")
-    expect(page.locator("#no-telemetry")).to_contain_text("No telemetry yet")
-    b.shot("trucks")
+    expect(page.locator("#trucks tr[data-truck]")).to_have_count(2)  # tests/dashboard/test_fleet.py
 
     _visit(b, world.url + "/ui/models/v9", status=404)
     expect(page.locator("#error-message")).to_contain_text("v9")
@@ -169,7 +168,7 @@ def test_plots_zoom_together(world: World, open_browser: Callable[..., Browser])
     assert b.errors == [] and b.outside_loopback() == []
 
 
-@pytest.mark.parametrize("path", ["/ui/models/v1", "/ui/sites/quarry", "/ui/jobs"])
+@pytest.mark.parametrize("path", ["/ui/models/v1", "/ui/sites/quarry", "/ui/jobs", "/ui/trucks"])
 def test_a_tablet_needs_no_sideways_scrolling(world: World,
                                               open_browser: Callable[..., Browser],
                                               path: str) -> None:
