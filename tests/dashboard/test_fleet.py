@@ -126,6 +126,7 @@ def test_an_admin_stops_a_rollout_and_nobody_else_can(
         move = reg.alias_history("site-quarry-canary")[-1]
         assert move.to_version == int(rollout.incumbent[1:])  # the canary trucks are back
         assert move.who.startswith(f"lead: rollout {rollout.id} stopped")
+        assert move.token == "lead"  # the token that authorised it, as an alias move's
         (event,) = [e for e in world.service.db.latest_events(20)
                     if e.kind == "rollout.stopped" and e.subject["rollout"] == rollout.id]
         assert event.subject["who"] == "lead"

@@ -261,7 +261,8 @@ class FleetControl:
         return bool(policy.promote and policy.canary_trucks and self._model(site) is not None)
 
     def start_rollout(self, site: str, candidate: int, trucks: list[str],
-                      policy: RetrainingPolicy, *, job: int | None, who: str) -> Rollout:
+                      policy: RetrainingPolicy, *, job: int | None, who: str,
+                      token: str | None = None) -> Rollout:
         """Put ``candidate`` on ``site-NAME-canary`` for ``trucks`` against the site's
         model now (the rollout row first, then the alias: a restart that reruns the job
         finds the rollout and moves the alias again, which changes nothing)."""
@@ -282,7 +283,8 @@ class FleetControl:
             before = self.svc.registry.aliases().get(rollout.canary_alias)
             self.svc.registry.set_alias(
                 f"v{candidate}", rollout.canary_alias,
-                who=f"{who}: rollout {rollout.id}, canary for {', '.join(trucks)}")
+                who=f"{who}: rollout {rollout.id}, canary for {', '.join(trucks)}",
+                token=token)
             if before != candidate:
                 self.svc.record_event("alias.moved", site, {
                     "alias": rollout.canary_alias,
@@ -342,7 +344,7 @@ class FleetControl:
         return out
 
     def _promote(self, r: Rollout, verdict: CanaryVerdict | None, *, who: str,
-                 forced: bool = False) -> Rollout:
+                 forced: bool = False, token: str | None = None) -> Rollout:
         cand = int(r.candidate[1:])
         inc = None if r.incumbent is None else int(r.incumbent[1:])
         why = verdict.summary() if verdict is not None else "no comparison yet"
@@ -350,7 +352,8 @@ class FleetControl:
         now = self._model(r.site)
         try:
             if now != cand:
-                self.svc.registry.set_alias(r.candidate, r.alias, who=text, only_if_at=inc)
+                self.svc.registry.set_alias(r.candidate, r.alias, who=text, only_if_at=inc,
+                                            token=token)
         except RegistryError as exc:  # site-NAME moved meanwhile (an admin): not ours now
             return self._end(r, "stopped", f"{r.alias} moved meanwhile: {one_line(exc)}",
                              self._figures(r, verdict), who)
@@ -362,13 +365,13 @@ class FleetControl:
         return ended
 
     def _roll_back(self, r: Rollout, verdict: CanaryVerdict | None, *, state: str,
-                   who: str) -> Rollout:
+                   who: str, token: str | None = None) -> Rollout:
         why = verdict.summary() if verdict is not None else "stopped by an admin"
         verb = "rolled back" if state == "rolled_back" else "stopped"
         text = f"{who}: rollout {r.id} {verb}: {why}"
         if r.incumbent is not None:
             before = self.svc.registry.aliases().get(r.canary_alias)
-            self.svc.registry.set_alias(r.incumbent, r.canary_alias, who=text)
+            self.svc.registry.set_alias(r.incumbent, r.canary_alias, who=text, token=token)
             if before != int(r.incumbent[1:]):
                 self.svc.record_event("alias.moved", r.site, {
                     "alias": r.canary_alias, "from": None if before is None else f"v{before}",
@@ -390,10 +393,11 @@ class FleetControl:
 
     # -- an admin's acts -----------------------------------------------------------------
 
-    def start(self, site: str, version: str, trucks: list[str] | None, *, who: str
-              ) -> Rollout:
+    def start(self, site: str, version: str, trucks: list[str] | None, *, who: str,
+              token: str | None = None) -> Rollout:
         """Put a registered version on the site's canary by hand (no gate): the policy's
-        canary trucks unless ``trucks`` are given, judged as the policy says."""
+        canary trucks unless ``trucks`` are given, judged as the policy says; ``token``: the
+        name of the token that authorised it, kept in the alias history."""
         self.svc.check_site(site)
         policy = self._policy(site) or RetrainingPolicy()
         number = self.svc.registry.resolve(version).number
@@ -401,26 +405,27 @@ class FleetControl:
             raise ConfigError(f"site '{site}' has no model (site-{site}) to compare a canary "
                               "with: move the alias instead")
         return self.start_rollout(site, number, list(trucks or policy.canary_trucks), policy,
-                                  job=None, who=who)
+                                  job=None, who=who, token=token)
 
-    def stop(self, rollout_id: int, *, who: str) -> Rollout:
-        """End an active rollout: the canary trucks go back to the incumbent."""
+    def stop(self, rollout_id: int, *, who: str, token: str | None = None) -> Rollout:
+        """End an active rollout: the canary trucks go back to the incumbent (``token`` as
+        in :meth:`start`)."""
         with self._lock:
             r = self.store.rollout(rollout_id)
             if r.state != "active":
                 raise ConfigError(f"rollout {rollout_id} is {r.state} already")
-            return self._roll_back(r, None, state="stopped", who=who)
+            return self._roll_back(r, None, state="stopped", who=who, token=token)
 
-    def promote(self, rollout_id: int, *, who: str) -> Rollout:
+    def promote(self, rollout_id: int, *, who: str, token: str | None = None) -> Rollout:
         """End an active rollout by moving ``site-NAME`` to its candidate now, whatever
-        the figures say (they are kept with it)."""
+        the figures say (they are kept with it; ``token`` as in :meth:`start`)."""
         with self._lock:
             r = self.store.rollout(rollout_id)
             if r.state != "active":
                 raise ConfigError(f"rollout {rollout_id} is {r.state} already")
             canary, incumbent = self._sides(r)
             verdict = canary_verdict(r.metric, r.margin_pct, canary, incumbent)
-            return self._promote(r, verdict, who=who, forced=True)
+            return self._promote(r, verdict, who=who, forced=True, token=token)
 
     # -- reading -------------------------------------------------------------------------
 

@@ -27,6 +27,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from adt.registry.layout import API_PREFIX, TRUCK_PATTERN
 from adt.registry.routes import Admin, HttpError, Reader, Reporter, read_body
+from adt.registry.tokens import TokenEntry
 from adt.service.rollouts import Rollout
 from adt.service.runner import TrainingService
 from adt.service.telemetry import (
@@ -160,7 +161,11 @@ def rollouts_router(service: TrainingService) -> APIRouter:
         body = await read_body(request, RolloutRequest)
         who = body.who or (entry.name if entry is not None else "admin")
         return await anyio.to_thread.run_sync(lambda: service.fleet.start(
-            body.site, body.version, body.trucks, who=who))
+            body.site, body.version, body.trucks, who=who, token=_name(entry)))
+
+    def _name(entry: TokenEntry | None) -> str | None:
+        """The token's name, kept in the alias history (None on an open server)."""
+        return None if entry is None else entry.name
 
     async def _act(request: Request, entry: Any) -> str:
         """Who acts: the body's ``who`` (optional), else the token's name."""
@@ -173,13 +178,14 @@ def rollouts_router(service: TrainingService) -> APIRouter:
     async def stop(rollout_id: int, request: Request, entry: Admin) -> Rollout:
         """End an active rollout: its canary trucks go back to the incumbent."""
         who = await _act(request, entry)
-        return await anyio.to_thread.run_sync(lambda: service.fleet.stop(rollout_id, who=who))
+        return await anyio.to_thread.run_sync(
+            lambda: service.fleet.stop(rollout_id, who=who, token=_name(entry)))
 
     @router.post("/rollouts/{rollout_id}/promote", response_model=Rollout)
     async def promote(rollout_id: int, request: Request, entry: Admin) -> Rollout:
         """End an active rollout by moving site-NAME to its candidate now."""
         who = await _act(request, entry)
         return await anyio.to_thread.run_sync(
-            lambda: service.fleet.promote(rollout_id, who=who))
+            lambda: service.fleet.promote(rollout_id, who=who, token=_name(entry)))
 
     return router
