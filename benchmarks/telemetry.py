@@ -97,7 +97,7 @@ def _truck(name: str, token: str, url: str, folder: Path, start: float, offset_s
 
     buf = TelemetryBuffer(folder / name, name)
     sender = TelemetrySender(buf, url, token, timeout_s=10.0)
-    lat: list[float] = []
+    lat: list[tuple[float, float]] = []  # (when, latency [s])
     errors: list[str] = []
     sent: dict[str, int] = {}
     acc = dup = ref = 0
@@ -111,7 +111,7 @@ def _truck(name: str, token: str, url: str, folder: Path, start: float, offset_s
             if res.error is not None:
                 errors.append(res.error)
                 return
-            lat.append(time.perf_counter() - t0)
+            lat.append((time.time(), time.perf_counter() - t0))
             acc, dup, ref = acc + res.accepted, dup + res.duplicates, ref + res.refused
             if res.pending == 0:
                 return
@@ -157,6 +157,19 @@ def _worker(trucks: list[tuple[str, str]], url: str, folder: str, start: float,
     return outs
 
 
+def _cpu_s(pgid: int) -> float:
+    """CPU time [s] used so far by the processes of process group ``pgid``."""
+    total = 0
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid:  # pgrp; then utime, stime at 11, 12
+            total += int(fields[11]) + int(fields[12])
+    return total / os.sysconf("SC_CLK_TCK")
+
+
 def _get(url: str, token: str) -> Any:
     req = urllib.request.Request(url, headers={"Authorization": f"Bearer {token}"})
     with urllib.request.urlopen(req, timeout=30) as res:
@@ -190,6 +203,8 @@ def run(trucks: int, seconds: int, processes: int) -> dict[str, Any]:
         kill_at = start + seconds / 2.0
         load: list[float] = []
         outage_s = 0.0
+        back_at = kill_at
+        cpu_s = _cpu_s(served.proc.pid)  # its start, not the posts
         ctx = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(processes, mp_context=ctx) as pool:
             firsts = [sum(len(c) for c in per[:i]) for i in range(processes)]
@@ -199,10 +214,13 @@ def run(trucks: int, seconds: int, processes: int) -> dict[str, Any]:
             killed = False
             while not all(f.done() for f in futs):
                 if not killed and time.time() >= kill_at:
+                    cpu_s = _cpu_s(served.proc.pid) - cpu_s
                     t0 = time.perf_counter()
                     served.kill()
                     served.proc = served._start()
                     outage_s = time.perf_counter() - t0
+                    back_at = time.time()
+                    cpu_s -= _cpu_s(served.proc.pid)  # its start, not the posts
                     killed = True
                 if start <= time.time() <= start + seconds:
                     load.append(os.getloadavg()[0])
@@ -217,6 +235,7 @@ def run(trucks: int, seconds: int, processes: int) -> dict[str, Any]:
             doc = _get(f"{served.url}/v1/telemetry/drives?truck={n}&limit=10000", reader)
             for d in doc["drives"]:
                 stored[(d["truck"], d["drive"])] = int(d["segments"])
+        cpu_s += _cpu_s(served.proc.pid)
         served.stop()
         counts = TelemetryStore(home / "service" / "service.sqlite3").counts()
     sent = {(n, drv): k for n, o in outs.items() for drv, k in o["sent"].items()}
@@ -224,7 +243,9 @@ def run(trucks: int, seconds: int, processes: int) -> dict[str, Any]:
     missing = sum(max(0, k - stored.get(key, 0)) for key, k in sent.items())
     extra = (sum(max(0, v - sent.get(key, 0)) for key, v in stored.items())
              + max(0, counts["reports"] - total))
-    lat = [x for o in outs.values() for x in o["latencies_s"]]
+    timed = [x for o in outs.values() for x in o["latencies_s"]]
+    lat = [x for _, x in timed]
+    steady = [x for t, x in timed if t < kill_at or t > back_at + 10.0]
     errors = [e for o in outs.values() for e in o["errors"]]
     return {
         "trucks": trucks, "seconds": seconds, "processes": processes,
@@ -233,6 +254,10 @@ def run(trucks: int, seconds: int, processes: int) -> dict[str, Any]:
         "latency_ms": {"p50": round(1000 * _percentile(lat, 0.50), 1),
                        "p99": round(1000 * _percentile(lat, 0.99), 1),
                        "max": round(1000 * max(lat, default=float("nan")), 1)},
+        "latency_steady_ms": {"p50": round(1000 * _percentile(steady, 0.50), 1),
+                              "p99": round(1000 * _percentile(steady, 0.99), 1),
+                              "posts": len(steady)},
+        "server_cpu_ms_per_post": round(1000 * cpu_s / max(1, len(lat)), 2),
         "reports_sent": total, "reports_stored": counts["reports"],
         "drives_sent": len(sent), "drives_stored": counts["drives"],
         "accepted": sum(o["accepted"] for o in outs.values()),
@@ -268,6 +293,11 @@ def main() -> None:
         print(f"posts           {r['posts']} ({r['posts_failed']} failed: the outage)")
         print(f"latency of a post  p50 {r['latency_ms']['p50']} ms, p99 "
               f"{r['latency_ms']['p99']} ms, max {r['latency_ms']['max']} ms")
+        st = r["latency_steady_ms"]
+        print(f"  away from the restart (before the kill, from 10 s after it is back): p50 "
+              f"{st['p50']} ms, p99 {st['p99']} ms over {st['posts']} posts")
+        print(f"server CPU      {r['server_cpu_ms_per_post']} ms per post (its starts not "
+              "counted)")
         print(f"reports         sent {r['reports_sent']}, stored {r['reports_stored']}, "
               f"duplicates answered {r['duplicates']}, refused {r['refused']}, left on "
               f"trucks {r['left_on_trucks']}")
