@@ -66,7 +66,9 @@ def _serve(root: Path) -> tuple[subprocess.Popen[bytes], str, str]:
     raise SystemExit("adt serve --service did not start within 120 s")
 
 
-def _simulate(args: list[str]) -> tuple[dict[str, Any], float]:
+def _simulate(args: list[str], *, by_hand: bool = False
+              ) -> tuple[dict[str, Any], float, dict[str, Any] | None]:
+    """The simulation's report, its wall time and (``by_hand``) :func:`_by_hand`'s."""
     with tempfile.TemporaryDirectory(prefix="adt-fleet-bench-") as tmp:
         root = Path(tmp)
         proc, url, token = _serve(root)
@@ -79,10 +81,85 @@ def _simulate(args: list[str]) -> tuple[dict[str, Any], float]:
             wall = time.perf_counter() - t0
             if got.returncode != 0:
                 raise SystemExit(f"adt fleet simulate: {got.stderr.strip()}")
-            return json.loads(got.stdout), wall
+            doc = json.loads(got.stdout)
+            hand = _by_hand(root, url, token, doc) if by_hand else None
+            return doc, wall, hand
         finally:
             os.killpg(proc.pid, signal.SIGTERM)
             proc.wait(60)
+
+
+def _redrive(doc: dict[str, Any], site: str, registry: str, ref: str, token: str | None,
+             sites_dir: Path, folder: Path) -> list[float]:
+    """Every drive of ``site``'s trucks on the last day again (same stretches, seeds and
+    ground), each truck resolving ``ref`` from ``registry``: their mean |lateral error| [m]."""
+    from adt.fleetsim.run import task_seed
+    from adt.fleetsim.settings import FleetSettings
+    from adt.fleetsim.truck import DriveTask, drive
+    from adt.parallel import LocalExecutor
+
+    s = FleetSettings.model_validate(doc["settings"])
+    day = s.days
+    tasks = [DriveTask(truck=t, site=site, day=day, round=r, ground=s.ground_on(site, day),
+                       sites_dir=str(sites_dir), url=registry, token=token,
+                       folder=str(folder / t), settings=s, seed=task_seed(s.seed, day, r, i),
+                       ref=ref)
+             for r in range(1, s.drives_per_day + 1)
+             for i, (t, at) in enumerate(doc["trucks"].items()) if at == site]
+    with LocalExecutor(2) as ex:
+        outs = ex.map(drive, tasks)
+    errs = []
+    for task, o in zip(tasks, outs, strict=True):
+        if o.value is None or o.value.lat_err_mean_m is None:
+            raise SystemExit(f"{task.truck}'s drive {task.round} with {ref}: "
+                             f"{o.failure.reason if o.failure else 'no lateral error'}")
+        errs.append(o.value.lat_err_mean_m)
+    return errs
+
+
+def _by_hand(root: Path, url: str, token: str, doc: dict[str, Any], site: str = "a"
+             ) -> dict[str, Any]:
+    """The drifting site's model as the service made it (its alias at the end) against one
+    retrained by hand (``adt retrain``, a fresh registry, the same datasets and gate
+    settings as the service's retrain), both driven on the site's last-day drives."""
+    import shutil
+    from statistics import fmean
+
+    from adt.fleetsim.settings import FleetSettings
+    from adt.registry import open_registry
+
+    s = FleetSettings.model_validate(doc["settings"])
+    home = root / "home"
+    served = open_registry(url, token=token).resolve(f"site-{site}")
+    ids = sorted(served.metadata.dataset_ids)
+    hand_home = root / "by-hand"
+    shutil.copytree(home / "sites", hand_home / "sites")
+    for ds in ids:
+        shutil.copytree(home / "datasets" / ds, hand_home / "datasets" / ds)
+    env = {k: v for k, v in os.environ.items() if k not in ("ADT_REGISTRY", "ADT_HOME")}
+    t0 = time.perf_counter()
+    got = subprocess.run([*ADT, "retrain", "--site", site, "--data", *ids, "--margin",
+                          str(s.gate_margin_pct), "--track", s.track, "--laps",
+                          str(s.gate_laps), "--home", str(hand_home), "--json"],
+                         env=env, capture_output=True, text=True)
+    if got.returncode != 0:
+        raise SystemExit(f"adt retrain by hand: {got.stderr.strip()}")
+    retrain_s = time.perf_counter() - t0
+    hand_version = json.loads(got.stdout)["version"]
+    hand_reg = hand_home / "registry"
+    hand = open_registry(str(hand_reg)).resolve(hand_version)
+    t0 = time.perf_counter()
+    served_err = _redrive(doc, site, url, served.name, token, home / "sites",
+                          root / "redrive-served")
+    hand_err = _redrive(doc, site, str(hand_reg), hand.name, None, home / "sites",
+                        root / "redrive-hand")
+    ratio = fmean(served_err) / fmean(hand_err)
+    return {"site": site, "served_version": served.name, "hand_version": hand.name,
+            "datasets": ids, "same_artifacts": served.files == hand.files,
+            "retrain_s": round(retrain_s, 1), "redrive_s": round(time.perf_counter() - t0, 1),
+            "drives": len(served_err), "served_lat_err_mean_m": round(fmean(served_err), 4),
+            "hand_lat_err_mean_m": round(fmean(hand_err), 4), "ratio": round(ratio, 4),
+            "within_15_pct": abs(ratio - 1.0) <= 0.15}
 
 
 def _first(doc: dict[str, Any], kind: str, site: str = "a") -> dict[str, Any] | None:
@@ -133,11 +210,22 @@ def main() -> None:
     days = int(args[args.index("--days") + 1])
     change_day = int(args[args.index("--change") + 1].rsplit("@", 1)[1])
     report: dict[str, Any] = {"args": args}
-    doc, wall = _simulate(args)
+    doc, wall, hand = _simulate(args, by_hand=True)
     checks = _checks(doc, change_day, days)
+    if hand is not None:
+        last = next((r for r in doc["table"] if r["site"] == hand["site"]
+                     and r["day"] == days), None)
+        checks.append((
+            "A's last day within 15 % of by hand", hand["within_15_pct"],
+            f"{hand['served_version']} {hand['served_lat_err_mean_m']} m vs by hand "
+            f"{hand['hand_version']} {hand['hand_lat_err_mean_m']} m mean |lateral error| "
+            f"over {hand['drives']} drives: ratio {hand['ratio']} (same artifacts: "
+            f"{hand['same_artifacts']}; the fleet's own day {days}: "
+            f"{None if last is None else last['lat_err_mean_m']} m)"))
+        report["by_hand"] = hand
     report.update(wall_s=round(wall, 1), table=doc["table"], aliases=doc["aliases"])
     if ns.worse:
-        worse_doc, worse_wall = _simulate([*args, "--worse-candidate"])
+        worse_doc, worse_wall, _ = _simulate([*args, "--worse-candidate"])
         checks += _worse_checks(worse_doc)
         report["worse_wall_s"] = round(worse_wall, 1)
     truck_days = int(args[args.index("--trucks") + 1]) * days

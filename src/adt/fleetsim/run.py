@@ -191,10 +191,7 @@ class _Fleet:
 
     def seed(self, *parts: int) -> int:
         """A seed for one task from the run's seed and the task's numbers."""
-        h = self.s.seed
-        for p in parts:
-            h = (h * 1_000_003 + p) % (2**31 - 1)
-        return h
+        return task_seed(self.s.seed, *parts)
 
     def bootstrap(self) -> None:
         s = self.s
@@ -308,6 +305,14 @@ class _Fleet:
         assert ev.site is not None
         self.client.start_rollout(ev.site, worse.name, who="adt fleet simulate (admin)")
         self.collect(day, None)
+
+
+def task_seed(seed: int, *parts: int) -> int:
+    """The seed of one task (a drive: day, round, truck index) from the run's ``seed``."""
+    h = seed
+    for p in parts:
+        h = (h * 1_000_003 + p) % (2**31 - 1)
+    return h
 
 
 def _map(executor: Executor, fn: Callable[[T], R], items: Sequence[T]) -> list[Outcome[R]]:

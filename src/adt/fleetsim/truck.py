@@ -30,6 +30,8 @@ class DriveTask(BaseModel):
     """the truck's own folder: its model cache and telemetry buffer"""
     settings: FleetSettings
     seed: int
+    ref: str | None = None
+    """what the truck resolves (a version, ``v7``, or an alias; default ``site-SITE``)"""
 
 
 class DriveOutcome(BaseModel):
@@ -71,7 +73,7 @@ def drive(task: DriveTask) -> DriveOutcome:
     from adt.vehicle.truck import DynamicTruck
 
     folder = Path(task.folder)
-    ref = f"site-{task.site}"
+    ref = task.ref or f"site-{task.site}"
     rt = SideslipRuntime.from_registry(task.url, ref, truck=task.truck, cache=folder / "cache",
                                        token=task.token)
     assert rt.version is not None
