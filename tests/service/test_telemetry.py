@@ -158,3 +158,29 @@ def test_the_truck_role_reads_and_reports_but_never_writes(tmp_path: Path) -> No
             assert status == 403
     finally:
         ex.close()
+
+
+def test_threads_storing_the_same_reports_at_once_keep_each_once(tmp_path: Path) -> None:
+    from concurrent.futures import ThreadPoolExecutor
+
+    from adt.service.telemetry import TelemetryStore, parse_report
+
+    store = TelemetryStore(tmp_path / "service.sqlite3")
+    reports = []
+    for t in range(5):
+        drive = DriveTelemetry(f"T{t:02d}", "d000001", "quarry", "v1")
+        for _ in range(10):  # segments of drives not yet ended: any order is taken
+            drive.add_motion(10.0, 40.0)
+            reports.append(parse_report(drive.report(final=False)))
+
+    def add(k: int) -> list[str]:
+        mine = reports[k % 5 * 10:] + reports[:k % 5 * 10]  # each thread its own order
+        return [r.status for r in store.add(mine, who="T", received_at="2026-01-01T00:00:00Z")]
+
+    with ThreadPoolExecutor(8) as pool:
+        got = [s for statuses in pool.map(add, range(8)) for s in statuses]
+    assert got.count("accepted") == 50 and got.count("duplicate") == 7 * 50
+    assert store.counts() == {"reports": 50, "drives": 5}
+    drives = store.drives(final=None)
+    assert len(drives) == 5
+    assert all(d.segments == 10 and d.time_s == pytest.approx(100.0) for d in drives)
