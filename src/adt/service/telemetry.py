@@ -15,7 +15,6 @@ from __future__ import annotations
 import json
 import math
 import sqlite3
-import threading
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
@@ -196,9 +195,6 @@ class TelemetryStore:
 
     def __init__(self, path: Path) -> None:
         self.path = path
-        self._writing = threading.Lock()
-        """one writer of this process at a time: threads queue here rather than in
-        SQLite's busy handler, whose sleeps (up to 100 ms each) made the tail latency"""
         with self._conn() as conn, transaction(conn, write=True):
             for statement in _SCHEMA:
                 conn.execute(statement)
@@ -218,7 +214,7 @@ class TelemetryStore:
         duplicate), all in one transaction; a report whose drive ran another model or
         site, or that follows its drive's final one, is refused."""
         out: list[ReportResult] = []
-        with self._writing, self._conn() as conn, transaction(conn, write=True):
+        with self._conn() as conn, transaction(conn, write=True):
             for r in reports:
                 out.append(self._add_one(conn, r, who, received_at))
         return out
