@@ -9,6 +9,9 @@ the simulation with ``--json`` and checks the targets: the drift at A detected o
 day, a retrain on that day's recordings, the canary on two thirds of A's trucks from the next
 day, ``site-A`` moved by the last day, B's alias never moved after its first model; with
 ``--worse``: the canary rolled back and no truck outside it ever ran the worse version.
+Then A retrained by hand (``adt retrain`` on the datasets of A's final model, a fresh
+registry, the service's gate settings) and both models driven on A's last-day drives again:
+the ratio of their mean |lateral error|, within 15 % or not.
 Prints one row per check and the wall times, then the report as JSON.
 """
 
