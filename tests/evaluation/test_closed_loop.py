@@ -69,9 +69,10 @@ class _FlakyFeedback(TruthFeedback):
 
 def test_faults_are_counted_and_never_end_the_run(straight_track: Track,
                                                   narrow_sideslip: object) -> None:
-    # OSQP stopped after 10 iterations cannot report 'solved', and no iterate meets the
-    # tolerances themselves (factor 1): every call at the cap uses the shifted plan
-    st = MpcSettings(osqp_max_iter=10, cap_residual_factor=1.0)
+    # OSQP stopped after 10 iterations (the cold start's too) cannot report 'solved', and no
+    # iterate meets the tolerances themselves (factor 1): every call at the cap uses the
+    # shifted plan
+    st = MpcSettings(osqp_max_iter=10, cold_iteration_cap=10, cap_residual_factor=1.0)
     mpc = LtvMpc(VP.kinematic(), make_model("graybox", st, narrow_sideslip), st)  # type: ignore[arg-type]
     cl = ClosedLoopSettings(duration=9.0)
     fb = _FlakyFeedback()

@@ -9,7 +9,8 @@ sparsity never changes; ``x_0`` is the delay-compensated measurement). With
          -phi_max - s_k <= phi_k <= phi_max + s_k,  s_k >= 0,  u_min <= u_k <= u_max
 
 in OSQP's form ``1/2 z'Pz + q'z``, ``l <= Az <= u``. A solve stops at its cap
-(``MpcSettings.osqp_max_iter`` iterations or ``step_budget_ms``); its last iterate is then
+(``MpcSettings.osqp_max_iter`` iterations, ``cold_iteration_cap`` until a solve first
+converges within that, or ``step_budget_ms``); its last iterate is then
 used when the residuals are within ``cap_residual_factor`` of the stopping tolerances
 (:attr:`QpSolution.usable`), else the MPC falls back to its shifted previous plan.
 
@@ -119,7 +120,7 @@ class TrackingQp:
             self._u,
             eps_abs=settings.osqp_eps_abs,
             eps_rel=settings.osqp_eps_rel,
-            max_iter=settings.iteration_cap,
+            max_iter=settings.cold_cap,
             polishing=settings.osqp_polish,
             check_termination=settings.osqp_check_termination,
             adaptive_rho_interval=settings.osqp_adaptive_rho_interval,
@@ -142,6 +143,8 @@ class TrackingQp:
         self._P_full = (self._P + sp.triu(self._P, k=1).T).tocsr()  # for the residual check
         self._z_prev: FloatArray | None = None
         self._y_prev: FloatArray | None = None
+        self._max_iter = settings.cold_cap  # the solver's now: no warm start yet
+        self._settled = False  # a solve has converged within the warm cap
 
     # -- structure ---------------------------------------------------------------------
     def _build_cost(self) -> sp.csc_matrix:
@@ -256,8 +259,9 @@ class TrackingQp:
             **self.settings.model_dump(), "osqp_max_iter": max_iter,
             "step_budget_ms": step_budget_ms, "cap_residual_factor": cap_residual_factor})
         self.settings = st
+        self._max_iter = st.iteration_cap if self._settled else st.cold_cap
         self._solver.update_settings(
-            max_iter=st.iteration_cap,
+            max_iter=self._max_iter,
             time_limit=_NO_TIME_LIMIT if st.step_budget_ms is None else st.step_budget_ms * 1e-3)
 
     @property
@@ -301,6 +305,10 @@ class TrackingQp:
         ext = self._ext
         ext.update_data_vec(q=q, l=lo, u=up)
         ext.update_data_mat(P_x=None, P_i=None, A_x=Ax, A_i=None)
+        cap = self.settings.iteration_cap if self._settled else self.settings.cold_cap
+        if cap != self._max_iter:
+            self._solver.update_settings(max_iter=cap)
+            self._max_iter = cap
         if self._z_prev is not None:
             zw = self._shift(self._z_prev)
             zw[: nxn : NX] -= org[0]
@@ -313,6 +321,8 @@ class TrackingQp:
         if status_val == _INTERRUPTED:
             raise KeyboardInterrupt
         solved = status_val == _SOLVED
+        if solved and int(info.iter) <= self.settings.iteration_cap:
+            self._settled = True  # warm starts that fit: the warm cap from now on
         capped = status_val in _AT_CAP
         z = ext.solution.x
         usable = (solved or (capped and self.within_cap_tolerance(

@@ -121,6 +121,13 @@ class MpcSettings(BaseModel):
         "operating point, whose plans need them "
         "(docs/decisions/0011-articulation-rate-feedback.md)",
     )
+    cold_iteration_cap: int = Field(
+        4000, ge=10, le=1_000_000,
+        description="the QP's iteration budget until a solve first converges within the "
+        "warm cap (a run's first steps: the cold start and the engagement's transient need "
+        "several hundred; held to the warm cap the MPC lags behind for seconds, "
+        "docs/decisions/0011-articulation-rate-feedback.md); never below the warm cap",
+    )
     step_budget_ms: float | None = Field(
         None, gt=0, le=10_000,
         description="time budget of one step's QP solve [ms] (OSQP's time limit), a cap like "
@@ -141,6 +148,12 @@ class MpcSettings(BaseModel):
         description="OSQP rho update interval [iterations]; fixed, because OSQP's automatic "
         "choice depends on measured times and makes closed loops irreproducible",
     )
+
+    @property
+    def cold_cap(self) -> int:
+        """The QP's iteration budget without a warm start: ``cold_iteration_cap``, at least
+        :attr:`iteration_cap`."""
+        return max(self.cold_iteration_cap, self.iteration_cap)
 
     @property
     def iteration_cap(self) -> int:
