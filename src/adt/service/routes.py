@@ -22,6 +22,7 @@ GET     /v1/events                      read   events after ``?since=`` (``&limi
 
 from __future__ import annotations
 
+import asyncio
 from typing import Annotated, Literal
 
 import anyio
@@ -34,6 +35,7 @@ from adt.errors import AdtError, IntegrityError, JobNotFoundError, one_line
 from adt.registry.layout import API_PREFIX, SHA256_PATTERN
 from adt.registry.routes import HttpError, Reader, Writer, read_body
 from adt.registry.tokens import TokenEntry
+from adt.service.recordings import PendingRecording
 from adt.service.records import (
     RECORDING_NAME_PATTERN,
     Event,
@@ -92,6 +94,41 @@ class EventList(BaseModel):
     last: int
 
 
+async def _receive(request: Request, pending: PendingRecording, max_bytes: int,
+                   name: str) -> None:
+    """The request's body into ``pending``, in batches of :data:`WRITE_BATCH_BYTES` written
+    and hashed in a worker thread while the next batch is received (one write in flight: at
+    most two batches held); 413 past ``max_bytes``, 400 when the client goes away (``name``
+    in the message). Every write has ended when it returns or raises."""
+    loop = asyncio.get_running_loop()
+    writing: asyncio.Future[None] | None = None
+    batch: list[bytes] = []
+    held = received = 0
+    try:
+        async for chunk in request.stream():
+            received += len(chunk)
+            if received > max_bytes:
+                raise HttpError(413, f"a recording may have at most {max_bytes} bytes")
+            batch.append(chunk)
+            held += len(chunk)
+            if held >= WRITE_BATCH_BYTES:
+                if writing is not None:
+                    await writing
+                writing = loop.run_in_executor(None, pending.write, b"".join(batch))
+                batch, held = [], 0
+        if writing is not None:
+            await writing
+            writing = None
+        if batch:
+            await anyio.to_thread.run_sync(pending.write, b"".join(batch))
+    except ClientDisconnect:
+        raise HttpError(400, f"{name}: the upload was cut after {received} bytes (nothing "
+                        "kept)") from None
+    finally:
+        if writing is not None:  # a refusal or a cut connection: the write in flight ends first
+            await asyncio.wait([writing])
+
+
 def recordings_router(service: TrainingService, *, max_bytes: int) -> APIRouter:
     """Recordings in (streamed to disk, checked against their sha256) and listed."""
     router = APIRouter(prefix=API_PREFIX)
@@ -128,24 +165,7 @@ def recordings_router(service: TrainingService, *, max_bytes: int) -> APIRouter:
             pending = await anyio.to_thread.run_sync(
                 lambda: service.store.begin(name, kind, sha256, max_bytes))
             try:
-                batch: list[bytes] = []
-                held_bytes = 0  # received, not yet written: one thread hop per batch
-                try:
-                    async for chunk in request.stream():
-                        if pending.size + held_bytes + len(chunk) > max_bytes:
-                            raise HttpError(413, f"a recording may have at most {max_bytes} "
-                                            "bytes")
-                        batch.append(chunk)
-                        held_bytes += len(chunk)
-                        if held_bytes >= WRITE_BATCH_BYTES:
-                            await anyio.to_thread.run_sync(pending.write, b"".join(batch))
-                            batch, held_bytes = [], 0
-                    if batch:
-                        await anyio.to_thread.run_sync(pending.write, b"".join(batch))
-                except ClientDisconnect:
-                    raise HttpError(400, f"{name}: the upload was cut after "
-                                    f"{pending.size + held_bytes} bytes (nothing kept)"
-                                    ) from None
+                await _receive(request, pending, max_bytes, name)
                 try:
                     path, size = await anyio.to_thread.run_sync(pending.commit)
                 except IntegrityError as exc:
