@@ -144,14 +144,14 @@ class LocalRegistry(Registry):
                 with opened(self.index_path) as conn:
                     yield conn
                 return
-            conn = getattr(self._readers, "conn", None)
-            if conn is None:
-                conn = self._readers.conn = connect(self.index_path)
+            kept: sqlite3.Connection | None = getattr(self._readers, "conn", None)
+            if kept is None:
+                kept = self._readers.conn = connect(self.index_path)
             try:
-                yield conn
+                yield kept
             except sqlite3.Error:
                 self._readers.conn = None  # a fresh one next time
-                conn.close()
+                kept.close()
                 raise
             return
         conn = sqlite3.connect(":memory:")
