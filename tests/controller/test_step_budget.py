@@ -113,8 +113,10 @@ def test_the_cold_budget_holds_until_a_solve_converges_within_the_warm_cap(
         circle_track: Track) -> None:
     # the first call has no warm start: held to 10 iterations it would stop unsolved; it
     # gets the cold budget and converges (the warm cap's tests: above)
-    st = MpcSettings(osqp_max_iter=10, cap_residual_factor=1.0)
+    st = MpcSettings(osqp_max_iter=10, cold_iteration_cap=4000, cap_residual_factor=1.0)
     assert st.cold_cap == 4000
+    assert MpcSettings(osqp_max_iter=10).cold_cap == 10  # a budget given holds throughout
+    assert MpcSettings().cold_cap == 4000
     first = _first_call(circle_track, st)[1]
     assert first.iterations > 10 and first.solved and not first.capped
     assert MpcSettings(osqp_max_iter=200, cold_iteration_cap=50).cold_cap == 200

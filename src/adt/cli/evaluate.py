@@ -139,7 +139,8 @@ def evaluate_command(
     payload: dict[str, Any] = {
         "track": trk.name, "model": version_name, "feedback": feedback, "site": site,
         "linearisation": mpc.linearisation, "cautious": mpc.cautious,
-        "qp_budget": {"max_iterations": mpc.iteration_cap, "ms": mpc.step_budget_ms,
+        "qp_budget": {"max_iterations": mpc.iteration_cap,
+                      "cold_max_iterations": mpc.cold_cap, "ms": mpc.step_budget_ms,
                       "cap_residual_factor": mpc.cap_residual_factor},
         "report": str(report),
         "wall_s": round(outcome.wall_s, 3),

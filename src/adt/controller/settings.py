@@ -34,6 +34,8 @@ Weight = Annotated[float, Field(ge=0, le=1e9)]
 #: iterates are within tolerance); at the one operating point the plans need up to ~4000 and
 #: 150 loses to the kinematic MPC (docs/decisions/0011-articulation-rate-feedback.md).
 DEFAULT_ITERATION_CAP: dict[str, int] = {"trajectory": 150, "operating_point": 4000}
+#: The QP's iteration budget while a run's first solves settle, with the default caps.
+DEFAULT_COLD_CAP = 4000
 
 
 class MpcSettings(BaseModel):
@@ -121,12 +123,14 @@ class MpcSettings(BaseModel):
         "operating point, whose plans need them "
         "(docs/decisions/0011-articulation-rate-feedback.md)",
     )
-    cold_iteration_cap: int = Field(
-        4000, ge=10, le=1_000_000,
+    cold_iteration_cap: int | None = Field(
+        None, ge=10, le=1_000_000,
         description="the QP's iteration budget until a solve first converges within the "
         "warm cap (a run's first steps: the cold start and the engagement's transient need "
         "several hundred; held to the warm cap the MPC lags behind for seconds, "
-        "docs/decisions/0011-articulation-rate-feedback.md); never below the warm cap",
+        "docs/decisions/0011-articulation-rate-feedback.md); never below the warm cap; "
+        "None: 4000 with the default warm cap, the warm cap itself when osqp_max_iter is "
+        "given (a budget given holds on every step)",
     )
     step_budget_ms: float | None = Field(
         None, gt=0, le=10_000,
@@ -151,9 +155,15 @@ class MpcSettings(BaseModel):
 
     @property
     def cold_cap(self) -> int:
-        """The QP's iteration budget without a warm start: ``cold_iteration_cap``, at least
-        :attr:`iteration_cap`."""
-        return max(self.cold_iteration_cap, self.iteration_cap)
+        """The QP's iteration budget until a solve converges within :attr:`iteration_cap`:
+        ``cold_iteration_cap`` (at least the warm cap), or its default
+        (:data:`DEFAULT_COLD_CAP` with the default warm cap; the warm cap itself when
+        ``osqp_max_iter`` is given)."""
+        if self.cold_iteration_cap is not None:
+            return max(self.cold_iteration_cap, self.iteration_cap)
+        if self.osqp_max_iter is not None:
+            return self.osqp_max_iter
+        return max(DEFAULT_COLD_CAP, self.iteration_cap)
 
     @property
     def iteration_cap(self) -> int:
