@@ -9,6 +9,7 @@ the jobs that were running back in the queue.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sqlite3
 import threading
@@ -80,6 +81,18 @@ def _event(row: sqlite3.Row) -> Event:
                  subject=json.loads(row["subject"]))
 
 
+
+@contextmanager
+def service_connection(path: Path) -> Iterator[sqlite3.Connection]:
+    """A connection to the service's database file ``path`` with rows by name; a database
+    error as a ServiceError naming the file. Every table of the service opens it so."""
+    try:
+        with opened(path) as conn:
+            conn.row_factory = sqlite3.Row
+            yield conn
+    except sqlite3.DatabaseError as exc:
+        raise ServiceError(f"{path}: service database: {exc}") from exc
+
 class ServiceDb:
     """The database file at ``path`` (created with its schema on first use)."""
 
@@ -108,14 +121,8 @@ class ServiceDb:
                     for statement in _SITE_INDEXES.values():
                         conn.execute(statement)
 
-    @contextmanager
-    def _conn(self) -> Iterator[sqlite3.Connection]:
-        try:
-            with opened(self.path) as conn:
-                conn.row_factory = sqlite3.Row
-                yield conn
-        except sqlite3.DatabaseError as exc:
-            raise ServiceError(f"{self.path}: service database: {exc}") from exc
+    def _conn(self) -> contextlib.AbstractContextManager[sqlite3.Connection]:
+        return service_connection(self.path)
 
     # -- recordings --------------------------------------------------------------------
 

@@ -5,18 +5,17 @@ a rollout ends once: every change of state is compare-and-set on the active row.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import sqlite3
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from adt.errors import ConfigError, JobNotFoundError, ServiceError
-from adt.registry.index import opened, transaction
-from adt.service.db import utc_iso
+from adt.errors import ConfigError, JobNotFoundError
+from adt.registry.index import transaction
+from adt.service.db import service_connection, utc_iso
 
 RolloutState = Literal["active", "promoted", "rolled_back", "stopped"]
 DriftState = Literal["waiting", "retraining", "closed"]
@@ -124,14 +123,8 @@ class RolloutStore:
             for statement in _SCHEMA:
                 conn.execute(statement)
 
-    @contextmanager
-    def _conn(self) -> Iterator[sqlite3.Connection]:
-        try:
-            with opened(self.path) as conn:
-                conn.row_factory = sqlite3.Row
-                yield conn
-        except sqlite3.DatabaseError as exc:
-            raise ServiceError(f"{self.path}: service database: {exc}") from exc
+    def _conn(self) -> contextlib.AbstractContextManager[sqlite3.Connection]:
+        return service_connection(self.path)
 
     # -- rollouts ------------------------------------------------------------------------
 

@@ -12,19 +12,19 @@ many reports it sent. The tables live in the service's database file beside the 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import sqlite3
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Literal, NamedTuple
 
 from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, ValidationError
 
-from adt.errors import ServiceError
-from adt.registry.index import opened, transaction
+from adt.registry.index import transaction
 from adt.registry.layout import TRUCK_PATTERN
+from adt.service.db import service_connection
 
 #: Most reports in one ``POST /v1/telemetry``, and its largest body [bytes].
 MAX_BATCH_REPORTS = 500
@@ -231,14 +231,8 @@ class TelemetryStore:
             for statement in _SCHEMA:
                 conn.execute(statement)
 
-    @contextmanager
-    def _conn(self) -> Iterator[sqlite3.Connection]:
-        try:
-            with opened(self.path) as conn:
-                conn.row_factory = sqlite3.Row
-                yield conn
-        except sqlite3.DatabaseError as exc:
-            raise ServiceError(f"{self.path}: service database: {exc}") from exc
+    def _conn(self) -> contextlib.AbstractContextManager[sqlite3.Connection]:
+        return service_connection(self.path)
 
     def add(self, reports: Sequence[TelemetryReport], *, who: str | None,
             received_at: str) -> list[ReportResult]:
