@@ -205,3 +205,49 @@ def test_no_two_modules_import_each_other() -> None:
     assert len(graph) > 100
     pairs = sorted({tuple(sorted((a, b))) for a in graph for b in graph[a] if a in graph[b]})
     assert pairs == []
+
+
+def _deep_imports(pkg: str, source: str) -> list[tuple[str, int]]:
+    """(module below ``adt``, line) of every import in ``source`` (a module of package
+    ``pkg``) that reaches past another package's face: ``adt.<q>.<module>``, or
+    ``from adt.<q> import <module>``."""
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            mods = [a.name for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            base = SRC.joinpath(*node.module.split(".")[1:])
+            mods = [node.module, *(f"{node.module}.{a.name}" for a in node.names
+                                   if (base / f"{a.name}.py").is_file()
+                                   or (base / a.name / "__init__.py").is_file())]
+        else:
+            continue
+        for mod in mods:
+            parts = mod.split(".")
+            if parts[0] == "adt" and len(parts) > 2 and parts[1] != pkg:
+                found.append((".".join(parts[1:]), node.lineno))
+    return found
+
+
+def test_other_packages_are_used_through_their_faces() -> None:
+    """A package imports another one's public face (``from adt.vehicle import
+    VehicleParams``), never its modules, except a ``package.module`` entry of the table."""
+    deep = []
+    for path in sorted(SRC.rglob("*.py")):
+        if path.parent == SRC:
+            continue
+        pkg = _package_of(path)
+        for module, line in _deep_imports(pkg, path.read_text(encoding="utf-8")):
+            if module not in LAYERS[pkg][0]:
+                deep.append(f"{path.relative_to(ROOT)}:{line}: {pkg} imports adt.{module}")
+    assert deep == []
+
+
+def test_a_deep_import_is_found() -> None:
+    """The check above sees imports inside functions and ``from adt.q import module``; a
+    package's own modules and other packages' faces pass."""
+    code = ("def f():\n    from adt.vehicle.params import VehicleParams\n"
+            "from adt.vehicle import params\nfrom adt.vehicle import VehicleParams\n"
+            "import adt.pipeline.can.dbc\nfrom adt.controller.mpc import LtvMpc\n")
+    assert sorted(_deep_imports("controller", code)) == [
+        ("pipeline.can.dbc", 5), ("vehicle.params", 2), ("vehicle.params", 3)]
