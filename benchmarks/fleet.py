@@ -175,7 +175,7 @@ def main() -> None:
     from adt.registry import open_registry
     from adt.workflows.executor import LocalExecutor, RayExecutor
     from adt.workflows.registration import train_and_register
-    from adt.workflows.sweep import plan_sweep, sweep
+    from adt.workflows.sweep import plan_sweep, run_sweep
 
     t_all = time.perf_counter()
     rec = simulate(a.cache, a.files, a.minutes)
@@ -257,7 +257,7 @@ def main() -> None:
             for name, ex in (("serial", LocalExecutor(1)), ("local_2", LocalExecutor(2)),
                              ("ray_2", ray2)):
                 t0 = time.perf_counter()
-                res = sweep(cases, ex)
+                res = run_sweep(cases, ex)
                 wall = time.perf_counter() - t0
                 prev = sw.get(name, {"walls_s": []})["walls_s"]
                 sw[name] = {"wall_s": round(min([wall, *prev]), 2),

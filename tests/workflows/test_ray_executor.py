@@ -125,7 +125,7 @@ def test_sweep_is_the_same_on_ray_and_serially(
     from adt.pipeline.dataset import load_dataset
     from adt.registry import open_registry
     from adt.workflows.registration import train_and_register
-    from adt.workflows.sweep import plan_sweep, sweep
+    from adt.workflows.sweep import plan_sweep, run_sweep
 
     ds = _datasets(site_drives, tmp_path)
     reg = tmp_path / "registry"
@@ -135,8 +135,8 @@ def test_sweep_is_the_same_on_ray_and_serially(
                        registry=str(reg), duration=6.0, controllers=("kinematic", "graybox"))
     assert len(cases) == 4
     done: list[str] = []
-    serial = sweep(cases, LocalExecutor(1))
-    on_ray = sweep(cases, RayExecutor(), on_done=lambda c, r, e: done.append(c.track))
+    serial = run_sweep(cases, LocalExecutor(1))
+    on_ray = run_sweep(cases, RayExecutor(), on_done=lambda c, r, e: done.append(c.track))
     assert sorted(done) == ["haul-road", "haul-road", "test", "test"]
     assert not serial.failures and not on_ray.failures
     assert [r.metrics for r in on_ray.results] == [r.metrics for r in serial.results]

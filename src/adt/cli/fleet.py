@@ -23,11 +23,11 @@ fleet_app = typer.Typer(
 
 def render(result: Any) -> str:
     """The timeline and the tracking table as text."""
-    from adt.fleetsim.run import _when
+    from adt.fleetsim.run import round_label
 
     lines = ["timeline:"]
     for e in result.timeline:
-        lines.append(f"  day {e.day} {_when(e.round):<8} {e.site or '-':<6} {e.text}")
+        lines.append(f"  day {e.day} {round_label(e.round):<8} {e.site or '-':<6} {e.text}")
     lines += ["", "tracking per site and day (means over the drives of each drive's figure):",
               f"  {'site':<6}{'day':>4}  {'ground':<13}{'drives':>6}  {'lat rms [m]':>11}"
               f"  {'lat mean [m]':>12}  {'disc [rad]':>10}  models"]

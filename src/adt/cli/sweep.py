@@ -56,7 +56,7 @@ def sweep_command(
 ) -> None:
     """Evaluate several models x tracks x seeds x sites in closed loop: one table, one JSON."""
     from adt.workflows.executor import executor_for
-    from adt.workflows.sweep import plan_sweep, resolve_models, sweep
+    from adt.workflows.sweep import plan_sweep, resolve_models, run_sweep
 
     if feedback not in ("truth", "ekf"):
         raise ConfigError(f"unknown feedback '{feedback}': use truth or ekf")
@@ -86,7 +86,7 @@ def sweep_command(
             bar.update(task, advance=1, description=what + (" failed" if err else ""))
 
         with executor_for(executor, jobs=jobs, ray_address=ray_address) as pool:
-            result = sweep(cases, pool, on_done=step)
+            result = run_sweep(cases, pool, on_done=step)
     payload: dict[str, Any] = {
         "executor": result.executor, "workers": result.workers, "wall_s": result.wall_s,
         "cases": len(cases), "rows": result.table(), "summary": result.summary(),

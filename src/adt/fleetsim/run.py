@@ -121,7 +121,7 @@ def _describe(ev: Event) -> str:
             return f"{ev.kind}: {s}"
 
 
-def _when(round_: int | None) -> str:
+def round_label(round_: int | None) -> str:
     """``drive 3``, ``morning`` (0: before the first drive) or ``night`` (None)."""
     return "night" if round_ is None else ("morning" if round_ == 0 else f"drive {round_}")
 
@@ -155,7 +155,7 @@ class _Fleet:
         entry = TimelineEntry(day=day, round=round_, site=site, kind=kind, text=text,
                               subject=subject or {})
         self.timeline.append(entry)
-        when = f"day {day} {_when(round_)}"
+        when = f"day {day} {round_label(round_)}"
         self.progress(f"{when}: {text}")
 
     def collect(self, day: int, round_: int | None) -> list[Event]:

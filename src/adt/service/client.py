@@ -27,7 +27,7 @@ from adt.errors import (
 )
 from adt.http_transport import Transport
 from adt.pipeline.dataset import file_sha256
-from adt.pipeline.mcap.rosbag2 import METADATA, bag_sha256, is_rosbag2, split_files
+from adt.pipeline.mcap.rosbag2 import BAG_METADATA, bag_sha256, is_rosbag2, split_files
 from adt.service.recordings import check_name
 from adt.service.records import Event, Job, Recording, SiteStatus
 from adt.service.rollouts import Rollout
@@ -67,7 +67,7 @@ def _bag_tar(folder: Path) -> Iterator[IO[bytes]]:
     """A temporary tar of a bag folder's metadata.yaml and split files, open for reading."""
     with tempfile.TemporaryFile() as tmp:
         with tarfile.open(fileobj=tmp, mode="w:") as tar:
-            for f in [folder / METADATA, *split_files(folder)]:
+            for f in [folder / BAG_METADATA, *split_files(folder)]:
                 tar.add(f, arcname=f.relative_to(folder).as_posix(), recursive=False)
         tmp.seek(0)
         yield tmp
@@ -78,7 +78,7 @@ def identify(path: Path) -> tuple[str, str]:
     if path.is_dir():
         if not is_rosbag2(path):
             raise ConfigError(f"{path}: a folder is pushed only as a rosbag2 bag (no "
-                              f"{METADATA})")
+                              f"{BAG_METADATA})")
         return bag_sha256(path)[0], "rosbag2"
     if not path.is_file():
         raise ConfigError(f"{path}: no such file or folder")

@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from adt.errors import AdtError, one_line
-from adt.pipeline.mcap.rosbag2 import METADATA
+from adt.pipeline.mcap.rosbag2 import BAG_METADATA
 from adt.service.records import Recording
 from adt.service.runner import TrainingService
 
@@ -33,7 +33,7 @@ def _signature(entry: Path) -> Signature | None:
     taken yet (a folder without ``metadata.yaml``, something that vanished)."""
     try:
         if entry.is_dir():
-            if not (entry / METADATA).is_file():
+            if not (entry / BAG_METADATA).is_file():
                 return None
             files = sorted(p for p in entry.rglob("*") if p.is_file())
             return tuple((str(p.relative_to(entry)), p.stat().st_size, p.stat().st_mtime_ns)

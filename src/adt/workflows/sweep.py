@@ -137,9 +137,9 @@ def resolve_models(refs: Sequence[str], registry: Any) -> list[str]:
     return list(dict.fromkeys(registry.resolve(r).name for r in refs))
 
 
-def sweep(cases: Sequence[SweepCase], executor: Executor,
-          on_done: Callable[[SweepCase, CaseResult | None, str | None], None] | None = None
-          ) -> SweepResult:
+def run_sweep(cases: Sequence[SweepCase], executor: Executor,
+              on_done: Callable[[SweepCase, CaseResult | None, str | None], None] | None = None
+              ) -> SweepResult:
     """Run every case on ``executor``; a failed case is listed with its reason."""
     t0 = time.perf_counter()
 

@@ -22,7 +22,7 @@ from adt.pipeline.inputs import special_kind
 from adt.pipeline.site import SiteConfig
 from adt.pipeline.source_signals import SourceSignals
 
-METADATA = "metadata.yaml"
+BAG_METADATA = "metadata.yaml"
 MAX_METADATA_BYTES = 4 << 20
 """Largest ``metadata.yaml`` read [bytes]."""
 MAX_SPLIT_FILES = 10_000
@@ -50,9 +50,9 @@ def bag_info(path: str | Path) -> BagInfo:
     """The parsed ``metadata.yaml`` of the bag folder ``path``; :class:`InputFileError` naming
     the file and key for a folder that is not a bag."""
     root = Path(path)
-    meta = root / METADATA
+    meta = root / BAG_METADATA
     if not meta.is_file():
-        raise InputFileError(str(root), "", f"a folder but not a rosbag2 bag (no {METADATA})")
+        raise InputFileError(str(root), "", f"a folder but not a rosbag2 bag (no {BAG_METADATA})")
     try:
         raw = meta.read_bytes()
     except OSError as exc:
@@ -89,7 +89,7 @@ def split_files(path: str | Path, info: BagInfo | None = None) -> list[Path]:
     never end); at most :data:`MAX_SPLIT_FILES` (:class:`BagInfo`)."""
     root = Path(path)
     info = info or bag_info(root)
-    meta = str(root / METADATA)
+    meta = str(root / BAG_METADATA)
     base = root.resolve()
     seen: dict[Path, int] = {}
     out: list[Path] = []
@@ -123,7 +123,7 @@ def bag_sha256(path: str | Path) -> tuple[str, int]:
     """sha256 (hex) over the bag's ``metadata.yaml`` and split files (names and bytes), and
     their total size [bytes]."""
     root = Path(path)
-    files = [root / METADATA, *split_files(root)]
+    files = [root / BAG_METADATA, *split_files(root)]
     h = hashlib.sha256()
     size = 0
     for f in files:
@@ -141,7 +141,7 @@ def bag_root(path: str | Path) -> Path | None:
     p = Path(path)
     if p.is_dir() or not p.name.lower().endswith(".db3"):
         return None
-    meta = p.parent / METADATA
+    meta = p.parent / BAG_METADATA
     if not meta.is_file():
         return None
     listed = {Path(rel).name for rel in bag_info(p.parent).relative_file_paths}
@@ -155,7 +155,7 @@ def read_rosbag2(path: str | Path, site: SiteConfig, dbc: str | Path | None) -> 
 
     root = Path(path)
     info = bag_info(root)
-    meta = str(root / METADATA)
+    meta = str(root / BAG_METADATA)
     storage = info.storage_identifier
     if storage == "sqlite3":
         from adt.pipeline.mcap.rosbag2_sqlite import read_sqlite_bag
@@ -187,7 +187,7 @@ def count_warnings(root: Path, info: BagInfo, actual: FileCounts) -> list[str]:
     ``files[].message_count`` disagree with what the split files hold (``actual``), one
     warning each naming the key; counts that are no non-negative integers are warned about
     too. A file whose counts cannot be known (an MCAP without a summary) skips the totals."""
-    meta = f"{root / METADATA}"
+    meta = f"{root / BAG_METADATA}"
     extra = info.model_extra or {}
     out: list[str] = []
     known = all(c is not None for c in actual.values())
