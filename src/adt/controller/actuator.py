@@ -20,7 +20,7 @@ from __future__ import annotations
 import math
 
 from adt.controller.delay import CommandBuffer
-from adt.vehicle.params import KinematicParams
+from adt.vehicle import KinematicParams
 
 
 class ArticulationRateObserver:

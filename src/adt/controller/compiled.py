@@ -23,7 +23,7 @@ import numba
 import numpy as np
 
 from adt.numeric import FloatArray
-from adt.vehicle.kinematic_compiled import slip_linearise_into, slip_rhs_into
+from adt.vehicle import slip_linearise_into, slip_rhs_into
 
 _THETA = 0.5
 _ORDER = 9

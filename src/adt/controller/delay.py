@@ -17,8 +17,7 @@ import numpy as np
 from adt.controller.compiled import rk4_delay
 from adt.controller.models import PredictionModel
 from adt.numeric import FloatArray
-from adt.vehicle.kinematic import slip_rhs
-from adt.vehicle.params import KinematicParams
+from adt.vehicle import KinematicParams, slip_rhs
 
 _EPS = 1e-9
 

@@ -26,8 +26,7 @@ from adt.controller.graybox_compiled import CompiledGrayBox
 from adt.controller.settings import MpcSettings, SlipHold
 from adt.numeric import FloatArray
 from adt.sideslip import follow_lag
-from adt.vehicle.kinematic import slip_jacobians, slip_rhs
-from adt.vehicle.params import KinematicParams
+from adt.vehicle import KinematicParams, slip_jacobians, slip_rhs
 
 BoolArray = NDArray[np.bool_]
 

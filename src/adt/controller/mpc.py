@@ -42,7 +42,7 @@ from adt.controller.qp import QpSolution, TrackingQp
 from adt.controller.settings import ControllerName, MpcSettings
 from adt.errors import ConfigError
 from adt.numeric import FloatArray
-from adt.vehicle.params import KinematicParams
+from adt.vehicle import KinematicParams
 
 NX, NU = 6, 2
 _NO_GRAD = np.zeros((1, 3))

@@ -14,8 +14,7 @@ from typing import Protocol
 import numpy as np
 
 from adt.numeric import FloatArray, wrap_angle
-from adt.vehicle.kinematic import articulation_for_curvature
-from adt.vehicle.params import KinematicParams
+from adt.vehicle import KinematicParams, articulation_for_curvature
 
 
 class TrackLike(Protocol):

@@ -18,7 +18,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from adt.numeric import FloatArray
-from adt.vehicle.kinematic_compiled import kinematic_rows_into, yaw_rate_terms
+from adt.vehicle import kinematic_rows_into, yaw_rate_terms
 
 _NS = 7
 

@@ -14,7 +14,7 @@ from scipy.stats import chi2
 from adt.estimation.models import process_rhs, transition
 from adt.estimation.settings import EkfSettings
 from adt.numeric import FloatArray
-from adt.vehicle.params import KinematicParams
+from adt.vehicle import KinematicParams
 
 
 def gates(st: EkfSettings) -> tuple[float, float]:

@@ -52,7 +52,7 @@ from adt.estimation.models import (
 from adt.estimation.online import OnlineEkf
 from adt.estimation.settings import EkfSettings
 from adt.numeric import FloatArray
-from adt.vehicle.params import KinematicParams
+from adt.vehicle import KinematicParams
 
 _TWO_PI = 2.0 * math.pi
 

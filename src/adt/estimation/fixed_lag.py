@@ -21,7 +21,7 @@ from adt.estimation.models import NS
 from adt.estimation.online import OnlineEkf
 from adt.estimation.settings import EkfSettings
 from adt.numeric import FloatArray
-from adt.vehicle.params import KinematicParams
+from adt.vehicle import KinematicParams
 
 
 class FixedLagEkf(OnlineEkf):

@@ -16,9 +16,8 @@ import numpy as np
 
 from adt.estimation.settings import EkfSettings
 from adt.numeric import FloatArray, wrap_angle
-from adt.vehicle.kinematic import STATE_NAMES as KINEMATIC_STATE_NAMES
-from adt.vehicle.kinematic import slip_jacobians, slip_rhs, slip_sideslip_partials
-from adt.vehicle.params import KinematicParams
+from adt.vehicle import STATE_NAMES as KINEMATIC_STATE_NAMES
+from adt.vehicle import KinematicParams, slip_jacobians, slip_rhs, slip_sideslip_partials
 
 NS = 7
 X1, Y1, PSI, PHI, OMEGA, VX, ALPHA = range(NS)

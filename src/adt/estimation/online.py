@@ -25,7 +25,7 @@ from adt.estimation.models import (
 )
 from adt.estimation.settings import EkfSettings
 from adt.numeric import FloatArray
-from adt.vehicle.params import KinematicParams
+from adt.vehicle import KinematicParams
 
 _CODE = {name: code for code, name in enumerate(SENSORS)}
 

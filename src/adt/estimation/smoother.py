@@ -21,7 +21,7 @@ from adt.estimation.compiled import rts_model, rts_recursion
 from adt.estimation.filter import EkfTrace
 from adt.estimation.models import NS, transition
 from adt.numeric import FloatArray
-from adt.vehicle.params import KinematicParams
+from adt.vehicle import KinematicParams
 
 _BLOCK = 8192
 

@@ -21,7 +21,7 @@ from adt.evaluation.metrics import ControllerMetrics, compute_metrics
 from adt.evaluation.plant import Plant
 from adt.evaluation.settings import ClosedLoopSettings
 from adt.sideslip.adapt import AdaptSettings
-from adt.vehicle.params import VehicleParams
+from adt.vehicle import VehicleParams
 
 CONTROLLERS: tuple[ControllerName, ...] = ("kinematic", "kinematic-slip", "graybox")
 
@@ -58,7 +58,7 @@ def _outside_domain(model: object, log: RunLog) -> NDArray[np.bool_] | None:
 
 
 def _default_plant(params: VehicleParams, dt: float) -> Plant:
-    from adt.vehicle.truck import DynamicTruck
+    from adt.vehicle import DynamicTruck
 
     return DynamicTruck(params, dt=dt)
 

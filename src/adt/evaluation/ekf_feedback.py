@@ -19,8 +19,7 @@ from adt.estimation.settings import EkfSettings
 from adt.evaluation.plant import Plant
 from adt.numeric import FloatArray
 from adt.simulator.sensors import SensorSampler, SensorSettings
-from adt.vehicle.params import KinematicParams
-from adt.vehicle.truck import DynamicTruck
+from adt.vehicle import DynamicTruck, KinematicParams
 
 
 class EkfFeedback:

@@ -15,8 +15,7 @@ from typing import Protocol
 import numpy as np
 
 from adt.numeric import FloatArray
-from adt.vehicle.kinematic import slip_rhs
-from adt.vehicle.params import KinematicParams
+from adt.vehicle import KinematicParams, slip_rhs
 
 
 class Plant(Protocol):

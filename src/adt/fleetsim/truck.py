@@ -70,7 +70,7 @@ def drive(task: DriveTask) -> DriveOutcome:
     from adt.sideslip import SideslipRuntime
     from adt.sideslip.telemetry import DriveTelemetry, ReportingAdaptation
     from adt.sideslip.telemetry_buffer import TelemetryBuffer
-    from adt.vehicle.truck import DynamicTruck
+    from adt.vehicle import DynamicTruck
 
     folder = Path(task.folder)
     ref = task.ref or f"site-{task.site}"

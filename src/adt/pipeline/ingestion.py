@@ -41,7 +41,7 @@ from adt.pipeline.quality import FileQuality, QualityReport, Rejection
 from adt.pipeline.site import SiteConfig
 from adt.pipeline.source_signals import SourceSignals
 from adt.pipeline.state_estimation import ESTIMATES, TRUTH_COLUMNS, estimate
-from adt.vehicle.params import KinematicParams
+from adt.vehicle import KinematicParams
 
 #: Dataset columns in order (truth columns only when some source had truth).
 BASE_COLUMNS = ("t", "segment", *ESTIMATES, *(f"{n}_std" for n in ESTIMATES))

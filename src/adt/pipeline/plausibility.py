@@ -20,8 +20,7 @@ from pydantic import BaseModel, ConfigDict
 from adt.geodetic import to_local_en
 from adt.numeric import FloatArray
 from adt.pipeline.source_signals import Series, SourceSignals
-from adt.vehicle.kinematic import yaw_rate
-from adt.vehicle.params import KinematicParams
+from adt.vehicle import KinematicParams, yaw_rate
 
 MAX_SPEED = 25.0  # [m/s] 90 km/h: far above any ADT (about 55 km/h loaded)
 MAX_YAW_RATE = 1.5  # [rad/s]

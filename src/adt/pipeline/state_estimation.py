@@ -18,7 +18,7 @@ from adt.numeric import FloatArray, wrap_angle
 from adt.pipeline.segments import find_segments
 from adt.pipeline.site import Origin, SiteConfig
 from adt.pipeline.source_signals import Series, SourceSignals
-from adt.vehicle.params import KinematicParams
+from adt.vehicle import KinematicParams
 
 #: Estimate columns in dataset order; each has a ``<name>_std`` partner.
 ESTIMATES = STATE_NAMES

@@ -20,8 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from adt.tracks.track import Track
-from adt.vehicle.kinematic import articulation_for_curvature
-from adt.vehicle.params import KinematicParams
+from adt.vehicle import KinematicParams, articulation_for_curvature
 
 
 @dataclass(frozen=True)

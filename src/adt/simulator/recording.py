@@ -24,8 +24,7 @@ from adt.simulator.sensors import (
     truth_stream,
 )
 from adt.tracks.track import Track
-from adt.vehicle.params import VehicleParams
-from adt.vehicle.truck import DynamicTruck
+from adt.vehicle import DynamicTruck, VehicleParams
 
 DRIVER_PERIOD = 0.1  # s between driver commands
 

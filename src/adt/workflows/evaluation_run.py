@@ -17,7 +17,7 @@ from adt.registry import Registry
 from adt.sideslip import SideslipRuntime
 from adt.sideslip.adapt import AdaptSettings
 from adt.tracks import Track
-from adt.vehicle.params import VehicleParams
+from adt.vehicle import VehicleParams
 from adt.workflows.adapted_registration import not_registrable, register_adapted
 
 Feedback = Literal["truth", "ekf"]

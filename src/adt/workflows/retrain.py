@@ -28,7 +28,7 @@ from adt.gp_training import (
 )
 from adt.registry import ModelVersion, Registry
 from adt.sideslip import SideslipRuntime
-from adt.vehicle.params import VehicleParams
+from adt.vehicle import VehicleParams
 from adt.workflows.registration import TrainedVersion, register_version, trained_version
 from adt.workflows.retrain_gate import GateScores, gate
 from adt.workflows.trust import quality_failures
