@@ -66,8 +66,7 @@ def simulate(
 ) -> None:
     """Drive the dynamic truck on a track and write sensor + /truth channels to MCAP."""
     from adt.errors import ConfigError
-    from adt.simulator import simulate_drive, write_recording_mcap
-    from adt.simulator.driver import HUMAN_VARIATION, STEADY
+    from adt.simulator import HUMAN_VARIATION, STEADY, simulate_drive, write_recording_mcap
     from adt.tracks import load_track
 
     variations = {"human": HUMAN_VARIATION, "steady": STEADY}

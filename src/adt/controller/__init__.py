@@ -12,18 +12,28 @@ from typing import TYPE_CHECKING
 from adt.lazy import attach
 
 if TYPE_CHECKING:
+    from adt.controller.models import SideslipModel
     from adt.controller.mpc import LtvMpc, make_model
-    from adt.controller.settings import MpcSettings
+    from adt.controller.reference import TrackLike, TrackReference
+    from adt.controller.settings import ControllerName, MpcSettings
 
 _EXPORTS = {
+    "ControllerName": "adt.controller.settings",
     "LtvMpc": "adt.controller.mpc",
     "MpcSettings": "adt.controller.settings",
+    "SideslipModel": "adt.controller.models",
+    "TrackLike": "adt.controller.reference",
+    "TrackReference": "adt.controller.reference",
     "make_model": "adt.controller.mpc",
 }
 
 __all__ = [
+    "ControllerName",
     "LtvMpc",
     "MpcSettings",
+    "SideslipModel",
+    "TrackLike",
+    "TrackReference",
     "make_model",
 ]
 

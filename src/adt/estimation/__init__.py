@@ -20,17 +20,19 @@ from adt.lazy import attach
 if TYPE_CHECKING:
     from adt.estimation.filter import EkfTrace, Measurements, run_ekf
     from adt.estimation.fixed_lag import FixedLagEkf
-    from adt.estimation.models import SENSORS, STATE_NAMES
+    from adt.estimation.models import ALPHA, PSI, SENSORS, STATE_NAMES
     from adt.estimation.online import OnlineEkf
     from adt.estimation.settings import EkfSettings
     from adt.estimation.smoother import rts_smooth
 
 _EXPORTS = {
+    "ALPHA": "adt.estimation.models",
     "EkfSettings": "adt.estimation.settings",
     "EkfTrace": "adt.estimation.filter",
     "FixedLagEkf": "adt.estimation.fixed_lag",
     "Measurements": "adt.estimation.filter",
     "OnlineEkf": "adt.estimation.online",
+    "PSI": "adt.estimation.models",
     "SENSORS": "adt.estimation.models",
     "STATE_NAMES": "adt.estimation.models",
     "rts_smooth": "adt.estimation.smoother",
@@ -38,6 +40,8 @@ _EXPORTS = {
 }
 
 __all__ = [
+    "ALPHA",
+    "PSI",
     "SENSORS",
     "STATE_NAMES",
     "EkfSettings",

@@ -19,8 +19,7 @@ from typing import Protocol
 
 import numpy as np
 
-from adt.controller.mpc import LtvMpc
-from adt.controller.reference import TrackLike, TrackReference
+from adt.controller import LtvMpc, TrackLike, TrackReference
 from adt.evaluation.plant import Plant
 from adt.evaluation.settings import ClosedLoopSettings
 from adt.numeric import FloatArray, wrap_angle

@@ -10,10 +10,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from adt.controller.models import SideslipModel
-from adt.controller.mpc import LtvMpc, make_model
-from adt.controller.reference import TrackLike
-from adt.controller.settings import ControllerName, MpcSettings
+from adt.controller import ControllerName, LtvMpc, MpcSettings, SideslipModel, TrackLike, make_model
 from adt.errors import ConfigError
 from adt.evaluation.adapting_feedback import AdaptationStats, AdaptingFeedback
 from adt.evaluation.closed_loop import RunLog, StateEstimator, TruthFeedback, run_closed_loop

@@ -13,12 +13,10 @@ from __future__ import annotations
 import numpy as np
 
 from adt.errors import ConfigError
-from adt.estimation.fixed_lag import FixedLagEkf
-from adt.estimation.models import ALPHA
-from adt.estimation.settings import EkfSettings
+from adt.estimation import ALPHA, EkfSettings, FixedLagEkf
 from adt.evaluation.plant import Plant
 from adt.numeric import FloatArray
-from adt.simulator.sensors import SensorSampler, SensorSettings
+from adt.simulator import SensorSampler, SensorSettings
 from adt.vehicle import DynamicTruck, KinematicParams
 
 

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from adt.atomic import atomic_output
-from adt.controller.reference import TrackLike
+from adt.controller import TrackLike
 from adt.evaluation.comparison import EvaluationResult
 
 START_NS = 1_767_225_600 * 1_000_000_000

@@ -8,7 +8,7 @@ import numpy as np
 from numpy.typing import NDArray
 from pydantic import BaseModel, ConfigDict
 
-from adt.controller.settings import MpcSettings
+from adt.controller import MpcSettings
 from adt.evaluation.closed_loop import RunLog
 
 _PHI_TOL = math.radians(0.5)  # plant articulation beyond the bound that counts as violated

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 
 from adt.atomic import atomic_folder
-from adt.controller.reference import TrackLike
+from adt.controller import TrackLike
 from adt.errors import ConfigError
 from adt.evaluation.comparison import EvaluationResult
 

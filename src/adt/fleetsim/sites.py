@@ -17,8 +17,7 @@ import numpy as np
 from adt.atomic import write_atomic
 from adt.fleetsim.settings import FleetSettings
 from adt.pipeline.site import load_site
-from adt.tracks.files import load_track
-from adt.tracks.track import Track, track_from_points
+from adt.tracks import Track, load_track, track_from_points
 
 #: Driving [min] that never comes in: the service retrains these sites on drift only.
 NEVER_MIN = 525_600

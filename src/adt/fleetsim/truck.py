@@ -59,8 +59,7 @@ class DriveOutcome(BaseModel):
 def drive(task: DriveTask) -> DriveOutcome:
     """Drive once: resolve ``site-NAME`` as this truck (a canary truck gets the canary),
     run the MPC on the stretch of this round, keep the drive's telemetry report."""
-    from adt.controller.mpc import LtvMpc, make_model
-    from adt.controller.settings import MpcSettings
+    from adt.controller import LtvMpc, MpcSettings, make_model
     from adt.evaluation.adapting_feedback import AdaptingFeedback
     from adt.evaluation.closed_loop import run_closed_loop
     from adt.evaluation.ekf_feedback import EkfFeedback
@@ -125,9 +124,8 @@ class RecordTask(BaseModel):
 def record(task: RecordTask) -> str:
     """Write the day's recording (MCAP) of the truck; its path."""
     from adt.pipeline.site import load_site
-    from adt.simulator.mcap_writer import write_recording_mcap
-    from adt.simulator.recording import simulate_drive
-    from adt.tracks.files import load_track
+    from adt.simulator import simulate_drive, write_recording_mcap
+    from adt.tracks import load_track
 
     params = load_site(task.ground, Path(task.sites_dir)).vehicle_params()
     rec = simulate_drive(load_track(task.track), task.duration_s, seed=task.seed,

@@ -23,7 +23,7 @@ from pydantic import (
 )
 
 from adt.errors import ConfigError
-from adt.estimation.settings import EkfSettings
+from adt.estimation import EkfSettings
 from adt.vehicle import GroundParams, VehicleParams
 
 Unit = Literal["deg", "rad", "km/h", "m/s", "deg/s", "rad/s"]

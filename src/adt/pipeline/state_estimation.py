@@ -10,9 +10,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from adt.estimation.filter import Measurements, run_ekf
-from adt.estimation.models import PSI, SENSORS, STATE_NAMES
-from adt.estimation.smoother import rts_smooth
+from adt.estimation import PSI, SENSORS, STATE_NAMES, Measurements, rts_smooth, run_ekf
 from adt.geodetic import to_local_en
 from adt.numeric import FloatArray, wrap_angle
 from adt.pipeline.segments import find_segments

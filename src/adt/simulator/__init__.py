@@ -14,16 +14,18 @@ from adt.lazy import attach
 
 if TYPE_CHECKING:
     from adt.simulator.can_writer import SIM_START_TIME, write_can_log
-    from adt.simulator.driver import DriverSettings, PurePursuitDriver
+    from adt.simulator.driver import HUMAN_VARIATION, STEADY, DriverSettings, PurePursuitDriver
     from adt.simulator.mcap_writer import write_recording_mcap
     from adt.simulator.recording import Recording, simulate_drive
     from adt.simulator.sensors import SensorSampler, SensorSettings, SensorStream
 
 _EXPORTS = {
     "DriverSettings": "adt.simulator.driver",
+    "HUMAN_VARIATION": "adt.simulator.driver",
     "PurePursuitDriver": "adt.simulator.driver",
     "Recording": "adt.simulator.recording",
     "SIM_START_TIME": "adt.simulator.can_writer",
+    "STEADY": "adt.simulator.driver",
     "SensorSampler": "adt.simulator.sensors",
     "SensorSettings": "adt.simulator.sensors",
     "SensorStream": "adt.simulator.sensors",
@@ -33,7 +35,9 @@ _EXPORTS = {
 }
 
 __all__ = [
+    "HUMAN_VARIATION",
     "SIM_START_TIME",
+    "STEADY",
     "DriverSettings",
     "PurePursuitDriver",
     "Recording",

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from adt.tracks.track import Track
+from adt.tracks import Track
 from adt.vehicle import KinematicParams, articulation_for_curvature
 
 

@@ -23,7 +23,7 @@ from adt.simulator.sensors import (
     measure,
     truth_stream,
 )
-from adt.tracks.track import Track
+from adt.tracks import Track
 from adt.vehicle import DynamicTruck, VehicleParams
 
 DRIVER_PERIOD = 0.1  # s between driver commands
