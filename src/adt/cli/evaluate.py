@@ -192,7 +192,7 @@ def _adapt_settings(adapt: bool, register_adapted: bool) -> Any:
         raise ConfigError("--register saves an adapted model: give --adapt too")
     if not adapt:
         return None
-    from adt.sideslip.adapt import AdaptSettings
+    from adt.sideslip import AdaptSettings
 
     return AdaptSettings()
 

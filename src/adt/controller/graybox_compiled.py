@@ -21,7 +21,7 @@ import numba
 import numpy as np
 
 from adt.numeric import FloatArray
-from adt.sideslip.runtime import KernelTerms, SideslipRuntime
+from adt.sideslip import KernelTerms, SideslipRuntime
 
 # reassociation lets the sums vectorise; no 'nnan' / 'ninf': NaN inputs stay NaN
 _FASTMATH = {"reassoc", "contract", "nsz", "arcp"}

@@ -23,7 +23,7 @@ from adt.gp_training.data import SOURCES
 from adt.numeric import FloatArray
 from adt.registry.metadata import ModelVersion
 from adt.registry.store import LocalRegistry
-from adt.sideslip.kernel_format import JSON_NAME, NPZ_NAME
+from adt.sideslip import JSON_NAME, NPZ_NAME
 
 #: Most points a plot is sent (rows are thinned evenly beyond).
 MAX_POINTS = 20_000
@@ -70,8 +70,7 @@ def _gaps(t: FloatArray, segment: FloatArray, series: Sequence[FloatArray]
 
 @functools.lru_cache(maxsize=64)
 def _trace(registry: LocalRegistry, number: int, folder: Path) -> dict[str, Any]:
-    from adt.sideslip.lag import follow_lag
-    from adt.sideslip.runtime import SideslipRuntime
+    from adt.sideslip import SideslipRuntime, follow_lag
 
     version = registry.resolve(f"v{number}")
     if not has_kernel(version):

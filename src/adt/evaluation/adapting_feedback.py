@@ -21,7 +21,7 @@ from adt.errors import ConfigError
 from adt.evaluation.closed_loop import StateEstimator
 from adt.evaluation.plant import Plant
 from adt.numeric import FloatArray
-from adt.sideslip.adapt import AdaptiveSideslip, LagLabeller
+from adt.sideslip import AdaptiveSideslip, LagLabeller
 
 
 @runtime_checkable

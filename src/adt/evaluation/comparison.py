@@ -17,7 +17,7 @@ from adt.evaluation.closed_loop import RunLog, StateEstimator, TruthFeedback, ru
 from adt.evaluation.metrics import ControllerMetrics, compute_metrics
 from adt.evaluation.plant import Plant
 from adt.evaluation.settings import ClosedLoopSettings
-from adt.sideslip.adapt import AdaptSettings
+from adt.sideslip import AdaptSettings
 from adt.vehicle import VehicleParams
 
 CONTROLLERS: tuple[ControllerName, ...] = ("kinematic", "kinematic-slip", "graybox")
@@ -146,8 +146,7 @@ def evaluate(
         estimator: StateEstimator = TruthFeedback() if feedback == "truth" else feedback()
         learner: AdaptingFeedback | None = None
         if adapt is not None and n == "graybox":
-            from adt.sideslip import SideslipRuntime
-            from adt.sideslip.adapt import AdaptiveSideslip
+            from adt.sideslip import AdaptiveSideslip, SideslipRuntime
 
             if not isinstance(sideslip_model, SideslipRuntime):
                 raise ConfigError("adaptation needs the sideslip runtime of a registered model")

@@ -27,7 +27,7 @@ from adt.fleetsim.truck import DriveOutcome, DriveTask, RecordTask, drive, recor
 from adt.parallel import Executor, Outcome
 from adt.service.client import ServiceClient
 from adt.service.records import FINAL_STATES, Event
-from adt.sideslip.telemetry_buffer import TelemetryBuffer, TelemetrySender
+from adt.sideslip import TelemetryBuffer, TelemetrySender
 
 T = TypeVar("T")
 R = TypeVar("R")
@@ -282,7 +282,7 @@ class _Fleet:
             return
         ev = decided[-1]
         from adt.registry import ModelMetadata, open_registry
-        from adt.sideslip.kernel_format import JSON_NAME, NPZ_NAME, decode, encode
+        from adt.sideslip import JSON_NAME, NPZ_NAME, decode, encode
 
         reg = open_registry(self.url, token=self.token)
         base = reg.resolve(str(ev.subject["version"]))

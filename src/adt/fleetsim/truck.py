@@ -66,9 +66,7 @@ def drive(task: DriveTask) -> DriveOutcome:
     from adt.evaluation.settings import ClosedLoopSettings
     from adt.fleetsim.sites import drive_stretch
     from adt.pipeline.site import load_site
-    from adt.sideslip import SideslipRuntime
-    from adt.sideslip.telemetry import DriveTelemetry, ReportingAdaptation
-    from adt.sideslip.telemetry_buffer import TelemetryBuffer
+    from adt.sideslip import DriveTelemetry, ReportingAdaptation, SideslipRuntime, TelemetryBuffer
     from adt.vehicle import DynamicTruck
 
     folder = Path(task.folder)

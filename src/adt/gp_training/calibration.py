@@ -26,8 +26,7 @@ from adt.gp_training.validation import (
     validate_samples,
 )
 from adt.numeric import FloatArray
-from adt.sideslip import SideslipRuntime
-from adt.sideslip.kernel_format import Domain, StdCalibration
+from adt.sideslip import Domain, SideslipRuntime, StdCalibration
 
 MIN_ROWS = 50
 """Fewer held-out rows than this: no calibration (the raw std stays)."""

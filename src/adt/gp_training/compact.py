@@ -24,8 +24,7 @@ import scipy.linalg
 
 from adt.gp_training.export import KernelData
 from adt.numeric import FloatArray
-from adt.sideslip import SideslipRuntime
-from adt.sideslip.kernel_format import VARIANCE_FACTOR_KIND
+from adt.sideslip import VARIANCE_FACTOR_KIND, SideslipRuntime
 
 VARIANCE_TOLERANCE = 1e-3
 """The most the dropped part of the factor may change the latent variance at a support

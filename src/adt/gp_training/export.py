@@ -13,8 +13,7 @@ import numpy as np
 
 from adt.atomic import write_atomic
 from adt.errors import KernelDataError
-from adt.sideslip import SideslipRuntime
-from adt.sideslip.kernel_format import ARRAYS, JSON_NAME, NPZ_NAME, decode, encode, with_header
+from adt.sideslip import ARRAYS, JSON_NAME, NPZ_NAME, SideslipRuntime, decode, encode, with_header
 
 
 @dataclass(frozen=True)

@@ -23,8 +23,13 @@ from pydantic import BaseModel, ConfigDict, computed_field
 from adt.errors import DatasetError
 from adt.gp_training.data import FloatArray, SideslipData, SideslipSamples, gather
 from adt.gp_training.lag import follow_lag_by_group
-from adt.sideslip import SideslipRuntime, follow_lag, follow_lag_std
-from adt.sideslip.adapt import AdaptiveSideslip, AdaptSettings
+from adt.sideslip import (
+    AdaptiveSideslip,
+    AdaptSettings,
+    SideslipRuntime,
+    follow_lag,
+    follow_lag_std,
+)
 
 SMALL_ALPHA_DEG = 10.0  # the paper's "alpha < 10 deg" subset
 VY_MIN = 0.3  # [m/s]: v_y error percentages only where |v_y| >= 0.3 m/s (the paper's rule)

@@ -8,7 +8,7 @@ from adt.errors import ConfigError
 from adt.gp_training import KernelData
 from adt.registry import ModelMetadata, ModelVersion, Registry
 from adt.registry.objects import sha256_hex
-from adt.sideslip.adapt import AdaptiveSideslip
+from adt.sideslip import AdaptiveSideslip
 
 
 def not_registrable(model: AdaptiveSideslip, *, completed: bool, diverged: bool) -> str | None:

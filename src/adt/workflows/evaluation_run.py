@@ -14,8 +14,7 @@ from adt.controller import MpcSettings
 from adt.errors import ConfigError
 from adt.evaluation import ClosedLoopSettings, EvaluationResult, evaluate, write_report
 from adt.registry import Registry
-from adt.sideslip import SideslipRuntime
-from adt.sideslip.adapt import AdaptSettings
+from adt.sideslip import AdaptSettings, SideslipRuntime
 from adt.tracks import Track
 from adt.vehicle import VehicleParams
 from adt.workflows.adapted_registration import not_registrable, register_adapted
