@@ -15,7 +15,7 @@ import cli_runner
 from adt.errors import InputFileError
 from adt.pipeline.ingestion import ingest
 from adt.pipeline.inputs import check_regular
-from adt.pipeline.mcap.rosbag2 import bag_sha256, split_files
+from adt.pipeline.mcap.rosbag2 import bag_sha256, bag_split_files
 from adt.pipeline.site import load_site
 
 
@@ -89,10 +89,10 @@ def test_file_list_checks(tmp_path: Path, files: list[str], message: str) -> Non
     (tmp_path / "outside.mcap").write_bytes(b"x")
     (folder / "out.mcap").symlink_to(tmp_path / "outside.mcap")
     with pytest.raises(InputFileError, match=message) as info:
-        split_files(folder)
+        bag_split_files(folder)
     assert "metadata.yaml" in str(info.value) and "\n" not in str(info.value)
 
 
 def test_a_good_list_passes(tmp_path: Path) -> None:
     folder = _bag(tmp_path / "bag", ["a.mcap", "b.mcap"], make=("a.mcap", "b.mcap"))
-    assert [p.name for p in split_files(folder)] == ["a.mcap", "b.mcap"]
+    assert [p.name for p in bag_split_files(folder)] == ["a.mcap", "b.mcap"]

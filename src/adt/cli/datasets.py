@@ -30,7 +30,7 @@ def verify(
     Example: adt datasets verify --json
     """
     from adt.atomic import remove_stale_temp_folders
-    from adt.pipeline.dataset import verify_dataset
+    from adt.pipeline import verify_dataset
 
     root = Workspace.resolve(home).home / "datasets"
     folders = sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")

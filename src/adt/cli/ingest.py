@@ -14,8 +14,7 @@ from adt.cli._stages import Stages
 from adt.errors import ConfigError, DatasetError
 
 if TYPE_CHECKING:
-    from adt.pipeline import SiteConfig
-    from adt.pipeline.ingestion import FileResult
+    from adt.pipeline import FileResult, SiteConfig
 
 _EXAMPLE = """
 Example:

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from adt.dashboard.formatting import parse_time
-from adt.pipeline.site import known_sites
+from adt.pipeline import known_sites
 from adt.service.rollouts import Rollout
 from adt.service.telemetry import DrivePoint, TruckSummary
 

@@ -66,7 +66,7 @@ class DatasetRow:
 def _quality_report(folder: Path) -> dict[str, Any] | None:
     """The quality report of the dataset at ``folder`` (its metadata; datasets never change,
     so read once)."""
-    from adt.pipeline.dataset import METADATA_FILE, DatasetMetadata
+    from adt.pipeline import METADATA_FILE, DatasetMetadata
 
     meta = DatasetMetadata.model_validate_json((folder / METADATA_FILE).read_bytes())
     q = meta.quality

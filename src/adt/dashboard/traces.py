@@ -40,7 +40,7 @@ def has_kernel(version: ModelVersion) -> bool:
 @functools.lru_cache(maxsize=16)
 def _dataset_columns(folder: Path) -> dict[str, FloatArray]:
     """The columns the plots read of the dataset at ``folder`` (its files checked on load)."""
-    from adt.pipeline.dataset import load_dataset
+    from adt.pipeline import load_dataset
 
     ds = load_dataset(folder)
     names = {c for pair in SOURCES.values() for c in pair} | {"t", "segment", "truth_vy"}

@@ -16,7 +16,7 @@ import numpy as np
 
 from adt.atomic import write_atomic
 from adt.fleetsim.settings import FleetSettings
-from adt.pipeline.site import load_site
+from adt.pipeline import load_site
 from adt.tracks import Track, load_track, track_from_points
 
 #: Driving [min] that never comes in: the service retrains these sites on drift only.

@@ -65,7 +65,7 @@ def drive(task: DriveTask) -> DriveOutcome:
     from adt.evaluation.ekf_feedback import EkfFeedback
     from adt.evaluation.settings import ClosedLoopSettings
     from adt.fleetsim.sites import drive_stretch
-    from adt.pipeline.site import load_site
+    from adt.pipeline import load_site
     from adt.sideslip import DriveTelemetry, ReportingAdaptation, SideslipRuntime, TelemetryBuffer
     from adt.vehicle import DynamicTruck
 
@@ -121,7 +121,7 @@ class RecordTask(BaseModel):
 
 def record(task: RecordTask) -> str:
     """Write the day's recording (MCAP) of the truck; its path."""
-    from adt.pipeline.site import load_site
+    from adt.pipeline import load_site
     from adt.simulator import simulate_drive, write_recording_mcap
     from adt.tracks import load_track
 

@@ -3,8 +3,8 @@
 A character device (``/dev/zero``), a FIFO nobody writes to, a socket or a block device
 would make hashing or reading never end (or read a disk); :func:`check_regular` refuses them
 with one line naming the file, before ingest opens anything. Folders pass (a rosbag2 bag is
-one; :func:`adt.pipeline.mcap.rosbag2.split_files` checks each file it lists the same way), and so
-do paths that do not exist (the reader says "cannot open").
+one; :func:`adt.pipeline.mcap.rosbag2.bag_split_files` checks each file it lists the same
+way), and so do paths that do not exist (the reader says "cannot open").
 """
 
 from __future__ import annotations

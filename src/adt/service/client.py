@@ -26,8 +26,7 @@ from adt.errors import (
     ServiceError,
 )
 from adt.http_transport import Transport
-from adt.pipeline.dataset import file_sha256
-from adt.pipeline.mcap.rosbag2 import BAG_METADATA, bag_sha256, is_rosbag2, split_files
+from adt.pipeline import BAG_METADATA, bag_sha256, bag_split_files, file_sha256, is_rosbag2
 from adt.service.recordings import check_name
 from adt.service.records import Event, Job, Recording, SiteStatus
 from adt.service.rollouts import Rollout
@@ -67,7 +66,7 @@ def _bag_tar(folder: Path) -> Iterator[IO[bytes]]:
     """A temporary tar of a bag folder's metadata.yaml and split files, open for reading."""
     with tempfile.TemporaryFile() as tmp:
         with tarfile.open(fileobj=tmp, mode="w:") as tar:
-            for f in [folder / BAG_METADATA, *split_files(folder)]:
+            for f in [folder / BAG_METADATA, *bag_split_files(folder)]:
                 tar.add(f, arcname=f.relative_to(folder).as_posix(), recursive=False)
         tmp.seek(0)
         yield tmp

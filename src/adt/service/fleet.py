@@ -34,7 +34,7 @@ from typing import Any, Protocol
 from pydantic import ValidationError
 
 from adt.errors import AdtError, ConfigError, ModelNotFoundError, RegistryError, one_line
-from adt.pipeline.site import RetrainingPolicy, known_sites
+from adt.pipeline import RetrainingPolicy, known_sites
 from adt.registry import LocalRegistry
 from adt.service.db import ServiceDb, utc_iso
 from adt.service.fleet_rules import CanaryVerdict, canary_verdict, drift, median

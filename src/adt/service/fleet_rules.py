@@ -13,7 +13,7 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict
 
-from adt.pipeline.site import RetrainingPolicy
+from adt.pipeline import RetrainingPolicy
 from adt.service.telemetry import DriveFigures
 
 

@@ -21,8 +21,7 @@ import tempfile
 from pathlib import Path, PurePosixPath
 
 from adt.errors import ConfigError, IntegrityError
-from adt.pipeline.dataset import file_sha256
-from adt.pipeline.mcap.rosbag2 import BAG_METADATA, bag_sha256, is_rosbag2, split_files
+from adt.pipeline import BAG_METADATA, bag_sha256, bag_split_files, file_sha256, is_rosbag2
 from adt.service.records import RECORDING_NAME_PATTERN, RecordingKind
 
 #: Most members of a bag's tar (its metadata.yaml and split files).
@@ -146,7 +145,7 @@ def _untar_bag(tar_path: Path, dest: Path) -> None:
         raise ConfigError(f"bag member {exc.filename!r} is given twice") from None
     if not is_rosbag2(dest):
         raise ConfigError(f"the bag upload has no {BAG_METADATA}")
-    split_files(dest)  # every split file it lists is there (an InputFileError if not)
+    bag_split_files(dest)  # every split file it lists is there (an InputFileError if not)
 
 
 class RecordingStore:
@@ -192,7 +191,7 @@ class RecordingStore:
             copy = tmp / name
             if kind == "rosbag2":
                 copy.mkdir()
-                for f in [path / BAG_METADATA, *split_files(path)]:
+                for f in [path / BAG_METADATA, *bag_split_files(path)]:
                     rel = f.relative_to(path)
                     (copy / rel).parent.mkdir(parents=True, exist_ok=True)
                     shutil.copyfile(f, copy / rel)

@@ -24,7 +24,7 @@ from typing import Any
 from adt.atomic import remove_stale_temp_folders
 from adt.errors import AdtError, ConfigError, ModelNotFoundError, one_line
 from adt.parallel import Executor, Outcome
-from adt.pipeline.site import RetrainingPolicy, known_sites, load_site
+from adt.pipeline import RetrainingPolicy, known_sites, load_site
 from adt.registry import LocalRegistry
 from adt.service.db import ServiceDb
 from adt.service.recordings import RecordingStore, recording_id

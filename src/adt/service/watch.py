@@ -14,7 +14,7 @@ import time
 from pathlib import Path
 
 from adt.errors import AdtError, one_line
-from adt.pipeline.mcap.rosbag2 import BAG_METADATA
+from adt.pipeline import BAG_METADATA
 from adt.service.records import Recording
 from adt.service.runner import TrainingService
 

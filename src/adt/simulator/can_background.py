@@ -13,7 +13,7 @@ import numpy as np
 from cantools.database.can import Database
 from numpy.typing import NDArray
 
-from adt.pipeline.can.pgn import with_source_address
+from adt.pipeline import with_source_address
 
 POOL = 64
 """Distinct payloads per background message (cycled in order)."""

@@ -19,8 +19,7 @@ from cantools.database.can import Database, Message
 from numpy.typing import NDArray
 
 from adt.errors import ConfigError
-from adt.pipeline.can.dbc import load_dbc
-from adt.pipeline.can.pgn import with_source_address
+from adt.pipeline import load_dbc, with_source_address
 from adt.simulator.can_background import background_frames
 from adt.simulator.can_streams import MessageSamples, SensorStreamLike, stream_to_messages
 

@@ -82,7 +82,7 @@ def bag_info(path: str | Path) -> BagInfo:
         raise InputFileError(str(meta), "", "nested too deep") from None
 
 
-def split_files(path: str | Path, info: BagInfo | None = None) -> list[Path]:
+def bag_split_files(path: str | Path, info: BagInfo | None = None) -> list[Path]:
     """The bag's split files in order, the list checked before any file is opened: each
     lies inside the folder (no absolute path, no ``..``, no symbolic link out of it), is
     listed once, exists and is a regular file (a FIFO or device is refused: reading it may
@@ -123,7 +123,7 @@ def bag_sha256(path: str | Path) -> tuple[str, int]:
     """sha256 (hex) over the bag's ``metadata.yaml`` and split files (names and bytes), and
     their total size [bytes]."""
     root = Path(path)
-    files = [root / BAG_METADATA, *split_files(root)]
+    files = [root / BAG_METADATA, *bag_split_files(root)]
     h = hashlib.sha256()
     size = 0
     for f in files:
@@ -160,7 +160,7 @@ def read_rosbag2(path: str | Path, site: SiteConfig, dbc: str | Path | None) -> 
     if storage == "sqlite3":
         from adt.pipeline.mcap.rosbag2_sqlite import read_sqlite_bag
 
-        files = split_files(root, info)  # each listed file inside the folder and there
+        files = bag_split_files(root, info)  # each listed file inside the folder and there
         src = read_sqlite_bag(root, site, dbc)
         src.counts.warnings.extend(count_warnings(root, info, _sqlite_counts(files)))
         return src
@@ -170,7 +170,7 @@ def read_rosbag2(path: str | Path, site: SiteConfig, dbc: str | Path | None) -> 
     if info.compression_mode and info.compression_mode.upper() not in ("", "NONE"):
         raise InputFileError(meta, "compression_mode", f"'{info.compression_mode}'-compressed "
                              "bags are not read; MCAP's own chunk compression is")
-    files = split_files(root, info)
+    files = bag_split_files(root, info)
     src = read_mcap_files(files, site, dbc, str(root))
     src.counts.warnings.extend(count_warnings(root, info, _mcap_counts(files)))
     return SourceSignals(src.path, "rosbag2", src.signals, src.counts, src.truth, src.origin,
