@@ -97,8 +97,7 @@ def evaluate_command(
 ) -> None:
     """Run the kinematic, kinematic-slip and gray-box MPCs on the same truck and track."""
     from adt.controller import MpcSettings
-    from adt.evaluation import ClosedLoopSettings
-    from adt.evaluation.report import LEGEND, check_report_dir
+    from adt.evaluation import REPORT_LEGEND, ClosedLoopSettings, check_report_dir
     from adt.workflows.evaluation_run import EvaluationRequest, run_evaluation
 
     ws = Workspace.resolve(home, registry)
@@ -154,7 +153,7 @@ def evaluate_command(
         emit_json(payload)
     elif not quiet:
         stdout.print(_terminal_table(result), soft_wrap=False)
-        stdout.print(LEGEND, highlight=False, markup=False)
+        stdout.print(REPORT_LEGEND, highlight=False, markup=False)
         for line in _adaptation_lines(payload):
             stdout.print(line, highlight=False, markup=False)
         stdout.print(f"report: {report}", highlight=False, markup=False)
@@ -176,7 +175,7 @@ def _adaptation_lines(payload: dict[str, Any]) -> list[str]:
 
 def _terminal_table(result: Any) -> Table:
     """The summary as a rich table, units in the headers (printed as text, not markup)."""
-    from adt.evaluation.report import SUMMARY_COLUMNS, summary_rows
+    from adt.evaluation import SUMMARY_COLUMNS, summary_rows
 
     table = Table(title=f"closed loop on {result.track} ({result.feedback} feedback)")
     table.add_column("controller")

@@ -73,8 +73,7 @@ def validate(
 def _prequential(runtime: SideslipRuntime, datasets: list[Any], labels: str | None
                  ) -> dict[str, float | None]:
     """The adapted model's prequential metrics, keys prefixed ``adapted_``."""
-    from adt.gp_training import gather
-    from adt.gp_training.validation import prequential_predictions, validation_from_predictions
+    from adt.gp_training import gather, prequential_predictions, validation_from_predictions
 
     samples = gather(datasets, labels)
     pred, std, _ = prequential_predictions(runtime, samples)

@@ -57,7 +57,7 @@ def _cell(d: dict[str, Any], key: str, fmt: str) -> str:
         return "-"
     return fmt.format(*values)
 
-LEGEND = (
+REPORT_LEGEND = (
     "e: signed lateral distance of the front axle from the reference path, positive left "
     "of it. QP iter: OSQP's iterations per MPC call, median/p99/max; capped: calls whose "
     "QP stopped at its iteration or time budget that used its last iterate (residuals "
@@ -203,7 +203,7 @@ def _write_report_files(result: EvaluationResult, out: Path, track: TrackLike | 
         "",
         summary_table(result),
         "",
-        LEGEND,
+        REPORT_LEGEND,
         "",
         "Figures: `lateral_error.png` (Fig. 8), `lateral_error_box.png` (Fig. 9), `paths.png`.",
         "",

@@ -60,10 +60,7 @@ def drive(task: DriveTask) -> DriveOutcome:
     """Drive once: resolve ``site-NAME`` as this truck (a canary truck gets the canary),
     run the MPC on the stretch of this round, keep the drive's telemetry report."""
     from adt.controller import LtvMpc, MpcSettings, make_model
-    from adt.evaluation.adapting_feedback import AdaptingFeedback
-    from adt.evaluation.closed_loop import run_closed_loop
-    from adt.evaluation.ekf_feedback import EkfFeedback
-    from adt.evaluation.settings import ClosedLoopSettings
+    from adt.evaluation import AdaptingFeedback, ClosedLoopSettings, EkfFeedback, run_closed_loop
     from adt.fleetsim.sites import drive_stretch
     from adt.pipeline import load_site
     from adt.sideslip import DriveTelemetry, ReportingAdaptation, SideslipRuntime, TelemetryBuffer

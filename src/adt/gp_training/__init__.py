@@ -24,9 +24,12 @@ if TYPE_CHECKING:
         Metrics,
         Split,
         ValidationResult,
+        prequential_predictions,
         split_rows,
         validate_model,
+        validate_prequential,
         validate_samples,
+        validation_from_predictions,
     )
 
 _EXPORTS = {
@@ -44,10 +47,13 @@ _EXPORTS = {
     "calibrate_kernel": "adt.gp_training.calibration",
     "compact_variance": "adt.gp_training.compact",
     "gather": "adt.gp_training.data",
+    "prequential_predictions": "adt.gp_training.validation",
     "split_rows": "adt.gp_training.validation",
     "train_model": "adt.gp_training.train",
     "validate_model": "adt.gp_training.validation",
+    "validate_prequential": "adt.gp_training.validation",
     "validate_samples": "adt.gp_training.validation",
+    "validation_from_predictions": "adt.gp_training.validation",
 }
 
 __all__ = [
@@ -65,10 +71,13 @@ __all__ = [
     "calibrate_kernel",
     "compact_variance",
     "gather",
+    "prequential_predictions",
     "split_rows",
     "train_model",
     "validate_model",
+    "validate_prequential",
     "validate_samples",
+    "validation_from_predictions",
 ]
 
 __getattr__, __dir__ = attach(__name__, _EXPORTS)

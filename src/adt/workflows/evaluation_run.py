@@ -132,6 +132,6 @@ def _register(result: EvaluationResult, request: EvaluationRequest) -> AdaptedRe
 def _estimator_factory(feedback: Feedback, params: VehicleParams) -> Any:
     if feedback == "truth":
         return "truth"
-    from adt.evaluation.ekf_feedback import EkfFeedback
+    from adt.evaluation import EkfFeedback
 
     return lambda: EkfFeedback(params)

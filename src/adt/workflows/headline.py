@@ -48,8 +48,7 @@ def _ingest_rmse_deg(root: Path, source_name: str) -> float:
 def headline_figures(root: Path, say: Callable[[str], None] = lambda _msg: None
                      ) -> HeadlineFigures:
     """Run the demo under ``root`` and measure the headline figures (about 20 s)."""
-    from adt.gp_training import gather
-    from adt.gp_training.validation import validate_prequential
+    from adt.gp_training import gather, validate_prequential
     from adt.pipeline import ingest, load_dataset, load_site
     from adt.registry import open_registry
     from adt.sideslip import SideslipRuntime

@@ -102,8 +102,7 @@ def plan_sweep(models: Sequence[str | None], tracks: Sequence[str], seeds: Seque
 
 def evaluate_case(case: SweepCase) -> CaseResult:
     """Run one case's closed loops (what a worker runs)."""
-    from adt.evaluation import ClosedLoopSettings, evaluate
-    from adt.evaluation.ekf_feedback import EkfFeedback
+    from adt.evaluation import ClosedLoopSettings, EkfFeedback, evaluate
     from adt.pipeline import load_site
     from adt.sideslip import SideslipRuntime
     from adt.tracks import load_track
