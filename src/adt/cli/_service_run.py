@@ -7,8 +7,7 @@ import contextlib
 from pathlib import Path
 from typing import Any
 
-from adt.registry import LocalRegistry
-from adt.registry.tokens import TokenStore
+from adt.registry import LocalRegistry, TokenStore
 
 
 def start_service(stack: contextlib.ExitStack, home: Path, registry: LocalRegistry,

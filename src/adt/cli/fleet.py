@@ -100,7 +100,7 @@ def simulate(
     """
     from adt.fleetsim.run import simulate_fleet
     from adt.fleetsim.settings import FleetSettings, parse_change, site_names
-    from adt.registry.layout import TOKEN_ENV
+    from adt.registry import TOKEN_ENV
     from adt.workflows.executor import executor_for
 
     if not registry.lower().startswith(("http://", "https://")):

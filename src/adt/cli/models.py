@@ -10,8 +10,7 @@ from rich.table import Table
 from rich.text import Text
 
 from adt.cli._common import JsonOption, Workspace, emit_json, report_verification, stderr, stdout
-from adt.registry import AliasMove, ModelVersion, Registry
-from adt.registry.layout import index_path
+from adt.registry import AliasMove, ModelVersion, Registry, index_path
 
 models_app = typer.Typer(
     rich_markup_mode=None,

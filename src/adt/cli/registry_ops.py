@@ -57,8 +57,7 @@ def gc(
 
     Example: adt registry gc --apply
     """
-    from adt.registry import LocalRegistry
-    from adt.registry.maintenance import garbage
+    from adt.registry import LocalRegistry, garbage
 
     found = garbage(LocalRegistry(_folder(home, registry), create=False), older_than,
                     apply=apply)
@@ -86,7 +85,7 @@ def backup(
 
     Example: adt registry backup /backups/registry-2027-01-31
     """
-    from adt.registry.maintenance import backup as make_backup
+    from adt.registry import backup as make_backup
 
     copy = make_backup(_folder(home, registry), dest)
     if json_out:
@@ -111,7 +110,7 @@ def restore(
 
     Example: adt registry restore /backups/registry-2027-01-31 --registry /srv/adt/registry
     """
-    from adt.registry.maintenance import restore as do_restore
+    from adt.registry import restore as do_restore
 
     copy = do_restore(source, _folder(home, registry))
     if json_out:

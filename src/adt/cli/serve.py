@@ -13,10 +13,10 @@ from adt.cli import _executor_options as ex
 from adt.cli._common import CreateRegistry, JsonOption, emit_json, help_summary, stderr, stdout
 from adt.cli._ranges import MAX_JOBS
 from adt.errors import ConfigError
-from adt.registry.layout import MAX_OBJECT_BYTES
+from adt.registry import MAX_OBJECT_BYTES
 
 if TYPE_CHECKING:
-    from adt.registry.bounds import ServerLimits
+    from adt.registry import ServerLimits
 
 _SERVE_EXAMPLE = """
 
@@ -99,10 +99,7 @@ def serve(
     import os
 
     from adt.cli._common import Workspace
-    from adt.registry import LocalRegistry
-    from adt.registry.bounds import ServerLimits
-    from adt.registry.server import create_app
-    from adt.registry.tokens import load_tokens
+    from adt.registry import LocalRegistry, ServerLimits, create_app, load_tokens
 
     if registry is None and os.environ.get("ADT_REGISTRY", "").lower().startswith("http"):
         raise ConfigError("adt serve serves a folder: give --registry DIR")
@@ -147,7 +144,7 @@ def serve(
 def _collect_garbage(reg: Any, *, quiet: bool) -> None:
     """Remove what writers killed before this start left (``adt registry gc --apply``'s
     default age); say so in one line where there was any, or why it could not."""
-    from adt.registry.maintenance import garbage
+    from adt.registry import garbage
 
     try:
         found = garbage(reg, apply=True)
@@ -212,7 +209,7 @@ def _run_server(app: Any, reg: Any, store: Any, *, host: str, port: int,
                 ssl_certfile: Path | None, ssl_keyfile: Path | None, json_out: bool,
                 quiet: bool, service: bool, limits: ServerLimits) -> None:
     """Bind, say where (one line, or the JSON), serve until Ctrl-C or SIGTERM."""
-    from adt.registry.server import bind_socket, uvicorn_server
+    from adt.registry import bind_socket, uvicorn_server
 
     sock = bind_socket(host, port)
     bound = sock.getsockname()[1]
@@ -258,7 +255,7 @@ def add(
 
     Example: adt tokens add truck-17 --role read --expires 90d --tokens tokens.json
     """
-    from adt.registry.tokens import add_token, parse_expiry
+    from adt.registry import add_token, parse_expiry
 
     expires_at = None if expires is None else parse_expiry(expires)
     token = add_token(tokens, name, role, expires_at)  # type: ignore[arg-type]  # checked inside
@@ -283,7 +280,7 @@ def revoke(
 
     Example: adt tokens revoke truck-17 --tokens tokens.json
     """
-    from adt.registry.tokens import revoke_token
+    from adt.registry import revoke_token
 
     entry = revoke_token(tokens, name)
     if json_out:
@@ -301,8 +298,7 @@ def list_tokens(tokens: TokensOption = Path("tokens.json"), json_out: JsonOption
 
     Example: adt tokens list --tokens tokens.json
     """
-    from adt.registry.token_use import read_last_used
-    from adt.registry.tokens import read_token_file
+    from adt.registry import read_last_used, read_token_file
 
     entries = read_token_file(tokens).tokens
     used = read_last_used(tokens)

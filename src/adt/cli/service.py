@@ -41,7 +41,7 @@ EXIT_JOB_FAILED = 3
 
 def _service(home: Path | None, registry: str | None) -> Any:
     """The service at the URL, else the home's database."""
-    from adt.registry.layout import TOKEN_ENV
+    from adt.registry import TOKEN_ENV
     from adt.service.client import LocalService, ServiceClient
 
     ws = Workspace.resolve(home, registry)
@@ -74,7 +74,7 @@ def push(
 
     Example: adt push day-12/*.mcap bags/haul_2026-03-02 --site quarry-a --registry http://depot:8765
     """
-    from adt.registry.layout import TOKEN_ENV
+    from adt.registry import TOKEN_ENV
     from adt.service.client import ServiceClient
 
     url = registry or os.environ.get("ADT_REGISTRY", "")

@@ -13,8 +13,7 @@ from fastapi.staticfiles import StaticFiles
 from adt.dashboard.pages import PageError, data_router, page_error_response, pages_router
 from adt.dashboard.sources import DashboardSources
 from adt.dashboard.templating import STATIC_URL
-from adt.registry.store import LocalRegistry
-from adt.registry.tokens import TokenStore
+from adt.registry import LocalRegistry, TokenStore
 
 if TYPE_CHECKING:
     from adt.service.runner import TrainingService
@@ -43,7 +42,7 @@ def dashboard_app(registry: LocalRegistry, tokens: TokenStore | None = None, *,
     (:func:`adt.registry.server.create_app`), or with ``service`` the training service's
     (:func:`adt.service.app.create_service_app`, on the service's registry)."""
     if service is None:
-        from adt.registry.server import create_app
+        from adt.registry import create_app
 
         app = create_app(registry, tokens, **app_options)
     else:

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from adt.registry.metadata import ModelVersion
+from adt.registry import ModelVersion
 
 #: The metrics the versions table shows, in this order (those a version has).
 METRIC_COLUMNS = ("alpha_mae_deg", "alpha_p95_deg", "alpha_max_deg", "vy_err_mean_pct",

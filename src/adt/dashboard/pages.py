@@ -24,7 +24,7 @@ from adt.errors import (
     ModelNotFoundError,
     first_line,
 )
-from adt.registry.layout import validate_alias, validate_ref
+from adt.registry import validate_alias, validate_ref
 from adt.service.records import EventKind, JobState
 
 if TYPE_CHECKING:

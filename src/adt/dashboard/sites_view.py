@@ -11,7 +11,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from adt.dashboard.models_view import GateFigures, dataset_folder, gate_figures
-from adt.registry.metadata import AliasMove, ModelVersion
+from adt.registry import AliasMove, ModelVersion
 from adt.service.records import Job, Recording, SiteStatus
 from adt.service.rollouts import Rollout
 

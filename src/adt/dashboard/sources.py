@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from adt.registry.store import LocalRegistry
+from adt.registry import LocalRegistry
 
 if TYPE_CHECKING:  # the service's module loads the training code: never imported here
     from adt.service.runner import TrainingService

@@ -21,8 +21,7 @@ import numpy as np
 from adt.errors import ConfigError
 from adt.gp_training.data import SOURCES
 from adt.numeric import FloatArray
-from adt.registry.metadata import ModelVersion
-from adt.registry.store import LocalRegistry
+from adt.registry import LocalRegistry, ModelVersion
 from adt.sideslip import JSON_NAME, NPZ_NAME
 
 #: Most points a plot is sent (rows are thinned evenly beyond).

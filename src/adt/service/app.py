@@ -4,9 +4,7 @@ from __future__ import annotations
 
 from fastapi import FastAPI
 
-from adt.registry.layout import MAX_OBJECT_BYTES
-from adt.registry.server import create_app
-from adt.registry.tokens import TokenStore
+from adt.registry import MAX_OBJECT_BYTES, TokenStore, create_app
 from adt.service.fleet_routes import rollouts_router, telemetry_router
 from adt.service.routes import (
     MAX_RECORDING_BYTES,

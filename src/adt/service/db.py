@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from adt.errors import ConfigError, JobNotFoundError, ServiceError
-from adt.registry.index import opened, transaction
+from adt.registry import opened, transaction
 from adt.service.records import FINAL_STATES, Event, Job, JobKind, JobState, Recording
 
 #: Stored in ``PRAGMA user_version``.

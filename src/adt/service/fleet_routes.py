@@ -25,9 +25,16 @@ import anyio
 from fastapi import APIRouter, Query, Request
 from pydantic import BaseModel, ConfigDict, Field
 
-from adt.registry.layout import API_PREFIX, TRUCK_PATTERN
-from adt.registry.routes import Admin, HttpError, Reader, Reporter, read_body
-from adt.registry.tokens import TokenEntry
+from adt.registry import (
+    API_PREFIX,
+    TRUCK_PATTERN,
+    Admin,
+    HttpError,
+    Reader,
+    Reporter,
+    TokenEntry,
+    read_body,
+)
 from adt.service.rollouts import Rollout
 from adt.service.runner import TrainingService
 from adt.service.telemetry import (

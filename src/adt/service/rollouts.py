@@ -14,7 +14,7 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from adt.errors import ConfigError, JobNotFoundError
-from adt.registry.index import transaction
+from adt.registry import transaction
 from adt.service.db import service_connection, utc_iso
 
 RolloutState = Literal["active", "promoted", "rolled_back", "stopped"]

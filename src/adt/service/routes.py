@@ -32,9 +32,15 @@ from pydantic import BaseModel, ConfigDict, Field
 from starlette.requests import ClientDisconnect
 
 from adt.errors import AdtError, IntegrityError, JobNotFoundError, one_line
-from adt.registry.layout import API_PREFIX, SHA256_PATTERN
-from adt.registry.routes import HttpError, Reader, Writer, read_body
-from adt.registry.tokens import TokenEntry
+from adt.registry import (
+    API_PREFIX,
+    SHA256_PATTERN,
+    HttpError,
+    Reader,
+    TokenEntry,
+    Writer,
+    read_body,
+)
 from adt.service.recordings import PendingRecording
 from adt.service.records import (
     RECORDING_NAME_PATTERN,

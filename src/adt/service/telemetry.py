@@ -22,8 +22,7 @@ from typing import Any, Literal, NamedTuple
 
 from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, ValidationError
 
-from adt.registry.index import transaction
-from adt.registry.layout import TRUCK_PATTERN
+from adt.registry import TRUCK_PATTERN, transaction
 from adt.service.db import service_connection
 
 #: Most reports in one ``POST /v1/telemetry``, and its largest body [bytes].

@@ -6,8 +6,7 @@ from typing import Any
 
 from adt.errors import ConfigError
 from adt.gp_training import KernelData
-from adt.registry import ModelMetadata, ModelVersion, Registry
-from adt.registry.objects import sha256_hex
+from adt.registry import ModelMetadata, ModelVersion, Registry, sha256_hex
 from adt.sideslip import AdaptiveSideslip
 
 
