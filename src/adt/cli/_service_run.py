@@ -19,12 +19,15 @@ def start_service(stack: contextlib.ExitStack, home: Path, registry: LocalRegist
     folder ``watch`` and the ``webhooks``; each is stopped by ``stack``. The app to serve
     (with the web UI unless ``dashboard`` is False)."""
     from adt.dashboard import dashboard_app
-    from adt.service.app import create_service_app
-    from adt.service.records import Event
-    from adt.service.runner import TrainingService
-    from adt.service.watch import DropFolder
-    from adt.service.webhooks import WebhookDispatcher, load_webhooks
-    from adt.workflows.executor import make_executor
+    from adt.service import (
+        DropFolder,
+        Event,
+        TrainingService,
+        WebhookDispatcher,
+        create_service_app,
+        load_webhooks,
+    )
+    from adt.workflows import make_executor
 
     hooks = load_webhooks(webhooks) if webhooks is not None else []
     dispatcher = WebhookDispatcher(hooks)

@@ -40,7 +40,7 @@ def demo(
 
     Everything goes under <home>/demo, with its own registry.
     """
-    from adt.workflows.demo import run_demo
+    from adt.workflows import run_demo
 
     root = Workspace.resolve(home).home / "demo"
     t0 = time.perf_counter()

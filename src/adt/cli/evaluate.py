@@ -28,7 +28,7 @@ from adt.errors import ConfigError
 from adt.tracks import load_track
 
 if TYPE_CHECKING:
-    from adt.workflows.evaluation_run import EvaluationOutcome, Feedback
+    from adt.workflows import EvaluationOutcome, Feedback
 
 _EXAMPLE = """
 Example:
@@ -98,7 +98,7 @@ def evaluate_command(
     """Run the kinematic, kinematic-slip and gray-box MPCs on the same truck and track."""
     from adt.controller import MpcSettings
     from adt.evaluation import REPORT_LEGEND, ClosedLoopSettings, check_report_dir
-    from adt.workflows.evaluation_run import EvaluationRequest, run_evaluation
+    from adt.workflows import EvaluationRequest, run_evaluation
 
     ws = Workspace.resolve(home, registry)
     stamp = time.strftime("%Y%m%dT%H%M%S")

@@ -23,7 +23,7 @@ fleet_app = typer.Typer(
 
 def render(result: Any) -> str:
     """The timeline and the tracking table as text."""
-    from adt.fleetsim.run import round_label
+    from adt.fleetsim import round_label
 
     lines = ["timeline:"]
     for e in result.timeline:
@@ -98,10 +98,9 @@ def simulate(
     Example: adt fleet simulate --trucks 6 --sites A,B --days 4 --change A:soft-ground@2
     --registry http://127.0.0.1:8765
     """
-    from adt.fleetsim.run import simulate_fleet
-    from adt.fleetsim.settings import FleetSettings, parse_change, site_names
+    from adt.fleetsim import FleetSettings, parse_change, simulate_fleet, site_names
     from adt.registry import TOKEN_ENV
-    from adt.workflows.executor import executor_for
+    from adt.workflows import executor_for
 
     if not registry.lower().startswith(("http://", "https://")):
         raise ConfigError("adt fleet simulate needs the service's URL: --registry http(s)://")

@@ -68,7 +68,7 @@ def ingest_command(
     refused naming all of them and the file's topics.
     """
     from adt.pipeline import ingest
-    from adt.workflows.executor import executor_for  # the command's imports, when it runs
+    from adt.workflows import executor_for  # the command's imports, when it runs
 
     ws = Workspace.resolve(home)
     cfg = _site(site, site_file, ws.home / "sites")

@@ -315,7 +315,7 @@ def export(
 
     Example: adt models export production --mlflow sqlite:///mlflow.db --name adt-sideslip
     """
-    from adt.workflows.mlflow_export import export_to_mlflow
+    from adt.workflows import export_to_mlflow
 
     result = export_to_mlflow(_open(home, registry), ref, mlflow_uri, name)
     if json_out:

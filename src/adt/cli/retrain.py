@@ -78,9 +78,14 @@ def retrain_command(
     alpha error and closed-loop lateral error), register it, promote it only if better."""
     from adt.gp_training import GpSettings
     from adt.registry import validate_alias
-    from adt.workflows.executor import executor_for
-    from adt.workflows.fleet import SiteRetrainTask, data_by_site, retrain_sites, site_failure
-    from adt.workflows.retrain import site_alias
+    from adt.workflows import (
+        SiteRetrainTask,
+        data_by_site,
+        executor_for,
+        retrain_sites,
+        site_alias,
+        site_failure,
+    )
 
     ws = Workspace.resolve(home, registry)
     ws.check_registry(create=create)

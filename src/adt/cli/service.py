@@ -13,7 +13,7 @@ from adt.cli._common import JsonOption, Workspace, emit_json, help_summary, stde
 from adt.errors import ConfigError
 
 if TYPE_CHECKING:
-    from adt.service.records import Job
+    from adt.service import Job
 
 jobs_app = typer.Typer(
     rich_markup_mode=None, name="jobs", no_args_is_help=True,
@@ -42,7 +42,7 @@ EXIT_JOB_FAILED = 3
 def _service(home: Path | None, registry: str | None) -> Any:
     """The service at the URL, else the home's database."""
     from adt.registry import TOKEN_ENV
-    from adt.service.client import LocalService, ServiceClient
+    from adt.service import LocalService, ServiceClient
 
     ws = Workspace.resolve(home, registry)
     if ws.registry_is_url:
@@ -75,7 +75,7 @@ def push(
     Example: adt push day-12/*.mcap bags/haul_2026-03-02 --site quarry-a --registry http://depot:8765
     """
     from adt.registry import TOKEN_ENV
-    from adt.service.client import ServiceClient
+    from adt.service import ServiceClient
 
     url = registry or os.environ.get("ADT_REGISTRY", "")
     if not url.lower().startswith(("http://", "https://")):
@@ -200,7 +200,7 @@ def wait_jobs(
 
     Example: adt jobs wait 12 13 --timeout 600
     """
-    from adt.service.client import wait_for
+    from adt.service import wait_for
 
     svc = _service(home, registry)
     ids = list(jobs or [])

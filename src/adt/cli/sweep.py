@@ -55,8 +55,7 @@ def sweep_command(
     quiet: Annotated[bool, typer.Option("--quiet", help="no progress bar or table")] = False,
 ) -> None:
     """Evaluate several models x tracks x seeds x sites in closed loop: one table, one JSON."""
-    from adt.workflows.executor import executor_for
-    from adt.workflows.sweep import plan_sweep, resolve_models, run_sweep
+    from adt.workflows import executor_for, plan_sweep, resolve_models, run_sweep
 
     if feedback not in ("truth", "ekf"):
         raise ConfigError(f"unknown feedback '{feedback}': use truth or ekf")

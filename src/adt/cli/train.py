@@ -59,7 +59,7 @@ def train(
     """Fit alpha = g(phi, omega, vx), validate on held-out segments, register a version."""
     from adt.gp_training import GpSettings
     from adt.registry import open_registry, validate_alias
-    from adt.workflows.registration import train_and_register
+    from adt.workflows import train_and_register
 
     ws = Workspace.resolve(home, registry)
     ws.check_registry(create=create)

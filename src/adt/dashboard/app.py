@@ -16,7 +16,7 @@ from adt.dashboard.templating import STATIC_URL
 from adt.registry import LocalRegistry, TokenStore
 
 if TYPE_CHECKING:
-    from adt.service.runner import TrainingService
+    from adt.service import TrainingService
 
 STATIC_DIR = Path(__file__).resolve().parent / "static"
 
@@ -46,7 +46,7 @@ def dashboard_app(registry: LocalRegistry, tokens: TokenStore | None = None, *,
 
         app = create_app(registry, tokens, **app_options)
     else:
-        from adt.service.app import create_service_app
+        from adt.service import create_service_app
 
         app = create_service_app(service, tokens, **app_options)
     sources = DashboardSources(registry=service.registry if service else registry,

@@ -10,11 +10,10 @@ from typing import TYPE_CHECKING, Any
 
 from adt.dashboard.formatting import parse_time
 from adt.pipeline import known_sites
-from adt.service.rollouts import Rollout
-from adt.service.telemetry import DrivePoint, TruckSummary
+from adt.service import DrivePoint, Rollout, TruckSummary
 
 if TYPE_CHECKING:
-    from adt.service.runner import TrainingService
+    from adt.service import TrainingService
 
 #: Most drives the plots draw (the newest), trucks the table lists, rollouts listed.
 MAX_PLOTTED = 5000

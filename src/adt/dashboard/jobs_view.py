@@ -7,10 +7,10 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 from adt.dashboard.formatting import duration, seconds_between, when
-from adt.service.records import FINAL_STATES, Event, Job
+from adt.service import FINAL_STATES, Event, Job
 
 if TYPE_CHECKING:
-    from adt.service.db import ServiceDb
+    from adt.service import ServiceDb
 
 #: Jobs or events on one page of the list.
 PAGE_SIZE = 100

@@ -25,10 +25,10 @@ from adt.errors import (
     first_line,
 )
 from adt.registry import validate_alias, validate_ref
-from adt.service.records import EventKind, JobState
+from adt.service import EventKind, JobState
 
 if TYPE_CHECKING:
-    from adt.service.runner import TrainingService
+    from adt.service import TrainingService
 
 #: Versions on one page of the models list.
 MODELS_PAGE = 100

@@ -12,11 +12,10 @@ from typing import TYPE_CHECKING, Any
 
 from adt.dashboard.models_view import GateFigures, dataset_folder, gate_figures
 from adt.registry import AliasMove, ModelVersion
-from adt.service.records import Job, Recording, SiteStatus
-from adt.service.rollouts import Rollout
+from adt.service import Job, Recording, Rollout, SiteStatus
 
 if TYPE_CHECKING:
-    from adt.service.runner import TrainingService
+    from adt.service import TrainingService
 
 #: Most recordings, datasets and retrain jobs a site's page lists (the newest).
 MAX_LISTED = 200

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING
 from adt.registry import LocalRegistry
 
 if TYPE_CHECKING:  # the service's module loads the training code: never imported here
-    from adt.service.runner import TrainingService
+    from adt.service import TrainingService
 
 
 @dataclass(frozen=True)

@@ -14,16 +14,25 @@ from typing import TYPE_CHECKING
 from adt.lazy import attach
 
 if TYPE_CHECKING:
-    from adt.fleetsim.run import simulate_fleet
-    from adt.fleetsim.settings import FleetSettings, GroundChange, parse_change
+    from adt.fleetsim.run import round_label, simulate_fleet
+    from adt.fleetsim.settings import FleetSettings, GroundChange, parse_change, site_names
 
 _EXPORTS = {
     "FleetSettings": "adt.fleetsim.settings",
     "GroundChange": "adt.fleetsim.settings",
     "parse_change": "adt.fleetsim.settings",
+    "round_label": "adt.fleetsim.run",
     "simulate_fleet": "adt.fleetsim.run",
+    "site_names": "adt.fleetsim.settings",
 }
 
-__all__ = ["FleetSettings", "GroundChange", "parse_change", "simulate_fleet"]
+__all__ = [
+    "FleetSettings",
+    "GroundChange",
+    "parse_change",
+    "round_label",
+    "simulate_fleet",
+    "site_names",
+]
 
 __getattr__, __dir__ = attach(__name__, _EXPORTS)

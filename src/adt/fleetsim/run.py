@@ -25,8 +25,7 @@ from adt.fleetsim.settings import FleetSettings
 from adt.fleetsim.sites import write_site
 from adt.fleetsim.truck import DriveOutcome, DriveTask, RecordTask, drive, record
 from adt.parallel import Executor, Outcome
-from adt.service.client import ServiceClient
-from adt.service.records import FINAL_STATES, Event
+from adt.service import FINAL_STATES, Event, ServiceClient
 from adt.sideslip import TelemetryBuffer, TelemetrySender
 
 T = TypeVar("T")

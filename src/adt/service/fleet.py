@@ -48,7 +48,7 @@ from adt.service.telemetry import (
     parse_report,
     refusal,
 )
-from adt.workflows.retrain import site_alias
+from adt.workflows import site_alias
 
 log = logging.getLogger(__name__)
 

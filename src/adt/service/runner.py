@@ -30,7 +30,7 @@ from adt.service.db import ServiceDb
 from adt.service.recordings import RecordingStore, recording_id
 from adt.service.records import Event, Job, Recording, RecordingKind, SiteStatus
 from adt.service.tasks import IngestOutcome, IngestTask, ingest_recording
-from adt.workflows.retrain import site_alias
+from adt.workflows import site_alias
 
 log = logging.getLogger(__name__)
 
@@ -244,7 +244,7 @@ class TrainingService:
             return ingest_recording, IngestTask(path=str(path), site=job.site,
                                                 sites_dir=str(p.sites),
                                                 datasets_dir=str(p.datasets))
-        from adt.workflows.fleet import SiteRetrainTask, retrain_site
+        from adt.workflows import SiteRetrainTask, retrain_site
 
         pol = RetrainingPolicy(**job.inputs["policy"])
         task = SiteRetrainTask(
@@ -288,7 +288,7 @@ class TrainingService:
             self.fleet.kick(job.site)
 
     def _retrained(self, job: Job, plan: Any) -> None:
-        from adt.workflows.retrain import finish_retrain
+        from adt.workflows import finish_retrain
 
         pol = RetrainingPolicy(**job.inputs["policy"])
         before = self.registry.aliases().get(plan.alias)
