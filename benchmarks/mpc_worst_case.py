@@ -101,7 +101,8 @@ def sweep(models: dict[str, SideslipRuntime], settings: dict[str, Any],
         for fb in FEEDBACK:
             for lin in LINEARISATIONS:
                 st = MpcSettings(**{**settings, "linearisation": lin})
-                case = {"site": site, "feedback": fb, "linearisation": lin}
+                case = {"site": site, "feedback": fb, "linearisation": lin,
+                        "solver": st.solver}
                 kin = run_case(site, fb, st, ["kinematic"], None, duration)["kinematic"]
                 rows.append({**case, "model": "-", "controller": "kinematic", **kin})
                 for name, rt in models.items():
@@ -115,7 +116,8 @@ def sweep(models: dict[str, SideslipRuntime], settings: dict[str, Any],
 
 def table(rows: list[dict[str, Any]]) -> str:
     """The rows as a fixed-width table."""
-    head = (f"{'site':11s} {'fb':5s} {'lin':9s} {'model':13s} {'ctrl':9s} {'lat max':>8s}"
+    head = (f"{'site':11s} {'fb':5s} {'lin':9s} {'solver':10s} {'model':13s} {'ctrl':9s}"
+            f" {'lat max':>8s}"
             f" {'mean':>7s} {'it med':>6s} {'p99':>6s} {'max':>6s} {'capped':>9s}"
             f" {'step med':>8s} {'p99':>6s} {'cpu med':>7s} {'p99':>6s} {'p99/med':>7s}"
             f" {'inf':>4s} {'beats':>5s}")
@@ -125,7 +127,8 @@ def table(rows: list[dict[str, Any]]) -> str:
         capped = f"{r['capped_last_iterate']}+{r['capped_shifted_plan']}"
         beats = "" if "beats_kinematic" not in r else ("yes" if r["beats_kinematic"] else "NO")
         lines.append(
-            f"{r['site']:11s} {r['feedback']:5s} {lin:9s} {r['model']:13s} {r['controller']:9s}"
+            f"{r['site']:11s} {r['feedback']:5s} {lin:9s} {r['solver']:10s} {r['model']:13s}"
+            f" {r['controller']:9s}"
             f" {r['lat_max_m']:8.3f} {r['lat_mean_m']:7.4f} {r['it_median']:6.0f}"
             f" {r['it_p99']:6.0f} {r['it_max']:6.0f} {capped:>9s}"
             f" {r['step_median_ms']:8.3f} {r['step_p99_ms']:6.2f} {r['cpu_median_ms']:7.3f}"
@@ -161,6 +164,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{next(iter(models.values())).n_support} support points), trained in "
           f"{time.perf_counter() - t0:.0f} s; MPC settings: cap "
           f"{st.osqp_max_iter or 'by linearisation (MpcSettings.iteration_cap)'} iterations, "
+          f"solver {st.qp_solver or 'by linearisation (MpcSettings.solver)'}, "
           f"omega_feedback_gain {getattr(st, 'omega_feedback_gain', 'absent')}"
           + (f", overrides {overrides}" if overrides else ""), flush=True)
     rows = sweep(models, overrides, 60.0 if args.quick else None)

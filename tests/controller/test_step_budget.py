@@ -13,6 +13,12 @@ from adt.vehicle.params import KinematicParams
 P = KinematicParams()
 
 
+def _osqp(**values: object) -> MpcSettings:
+    """Settings with the OSQP solver: what this file tests is ADMM's cap and budget
+    (the active-set solver's are in tests/controller/test_condensed_qp.py)."""
+    return MpcSettings(qp_solver="osqp", **values)  # type: ignore[arg-type]
+
+
 def _first_call(circle_track: Track, st: MpcSettings
                 ) -> tuple[LtvMpc, MpcStep, np.ndarray, np.ndarray]:
     """An MPC after one solved call on the circle (its plan exists, the call's outcome
@@ -33,7 +39,7 @@ def _first_call(circle_track: Track, st: MpcSettings
 
 def test_a_step_at_the_cap_beyond_the_tolerance_sends_the_shifted_plan(
         circle_track: Track) -> None:
-    mpc, first, x2, ref2 = _first_call(circle_track, MpcSettings())
+    mpc, first, x2, ref2 = _first_call(circle_track, _osqp())
     mpc.set_qp_budget(10, cap_residual_factor=1.0)
     assert mpc.settings.osqp_max_iter == 10 and mpc.settings.cap_residual_factor == 1.0
     res = mpc.step(0.3, x2, 0.0, ref2)
@@ -45,7 +51,7 @@ def test_a_step_at_the_cap_beyond_the_tolerance_sends_the_shifted_plan(
 
 def test_a_step_at_the_cap_within_the_tolerance_sends_its_last_iterate(
         circle_track: Track) -> None:
-    st = MpcSettings()
+    st = _osqp()
     exact = _first_call(circle_track, st)
     full = exact[0].step(0.3, exact[2], 0.0, exact[3])
     assert full.solved and full.iterations > 20
@@ -64,14 +70,14 @@ def test_a_step_at_the_cap_within_the_tolerance_sends_its_last_iterate(
 
 
 def test_a_budget_set_at_run_time_is_validated(circle_track: Track) -> None:
-    mpc = _first_call(circle_track, MpcSettings())[0]
+    mpc = _first_call(circle_track, _osqp())[0]
     with pytest.raises(ValueError, match="osqp_max_iter"):
         mpc.set_qp_budget(0)
-    assert mpc.settings.iteration_cap == MpcSettings().iteration_cap  # unchanged
+    assert mpc.settings.iteration_cap == _osqp().iteration_cap  # unchanged
 
 
 def test_the_tolerance_check_rejects_a_far_iterate(circle_track: Track) -> None:
-    qp = _first_call(circle_track, MpcSettings())[0].qp
+    qp = _first_call(circle_track, _osqp())[0].qp
     z = np.zeros(qp.nz)
     y = np.zeros(qp.constraint_matrix.shape[0])
     assert qp.within_cap_tolerance(z, y, 0.0, 0.0)
@@ -86,7 +92,7 @@ def test_operating_point_uses_the_settled_lag_over_the_horizon(analytic_sideslip
     from adt.controller.models import GrayBoxPrediction
 
     # no dead time: both start from the measured state, only the horizon's alpha differs
-    st = MpcSettings(linearisation="operating_point", delay_compensation=False)
+    st = _osqp(linearisation="operating_point", delay_compensation=False)
     x = np.array([0.0, 0.0, 0.0, 0.4, 0.1, 4.0])
     ref = np.tile(x, (st.N, 1))
     ref[:, 0] += 4.0 * np.arange(1, st.N + 1) * st.Ts
@@ -102,21 +108,21 @@ def test_operating_point_uses_the_settled_lag_over_the_horizon(analytic_sideslip
 def test_the_default_cap_follows_the_linearisation() -> None:
     # along the trajectory 150 iterations track as an unbounded solve; the operating point's
     # plans need more (docs/decisions/0011-articulation-rate-feedback.md)
-    assert MpcSettings().iteration_cap == 150
-    assert MpcSettings(linearisation="operating_point").iteration_cap == 4000
-    assert MpcSettings(linearisation="operating_point", osqp_max_iter=200).iteration_cap == 200
+    assert _osqp().iteration_cap == 150
+    assert _osqp(linearisation="operating_point").iteration_cap == 4000
+    assert _osqp(linearisation="operating_point", osqp_max_iter=200).iteration_cap == 200
     with pytest.raises(ValueError, match="osqp_max_iter"):
-        MpcSettings(osqp_max_iter=5)
+        _osqp(osqp_max_iter=5)
 
 
 def test_the_cold_budget_holds_until_a_solve_converges_within_the_warm_cap(
         circle_track: Track) -> None:
     # the first call has no warm start: held to 10 iterations it would stop unsolved; it
     # gets the cold budget and converges (the warm cap's tests: above)
-    st = MpcSettings(osqp_max_iter=10, cold_iteration_cap=4000, cap_residual_factor=1.0)
+    st = _osqp(osqp_max_iter=10, cold_iteration_cap=4000, cap_residual_factor=1.0)
     assert st.cold_cap == 4000
-    assert MpcSettings(osqp_max_iter=10).cold_cap == 10  # a budget given holds throughout
-    assert MpcSettings().cold_cap == 4000
+    assert _osqp(osqp_max_iter=10).cold_cap == 10  # a budget given holds throughout
+    assert _osqp().cold_cap == 4000
     first = _first_call(circle_track, st)[1]
     assert first.iterations > 10 and first.solved and not first.capped
-    assert MpcSettings(osqp_max_iter=200, cold_iteration_cap=50).cold_cap == 200
+    assert _osqp(osqp_max_iter=200, cold_iteration_cap=50).cold_cap == 200

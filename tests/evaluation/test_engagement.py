@@ -20,6 +20,12 @@ from adt.vehicle.params import VehicleParams
 from adt.vehicle.truck import DynamicTruck
 
 
+def _osqp(**values: object) -> MpcSettings:
+    """Settings with the OSQP solver: what this file tests is ADMM's cap and budget
+    (the active-set solver's are in tests/controller/test_condensed_qp.py)."""
+    return MpcSettings(qp_solver="osqp", **values)  # type: ignore[arg-type]
+
+
 def _mean_error(settings: MpcSettings) -> float:
     vp = VehicleParams()
     track = load_track("haul-road")
@@ -31,8 +37,8 @@ def _mean_error(settings: MpcSettings) -> float:
 
 
 def test_the_cold_budget_keeps_a_start_on_a_curve_as_good_as_an_unbounded_solve() -> None:
-    default = _mean_error(MpcSettings())
-    unbounded = _mean_error(MpcSettings(osqp_max_iter=4000))
-    held = _mean_error(MpcSettings(cold_iteration_cap=150))  # the warm cap from the start
+    default = _mean_error(_osqp())
+    unbounded = _mean_error(_osqp(osqp_max_iter=4000))
+    held = _mean_error(_osqp(cold_iteration_cap=150))  # the warm cap from the start
     assert default <= 1.05 * unbounded
     assert held > 2.0 * default

@@ -19,6 +19,12 @@ from adt.tracks.files import load_track
 from adt.vehicle.params import VehicleParams
 
 
+def _osqp(**values: object) -> MpcSettings:
+    """Settings with the OSQP solver: what this file tests is ADMM's cap and budget
+    (the active-set solver's are in tests/controller/test_condensed_qp.py)."""
+    return MpcSettings(qp_solver="osqp", **values)  # type: ignore[arg-type]
+
+
 def _iterations(settings: MpcSettings) -> tuple[np.ndarray, float]:
     vp = VehicleParams()
     res = evaluate(load_track("haul-road"), ["kinematic"], settings=settings, plant_params=vp,
@@ -29,11 +35,11 @@ def _iterations(settings: MpcSettings) -> tuple[np.ndarray, float]:
 
 
 def test_ekf_feedback_keeps_the_iterations_bounded() -> None:
-    st = MpcSettings()
+    st = _osqp()
     its, mean_default = _iterations(st)
     assert np.percentile(its, 99) <= 100 and its.max() <= st.iteration_cap
     # the estimate's rate as it is: the iterations grow (what the default removed), and the
     # tracking is no better
-    before, mean_before = _iterations(MpcSettings(omega_feedback_gain=1.0, osqp_max_iter=4000))
+    before, mean_before = _iterations(_osqp(omega_feedback_gain=1.0, osqp_max_iter=4000))
     assert before.max() > 200 and np.percentile(before, 99) > 1.5 * np.percentile(its, 99)
     assert mean_default <= mean_before

@@ -80,10 +80,17 @@ def evaluate_command(
     register_adapted: Annotated[bool, typer.Option(
         "--register", help="with --adapt: register the adapted model as a new version"
     )] = False,
+    qp_solver: Annotated[str | None, typer.Option(
+        "--qp-solver",
+        help="active-set | osqp: how each MPC step's QP is solved (MpcSettings.qp_solver): "
+        "the exact active set on the condensed QP, or OSQP's ADMM on the sparse one; "
+        "default active-set with trajectory linearisation, osqp at the operating point"
+    )] = None,
     qp_max_iter: Annotated[int | None, typer.Option(
         "--qp-max-iter", min=10, max=1_000_000,
-        help="iteration budget of one MPC step's QP (MpcSettings.osqp_max_iter; "
-        "default 150 with trajectory linearisation, 4000 at the operating point)")] = None,
+        help="iteration budget of one MPC step's QP (MpcSettings.osqp_max_iter, the "
+        "solver's iterations; default 150 with trajectory linearisation, 4000 at the "
+        "operating point)")] = None,
     step_budget_ms: Annotated[float | None, typer.Option(
         "--step-budget-ms", min=0.01, max=10_000,
         help="time budget of one MPC step's QP solve [ms]; at the cap the last iterate is "
@@ -122,7 +129,7 @@ def evaluate_command(
     mpc = settings_from(
         MpcSettings, linearisation=linearisation.replace("-", "_") if linearisation else None,
         cautious=cautious or None, step_budget_ms=step_budget_ms,
-        osqp_max_iter=qp_max_iter,
+        osqp_max_iter=qp_max_iter, qp_solver=qp_solver,
     )
     cl = settings_from(ClosedLoopSettings, laps=laps, duration=duration)
     request = EvaluationRequest(
@@ -138,7 +145,7 @@ def evaluate_command(
     payload: dict[str, Any] = {
         "track": trk.name, "model": version_name, "feedback": feedback, "site": site,
         "linearisation": mpc.linearisation, "cautious": mpc.cautious,
-        "qp_budget": {"max_iterations": mpc.iteration_cap,
+        "qp_budget": {"solver": mpc.solver, "max_iterations": mpc.iteration_cap,
                       "cold_max_iterations": mpc.cold_cap, "ms": mpc.step_budget_ms,
                       "cap_residual_factor": mpc.cap_residual_factor},
         "report": str(report),

@@ -27,6 +27,7 @@ import numpy as np
 from adt.controller.actuator import ArticulationRateObserver
 from adt.controller.cautious import CautiousGrayBoxPrediction
 from adt.controller.compiled import linearise_discretise
+from adt.controller.condensed_qp import CondensedQp
 from adt.controller.delay import CommandBuffer, predict_over_delay, substeps
 from adt.controller.discretise import zoh_affine
 from adt.controller.models import (
@@ -150,7 +151,8 @@ class LtvMpc:
         s = self.settings
         self.dead_time = params.T_d if s.dead_time is None else s.dead_time
         self._delay = self.dead_time if s.delay_compensation else 0.0
-        self._qp = TrackingQp(s)
+        self._qp: TrackingQp | CondensedQp = (
+            CondensedQp(s) if s.solver == "active-set" else TrackingQp(s))
         self._omega_observer = ArticulationRateObserver(
             params, self.dead_time, s.omega_feedback_gain, max_gap=4.0 * s.Ts)
         self._tau: FloatArray = self._delay + s.Ts * np.arange(s.N, dtype=np.float64)
@@ -177,9 +179,9 @@ class LtvMpc:
         return self.model.name
 
     @property
-    def qp(self) -> TrackingQp:
-        """The QP each step solves (its structure and its cap tolerance check; it is solved
-        through :meth:`step`)."""
+    def qp(self) -> TrackingQp | CondensedQp:
+        """The QP each step solves, in the form its solver takes (``MpcSettings.solver``;
+        it is solved through :meth:`step`)."""
         return self._qp
 
     def set_qp_budget(self, osqp_max_iter: int, step_budget_ms: float | None = None,

@@ -12,6 +12,9 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 Linearisation = Literal["operating_point", "trajectory"]
+QpSolverName = Literal["osqp", "active-set"]
+"""How a step's QP is solved: OSQP on the sparse form (ADMM, to a tolerance) or DAQP's dual
+active set on the condensed form (exact, warm-started from the last active set)."""
 """Where the model is linearised: at the current (delay-compensated) operating point for the
 whole horizon, as the paper does, or stage by stage along the previous solution's trajectory
 shifted by one sample."""
@@ -34,6 +37,10 @@ Weight = Annotated[float, Field(ge=0, le=1e9)]
 #: iterates are within tolerance); at the one operating point the plans need up to ~4000 and
 #: 150 loses to the kinematic MPC (docs/decisions/0011-articulation-rate-feedback.md).
 DEFAULT_ITERATION_CAP: dict[str, int] = {"trajectory": 150, "operating_point": 4000}
+#: The QP's solver by linearisation when ``qp_solver`` is None
+#: (docs/decisions/0013-active-set-qp.md).
+DEFAULT_QP_SOLVER: dict[str, QpSolverName] = {"trajectory": "active-set",
+                                              "operating_point": "osqp"}
 #: The QP's iteration budget while a run's first solves settle, with the default caps.
 DEFAULT_COLD_CAP = 4000
 
@@ -113,6 +120,14 @@ class MpcSettings(BaseModel):
     cautious_trust: float = Field(
         0.5, ge=0, le=1, description="share of the fitted model error the cautious MPC uses"
     )
+    qp_solver: QpSolverName | None = Field(
+        None,
+        description="the QP's solver: 'active-set' (DAQP on the condensed QP: exact, a few "
+        "active-set changes per step, so a step's p99 stays near its median) or 'osqp' "
+        "(ADMM on the sparse QP, to osqp_eps_abs / osqp_eps_rel); None: by linearisation, "
+        "active-set along the trajectory, osqp at the operating point "
+        "(docs/decisions/0013-active-set-qp.md); the caps count either solver's iterations",
+    )
     osqp_eps_abs: float = Field(1e-4, gt=0, le=1, description="OSQP absolute tolerance")
     osqp_eps_rel: float = Field(1e-4, gt=0, le=1, description="OSQP relative tolerance")
     osqp_max_iter: int | None = Field(
@@ -164,6 +179,12 @@ class MpcSettings(BaseModel):
         if self.osqp_max_iter is not None:
             return self.osqp_max_iter
         return max(DEFAULT_COLD_CAP, self.iteration_cap)
+
+    @property
+    def solver(self) -> QpSolverName:
+        """The QP's solver: ``qp_solver``, or the linearisation's default
+        (:data:`DEFAULT_QP_SOLVER`)."""
+        return self.qp_solver or DEFAULT_QP_SOLVER[self.linearisation]
 
     @property
     def iteration_cap(self) -> int:
