@@ -14,8 +14,14 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Collection
 from datetime import datetime
 
-from adt.errors import InvalidModelError, KernelDataError, RegistryError
-from adt.registry.layout import validate_file_name
+from adt.errors import (
+    ArtifactNotFoundError,
+    InvalidModelError,
+    InvalidNameError,
+    KernelDataError,
+    RegistryError,
+)
+from adt.registry.layout import validate_alias, validate_file_name, validate_ref
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion, as_utc
 
 
@@ -31,6 +37,12 @@ def check_registration(files: dict[str, bytes], metadata: ModelMetadata) -> None
         if not isinstance(data, bytes):
             raise TypeError(f"artifact {name!r} must be bytes, not {type(data).__name__}")
     check_kernel_files(files.keys(), files.__getitem__)
+
+
+def check_who(who: str) -> None:
+    """Refuse an empty or multi-line ``who`` of an alias move (:class:`InvalidNameError`)."""
+    if not who or "\n" in who:
+        raise InvalidNameError(f"invalid 'who' {who!r}: give a non-empty single line")
 
 
 def check_metadata(metadata: ModelMetadata) -> None:
@@ -97,7 +109,6 @@ class Registry(ABC):
     #: How messages name it (a server: :data:`~adt.registry.layout.SERVED_NAME`).
     display_name: str
 
-    @abstractmethod
     def register(
         self,
         files: dict[str, bytes],
@@ -113,22 +124,42 @@ class Registry(ABC):
         ``who``: who registers it (default: the login name, or the server token's name).
         ``token``: the name of the server token that authorised it, recorded with it (a
         server passes it; a client's is its own bearer token's, so the HTTP backend ignores
-        it).
+        it). Both backends refuse alike first (:func:`check_registration`).
         """
+        check_registration(files, metadata)
+        return self._register(files, metadata, request_id, who, token)
+
+    @abstractmethod
+    def _register(self, files: dict[str, bytes], metadata: ModelMetadata,
+                  request_id: str | None, who: str | None, token: str | None) -> ModelVersion:
+        """The backend's :meth:`register`, once ``files`` and ``metadata`` passed the checks."""
 
     @abstractmethod
     def resolve(self, ref: str) -> ModelVersion:
         """The version that ``ref`` (``v3``, ``3`` or an alias) names."""
 
-    @abstractmethod
     def read(self, version: ModelVersion, name: str) -> bytes:
-        """The bytes of artifact ``name`` of ``version``, checked against its sha256."""
+        """The bytes of artifact ``name`` of ``version``, checked against its sha256.
+
+        Raises :class:`ArtifactNotFoundError` if the version has no such file and
+        :class:`IntegrityError` if the stored object is missing or changed.
+        """
+        validate_file_name(name)
+        digest = version.files.get(name)
+        if digest is None:
+            have = ", ".join(sorted(version.files)) or "none"
+            raise ArtifactNotFoundError(f"{version.name} has no file {name!r} (has: {have})")
+        return self._read(version, name, digest)
+
+    @abstractmethod
+    def _read(self, version: ModelVersion, name: str, digest: str) -> bytes:
+        """The backend's :meth:`read` of the object ``digest`` (artifact ``name``), checked
+        against that sha256."""
 
     @abstractmethod
     def list(self) -> builtins.list[ModelVersion]:
         """Every version, oldest first."""
 
-    @abstractmethod
     def set_alias(
         self,
         ref: str,
@@ -141,6 +172,16 @@ class Registry(ABC):
         """Point alias ``name`` at ``ref``, recording the move (``who`` and ``token`` as for
         :meth:`register`); ``only_if_at`` (a version number, or None for "not set yet") makes
         it a compare-and-swap."""
+        validate_alias(name)
+        validate_ref(ref)
+        if who is not None:
+            check_who(who)
+        self._set_alias(ref, name, who, only_if_at, token)
+
+    @abstractmethod
+    def _set_alias(self, ref: str, name: str, who: str | None, only_if_at: int | str | None,
+                   token: str | None) -> None:
+        """The backend's :meth:`set_alias`, once ``ref``, ``name`` and ``who`` passed."""
 
     @abstractmethod
     def alias_history(self, name: str) -> builtins.list[AliasMove]:

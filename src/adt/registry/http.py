@@ -27,7 +27,7 @@ from adt.errors import (
     first_line,
 )
 from adt.http_transport import Answer, Transport
-from adt.registry.base import Registry, check_registration
+from adt.registry.base import Registry
 from adt.registry.layout import (
     API_PREFIX,
     TOKEN_ENV,
@@ -36,7 +36,6 @@ from adt.registry.layout import (
     served_error,
     served_text,
     validate_alias,
-    validate_file_name,
     validate_ref,
     version_url,
 )
@@ -152,18 +151,10 @@ class HttpRegistry(Registry):
         status, _, _ = self.request("GET", f"{API_PREFIX}/health")
         return status == 200
 
-    def register(
-        self,
-        files: dict[str, bytes],
-        metadata: ModelMetadata,
-        *,
-        request_id: str | None = None,
-        who: str | None = None,
-        token: str | None = None,
-    ) -> ModelVersion:
+    def _register(self, files: dict[str, bytes], metadata: ModelMetadata,
+                  request_id: str | None, who: str | None, token: str | None) -> ModelVersion:
         """Upload the objects the server lacks, then register them (once, even if retried);
         the server records this client's token (``token`` is ignored)."""
-        check_registration(files, metadata)
         digests = {name: sha256_hex(data) for name, data in sorted(files.items())}
         for name, digest in digests.items():
             path = object_url(digest)
@@ -194,13 +185,8 @@ class HttpRegistry(Registry):
         version: ModelVersion = self._validated(_VERSION, raw, "version")
         return version
 
-    def read(self, version: ModelVersion, name: str) -> bytes:
-        """Download artifact ``name`` of ``version``; its sha256 is checked here."""
-        validate_file_name(name)
-        digest = version.files.get(name)
-        if digest is None:
-            have = ", ".join(sorted(version.files)) or "none"
-            raise ArtifactNotFoundError(f"{version.name} has no file {name!r} (has: {have})")
+    def _read(self, version: ModelVersion, name: str, digest: str) -> bytes:
+        """Download the object ``digest`` (artifact ``name``); its sha256 is checked here."""
         size = version.sizes.get(name, MAX_JSON_ANSWER)
         path = object_url(digest)
         status, data, _ = self.request("GET", path, None, {"Accept": "*/*"},
@@ -226,21 +212,10 @@ class HttpRegistry(Registry):
             _MODELS, raw.get("models") if isinstance(raw, dict) else None, "version list")
         return models
 
-    def set_alias(
-        self,
-        ref: str,
-        name: str,
-        who: str | None = None,
-        *,
-        only_if_at: int | str | None = "any",
-        token: str | None = None,
-    ) -> None:
+    def _set_alias(self, ref: str, name: str, who: str | None, only_if_at: int | str | None,
+                   token: str | None) -> None:
         """Move alias ``name`` on the server (recorded with this client's token's name;
         ``token`` is ignored)."""
-        validate_alias(name)
-        validate_ref(ref)
-        if who is not None and (not who or "\n" in who):
-            raise InvalidNameError(f"invalid 'who' {who!r}: give a non-empty single line")
         self._json("PUT", alias_url(name),
                    {"ref": ref, "who": who, "only_if_at": only_if_at})
 

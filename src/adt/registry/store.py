@@ -29,7 +29,6 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from adt.errors import (
-    ArtifactNotFoundError,
     IntegrityError,
     InvalidNameError,
     ModelNotFoundError,
@@ -41,7 +40,7 @@ from adt.registry.base import (
     Registry,
     check_kernel_files,
     check_metadata,
-    check_registration,
+    check_who,
 )
 from adt.registry.index import connect, create_schema, initialise, opened, transaction
 from adt.registry.layout import (
@@ -170,24 +169,15 @@ class LocalRegistry(Registry):
 
     # -- versions ------------------------------------------------------------------------
 
-    def register(
-        self,
-        files: dict[str, bytes],
-        metadata: ModelMetadata,
-        *,
-        request_id: str | None = None,
-        who: str | None = None,
-        token: str | None = None,
-    ) -> ModelVersion:
+    def _register(self, files: dict[str, bytes], metadata: ModelMetadata,
+                  request_id: str | None, who: str | None, token: str | None) -> ModelVersion:
         """Store ``files`` as the next version (v1, v2, ...) and return it.
 
         The number is assigned inside the write transaction, so concurrent registrations get
         distinct consecutive numbers. A ``request_id`` seen before returns the version it
         made (a retried request registers once). ``who``/``token`` are recorded with it.
-        Raises :class:`InvalidNameError` for an unsafe file name and
-        :class:`ModelNotFoundError` for an unknown ``parent_version``.
+        Raises :class:`ModelNotFoundError` for an unknown ``parent_version``.
         """
-        check_registration(files, metadata)
         self._ensure()
         digests = {name: self.objects.put(data) for name, data in sorted(files.items())}
         sizes = {name: len(data) for name, data in sorted(files.items())}
@@ -316,17 +306,8 @@ class LocalRegistry(Registry):
                 raise self._not_found(conn, ref)
             return version
 
-    def read(self, version: ModelVersion, name: str) -> bytes:
-        """The bytes of artifact ``name`` of ``version``, checked against its sha256.
-
-        Raises :class:`ArtifactNotFoundError` if the version has no such file and
-        :class:`IntegrityError` if the stored object is missing or changed.
-        """
-        validate_file_name(name)
-        digest = version.files.get(name)
-        if digest is None:
-            have = ", ".join(sorted(version.files)) or "none"
-            raise ArtifactNotFoundError(f"{version.name} has no file {name!r} (has: {have})")
+    def _read(self, version: ModelVersion, name: str, digest: str) -> bytes:
+        """The stored object ``digest``; :class:`IntegrityError` if it is missing or changed."""
         path = self.objects.path(digest)
         try:
             data = self.objects.get(digest)
@@ -349,15 +330,8 @@ class LocalRegistry(Registry):
 
     # -- aliases -------------------------------------------------------------------------
 
-    def set_alias(
-        self,
-        ref: str,
-        name: str,
-        who: str | None = None,
-        *,
-        only_if_at: int | str | None = "any",
-        token: str | None = None,
-    ) -> None:
+    def _set_alias(self, ref: str, name: str, who: str | None, only_if_at: int | str | None,
+                   token: str | None) -> None:
         """Point alias ``name`` at the version ``ref`` names, recording the move.
 
         ``who`` defaults to the login name. Pointing an alias where it already points is a
@@ -366,11 +340,8 @@ class LocalRegistry(Registry):
         by then, :class:`RegistryError` is raised and nothing moves. ``token``: the name of
         the server token that authorised the move, kept in the history.
         """
-        validate_alias(name)
-        validate_ref(ref)
         actor = who if who is not None else _current_user()
-        if not actor or "\n" in actor:
-            raise InvalidNameError(f"invalid 'who' {actor!r}: give a non-empty single line")
+        check_who(actor)
         self._ensure()
         with opened(self.index_path) as conn, transaction(conn, write=True):
             target = self._resolve_number(conn, ref)
