@@ -119,31 +119,6 @@ class RetrainPlan(BaseModel):
     candidate: str | None = None
 
 
-def retrain(
-    registry: Registry,
-    site: str,
-    data: Sequence[SideslipData],
-    *,
-    params: VehicleParams,
-    track: Any,
-    settings: GpSettings | None = None,
-    from_ref: str | None = None,
-    parent_data: Sequence[SideslipData] = (),
-    margin_pct: float = 2.0,
-    laps: float = 1.0,
-    accept_quality_warnings: bool = False,
-    candidate: str | None = None,
-) -> RetrainResult:
-    """Train on the site's ``data``, gate the candidate, register it in every case and move
-    ``site-<site>`` to it if it passed: :func:`prepare_retrain` (the arguments are its own)
-    then :func:`finish_retrain`."""
-    plan = prepare_retrain(
-        registry, site, data, params=params, track=track, settings=settings,
-        from_ref=from_ref, parent_data=parent_data, margin_pct=margin_pct, laps=laps,
-        accept_quality_warnings=accept_quality_warnings, candidate=candidate)
-    return finish_retrain(registry, plan)
-
-
 def prepare_retrain(
     registry: Registry,
     site: str,
@@ -159,7 +134,9 @@ def prepare_retrain(
     accept_quality_warnings: bool = False,
     candidate: str | None = None,
 ) -> RetrainPlan:
-    """Train on the site's ``data`` (plus ``parent_data``), compare with the incumbent on the
+    """A site's retraining up to its decision; :func:`finish_retrain` then registers it.
+
+    Train on the site's ``data`` (plus ``parent_data``), compare with the incumbent on the
     site's held-out segments (alpha MAE) and on its track (gray-box MPC lateral RMS error),
     and decide: promote only when the candidate beats the incumbent by ``margin_pct`` percent
     on both. Nothing is written (:func:`finish_retrain` registers the candidate in every case).
