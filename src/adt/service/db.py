@@ -93,6 +93,23 @@ def service_connection(path: Path) -> Iterator[sqlite3.Connection]:
     except sqlite3.DatabaseError as exc:
         raise ServiceError(f"{path}: service database: {exc}") from exc
 
+
+class ServiceTables:
+    """Tables of the service's database file ``path``: ``SCHEMA`` (statements that may run
+    again) is applied on opening; each call connects through :func:`service_connection`."""
+
+    SCHEMA: tuple[str, ...] = ()
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        with self._conn() as conn, transaction(conn, write=True):
+            for statement in self.SCHEMA:
+                conn.execute(statement)
+
+    def _conn(self) -> contextlib.AbstractContextManager[sqlite3.Connection]:
+        return service_connection(self.path)
+
+
 class ServiceDb:
     """The database file at ``path`` (created with its schema on first use)."""
 

@@ -5,17 +5,15 @@ a rollout ends once: every change of state is compare-and-set on the active row.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import sqlite3
-from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from adt.errors import ConfigError, JobNotFoundError
 from adt.registry.index import transaction
-from adt.service.db import service_connection, utc_iso
+from adt.service.db import ServiceTables, utc_iso
 
 RolloutState = Literal["active", "promoted", "rolled_back", "stopped"]
 DriftState = Literal["waiting", "retraining", "closed"]
@@ -114,17 +112,10 @@ def _drift(r: sqlite3.Row) -> Drift:
                  after_recording=r["after_recording"], end_telemetry=r["end_telemetry"])
 
 
-class RolloutStore:
+class RolloutStore(ServiceTables):
     """The rollouts and drifts tables in the service's database file ``path``."""
 
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        with self._conn() as conn, transaction(conn, write=True):
-            for statement in _SCHEMA:
-                conn.execute(statement)
-
-    def _conn(self) -> contextlib.AbstractContextManager[sqlite3.Connection]:
-        return service_connection(self.path)
+    SCHEMA = _SCHEMA
 
     # -- rollouts ------------------------------------------------------------------------
 

@@ -12,19 +12,17 @@ many reports it sent. The tables live in the service's database file beside the 
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import sqlite3
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any, Literal, NamedTuple
 
 from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, ValidationError
 
 from adt.registry.index import transaction
 from adt.registry.layout import TRUCK_PATTERN
-from adt.service.db import service_connection
+from adt.service.db import ServiceTables
 
 #: Most reports in one ``POST /v1/telemetry``, and its largest body [bytes].
 MAX_BATCH_REPORTS = 500
@@ -222,17 +220,10 @@ def _figures(row: sqlite3.Row) -> DriveFigures:
         lat_err_max_m=row["lat_max"] if lat_n else None)
 
 
-class TelemetryStore:
+class TelemetryStore(ServiceTables):
     """The telemetry tables in the service's database file ``path``."""
 
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        with self._conn() as conn, transaction(conn, write=True):
-            for statement in _SCHEMA:
-                conn.execute(statement)
-
-    def _conn(self) -> contextlib.AbstractContextManager[sqlite3.Connection]:
-        return service_connection(self.path)
+    SCHEMA = _SCHEMA
 
     def add(self, reports: Sequence[TelemetryReport], *, who: str | None,
             received_at: str) -> list[ReportResult]:
