@@ -6,6 +6,7 @@ import json
 import os
 import re
 import sys
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Annotated, Any, TypeVar
@@ -128,6 +129,9 @@ def _jsonable(obj: Any) -> Any:
     return obj
 
 
+SettingsT = TypeVar("SettingsT", bound=BaseModel)
+ModelT = TypeVar("ModelT", bound=BaseModel)
+
 JSON_STREAMS: list[IO[str]] = []
 """Where ``--json`` output goes, when set (the last one): :func:`adt.cli.main.main` keeps
 the real stdout here and points ``sys.stdout`` at stderr while a command runs, so that
@@ -139,6 +143,32 @@ def emit_json(payload: dict[str, Any]) -> None:
     out = JSON_STREAMS[-1] if JSON_STREAMS else sys.stdout
     out.write(json.dumps(_jsonable(payload), indent=2, sort_keys=False) + "\n")
     out.flush()
+
+
+def print_plain(text: str, console: Console = stdout) -> None:
+    """``text`` as it is on ``console`` (stdout by default): no markup, highlighting or
+    wrapping, so that names and ids survive copying."""
+    console.print(text, highlight=False, markup=False, soft_wrap=True)
+
+
+def emit_model(obj: BaseModel, json_out: bool) -> None:
+    """One object a command shows: its JSON, the one object on stdout under ``--json``, or
+    the same indented for people."""
+    if json_out:
+        emit_json(obj.model_dump(mode="json"))
+    else:
+        print_plain(json.dumps(obj.model_dump(mode="json"), indent=2))
+
+
+def emit_list(key: str, items: Sequence[ModelT], line: Callable[[ModelT], str],
+              json_out: bool) -> None:
+    """A list a command shows: ``{key: [each item's JSON]}`` under ``--json``, else one
+    :func:`print_plain` line per item."""
+    if json_out:
+        emit_json({key: [item.model_dump(mode="json") for item in items]})
+        return
+    for item in items:
+        print_plain(line(item))
 
 
 def resolve_datasets(refs: list[str], home: Path) -> list[Any]:
@@ -167,7 +197,6 @@ def print_metrics(title: str, metrics: dict[str, float | None]) -> None:
     stdout.print(table)
 
 
-SettingsT = TypeVar("SettingsT", bound=BaseModel)
 
 
 def settings_from(cls: type[SettingsT], **values: Any) -> SettingsT:

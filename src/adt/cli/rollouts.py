@@ -3,12 +3,11 @@ trucks first), over its URL or on the workspace's own database."""
 
 from __future__ import annotations
 
-import json
 from typing import Annotated, Any
 
 import typer
 
-from adt.cli._common import JsonOption, emit_json, stderr, stdout
+from adt.cli._common import JsonOption, emit_list, emit_model, stderr
 from adt.cli.service import MAX_JOB_ID, HomeOption, UrlOption, _service
 from adt.errors import ConfigError
 
@@ -36,14 +35,6 @@ def _line(r: Any) -> str:
             f"{','.join(r.trucks)}{verdict}")
 
 
-def _print(r: Any, json_out: bool) -> None:
-    if json_out:
-        emit_json(r.model_dump(mode="json"))
-    else:
-        stdout.print(json.dumps(r.model_dump(mode="json"), indent=2), highlight=False,
-                     markup=False, soft_wrap=True)
-
-
 @rollouts_app.command("list")
 def list_rollouts(
     site: Annotated[str | None, typer.Option(help="only this site's")] = None,
@@ -58,12 +49,8 @@ def list_rollouts(
     """
     if state not in (None, "active", "promoted", "rolled_back", "stopped"):
         raise ConfigError(f"--state {state}: use active, promoted, rolled_back or stopped")
-    got = _service(home, registry).rollouts(site=site, state=state)
-    if json_out:
-        emit_json({"rollouts": [r.model_dump(mode="json") for r in got]})
-        return
-    for r in got:
-        stdout.print(_line(r), highlight=False, markup=False, soft_wrap=True)
+    emit_list("rollouts", _service(home, registry).rollouts(site=site, state=state), _line,
+              json_out)
 
 
 @rollouts_app.command("show")
@@ -73,7 +60,7 @@ def show_rollout(rollout: RolloutArg, registry: UrlOption = None, home: HomeOpti
 
     Example: adt rollouts show 3
     """
-    _print(_service(home, registry).rollout(rollout), json_out)
+    emit_model(_service(home, registry).rollout(rollout), json_out)
 
 
 @rollouts_app.command("start")
@@ -95,7 +82,7 @@ def start_rollout(
     if not json_out:
         stderr.print(f"rollout {r.id}: {r.candidate} on {r.canary_alias} for "
                      f"{', '.join(r.trucks)}", highlight=False, markup=False)
-    _print(r, json_out)
+    emit_model(r, json_out)
 
 
 @rollouts_app.command("stop")
@@ -108,7 +95,7 @@ def stop_rollout(rollout: RolloutArg, who: WhoOption = None, registry: UrlOption
     r = _service(home, registry).stop_rollout(rollout, who=who)
     if not json_out:
         stderr.print(f"rollout {r.id}: {r.state}", highlight=False, markup=False)
-    _print(r, json_out)
+    emit_model(r, json_out)
 
 
 @rollouts_app.command("promote")
@@ -122,7 +109,7 @@ def promote_rollout(rollout: RolloutArg, who: WhoOption = None, registry: UrlOpt
     r = _service(home, registry).promote_rollout(rollout, who=who)
     if not json_out:
         stderr.print(f"rollout {r.id}: {r.state}", highlight=False, markup=False)
-    _print(r, json_out)
+    emit_model(r, json_out)
 
 
 def register(app: typer.Typer) -> None:

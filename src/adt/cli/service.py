@@ -9,7 +9,16 @@ from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 
-from adt.cli._common import JsonOption, Workspace, emit_json, help_summary, stderr, stdout
+from adt.cli._common import (
+    JsonOption,
+    Workspace,
+    emit_json,
+    emit_list,
+    emit_model,
+    help_summary,
+    print_plain,
+    stderr,
+)
 from adt.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -115,11 +124,7 @@ def list_jobs(
     if kind not in (None, "ingest", "retrain"):
         raise ConfigError(f"--kind {kind}: use ingest or retrain")
     jobs = _service(home, registry).jobs(state=state, site=site, kind=kind, limit=limit)
-    if json_out:
-        emit_json({"jobs": [j.model_dump(mode="json") for j in jobs]})
-        return
-    for j in jobs:
-        stdout.print(_job_line(j), highlight=False, markup=False, soft_wrap=True)
+    emit_list("jobs", jobs, _job_line, json_out)
 
 
 @jobs_app.command("show")
@@ -130,14 +135,7 @@ def show_job(job: JobArgument,
 
     Example: adt jobs show 12
     """
-    j = _service(home, registry).job(job)
-    if json_out:
-        emit_json(j.model_dump(mode="json"))
-        return
-    import json
-
-    stdout.print(json.dumps(j.model_dump(mode="json"), indent=2), highlight=False,
-                 markup=False, soft_wrap=True)
+    emit_model(_service(home, registry).job(job), json_out)
 
 
 @jobs_app.command("logs")
@@ -153,7 +151,7 @@ def job_logs(job: JobArgument,
         emit_json({"job": job, "lines": lines})
         return
     for line in lines:
-        stdout.print(line, highlight=False, markup=False, soft_wrap=True)
+        print_plain(line)
 
 
 def _print_state(job: Job, json_out: bool) -> None:
@@ -213,7 +211,7 @@ def wait_jobs(
                    "failed": [j.id for j in bad]})
     else:
         for j in done:
-            stdout.print(_job_line(j), highlight=False, markup=False, soft_wrap=True)
+            print_plain(_job_line(j))
     if bad:
         first = bad[0]
         if not json_out:
@@ -247,15 +245,13 @@ def list_sites(registry: UrlOption = None, home: HomeOption = None,
 
     Example: adt sites list
     """
-    sites = _service(home, registry).sites()
-    if json_out:
-        emit_json({"sites": [s.model_dump(mode="json") for s in sites]})
-        return
-    for s in sites:
-        policy = "policy" if s.policy else "no policy"
-        stdout.print(f"{s.name}\t{s.alias}={s.version or '-'}\t{s.accepted}/{s.recordings} "
-                     f"accepted\t{s.new_minutes:.1f} min new\t{policy}", highlight=False,
-                     markup=False, soft_wrap=True)
+    emit_list("sites", _service(home, registry).sites(), _site_line, json_out)
+
+
+def _site_line(s: Any) -> str:
+    policy = "policy" if s.policy else "no policy"
+    return (f"{s.name}\t{s.alias}={s.version or '-'}\t{s.accepted}/{s.recordings} "
+            f"accepted\t{s.new_minutes:.1f} min new\t{policy}")
 
 
 @sites_app.command("show")
@@ -266,14 +262,7 @@ def show_site(name: Annotated[str, typer.Argument(help="site name")],
 
     Example: adt sites show quarry-a
     """
-    s = _service(home, registry).site(name)
-    if json_out:
-        emit_json(s.model_dump(mode="json"))
-        return
-    import json
-
-    stdout.print(json.dumps(s.model_dump(mode="json"), indent=2), highlight=False,
-                 markup=False, soft_wrap=True)
+    emit_model(_service(home, registry).site(name), json_out)
 
 
 def register(app: typer.Typer) -> None:
