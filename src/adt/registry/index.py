@@ -66,39 +66,20 @@ CREATE TABLE IF NOT EXISTS registrations (
     at_us      INTEGER NOT NULL
 )
 """,
-    """
-CREATE TRIGGER IF NOT EXISTS versions_immutable_update BEFORE UPDATE ON versions
-    BEGIN SELECT RAISE(ABORT, 'registry versions are immutable'); END
-""",
-    """
-CREATE TRIGGER IF NOT EXISTS versions_immutable_delete BEFORE DELETE ON versions
-    BEGIN SELECT RAISE(ABORT, 'registry versions are immutable'); END
-""",
-    """
-CREATE TRIGGER IF NOT EXISTS artifacts_immutable_update BEFORE UPDATE ON artifacts
-    BEGIN SELECT RAISE(ABORT, 'registry artifacts are immutable'); END
-""",
-    """
-CREATE TRIGGER IF NOT EXISTS artifacts_immutable_delete BEFORE DELETE ON artifacts
-    BEGIN SELECT RAISE(ABORT, 'registry artifacts are immutable'); END
-""",
-    """
-CREATE TRIGGER IF NOT EXISTS alias_moves_append_only_update BEFORE UPDATE ON alias_moves
-    BEGIN SELECT RAISE(ABORT, 'alias history is append-only'); END
-""",
-    """
-CREATE TRIGGER IF NOT EXISTS alias_moves_append_only_delete BEFORE DELETE ON alias_moves
-    BEGIN SELECT RAISE(ABORT, 'alias history is append-only'); END
-""",
-    """
-CREATE TRIGGER IF NOT EXISTS registrations_append_only_update BEFORE UPDATE ON registrations
-    BEGIN SELECT RAISE(ABORT, 'registrations are append-only'); END
-""",
-    """
-CREATE TRIGGER IF NOT EXISTS registrations_append_only_delete BEFORE DELETE ON registrations
-    BEGIN SELECT RAISE(ABORT, 'registrations are append-only'); END
-""",
 )
+#: What may never change once written: (table, trigger name part, the refusal).
+_FROZEN = (
+    ("versions", "immutable", "registry versions are immutable"),
+    ("artifacts", "immutable", "registry artifacts are immutable"),
+    ("alias_moves", "append_only", "alias history is append-only"),
+    ("registrations", "append_only", "registrations are append-only"),
+)
+_SCHEMA += tuple(
+    f"""
+CREATE TRIGGER IF NOT EXISTS {table}_{kind}_{op.lower()} BEFORE {op} ON {table}
+    BEGIN SELECT RAISE(ABORT, '{why}'); END
+"""
+    for table, kind, why in _FROZEN for op in ("UPDATE", "DELETE"))
 #: Schema 1 -> 2: the token (server-side identity) of each alias move; new tables above.
 _MIGRATIONS: dict[int, tuple[str, ...]] = {
     1: ("ALTER TABLE alias_moves ADD COLUMN token TEXT",),
