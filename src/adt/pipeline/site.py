@@ -11,7 +11,7 @@ import re
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Literal
+from typing import Literal, get_args
 
 from pydantic import (
     BaseModel,
@@ -30,17 +30,7 @@ Unit = Literal["deg", "rad", "km/h", "m/s", "deg/s", "rad/s"]
 HeadingConvention = Literal["enu", "compass"]
 TimeSource = Literal["auto", "header", "log"]
 
-#: The quantities a site maps, in the order the EKF thinks of them.
-QUANTITIES = (
-    "articulation",
-    "wheel_speed",
-    "yaw_rate",
-    "latitude",
-    "longitude",
-    "vel_east",
-    "vel_north",
-    "heading",
-)
+#: A quantity a site maps.
 Quantity = Literal[
     "articulation",
     "wheel_speed",
@@ -51,6 +41,8 @@ Quantity = Literal[
     "vel_north",
     "heading",
 ]
+#: The quantities a site maps, in the order the EKF thinks of them.
+QUANTITIES: tuple[str, ...] = get_args(Quantity)
 
 #: SI unit each quantity ends up in (latitude/longitude stay in degrees until ENU).
 SI_UNIT: dict[str, str] = {

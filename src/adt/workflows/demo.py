@@ -38,7 +38,7 @@ def run_demo(
     from adt.registry import open_registry
     from adt.simulator import simulate_drive, write_recording_mcap
     from adt.tracks import load_track
-    from adt.workflows.registration import register_trained
+    from adt.workflows.registration import register_version, trained_version
 
     if haul_seconds < 60.0 or test_seconds < 20.0:
         raise ConfigError("the demo needs at least 60 s of haul-road and 20 s of test driving")
@@ -60,9 +60,9 @@ def run_demo(
     say("training the sideslip GP on haul-road (the paper's hyperparameters)")
     settings = GpSettings()
     trained = train_model([datasets["haul-road"]], settings)
-    version = register_trained(open_registry(root / "registry"), trained, settings,
-                               [datasets["haul-road"].id], site="default",
-                               extra={"made_by": "adt demo"})
+    version = register_version(open_registry(root / "registry"), trained_version(
+        trained, settings, [datasets["haul-road"].id], site="default",
+        extra={"made_by": "adt demo"}))
     say(f"registered {version.name}; validating on test")
     runtime = trained.kernel.runtime()
     val = validate_model(runtime, [datasets["test"]], plot_dir=root / "validation")

@@ -48,7 +48,7 @@ def trained_version(
     description: str = "",
     tags: dict[str, str] | None = None,
 ) -> TrainedVersion:
-    """The files and metadata :func:`register_trained` stores for ``result``; a model whose
+    """The files and metadata :func:`register_version` stores for ``result``; a model whose
     held-out validation is absurd (see :func:`require_sane_validation`) is refused here."""
     require_sane_validation(result.test_metrics, "the trained model")
     key = training_key(dataset_ids, settings, site=site,
@@ -76,35 +76,13 @@ def trained_version(
 
 
 def register_version(registry: Registry, trained: TrainedVersion) -> ModelVersion:
-    """Register ``trained``, or give back the version already registered with its key."""
+    """Register ``trained``, or give back the version already registered with its key: the
+    same datasets, settings, site, validation data and adt version (``extra.training_key``),
+    so re-running a command never stores an identical model twice."""
     for existing in registry.list():
         if existing.metadata.extra.get("training_key") == trained.training_key:
             return existing
     return registry.register(trained.files, trained.metadata)
-
-
-def register_trained(
-    registry: Registry,
-    result: TrainResult,
-    settings: GpSettings,
-    dataset_ids: Sequence[str],
-    *,
-    site: str | None = None,
-    parent_version: int | None = None,
-    extra: dict[str, Any] | None = None,
-    description: str = "",
-    tags: dict[str, str] | None = None,
-) -> ModelVersion:
-    """Register the kernel data of ``result`` with its settings, data and metrics; a model
-    whose held-out validation is absurd (see :func:`require_sane_validation`) is refused.
-
-    The same datasets, settings, site, validation data and adt version give back the version
-    already registered for them (its ``extra.training_key``), so re-running a command never stores
-    an identical model twice.
-    """
-    return register_version(registry, trained_version(
-        result, settings, dataset_ids, site=site, parent_version=parent_version, extra=extra,
-        description=description, tags=tags))
 
 
 def _calibration(kernel_meta: dict[str, Any]) -> dict[str, Any]:
@@ -135,13 +113,13 @@ def train_and_register(
                          progress=progress)
     if progress:
         progress("registering")
-    version = register_trained(
-        registry, result, settings, [d.id for d in data], site=site,
+    version = register_version(registry, trained_version(
+        result, settings, [d.id for d in data], site=site,
         extra={"validated_on": [d.id for d in validate_on] if validate_on
                else "held-out segments", "plots": result.test_metrics.plots,
                **({"accepted_quality_warnings": accepted} if accepted else {})},
         description=description, tags=tags,
-    )
+    ))
     if alias:
         registry.set_alias(version.name, alias)
     return version, result
