@@ -18,13 +18,8 @@ from __future__ import annotations
 import argparse
 import http.client
 import json
-import os
 import random
 import shutil
-import signal
-import socket
-import subprocess
-import sys
 import tempfile
 import time
 from datetime import UTC, datetime, timedelta
@@ -32,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from served import Served, free_port  # benchmarks/served.py: adt serve --service, started
 
 from adt.registry import LocalRegistry, ModelMetadata
 from adt.service.db import ServiceDb
@@ -42,7 +38,6 @@ from adt.sideslip.telemetry import DriveTelemetry
 
 TARGET_MS = 300.0
 SITES = ("quarry-a", "quarry-b", "pit-3", "north", "mud")
-_ADT = str(Path(sys.executable).with_name("adt"))
 
 
 def kernel_files(seed: int) -> dict[str, bytes]:
@@ -214,31 +209,6 @@ def build_fleet(home: Path, trucks: int, drives: int) -> int:
     return len(reports)
 
 
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
-def serve(home: Path, port: int) -> subprocess.Popen[bytes]:
-    """``adt serve --service`` on ``home`` (read-only, no tokens), once it answers."""
-    proc = subprocess.Popen(
-        [_ADT, "serve", "--home", str(home), "--service", "--workers", "1", "--port",
-         str(port), "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-        start_new_session=True)
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        try:
-            conn = http.client.HTTPConnection("127.0.0.1", port, timeout=2)
-            conn.request("GET", "/v1/health")
-            if conn.getresponse().status == 200:
-                return proc
-        except OSError:
-            time.sleep(0.1)
-    proc.kill()
-    raise SystemExit("adt serve --service did not start")
-
-
 def timed(conn: http.client.HTTPConnection, path: str, warmup: int, repeat: int
           ) -> tuple[float, float, int]:
     """(median, p99) [ms] of GET ``path`` and the body's size [bytes]."""
@@ -281,7 +251,7 @@ def main() -> None:
               f"{args.trucks} trucks in "
               f"{time.perf_counter() - t:.1f} s ({root})", flush=True)
         port = free_port()
-        proc = serve(home, port)
+        proc = Served(home, None, port, workers=1)
         conn = http.client.HTTPConnection("127.0.0.1", port, timeout=60)
         mid = args.versions // 2
         pages = [
@@ -325,8 +295,7 @@ def main() -> None:
               f"{'met' if worst < TARGET_MS else 'NOT met'}")
     finally:
         if proc is not None:
-            os.killpg(proc.pid, signal.SIGTERM)
-            proc.wait(30)
+            proc.stop()
         shutil.rmtree(root, ignore_errors=True)
 
 

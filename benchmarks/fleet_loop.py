@@ -20,53 +20,29 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import signal
-import socket
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
 from typing import Any
+
+from served import ADT, Served, free_port  # benchmarks/served.py: adt serve --service, started
 
 FULL = ["--trucks", "6", "--sites", "A,B", "--days", "4", "--change", "A:soft-ground@2",
         "--seed", "0"]
 QUICK = ["--trucks", "2", "--sites", "A", "--days", "3", "--change", "A:soft-ground@2",
          "--seed", "3", "--drives-per-day", "2", "--drive-seconds", "10",
          "--record-seconds", "30", "--bootstrap-seconds", "40", "--gate-laps", "0.05"]
-ADT = [sys.executable, "-m", "adt.cli.main"]
 
 
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
-def _serve(root: Path) -> tuple[subprocess.Popen[bytes], str, str]:
-    """A fresh service on ``root``: its process, URL and an admin token."""
+def _serve(root: Path) -> tuple[Served, str]:
+    """A fresh service on ``root`` (its log on stderr) and an admin token."""
     tokens = root / "tokens.json"
     got = subprocess.run([*ADT, "tokens", "add", "bench", "--role", "admin", "--tokens",
                           str(tokens), "--json"], check=True, capture_output=True, text=True)
     token = json.loads(got.stdout)["token"]
     (root / "home" / "sites").mkdir(parents=True)
-    port = _free_port()
-    proc = subprocess.Popen([*ADT, "serve", "--home", str(root / "home"), "--tokens",
-                             str(tokens), "--service", "--port", str(port), "--workers", "2",
-                             "--quiet"], stdout=subprocess.DEVNULL, start_new_session=True)
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        try:
-            with socket.create_connection(("127.0.0.1", port), timeout=1) as sock:
-                sock.sendall(b"GET /v1/health HTTP/1.0\r\n\r\n")
-                if sock.recv(100).startswith(b"HTTP/1.1 200"):
-                    return proc, f"http://127.0.0.1:{port}", token
-        except OSError:
-            pass
-        if proc.poll() is not None:
-            raise SystemExit("adt serve --service ended at its start")
-        time.sleep(0.2)
-    raise SystemExit("adt serve --service did not start within 120 s")
+    return Served(root / "home", tokens, free_port(), stderr=None), token
 
 
 def _simulate(args: list[str], *, by_hand: bool = False
@@ -74,7 +50,8 @@ def _simulate(args: list[str], *, by_hand: bool = False
     """The simulation's report, its wall time and (``by_hand``) :func:`_by_hand`'s."""
     with tempfile.TemporaryDirectory(prefix="adt-fleet-bench-") as tmp:
         root = Path(tmp)
-        proc, url, token = _serve(root)
+        served, token = _serve(root)
+        url = served.url
         try:
             t0 = time.perf_counter()
             got = subprocess.run([*ADT, "fleet", "simulate", *args, "--registry", url,
@@ -88,8 +65,7 @@ def _simulate(args: list[str], *, by_hand: bool = False
             hand = _by_hand(root, url, token, doc) if by_hand else None
             return doc, wall, hand
         finally:
-            os.killpg(proc.pid, signal.SIGTERM)
-            proc.wait(60)
+            served.stop()
 
 
 def _redrive(doc: dict[str, Any], site: str, registry: str, ref: str, token: str | None,

@@ -30,7 +30,6 @@ import hashlib
 import json
 import os
 import random
-import signal
 import socket
 import subprocess
 import sys
@@ -39,6 +38,8 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
+
+from served import Served, free_port  # benchmarks/served.py: adt serve --service, started
 
 _ADT = str(Path(sys.executable).with_name("adt"))
 SITES = {"quarry": "default", "mud": "soft-ground"}
@@ -89,52 +90,6 @@ def make_home(root: Path, per_site: int, minutes: float) -> Path:
             f'extends = "{base}"\nname = "{site}"\n[retraining]\n'
             f"min_new_minutes = {threshold}\n")
     return home
-
-
-def free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
-class Served:
-    """``adt serve --service`` on ``home`` in its own process group."""
-
-    def __init__(self, home: Path, tokens: Path, port: int) -> None:
-        self.home, self.tokens, self.port = home, tokens, port
-        self.url = f"http://127.0.0.1:{port}"
-        self.proc = self._start()
-
-    def _start(self) -> subprocess.Popen[bytes]:
-        proc = subprocess.Popen(
-            [_ADT, "serve", "--home", str(self.home), "--tokens", str(self.tokens),
-             "--service", "--port", str(self.port), "--workers", "2", "--quiet"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            try:
-                with socket.create_connection(("127.0.0.1", self.port), timeout=1) as sock:
-                    sock.sendall(b"GET /v1/health HTTP/1.0\r\n\r\n")
-                    if sock.recv(100).startswith(b"HTTP/1.1 200"):
-                        return proc
-            except OSError:
-                time.sleep(0.05)
-        raise SystemExit("adt serve --service did not start")
-
-    def kill(self) -> None:
-        os.killpg(self.proc.pid, signal.SIGKILL)
-        self.proc.wait(10)
-
-    def restart(self) -> None:
-        self.kill()
-        self.proc = self._start()
-
-    def stop(self) -> None:
-        os.killpg(self.proc.pid, signal.SIGTERM)
-        try:
-            self.proc.wait(60)
-        except subprocess.TimeoutExpired:
-            self.kill()
 
 
 def push_all(url: str, token: str, drives: dict[str, list[Path]], clients: int = 4) -> None:
@@ -209,7 +164,7 @@ def service_day(root: Path, drives: dict[str, list[Path]], minutes: float, kills
     home = make_home(root, len(drives["quarry"]), minutes)
     tokens = root / "tokens.json"
     token = add_token(tokens, "depot", "write")
-    served = Served(home, tokens, free_port())
+    served = Served(home, tokens, free_port(), timeout_s=60)
     moments = sorted(rng.uniform(0.02, 0.95) * (expected_s or 0) for _ in range(kills))
     killed: list[float] = []
     t0 = time.perf_counter()
@@ -271,7 +226,7 @@ def upload(root: Path, megabytes: int) -> dict[str, Any]:
         for _ in range(megabytes):
             fh.write(block)
             h.update(block)
-    served = Served(home, tokens, free_port())
+    served = Served(home, tokens, free_port(), timeout_s=60)
     time.sleep(1.0)
     before = _rss_mib(served.proc.pid)
     t0 = time.perf_counter()
@@ -304,7 +259,7 @@ def bad_input(root: Path, drive: Path) -> dict[str, str]:
     tokens = root / "tokens.json"
     write = add_token(tokens, "depot", "write")
     read = add_token(tokens, "truck", "read")
-    served = Served(home, tokens, free_port())
+    served = Served(home, tokens, free_port(), timeout_s=60)
     data = drive.read_bytes()
     sha, _ = identify(drive)
     out: dict[str, str] = {}

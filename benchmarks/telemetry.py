@@ -26,10 +26,6 @@ import argparse
 import json
 import multiprocessing
 import os
-import signal
-import socket
-import subprocess
-import sys
 import tempfile
 import threading
 import time
@@ -38,55 +34,11 @@ from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
-ADT = [sys.executable, "-m", "adt.cli.main"]
+from served import Served, free_port  # benchmarks/served.py: adt serve --service, started
+
 SITE = "quarry"
 #: Segments of one drive (the last one is final).
 SEGMENTS = 10
-
-
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
-class Served:
-    """``adt serve --service`` on ``home`` in its own process group."""
-
-    def __init__(self, home: Path, tokens: Path, port: int) -> None:
-        self.home, self.tokens, self.port = home, tokens, port
-        self.url = f"http://127.0.0.1:{port}"
-        self.proc = self._start()
-
-    def _start(self) -> subprocess.Popen[bytes]:
-        proc = subprocess.Popen(
-            [*ADT, "serve", "--home", str(self.home), "--tokens", str(self.tokens),
-             "--service", "--port", str(self.port), "--workers", "1", "--quiet"],
-            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline:
-            try:
-                with socket.create_connection(("127.0.0.1", self.port), timeout=1) as sock:
-                    sock.sendall(b"GET /v1/health HTTP/1.0\r\n\r\n")
-                    if sock.recv(100).startswith(b"HTTP/1.1 200"):
-                        return proc
-            except OSError:
-                pass
-            if proc.poll() is not None:
-                raise SystemExit("adt serve --service ended at its start")
-            time.sleep(0.05)
-        raise SystemExit("adt serve --service did not start within 120 s")
-
-    def kill(self) -> None:
-        os.killpg(self.proc.pid, signal.SIGKILL)
-        self.proc.wait(10)
-
-    def stop(self) -> None:
-        os.killpg(self.proc.pid, signal.SIGTERM)
-        try:
-            self.proc.wait(60)
-        except subprocess.TimeoutExpired:
-            self.kill()
 
 
 def _truck(name: str, token: str, url: str, folder: Path, start: float, offset_s: float,
@@ -196,7 +148,7 @@ def run(trucks: int, seconds: int, processes: int) -> dict[str, Any]:
         names = [f"T{i:03d}" for i in range(trucks)]
         fleet = [(n, add_token(tokens, n, "truck")) for n in names]
         reader = add_token(tokens, "bench", "read")
-        served = Served(home, tokens, _free_port())
+        served = Served(home, tokens, free_port(), workers=1)
         per = [fleet[i::processes] for i in range(processes)]
         order = [n for chunk in per for n, _ in chunk]
         start = time.time() + 5.0  # the processes' start
@@ -216,8 +168,7 @@ def run(trucks: int, seconds: int, processes: int) -> dict[str, Any]:
                 if not killed and time.time() >= kill_at:
                     cpu_s = _cpu_s(served.proc.pid) - cpu_s
                     t0 = time.perf_counter()
-                    served.kill()
-                    served.proc = served._start()
+                    served.restart()
                     outage_s = time.perf_counter() - t0
                     back_at = time.time()
                     cpu_s -= _cpu_s(served.proc.pid)  # its start, not the posts
