@@ -66,7 +66,7 @@ def transition_into(
 def _predict_cov(
     F: FloatArray, P: FloatArray, q: FloatArray, dt: float, tmp: FloatArray, out: FloatArray
 ) -> None:  # pragma: no cover - compiled
-    """out = sym(F P F^T) + diag(q) dt (``out`` may be ``P``)."""
+    """out = sym(F P F^T) + diag(q) dt (``out`` may be ``P``); leaves F P in ``tmp``."""
     for a in range(_NS):
         for b in range(_NS):
             acc = 0.0
@@ -136,7 +136,6 @@ def rts_model(
     F = np.zeros((_NS, _NS))
     tmp = np.zeros((_NS, _NS))
     Pp = np.zeros((_NS, _NS))
-    B = np.zeros((_NS, _NS))
     L = np.zeros((_NS, _NS))
     Ct = np.zeros((_NS, _NS))
     d = np.zeros(_NS)
@@ -150,14 +149,8 @@ def rts_model(
         dt = t[k + 1] - t[k]
         Pk = P_post[k]
         transition_into(x_post[k], dt, l1, l2, F, rhs)
-        _predict_cov(F, Pk, q, dt, tmp, Pp)
-        for a in range(_NS):
-            for b in range(_NS):
-                acc = 0.0
-                for c in range(_NS):
-                    acc += F[a, c] * Pk[c, b]
-                B[a, b] = acc
-        _cho_solve_into(Pp, B, L, Ct)  # C^T = Pp^{-1} F P_post[k]
+        _predict_cov(F, Pk, q, dt, tmp, Pp)  # leaves F P_post[k] in tmp
+        _cho_solve_into(Pp, tmp, L, Ct)  # C^T = Pp^{-1} F P_post[k]
         _rts_mean_step(Ct, x_post[k], x_prior[k + 1], d, x_next)
         for i in range(_NS):
             for j in range(_NS):
