@@ -47,7 +47,7 @@ def atomic_output(path: str | Path, permissions: int | None = None) -> Iterator[
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
         raise
-    _fsync_folder(target.parent)
+    fsync_folder(target.parent)
 
 
 def write_atomic(path: str | Path, data: bytes, permissions: int | None = None) -> None:
@@ -85,7 +85,7 @@ def atomic_folder(path: str | Path, *, replace: bool = False) -> Iterator[Path]:
             if aside is not None:  # put the old one back
                 os.rename(aside / target.name, target)
             raise
-        _fsync_folder(target.parent)
+        fsync_folder(target.parent)
     finally:
         if work.exists():
             shutil.rmtree(work, ignore_errors=True)
@@ -127,14 +127,20 @@ def _umask() -> int:
     return umask
 
 
-def _fsync_folder(folder: Path) -> None:
-    """Make a rename in ``folder`` durable where the file system allows it."""
-    with contextlib.suppress(OSError):
+def fsync_folder(folder: Path, *, strict: bool = False) -> None:
+    """Make a rename in ``folder`` durable where the file system allows it; ``strict``: an
+    :class:`OSError` where it does not. A no-op where folders cannot be opened (not POSIX)."""
+    if os.name != "posix":
+        return
+    try:
         dir_fd = os.open(folder, os.O_RDONLY)
         try:
             os.fsync(dir_fd)
         finally:
             os.close(dir_fd)
+    except OSError:
+        if strict:
+            raise
 
 
 def _age_s(path: Path) -> float:

@@ -16,6 +16,7 @@ import time
 from collections.abc import Iterator
 from pathlib import Path
 
+from adt.atomic import fsync_folder
 from adt.registry.layout import SHA256_PATTERN, object_path
 
 #: Prefix of the temporary files that :meth:`ObjectStore.put` writes before renaming them.
@@ -32,17 +33,6 @@ def file_sha256(path: Path) -> str:
     memory it takes does not grow with the file)."""
     with path.open("rb") as handle:
         return hashlib.file_digest(handle, "sha256").hexdigest()
-
-
-def _fsync_dir(folder: Path) -> None:
-    """Make a rename in ``folder`` durable (a no-op where folders cannot be opened)."""
-    if os.name != "posix":
-        return
-    fd = os.open(folder, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class ObjectStore:
@@ -78,7 +68,7 @@ class ObjectStore:
         except BaseException:
             tmp.unlink(missing_ok=True)
             raise
-        _fsync_dir(target.parent)
+        fsync_folder(target.parent, strict=True)
         return digest
 
     def touch(self, digest: str) -> None:
@@ -166,7 +156,7 @@ class PendingObject:
         except BaseException:
             self.abort()
             raise
-        _fsync_dir(self.target.parent)
+        fsync_folder(self.target.parent, strict=True)
         return True
 
     def abort(self) -> None:

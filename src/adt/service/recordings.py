@@ -20,6 +20,7 @@ import tarfile
 import tempfile
 from pathlib import Path, PurePosixPath
 
+from adt.atomic import fsync_folder
 from adt.errors import ConfigError, IntegrityError
 from adt.pipeline.dataset import file_sha256
 from adt.pipeline.mcap.rosbag2 import METADATA, bag_sha256, is_rosbag2, split_files
@@ -51,14 +52,6 @@ def _read_only(path: Path) -> None:
         path.chmod(0o555)
     else:
         path.chmod(0o444)
-
-
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
 
 
 class PendingRecording:
@@ -178,7 +171,7 @@ class RecordingStore:
         home.mkdir(parents=True, exist_ok=True)
         _read_only(src)
         os.replace(src, target)
-        _fsync(home)
+        fsync_folder(home, strict=True)
         return target
 
     def adopt(self, path: Path) -> tuple[Path, str, int, RecordingKind]:
