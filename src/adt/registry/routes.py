@@ -140,16 +140,18 @@ Admin = Annotated[TokenEntry | None, Depends(_require("admin"))]
 # -- request bodies ---------------------------------------------------------------------
 
 
-async def _read_limited(request: Request, limit: int) -> bytes:
+async def read_limited(request: Request, limit: int, what: str = "a request body") -> bytes:
+    """The body of ``request``, at most ``limit`` bytes (declared or streamed): a 413 that
+    names ``what`` beyond, never read whole."""
     declared = request.headers.get("content-length")
     if declared is not None and (not declared.isdigit() or int(declared) > limit):
-        raise HttpError(413, f"a request body may have at most {limit} bytes")
+        raise HttpError(413, f"{what} may have at most {limit} bytes")
     parts: list[bytes] = []
     size = 0
     async for chunk in request.stream():
         size += len(chunk)
         if size > limit:
-            raise HttpError(413, f"a request body may have at most {limit} bytes")
+            raise HttpError(413, f"{what} may have at most {limit} bytes")
         parts.append(chunk)
     return b"".join(parts)
 
@@ -166,7 +168,7 @@ def _parse(cls: type[ModelT], raw: bytes) -> ModelT:
 async def read_body(request: Request, cls: type[ModelT], limit: int = MAX_JSON_BYTES) -> ModelT:
     """A JSON request body of at most ``limit`` bytes as ``cls`` (413 when larger, 422 naming
     the place when it does not fit): what every route with a body reads it with."""
-    return _parse(cls, await _read_limited(request, limit))
+    return _parse(cls, await read_limited(request, limit))
 
 
 # -- the routers ------------------------------------------------------------------------
@@ -219,7 +221,7 @@ def models_router(registry: LocalRegistry) -> APIRouter:
     @router.post("/models", status_code=201, response_model=ModelVersion)
     async def register(request: Request, entry: Writer) -> ModelVersion:
         """Register uploaded objects as the next version (every sha256 recomputed)."""
-        body = _parse(RegisterRequest, await _read_limited(request, MAX_JSON_BYTES))
+        body = _parse(RegisterRequest, await read_limited(request, MAX_JSON_BYTES))
         name = None if entry is None else entry.name
         who = body.who or name
         return await anyio.to_thread.run_sync(
@@ -261,7 +263,7 @@ def aliases_router(registry: LocalRegistry) -> APIRouter:
     async def move_alias(name: str, request: Request, entry: Writer) -> ModelVersion:
         """Point alias ``name`` at a version (``production`` needs an admin token)."""
         validate_alias(name)
-        body = _parse(AliasRequest, await _read_limited(request, MAX_JSON_BYTES))
+        body = _parse(AliasRequest, await read_limited(request, MAX_JSON_BYTES))
         if name in PROTECTED_ALIASES and entry is not None and not entry.may("admin"):
             raise HttpError(403, f"token '{entry.name}' ({entry.role}) may not move '{name}' "
                             "(admin only)")

@@ -26,7 +26,7 @@ from fastapi import APIRouter, Query, Request
 from pydantic import BaseModel, ConfigDict, Field
 
 from adt.registry.layout import API_PREFIX, TRUCK_PATTERN
-from adt.registry.routes import Admin, HttpError, Reader, Reporter, read_body
+from adt.registry.routes import Admin, HttpError, Reader, Reporter, read_body, read_limited
 from adt.registry.tokens import TokenEntry
 from adt.service.rollouts import Rollout
 from adt.service.runner import TrainingService
@@ -105,19 +105,7 @@ def telemetry_router(service: TrainingService) -> APIRouter:
     @router.post("/telemetry", response_model=TelemetryReceipt)
     async def report(request: Request, entry: Reporter) -> TelemetryReceipt:
         """Store a batch of reports (each once; a bad one refused with its reason)."""
-        declared = request.headers.get("content-length")
-        if declared is not None and (not declared.isdigit()
-                                     or int(declared) > MAX_BATCH_BYTES):
-            raise HttpError(413, f"a telemetry batch may have at most {MAX_BATCH_BYTES} bytes")
-        parts: list[bytes] = []
-        size = 0
-        async for chunk in request.stream():
-            size += len(chunk)
-            if size > MAX_BATCH_BYTES:
-                raise HttpError(413, f"a telemetry batch may have at most {MAX_BATCH_BYTES} "
-                                "bytes")
-            parts.append(chunk)
-        items = _batch(b"".join(parts))
+        items = _batch(await read_limited(request, MAX_BATCH_BYTES, "a telemetry batch"))
         who = None if entry is None else entry.name
         only = who if entry is not None and entry.role == "truck" else None
         results = await anyio.to_thread.run_sync(
