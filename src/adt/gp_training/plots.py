@@ -38,6 +38,14 @@ _FLIERS = {"marker": ".", "markersize": 2, "alpha": 0.3, "markeredgecolor": "non
 """Box-plot outliers as faint dots: thousands of them would merge into black bars."""
 
 
+def _save(fig: Any, path: Path) -> Path:
+    """``fig`` laid out, written to ``path`` (PNG, 120 dpi) and closed; ``path``."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def _title(ax: Any, what: str, title: str) -> None:
     ax.set_title(f"{what}: {title}" if title else what, fontsize=10)
 
@@ -57,10 +65,7 @@ def plot_alpha_along_drive(path: Path, t: FloatArray, alpha: FloatArray, pred: F
     _title(ax, "Sideslip along the drive", title)
     ax.legend(loc="upper right")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_error_boxes(path: Path, errors_deg: dict[str, FloatArray], title: str = "") -> Path:
@@ -72,10 +77,7 @@ def plot_error_boxes(path: Path, errors_deg: dict[str, FloatArray], title: str =
     ax.set_ylabel("|alpha error| [deg]")
     _title(ax, "Sideslip error", title)
     ax.grid(alpha=0.3, axis="y")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_lateral_velocity(path: Path, t: FloatArray, vy: FloatArray, vy_pred: FloatArray,
@@ -91,10 +93,7 @@ def plot_lateral_velocity(path: Path, t: FloatArray, vy: FloatArray, vy_pred: Fl
     _title(ax, "Lateral velocity of the front axle", title)
     ax.legend(loc="upper right")
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_lateral_velocity_error(path: Path, t: FloatArray, vy: FloatArray,
@@ -112,10 +111,7 @@ def plot_lateral_velocity_error(path: Path, t: FloatArray, vy: FloatArray,
     a2.set_ylabel("|v_y error| [%]\n(|v_y| >= 0.3 m/s)")
     a2.set_xlabel(label)
     a2.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def write_validation_plots(
