@@ -85,6 +85,11 @@ def identify(path: Path) -> tuple[str, str]:
     return file_sha256(path), "file"
 
 
+def _query(**params: str | int | None) -> str:
+    """A query string of the ``params`` that are given (not None), in their order."""
+    return urlencode({k: v for k, v in params.items() if v is not None})
+
+
 class ServiceClient:
     """The service at ``url`` (an ``adt serve --service``), with a bearer ``token``."""
 
@@ -138,10 +143,8 @@ class ServiceClient:
     def jobs(self, *, state: str | None = None, site: str | None = None,
              kind: str | None = None, limit: int = 1000) -> list[Job]:
         """Jobs, oldest first."""
-        q = {k: v for k, v in (("state", state), ("site", site), ("kind", kind),
-                                ("limit", limit)) if v is not None}
-        return [Job.model_validate(j) for j in self._call("GET", f"/v1/jobs?{urlencode(q)}")
-                ["jobs"]]
+        q = _query(state=state, site=site, kind=kind, limit=limit)
+        return [Job.model_validate(j) for j in self._call("GET", f"/v1/jobs?{q}")["jobs"]]
 
     def job(self, job_id: int) -> Job:
         """One job."""
@@ -180,10 +183,9 @@ class ServiceClient:
     def rollouts(self, *, site: str | None = None, state: str | None = None,
                  limit: int = 1000) -> list[Rollout]:
         """Rollouts, oldest first."""
-        q = {k: v for k, v in (("site", site), ("state", state), ("limit", limit))
-             if v is not None}
+        q = _query(site=site, state=state, limit=limit)
         return [Rollout.model_validate(r) for r in
-                self._call("GET", f"/v1/rollouts?{urlencode(q)}")["rollouts"]]
+                self._call("GET", f"/v1/rollouts?{q}")["rollouts"]]
 
     def rollout(self, rollout_id: int) -> Rollout:
         """One rollout."""
@@ -212,10 +214,9 @@ class ServiceClient:
     def drives(self, *, site: str | None = None, truck: str | None = None,
                limit: int = 1000) -> list[DriveFigures]:
         """Drives' figures from the trucks' telemetry, oldest first."""
-        q = {k: v for k, v in (("site", site), ("truck", truck), ("limit", limit))
-             if v is not None}
+        q = _query(site=site, truck=truck, limit=limit)
         return [DriveFigures.model_validate(d) for d in
-                self._call("GET", f"/v1/telemetry/drives?{urlencode(q)}")["drives"]]
+                self._call("GET", f"/v1/telemetry/drives?{q}")["drives"]]
 
 
 class LocalService:
