@@ -42,7 +42,7 @@ if TYPE_CHECKING:
     from adt.registry.maintenance import backup, garbage, restore
     from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion
     from adt.registry.objects import sha256_hex
-    from adt.registry.routes import Admin, HttpError, Reader, Reporter, Writer, read_body
+    from adt.registry.routes import Admin, HttpError, Reader, Reporter, Writer, read_body, read_limited
     from adt.registry.server import bind_socket, create_app, uvicorn_server
     from adt.registry.store import PAUSE_ENV, LocalRegistry
     from adt.registry.token_use import read_last_used
@@ -91,6 +91,7 @@ _EXPORTS = {
     "opened": "adt.registry.index",
     "parse_expiry": "adt.registry.tokens",
     "read_body": "adt.registry.routes",
+    "read_limited": "adt.registry.routes",
     "read_last_used": "adt.registry.token_use",
     "read_token_file": "adt.registry.tokens",
     "restore": "adt.registry.maintenance",
@@ -138,6 +139,7 @@ __all__ = [
     "opened",
     "parse_expiry",
     "read_body",
+    "read_limited",
     "read_last_used",
     "read_token_file",
     "restore",

@@ -34,6 +34,7 @@ from adt.registry import (
     Reporter,
     TokenEntry,
     read_body,
+    read_limited,
 )
 from adt.service.rollouts import Rollout
 from adt.service.runner import TrainingService
@@ -112,19 +113,7 @@ def telemetry_router(service: TrainingService) -> APIRouter:
     @router.post("/telemetry", response_model=TelemetryReceipt)
     async def report(request: Request, entry: Reporter) -> TelemetryReceipt:
         """Store a batch of reports (each once; a bad one refused with its reason)."""
-        declared = request.headers.get("content-length")
-        if declared is not None and (not declared.isdigit()
-                                     or int(declared) > MAX_BATCH_BYTES):
-            raise HttpError(413, f"a telemetry batch may have at most {MAX_BATCH_BYTES} bytes")
-        parts: list[bytes] = []
-        size = 0
-        async for chunk in request.stream():
-            size += len(chunk)
-            if size > MAX_BATCH_BYTES:
-                raise HttpError(413, f"a telemetry batch may have at most {MAX_BATCH_BYTES} "
-                                "bytes")
-            parts.append(chunk)
-        items = _batch(b"".join(parts))
+        items = _batch(await read_limited(request, MAX_BATCH_BYTES, "a telemetry batch"))
         who = None if entry is None else entry.name
         only = who if entry is not None and entry.role == "truck" else None
         results = await anyio.to_thread.run_sync(
