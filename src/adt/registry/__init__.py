@@ -42,7 +42,15 @@ if TYPE_CHECKING:
     from adt.registry.maintenance import backup, garbage, restore
     from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion
     from adt.registry.objects import sha256_hex
-    from adt.registry.routes import Admin, HttpError, Reader, Reporter, Writer, read_body, read_limited
+    from adt.registry.routes import (
+        Admin,
+        HttpError,
+        Reader,
+        Reporter,
+        Writer,
+        read_body,
+        read_limited,
+    )
     from adt.registry.server import bind_socket, create_app, uvicorn_server
     from adt.registry.store import PAUSE_ENV, LocalRegistry
     from adt.registry.token_use import read_last_used
@@ -139,8 +147,8 @@ __all__ = [
     "opened",
     "parse_expiry",
     "read_body",
-    "read_limited",
     "read_last_used",
+    "read_limited",
     "read_token_file",
     "restore",
     "revoke_token",
