@@ -2,6 +2,7 @@
 kinematic and gray-box MPCs for four trained models, one run.
 
     .venv/bin/python benchmarks/mpc_worst_case.py [--quick] [--set KEY=VALUE ...] [--json OUT]
+        [--sites ...] [--feedback ...] [--linearisations ...] [--models SECONDS:SEED ...]
 
 Builds in a temporary workspace (library calls, seeded, truth labels, default
 ``GpSettings``: 2000 support points, lagged 0.3 s) the models of issue 25: 800 s of
@@ -93,13 +94,15 @@ def run_case(site: str, feedback: str, settings: MpcSettings, controllers: list[
 
 
 def sweep(models: dict[str, SideslipRuntime], settings: dict[str, Any],
-          duration: float | None) -> list[dict[str, Any]]:
+          duration: float | None, sites: tuple[str, ...] = SITES,
+          feedback: tuple[str, ...] = FEEDBACK,
+          linearisations: tuple[str, ...] = LINEARISATIONS) -> list[dict[str, Any]]:
     """Every case's rows: the kinematic MPC once per (site, feedback, linearisation), the
     gray box per model."""
     rows: list[dict[str, Any]] = []
-    for site in SITES:
-        for fb in FEEDBACK:
-            for lin in LINEARISATIONS:
+    for site in sites:
+        for fb in feedback:
+            for lin in linearisations:
                 st = MpcSettings(**{**settings, "linearisation": lin})
                 case = {"site": site, "feedback": fb, "linearisation": lin,
                         "solver": st.solver}
@@ -155,10 +158,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="an MpcSettings override (JSON value), repeatable")
     ap.add_argument("--json", help="also write the rows here")
+    ap.add_argument("--sites", nargs="+", choices=SITES, default=list(SITES))
+    ap.add_argument("--feedback", nargs="+", choices=FEEDBACK, default=list(FEEDBACK))
+    ap.add_argument("--linearisations", nargs="+", choices=LINEARISATIONS,
+                    default=list(LINEARISATIONS))
+    ap.add_argument("--models", nargs="+", metavar="SECONDS:SEED",
+                    help="the training drives (default: 800:0 800:1 800:2 600:7)")
     args = ap.parse_args(argv)
     overrides = _parse_set(args.set)
     t0 = time.perf_counter()
-    models = train_models(QUICK_MODELS if args.quick else MODELS)
+    chosen = (tuple((float(m.split(":")[0]), int(m.split(":")[1])) for m in args.models)
+              if args.models else QUICK_MODELS if args.quick else MODELS)
+    models = train_models(chosen)
     st = MpcSettings(**overrides)
     print(f"models: {', '.join(models)} of haul-road (truth labels, default GpSettings, "
           f"{next(iter(models.values())).n_support} support points), trained in "
@@ -167,7 +178,8 @@ def main(argv: list[str] | None = None) -> int:
           f"solver {st.qp_solver or 'by linearisation (MpcSettings.solver)'}, "
           f"omega_feedback_gain {getattr(st, 'omega_feedback_gain', 'absent')}"
           + (f", overrides {overrides}" if overrides else ""), flush=True)
-    rows = sweep(models, overrides, 60.0 if args.quick else None)
+    rows = sweep(models, overrides, 60.0 if args.quick else None, tuple(args.sites),
+                 tuple(args.feedback), tuple(args.linearisations))
     print(table(rows))
     gray = [r for r in rows if r["controller"] == "graybox"]
     ekf = [r for r in gray if r["feedback"] == "ekf"]
