@@ -210,10 +210,25 @@ class LtvMpc:
 
     # -- the call ----------------------------------------------------------------------
     def step(self, t: float, x: FloatArray, alpha: float, x_ref: FloatArray) -> MpcStep:
-        """One MPC call at time ``t`` [s] for the measured state x (6,), measured sideslip
-        ``alpha`` [rad] (used by kinematic-slip and a lagged gray-box model) and reference
-        x_ref (N, 6) at
-        :meth:`horizon_times`. Sends (records) and returns the command."""
+        """One MPC call: solve the QP from the measured state and send (record) the command.
+
+        Parameters
+        ----------
+        t
+            The call's time [s].
+        x
+            The measured state (6,): x1, y1 [m], psi1, phi [rad], omega [rad/s], vx [m/s].
+        alpha
+            The measured sideslip [rad] (used by kinematic-slip and a lagged gray box).
+        x_ref
+            The reference (N, 6) at :meth:`horizon_times`.
+
+        Returns
+        -------
+        MpcStep
+            The command ``u`` (v_d [m/s], omega_d [rad/s]), the plan, and how the QP went
+            (solved, iterations, capped and what was sent instead, step time [s]).
+        """
         t_start = time.perf_counter()
         c_start = time.thread_time()
         s = self.settings

@@ -120,11 +120,31 @@ class Registry(ABC):
     ) -> ModelVersion:
         """Store ``files`` as the next version and return it.
 
-        ``request_id``: a retry with the same id returns the version made the first time.
-        ``who``: who registers it (default: the login name, or the server token's name).
-        ``token``: the name of the server token that authorised it, recorded with it (a
-        server passes it; a client's is its own bearer token's, so the HTTP backend ignores
-        it). Both backends refuse alike first (:func:`check_registration`).
+        Parameters
+        ----------
+        files
+            Artifact name -> bytes (``kernel.npz``, ``kernel.json``, reports); stored by
+            sha256.
+        metadata
+            What the version is (method, labels, metrics); its metrics must be finite.
+        request_id
+            A retry with the same id returns the version made the first time.
+        who
+            Who registers it (default: the login name, or the server token's name).
+        token
+            The name of the server token that authorised it, recorded with it (a server
+            passes it; a client's is its own bearer token's, so the HTTP backend ignores it).
+
+        Returns
+        -------
+        ModelVersion
+            The new version (``v<n>``, contiguous), listed only once all of it is stored.
+
+        Raises
+        ------
+        RegistryError
+            Both backends refuse alike first (:func:`check_registration`: unreadable kernel
+            data, non-finite metrics, bad names).
         """
         check_registration(files, metadata)
         return self._register(files, metadata, request_id, who, token)
