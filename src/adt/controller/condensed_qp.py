@@ -20,7 +20,9 @@ from __future__ import annotations
 import time
 
 import daqp
+import numba
 import numpy as np
+from numpy.typing import NDArray
 
 from adt.controller.qp import NU, NX, QpSolution
 from adt.controller.settings import MpcSettings
@@ -99,41 +101,28 @@ class CondensedQp:
         s = self.settings
         N = self.N
         G, e = self._G, self._e
-        # X = e + G U: e_k = Ad_k e_{k-1} + cd_k (e_{-1} = x0), G[k, j] = Ad_k G[k-1, j],
-        # G[k, k] = Bd_k
-        prev = x0
-        for kk in range(N):
-            rows = slice(NX * kk, NX * kk + NX)
-            e[rows] = Ad[kk] @ prev + cd[kk]
-            prev = e[rows]
-            if kk:
-                G[rows, : NU * kk] = Ad[kk] @ G[rows.start - NX : rows.start, : NU * kk]
-            G[rows, NU * kk : NU * kk + NU] = Bd[kk]
-        QG = self._Q[:, None] * G
-        H = self._H
-        H[: 2 * N, : 2 * N] = 2.0 * (G.T @ QG) + self._Hu
-        f = self._f
-        f[: 2 * N] = 2.0 * (QG.T @ (e - np.ravel(x_ref)))
-        f[:NU] += self._m2R * u_prev
-        gphi = G[_PHI::NX]  # (N, 2N): phi_k's row of G
-        ephi = e[_PHI::NX]
-        A = self._A
-        A[:N, : 2 * N] = gphi
-        A[N:, : 2 * N] = gphi
-        up, lo = self._up, self._lo
-        n = self._n
-        up[n : n + N] = s.phi_max - ephi
-        lo[n + N :] = -s.phi_max - ephi
+        condense_into(np.ascontiguousarray(x0, dtype=np.float64),
+                      np.ascontiguousarray(Ad, dtype=np.float64),
+                      np.ascontiguousarray(Bd, dtype=np.float64),
+                      np.ascontiguousarray(cd, dtype=np.float64),
+                      np.ascontiguousarray(x_ref, dtype=np.float64),
+                      np.ascontiguousarray(u_prev, dtype=np.float64), self._Q, self._Hu,
+                      self._m2R, s.phi_max, G, e, self._H, self._f, self._A, self._up,
+                      self._lo)
         cap = s.iteration_cap if self._settled else s.cold_cap
-        sense = self._shifted_sense()
+        if self._lam_prev is None:
+            self._sense[:] = 0
+        else:
+            shift_working_set(self._lam_prev, self._sense, N)
         if self._model is None:
             self._model = daqp.Model()
-            self._model.setup(H, f, A, up, lo, sense)
+            self._model.setup(self._H, self._f, self._A, self._up, self._lo, self._sense)
         else:
-            self._model.update(H=H, f=f, A=A, bupper=up, blower=lo, sense=sense)
+            self._model.update(H=self._H, f=self._f, A=self._A, bupper=self._up,
+                               blower=self._lo, sense=self._sense)
         if cap != self._max_iter:
-            self._model.settings = {"iter_limit": cap, **(
-                {} if s.step_budget_ms is None else {"time_limit": s.step_budget_ms * 1e-3})}
+            self._model.settings = {"iter_limit": cap, "time_limit": (
+                0.0 if s.step_budget_ms is None else s.step_budget_ms * 1e-3)}
             self._max_iter = cap
         w, _fval, flag, info = self._model.solve()
         wall = time.perf_counter() - t0
@@ -146,7 +135,7 @@ class CondensedQp:
         if solved and np.isfinite(w).all():
             U = w[: 2 * N]
             X = (e + G @ U).reshape(N, NX)
-            self._lam_prev = np.asarray(info["lam"]).copy()
+            self._lam_prev = np.asarray(info["lam"], dtype=np.float64)
             out_U, slack = U.reshape(N, NU).copy(), w[2 * N :].copy()
         else:
             solved = False
@@ -157,24 +146,73 @@ class CondensedQp:
                           iterations=iters, solve_s=float(info["solve_time"]), wall_s=wall,
                           capped=capped, usable=solved)
 
-    def _shifted_sense(self) -> np.ndarray:
-        """The working set to start from: the previous solve's active constraints moved one
-        stage ahead (the last stage repeated), at the bound their multiplier's sign names."""
-        sense = self._sense
-        sense[:] = 0
-        lam = self._lam_prev
-        if lam is None:
-            return sense
-        N = self.N
-        # DAQP signs a multiplier negative at an upper bound, positive at a lower one
-        act = np.where(lam < 0, _ACTIVE | _UPPER, np.where(lam > 0, _ACTIVE, 0)).astype(np.int32)
-        # blocks: inputs (N x 2), slacks (N), phi upper rows (N), phi lower rows (N)
-        start = 0
-        for width in (NU, 1, 1, 1):
-            size = N * width
-            blk = act[start : start + size]
-            out = sense[start : start + size]
-            out[:-width] = blk[width:]
-            out[-width:] = blk[-width:]
-            start += size
-        return sense
+
+@numba.njit(cache=True)
+def condense_into(  # pragma: no cover - compiled; tested against the sparse QP
+    x0: FloatArray, Ad: FloatArray, Bd: FloatArray, cd: FloatArray, x_ref: FloatArray,
+    u_prev: FloatArray, Q: FloatArray, Hu: FloatArray, m2R: FloatArray, phi_max: float,
+    G: FloatArray, e: FloatArray, H: FloatArray, f: FloatArray, A: FloatArray,
+    up: FloatArray, lo: FloatArray,
+) -> None:
+    """Fill the condensed QP in place: ``X = e + G U`` from x0 (6,), Ad (N, 6, 6), Bd (N, 6,
+    2), cd (N, 6); the inputs' block of H (2 G' diag(Q) G + Hu) and of f (2 G' Q (e -
+    x_ref) and the rate cost's -2 R u_prev on u_0); the articulation rows of A (phi's rows
+    of G) and their bounds (phi_max [rad] less phi's offset). G's entries above its block
+    diagonal stay as they are (zero)."""
+    N = Ad.shape[0]
+    nu = NU * N
+    n = 3 * N
+    for k in range(N):
+        r = NX * k
+        for i in range(NX):
+            acc = cd[k, i]
+            for j in range(NX):
+                acc += Ad[k, i, j] * (x0[j] if k == 0 else e[r - NX + j])
+            e[r + i] = acc
+        for c in range(NU * k):
+            for i in range(NX):
+                acc = 0.0
+                for j in range(NX):
+                    acc += Ad[k, i, j] * G[r - NX + j, c]
+                G[r + i, c] = acc
+        for i in range(NX):
+            for c in range(NU):
+                G[r + i, NU * k + c] = Bd[k, i, c]
+    for a in range(nu):
+        first = NX * (a // NU)  # G's column a is zero above its stage
+        acc = 0.0
+        for row in range(first, NX * N):
+            acc += Q[row] * G[row, a] * (e[row] - x_ref[row // NX, row % NX])
+        f[a] = 2.0 * acc
+        for b in range(a, nu):
+            acc = 0.0
+            for row in range(NX * (b // NU), NX * N):
+                acc += Q[row] * G[row, a] * G[row, b]
+            H[a, b] = 2.0 * acc + Hu[a, b]
+            H[b, a] = H[a, b]
+    for c in range(NU):
+        f[c] += m2R[c] * u_prev[c]
+    for k in range(N):
+        row = NX * k + _PHI
+        for c in range(nu):
+            A[k, c] = G[row, c]
+            A[N + k, c] = G[row, c]
+        up[n + k] = phi_max - e[row]
+        lo[n + N + k] = -phi_max - e[row]
+
+
+@numba.njit(cache=True)
+def shift_working_set(lam: FloatArray, sense: NDArray[np.int32],
+                      N: int) -> None:  # pragma: no cover - compiled
+    """The working set to start from, in place: the constraints active at the previous
+    solve (multiplier ``lam`` nonzero: DAQP signs it negative at an upper bound) moved one
+    stage ahead, the last stage repeated; blocks: inputs (N x 2), slacks (N), the phi rows'
+    upper (N) and lower (N) halves."""
+    start = 0
+    for width in (NU, 1, 1, 1):
+        size = N * width
+        for i in range(size):
+            src = i + width if i + width < size else i
+            v = lam[start + src]
+            sense[start + i] = (_ACTIVE | _UPPER) if v < 0.0 else (_ACTIVE if v > 0.0 else 0)
+        start += size
