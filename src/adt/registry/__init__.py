@@ -5,9 +5,9 @@ artifact files named by their sha256) or the URL of an ``adt serve`` (:class:`Ht
 both implement :class:`Registry`: versions v1, v2, ... and aliases such as ``production`` or
 ``site-<name>`` whose every move is kept. The server behind ``adt serve`` (:func:`create_app`,
 its tokens, the role dependencies ``Reader``, ``Writer``, ``Reporter``, ``Admin`` and
-:func:`read_body` that the service's routes use too), maintenance (:func:`garbage`,
-:func:`backup`, :func:`restore`) and the SQLite helpers (:func:`opened`, :func:`transaction`)
-are here as well. It does not import torch.
+:func:`read_body` that the service's routes use too) and maintenance (:func:`garbage`,
+:func:`backup`, :func:`restore`) are here as well; its SQLite connections are
+:mod:`adt.sqlite`'s. It does not import torch.
 
 Every name is loaded on first use (the server's, FastAPI and uvicorn, only when asked for), so
 that the truck side, which imports only :mod:`adt.registry.layout` (standard library), loads
@@ -26,7 +26,6 @@ if TYPE_CHECKING:
     from adt.registry.bounds import ServerLimits
     from adt.registry.factory import open_registry
     from adt.registry.http import HttpRegistry, RegistryAccessError
-    from adt.registry.index import opened, transaction
     from adt.registry.layout import (
         API_PREFIX,
         MAX_OBJECT_BYTES,
@@ -96,7 +95,6 @@ _EXPORTS = {
     "is_url": "adt.registry.layout",
     "load_tokens": "adt.registry.tokens",
     "open_registry": "adt.registry.factory",
-    "opened": "adt.registry.index",
     "parse_expiry": "adt.registry.tokens",
     "read_body": "adt.registry.routes",
     "read_limited": "adt.registry.routes",
@@ -105,7 +103,6 @@ _EXPORTS = {
     "restore": "adt.registry.maintenance",
     "revoke_token": "adt.registry.tokens",
     "sha256_hex": "adt.registry.objects",
-    "transaction": "adt.registry.index",
     "uvicorn_server": "adt.registry.server",
     "validate_alias": "adt.registry.layout",
     "validate_file_name": "adt.registry.layout",
@@ -144,7 +141,6 @@ __all__ = [
     "is_url",
     "load_tokens",
     "open_registry",
-    "opened",
     "parse_expiry",
     "read_body",
     "read_last_used",
@@ -153,7 +149,6 @@ __all__ = [
     "restore",
     "revoke_token",
     "sha256_hex",
-    "transaction",
     "uvicorn_server",
     "validate_alias",
     "validate_file_name",

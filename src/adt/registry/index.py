@@ -1,4 +1,5 @@
-"""The registry's SQLite index: schema, connections and transactions.
+"""The registry's SQLite index: schema, migrations and initialisation (connections and
+transactions: :mod:`adt.sqlite`).
 
 The index is one SQLite file in WAL mode (readers never wait for the writer) with a busy
 timeout (writers queue instead of failing). Versions, their artifacts and every alias move are
@@ -7,20 +8,15 @@ append-only: triggers refuse UPDATE and DELETE on them, so a written version can
 
 from __future__ import annotations
 
-import contextlib
-import errno
 import sqlite3
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from pathlib import Path
 
 from adt.errors import RegistryError
+from adt.sqlite import BUSY_TIMEOUT_S, opened, transaction
 
 #: Bumped when the schema changes; stored in ``PRAGMA user_version``.
 SCHEMA_VERSION = 2
-#: How long a writer waits for the lock before giving up [s].
-BUSY_TIMEOUT_S = 30.0
 
 _SCHEMA: tuple[str, ...] = (
     """
@@ -84,58 +80,6 @@ CREATE TRIGGER IF NOT EXISTS {table}_{kind}_{op.lower()} BEFORE {op} ON {table}
 _MIGRATIONS: dict[int, tuple[str, ...]] = {
     1: ("ALTER TABLE alias_moves ADD COLUMN token TEXT",),
 }
-
-
-def connect(path: Path) -> sqlite3.Connection:
-    """A connection in autocommit mode (transactions are begun explicitly) with the pragmas."""
-    conn = sqlite3.connect(path, timeout=BUSY_TIMEOUT_S, isolation_level=None)
-    conn.execute(f"PRAGMA busy_timeout = {int(BUSY_TIMEOUT_S * 1000)}")
-    conn.execute("PRAGMA foreign_keys = ON")
-    conn.execute("PRAGMA synchronous = FULL")
-    return conn
-
-
-@contextmanager
-def transaction(conn: sqlite3.Connection, *, write: bool) -> Iterator[sqlite3.Connection]:
-    """``BEGIN IMMEDIATE`` (``write``: take the write lock now) or ``BEGIN``; then commit.
-
-    Rolls back on any exception, which is re-raised.
-    """
-    try:
-        conn.execute("BEGIN IMMEDIATE" if write else "BEGIN")
-        try:
-            yield conn
-        except BaseException:
-            conn.execute("ROLLBACK")
-            raise
-        conn.execute("COMMIT")
-    except sqlite3.OperationalError as exc:
-        full = disk_full_error(conn, exc)
-        if full is None:
-            raise
-        raise full from exc
-
-
-def disk_full_error(conn: sqlite3.Connection, exc: sqlite3.OperationalError) -> OSError | None:
-    """The OSError (ENOSPC, naming the index file) that a full disk is, when ``exc`` says
-    SQLite could not write ("database or disk is full", "disk I/O error"); else None."""
-    text = str(exc).lower()
-    if "disk is full" not in text and "disk i/o error" not in text:
-        return None
-    name = "the registry index"
-    with contextlib.suppress(sqlite3.Error, TypeError, IndexError):
-        name = str(conn.execute("PRAGMA database_list").fetchone()[2]) or name
-    return OSError(errno.ENOSPC, f"disk full or not writable (SQLite: {exc})", name)
-
-
-@contextmanager
-def opened(path: Path) -> Iterator[sqlite3.Connection]:
-    """A connection to the index at ``path``, closed afterwards."""
-    conn = connect(path)
-    try:
-        yield conn
-    finally:
-        conn.close()
 
 
 def initialise(path: Path) -> None:

@@ -25,10 +25,11 @@ from pathlib import Path
 
 from adt.atomic import atomic_folder
 from adt.errors import ConfigError, IntegrityError, RegistryError
-from adt.registry.index import SCHEMA_VERSION, opened
+from adt.registry.index import SCHEMA_VERSION
 from adt.registry.layout import INDEX_FILE, OBJECTS_DIR, object_path
 from adt.registry.objects import file_sha256
 from adt.registry.store import LocalRegistry
+from adt.sqlite import opened
 
 
 @dataclass(frozen=True)

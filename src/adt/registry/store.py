@@ -42,7 +42,7 @@ from adt.registry.base import (
     check_metadata,
     check_who,
 )
-from adt.registry.index import connect, create_schema, initialise, opened, transaction
+from adt.registry.index import create_schema, initialise
 from adt.registry.layout import (
     OBJECTS_DIR,
     alias_target,
@@ -55,6 +55,7 @@ from adt.registry.layout import (
 )
 from adt.registry.metadata import AliasMove, ModelMetadata, ModelVersion, as_utc, utc_now
 from adt.registry.objects import ObjectStore, file_sha256, sha256_hex
+from adt.sqlite import connect, opened, transaction
 
 #: Test-only: seconds to sleep between writing the objects and committing the version.
 PAUSE_ENV = "ADT_REGISTRY_TEST_PAUSE_AFTER_OBJECTS"

@@ -1,5 +1,5 @@
 """The training service's database: recordings, jobs with their logs, events (SQLite in WAL
-mode, one file in the service's folder; the registry's connection and transaction helpers).
+mode, one file in the service's folder; connections and transactions of :mod:`adt.sqlite`).
 
 Every change that belongs together is one transaction: a recording and its ingest job, a
 job's end and the events it caused. A job is claimed by one runner (``queued`` to
@@ -20,8 +20,8 @@ from pathlib import Path
 from typing import Any
 
 from adt.errors import ConfigError, JobNotFoundError, ServiceError
-from adt.registry import opened, transaction
 from adt.service.records import FINAL_STATES, Event, Job, JobKind, JobState, Recording
+from adt.sqlite import opened, transaction
 
 #: Stored in ``PRAGMA user_version``.
 SCHEMA_VERSION = 1

@@ -12,8 +12,8 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from adt.errors import ConfigError, JobNotFoundError
-from adt.registry import transaction
 from adt.service.db import ServiceTables, utc_iso
+from adt.sqlite import transaction
 
 RolloutState = Literal["active", "promoted", "rolled_back", "stopped"]
 DriftState = Literal["waiting", "retraining", "closed"]

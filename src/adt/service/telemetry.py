@@ -20,8 +20,9 @@ from typing import Any, Literal, NamedTuple
 
 from pydantic import AwareDatetime, BaseModel, ConfigDict, Field, ValidationError
 
-from adt.registry import TRUCK_PATTERN, transaction
+from adt.registry import TRUCK_PATTERN
 from adt.service.db import ServiceTables
+from adt.sqlite import transaction
 
 #: Most reports in one ``POST /v1/telemetry``, and its largest body [bytes].
 MAX_BATCH_REPORTS = 500
