@@ -99,11 +99,9 @@ def test_a_step_at_the_cap_sends_the_shifted_plan() -> None:
     np.testing.assert_array_equal(second.u, first.U[1])  # within the input bounds
 
 
-def test_the_solver_follows_the_linearisation() -> None:
+def test_the_active_set_is_the_default_and_osqp_one_setting_away() -> None:
     assert MpcSettings().solver == "active-set"
-    assert MpcSettings(linearisation="operating_point").solver == "osqp"
-    assert MpcSettings(linearisation="operating_point", qp_solver="active-set").solver \
-        == "active-set"
+    assert MpcSettings(linearisation="operating_point").solver == "active-set"
     st = MpcSettings(qp_solver="osqp")
     mpc = LtvMpc(VehicleParams().kinematic(), make_model("kinematic", st), st)
     assert isinstance(mpc.qp, TrackingQp)

@@ -84,7 +84,7 @@ def evaluate_command(
         "--qp-solver",
         help="active-set | osqp: how each MPC step's QP is solved (MpcSettings.qp_solver): "
         "the exact active set on the condensed QP, or OSQP's ADMM on the sparse one; "
-        "default active-set with trajectory linearisation, osqp at the operating point"
+        "default active-set"
     )] = None,
     qp_max_iter: Annotated[int | None, typer.Option(
         "--qp-max-iter", min=10, max=1_000_000,

@@ -37,10 +37,6 @@ Weight = Annotated[float, Field(ge=0, le=1e9)]
 #: iterates are within tolerance); at the one operating point the plans need up to ~4000 and
 #: 150 loses to the kinematic MPC (docs/decisions/0011-articulation-rate-feedback.md).
 DEFAULT_ITERATION_CAP: dict[str, int] = {"trajectory": 150, "operating_point": 4000}
-#: The QP's solver by linearisation when ``qp_solver`` is None
-#: (docs/decisions/0013-active-set-qp.md).
-DEFAULT_QP_SOLVER: dict[str, QpSolverName] = {"trajectory": "active-set",
-                                              "operating_point": "osqp"}
 #: The QP's iteration budget while a run's first solves settle, with the default caps.
 DEFAULT_COLD_CAP = 4000
 
@@ -57,7 +53,11 @@ class MpcSettings(BaseModel):
         description="state weights Q on [x1, y1, psi1, phi, omega, vx] (Table I)",
     )
     r_diag: tuple[Weight, Weight] = Field(
-        (1.0, 1.0), description="input-rate weights R on [v_d, omega_d] (Table I)"
+        (1.0, 10.0),
+        description="input-rate weights R on [v_d, omega_d]; Table I's (1, 1) lets the gray-box "
+        "MPC's exact plans flip omega_d's sign from one call to the next (rms change 0.18 "
+        "rad/s per call against the kinematic MPC's 0.04) and makes its closed loop amplify "
+        "rounding; 10 on omega_d removes that (docs/decisions/0013-active-set-qp.md)",
     )
     state_regularisation: float = Field(
         1e-6, ge=0, le=1e6,
@@ -120,13 +120,13 @@ class MpcSettings(BaseModel):
     cautious_trust: float = Field(
         0.5, ge=0, le=1, description="share of the fitted model error the cautious MPC uses"
     )
-    qp_solver: QpSolverName | None = Field(
-        None,
+    qp_solver: QpSolverName = Field(
+        "active-set",
         description="the QP's solver: 'active-set' (DAQP on the condensed QP: exact, a few "
         "active-set changes per step, so a step's p99 stays near its median) or 'osqp' "
-        "(ADMM on the sparse QP, to osqp_eps_abs / osqp_eps_rel); None: by linearisation, "
-        "active-set along the trajectory, osqp at the operating point "
-        "(docs/decisions/0013-active-set-qp.md); the caps count either solver's iterations",
+        "(ADMM on the sparse QP, to osqp_eps_abs / osqp_eps_rel; its early-stopped iterates "
+        "lean toward the last plan) (docs/decisions/0013-active-set-qp.md); the caps count "
+        "either solver's iterations",
     )
     osqp_eps_abs: float = Field(1e-4, gt=0, le=1, description="OSQP absolute tolerance")
     osqp_eps_rel: float = Field(1e-4, gt=0, le=1, description="OSQP relative tolerance")
@@ -182,9 +182,8 @@ class MpcSettings(BaseModel):
 
     @property
     def solver(self) -> QpSolverName:
-        """The QP's solver: ``qp_solver``, or the linearisation's default
-        (:data:`DEFAULT_QP_SOLVER`)."""
-        return self.qp_solver or DEFAULT_QP_SOLVER[self.linearisation]
+        """The QP's solver (``qp_solver``)."""
+        return self.qp_solver
 
     @property
     def iteration_cap(self) -> int:
