@@ -21,9 +21,11 @@ from adt.vehicle.truck import DynamicTruck
 
 
 def _osqp(**values: object) -> MpcSettings:
-    """Settings with the OSQP solver: what this file tests is ADMM's cap and budget
-    (the active-set solver's are in tests/controller/test_condensed_qp.py)."""
-    return MpcSettings(qp_solver="osqp", **values)  # type: ignore[arg-type]
+    """Settings with the OSQP solver and Table I's rate weights, where the cold start needs
+    its budget: what this file tests is ADMM's cap and budget (with omega_d's default weight
+    of 10 the held run tracks as the unbounded one; the active-set solver's budget is in
+    tests/controller/test_condensed_qp.py)."""
+    return MpcSettings(qp_solver="osqp", r_diag=(1.0, 1.0), **values)  # type: ignore[arg-type]
 
 
 def _mean_error(settings: MpcSettings) -> float:
