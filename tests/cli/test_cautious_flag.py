@@ -18,10 +18,11 @@ def test_evaluate_json_counts_the_qp_iterations_and_the_capped_steps(tmp_path: P
     from cli_runner import run_json
 
     ev = run_json("evaluate", "--controllers", "kinematic", "--duration", "6", "--json",
-                  "--qp-max-iter", "10", "--step-budget-ms", "50",
+                  "--qp-solver", "osqp", "--qp-max-iter", "10", "--step-budget-ms", "50",
                   "--out", str(tmp_path / "r"), home=tmp_path)
-    # a budget given is held on every step, the first one's too
-    assert ev["qp_budget"] == {"max_iterations": 10, "cold_max_iterations": 10, "ms": 50.0,
+    # a budget given is held on every step, the first one's too (OSQP: every step needs more)
+    assert ev["qp_budget"] == {"solver": "osqp", "max_iterations": 10,
+                               "cold_max_iterations": 10, "ms": 50.0,
                                "cap_residual_factor": 10.0}
     m = ev["controllers"]["kinematic"]
     assert m["qp_iterations_max"] == 10 and m["qp_iterations_median"] == 10
