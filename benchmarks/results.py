@@ -76,9 +76,10 @@ PAPER = {"paper.graybox.max_m": (0.56, 2), "paper.white_box.max_m": (2.0, 0)}
 README_BLOCKS: dict[str, str] = {
     "headline": """\
 Gray-box against white-box MPC on `haul-road` (one lap, 560 m at 4-5 m/s, on the dynamic
-truck, the paper's Table I settings), the sideslip model trained on 800 s of `haul-road`
-driving (seed 0); max / mean |lateral error| of the front axle [m], and the ratio of the
-gray-box MPC's max to the kinematic MPC's:
+truck, the paper's Table I settings but 10 for omega_d's rate weight: see
+[decision 0013](docs/decisions/0013-active-set-qp.md)), the sideslip model trained on 800 s
+of `haul-road` driving (seed 0); max / mean |lateral error| of the front axle [m], and the
+ratio of the gray-box MPC's max to the kinematic MPC's:
 
 | MPC | truth feedback | `--feedback ekf` |
 | --- | --- | --- |
