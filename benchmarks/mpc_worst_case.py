@@ -18,7 +18,8 @@ docs/decisions/0011-articulation-rate-feedback.md). ``--quick``: 200 s of traini
 Prints one row per closed loop: lateral error max / mean [m], QP iterations median / p99 /
 max, the steps that hit the cap (last iterate + shifted plan), step median / p99 [ms] of
 wall and of this thread's CPU time (the machine is shared: CPU time is what a step costs),
-p99 over median, and infeasible steps; then per case whether the gray box beat the
+p99 over median, infeasible steps and the rms change of omega_d between calls [rad/s]
+(``dwd rms``); then per case whether the gray box beat the
 kinematic MPC in max and mean.
 """
 
@@ -79,6 +80,7 @@ def _row(m: ControllerMetrics) -> dict[str, Any]:
         "cpu_median_ms": m.solve_cpu_ms_median, "cpu_p99_ms": m.solve_cpu_ms_p99,
         "infeasible": m.infeasible_steps, "completed": m.completed,
         "constraint_violations": m.constraint_violations, "steps": m.mpc_steps,
+        "omega_d_change_rms": m.omega_d_change_rms,
     }
 
 
@@ -123,7 +125,7 @@ def table(rows: list[dict[str, Any]]) -> str:
             f" {'lat max':>8s}"
             f" {'mean':>7s} {'it med':>6s} {'p99':>6s} {'max':>6s} {'capped':>9s}"
             f" {'step med':>8s} {'p99':>6s} {'cpu med':>7s} {'p99':>6s} {'p99/med':>7s}"
-            f" {'inf':>4s} {'beats':>5s}")
+            f" {'inf':>4s} {'dwd rms':>7s} {'beats':>5s}")
     lines = [head]
     for r in rows:
         lin = "traj" if r["linearisation"] == "trajectory" else "op.point"
@@ -136,7 +138,7 @@ def table(rows: list[dict[str, Any]]) -> str:
             f" {r['it_p99']:6.0f} {r['it_max']:6.0f} {capped:>9s}"
             f" {r['step_median_ms']:8.3f} {r['step_p99_ms']:6.2f} {r['cpu_median_ms']:7.3f}"
             f" {r['cpu_p99_ms']:6.2f} {r['cpu_p99_ms'] / r['cpu_median_ms']:7.2f}"
-            f" {r['infeasible']:4d} {beats:>5s}")
+            f" {r['infeasible']:4d} {r['omega_d_change_rms']:7.3f} {beats:>5s}")
     return "\n".join(lines)
 
 

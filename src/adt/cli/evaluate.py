@@ -42,6 +42,7 @@ _METRIC_KEYS = (
     "qp_iterations_max", "capped_steps", "capped_last_iterate_steps",
     "capped_shifted_plan_steps", "infeasible_steps", "fallback_steps",
     "out_of_domain_steps", "out_of_domain_share", "nan_state_steps", "constraint_violations",
+    "omega_d_change_rms",
     "completed", "diverged", "alpha_max_deg", "realtime_factor",
 )
 

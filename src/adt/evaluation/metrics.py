@@ -20,8 +20,9 @@ class ControllerMetrics(BaseModel):
     Lateral error: signed distance of the front axle from the reference path [m]; solve
     times are the whole MPC call (delay prediction, linearisation, discretisation, QP update
     and solve) [ms] of wall time, ``solve_cpu_ms_*`` of this thread's CPU time (what the
-    call costs when the machine is shared); ``qp_ms_*`` OSQP's own solve time [ms].
-    ``qp_iterations_*``: OSQP's iterations per step (median, p99, max);
+    call costs when the machine is shared); ``qp_ms_*`` the QP solver's own solve time [ms].
+    ``qp_iterations_*``: the QP solver's iterations per step (median, p99, max; active-set
+    changes or OSQP's ADMM iterations, ``MpcSettings.qp_solver``);
     ``capped_steps``: QPs stopped at their iteration or time budget (``MpcSettings``'s
     ``osqp_max_iter``, ``step_budget_ms``), of which ``capped_last_iterate_steps`` used the
     last iterate (residuals within ``cap_residual_factor`` of the tolerances) and
@@ -36,7 +37,9 @@ class ControllerMetrics(BaseModel):
     an adapted model's as it was at the end) when ``outside_domain`` is given, else the
     clamped calls' share of the MPC steps for the gray box and None for the others.
     ``constraint_violations``: plant samples with |phi| above the bound (0.5 deg
-    tolerance) plus commands outside the input bounds.
+    tolerance) plus commands outside the input bounds. ``omega_d_change_rms``: the rms
+    change of the articulation-rate command from one MPC call to the next [rad/s] (a
+    steering actuator's wear; a controller that flips its command every call shows here).
     """
 
     model_config = ConfigDict(frozen=True)
@@ -68,6 +71,7 @@ class ControllerMetrics(BaseModel):
     out_of_domain_steps: int
     out_of_domain_queries: int
     out_of_domain_share: float | None
+    omega_d_change_rms: float
     constraint_violations: int
     phi_max_deg: float
     slack_max_deg: float
@@ -148,6 +152,8 @@ def compute_metrics(log: RunLog, settings: MpcSettings,
         fallback_steps=infeasible + capped_plan + nan_steps,
         out_of_domain_steps=int(np.count_nonzero(np.asarray(log.out_of_domain) > 0)),
         out_of_domain_queries=int(np.sum(log.out_of_domain)),
+        omega_d_change_rms=(float(np.sqrt(np.mean(np.diff(u[:, 1]) ** 2)))
+                            if u.shape[0] > 1 else math.nan),
         out_of_domain_share=(
             _share(np.asarray(outside_domain, dtype=bool)) if outside_domain is not None
             else _share(np.asarray(log.out_of_domain) > 0) if log.controller == "graybox"
