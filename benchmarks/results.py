@@ -418,8 +418,12 @@ def main() -> None:
     ap.add_argument("--readme", action="store_true",
                     help="only render README's blocks again from docs/results.json")
     a = ap.parse_args()
-    if a.readme:
-        update_readme(json.loads(RESULTS_JSON.read_text(encoding="utf-8"))["figures"])
+    if a.readme:  # the stored figures, this script's templates (kept in results.json too)
+        doc = json.loads(RESULTS_JSON.read_text(encoding="utf-8"))
+        if doc.get("readme_blocks") != README_BLOCKS:
+            doc["readme_blocks"] = README_BLOCKS
+            RESULTS_JSON.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+        update_readme(doc["figures"])
         return
     t0 = time.perf_counter()
     start = _commit()
