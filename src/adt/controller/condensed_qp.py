@@ -5,10 +5,11 @@ same :class:`~adt.controller.qp.QpSolution`), with the states eliminated through
 ``x_{k+1} = Ad_k x_k + Bd_k u_k + cd_k``: ``X = e + G U`` with ``G`` block lower
 triangular (N x N blocks of 6 x 2). What is left has ``3 N`` variables (inputs and slacks,
 simple bounds) and ``2 N`` rows (the soft articulation bound), dense and strictly convex,
-solved by DAQP, a dual active-set solver: its solution is exact up to rounding (no
-stopping tolerance), and it is warm-started from the previous solve's active set moved one
-stage ahead, so a step costs a few active-set changes rather than hundreds of ADMM
-iterations (docs/decisions/0013-active-set-qp.md).
+solved by DAQP, a dual active-set solver: its solution is the optimum up to its
+feasibility tolerance (1e-6) rather than an iterate stopped early, and it is warm-started
+from the previous solve's active set moved one stage ahead, so a step costs a few
+active-set changes rather than hundreds of ADMM iterations
+(docs/decisions/0013-active-set-qp.md).
 
 A solve stops at its cap (``MpcSettings.iteration_cap`` active-set iterations,
 ``cold_cap`` until a solve first converges within that); an active-set iterate short of
@@ -80,7 +81,6 @@ class CondensedQp:
         self._max_iter = -1  # the model's iter_limit (set at the first solve)
         self._settled = False
         self._lam_prev: FloatArray | None = None
-        self._sense_prev: np.ndarray | None = None
 
     def set_budget(self, max_iter: int, step_budget_ms: float | None,
                    cap_residual_factor: float) -> None:
