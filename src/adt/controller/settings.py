@@ -12,12 +12,12 @@ from typing import Annotated, Literal
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 Linearisation = Literal["operating_point", "trajectory"]
-QpSolverName = Literal["osqp", "active-set"]
-"""How a step's QP is solved: OSQP on the sparse form (ADMM, to a tolerance) or DAQP's dual
-active set on the condensed form (exact, warm-started from the last active set)."""
 """Where the model is linearised: at the current (delay-compensated) operating point for the
 whole horizon, as the paper does, or stage by stage along the previous solution's trajectory
 shifted by one sample."""
+QpSolverName = Literal["osqp", "active-set"]
+"""How a step's QP is solved: OSQP on the sparse form (ADMM, to a tolerance) or DAQP's dual
+active set on the condensed form (exact, warm-started from the last active set)."""
 
 SlipHold = Literal["constant", "velocity", "decay", "ratio"]
 """How the kinematic-slip MPC holds the measured sideslip over its horizon
