@@ -107,7 +107,7 @@ def sweep(models: dict[str, SideslipRuntime], settings: dict[str, Any],
             for lin in linearisations:
                 st = MpcSettings(**{**settings, "linearisation": lin})
                 case = {"site": site, "feedback": fb, "linearisation": lin,
-                        "solver": st.solver}
+                        "solver": st.qp_solver}
                 kin = run_case(site, fb, st, ["kinematic"], None, duration)["kinematic"]
                 rows.append({**case, "model": "-", "controller": "kinematic", **kin})
                 for name, rt in models.items():
@@ -177,7 +177,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{next(iter(models.values())).n_support} support points), trained in "
           f"{time.perf_counter() - t0:.0f} s; MPC settings: cap "
           f"{st.osqp_max_iter or 'by linearisation (MpcSettings.iteration_cap)'} iterations, "
-          f"solver {st.qp_solver or 'by linearisation (MpcSettings.solver)'}, "
+          f"solver {st.qp_solver}, "
           f"omega_feedback_gain {getattr(st, 'omega_feedback_gain', 'absent')}"
           + (f", overrides {overrides}" if overrides else ""), flush=True)
     rows = sweep(models, overrides, 60.0 if args.quick else None, tuple(args.sites),

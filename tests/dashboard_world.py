@@ -21,6 +21,7 @@ from urllib.parse import urlsplit
 
 import pytest
 
+import service_home
 from adt.parallel import LocalExecutor
 from adt.registry import LocalRegistry
 from adt.registry.server import BackgroundServer
@@ -95,11 +96,8 @@ class World:
 
 
 def make_home(root: Path) -> Path:
-    home = root / "home"
-    (home / "sites").mkdir(parents=True)
-    for name, text in SITE_FILES.items():
-        (home / "sites" / f"{name}.toml").write_text(text)
-    return home
+    """A workspace with this world's :data:`SITE_FILES`."""
+    return service_home.make_home(root, SITE_FILES)
 
 
 def train_versions(world: World) -> None:
@@ -205,6 +203,15 @@ class Browser:
         path = SHOTS / f"{name}.png"
         self.page.screenshot(path=str(path), full_page=full_page)
         return path
+
+    def use_token(self, url: str, who: str) -> None:
+        """Type ``who``'s token (:data:`TOKENS`) into the page at ``url`` (kept for the tab)."""
+        from playwright.sync_api import expect
+
+        self.page.goto(url + "/")
+        self.page.fill("#token-input", TOKENS[who])
+        self.page.click("#token-form button[type=submit]")
+        expect(self.page.locator("#token-state")).to_have_text("token set (this tab)")
 
     def outside_loopback(self) -> list[str]:
         """Every request that went elsewhere than 127.0.0.1."""

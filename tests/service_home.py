@@ -36,11 +36,12 @@ SITE_FILES = {
 }
 
 
-def make_home(root: Path) -> Path:
-    """A workspace with :data:`SITE_FILES`."""
+def make_home(root: Path, site_files: dict[str, str] | None = None) -> Path:
+    """A workspace under ``root`` with ``site_files`` (name -> TOML; default
+    :data:`SITE_FILES`) in its ``sites`` folder."""
     home = root / "home"
     (home / "sites").mkdir(parents=True)
-    for name, text in SITE_FILES.items():
+    for name, text in (SITE_FILES if site_files is None else site_files).items():
         (home / "sites" / f"{name}.toml").write_text(text)
     return home
 

@@ -66,7 +66,7 @@ def test_a_closed_loop_needs_few_active_set_changes_per_step() -> None:
     active constraint (about 40: the slacks' bounds alone are 20)."""
     vp = VehicleParams()
     st = MpcSettings()
-    assert st.solver == "active-set"
+    assert st.qp_solver == "active-set"
     res = evaluate(load_track("haul-road"), ["kinematic"], settings=st, plant_params=vp,
                    feedback=lambda: EkfFeedback(vp), closed_loop=ClosedLoopSettings(duration=40.0))
     m = res.metrics["kinematic"]
@@ -100,8 +100,8 @@ def test_a_step_at_the_cap_sends_the_shifted_plan() -> None:
 
 
 def test_the_active_set_is_the_default_and_osqp_one_setting_away() -> None:
-    assert MpcSettings().solver == "active-set"
-    assert MpcSettings(linearisation="operating_point").solver == "active-set"
+    assert MpcSettings().qp_solver == "active-set"
+    assert MpcSettings(linearisation="operating_point").qp_solver == "active-set"
     st = MpcSettings(qp_solver="osqp")
     mpc = LtvMpc(VehicleParams().kinematic(), make_model("kinematic", st), st)
     assert isinstance(mpc.qp, TrackingQp)

@@ -16,15 +16,6 @@ from dashboard_world import TOKENS, Browser, Idle, World
 pytestmark = pytest.mark.xdist_group("dashboard")  # one world, one browser per run
 
 
-def _use_token(b: Browser, url: str, who: str) -> None:
-    """Type ``who``'s token into the page at ``url`` (kept for the tab)."""
-    from playwright.sync_api import expect
-
-    b.page.goto(url + "/")
-    b.page.fill("#token-input", TOKENS[who])
-    b.page.click("#token-form button[type=submit]")
-    expect(b.page.locator("#token-state")).to_have_text("token set (this tab)")
-
 
 def _move(b: Browser, url: str, alias: str, who: str = "") -> None:
     b.page.goto(url)
@@ -47,18 +38,18 @@ def test_an_admin_promotes_a_version_and_nobody_else_can(
     _move(visitor, v2, "production")
     expect(visitor.page.locator("#toast")).to_contain_text("refused, 401: a bearer token is needed")
     truck = open_browser()
-    _use_token(truck, world.url, "truck-07")
+    truck.use_token(world.url, "truck-07")
     _move(truck, v2, "production")
     expect(truck.page.locator("#toast")).to_contain_text("403: token 'truck-07' (read) may not")
     depot = open_browser()
-    _use_token(depot, world.url, "depot")
+    depot.use_token(world.url, "depot")
     _move(depot, v2, "production")
     expect(depot.page.locator("#toast")).to_contain_text("admin only")
     depot.shot("refused")
     assert reg.aliases()["production"] == 1 and len(reg.alias_history("production")) == moves
 
     admin = open_browser()
-    _use_token(admin, world.url, "lead")
+    admin.use_token(world.url, "lead")
     with admin.page.expect_navigation():  # done: the page shows it again
         _move(admin, v2, "production", who="lead: the canary drove well")
         expect(admin.page.locator("#toast")).to_contain_text("production now points at v2")
@@ -102,7 +93,7 @@ def test_a_move_the_page_did_not_see_coming_is_refused(
 
     reg = world.registry
     admin = open_browser()
-    _use_token(admin, world.url, "lead")
+    admin.use_token(world.url, "lead")
     admin.page.goto(world.url + "/ui/models/v3")
     reg.set_alias("v2", "site-quarry-canary", who="someone else")  # where it is already
     reg.set_alias("v3", "site-quarry-canary", who="someone else")
@@ -132,14 +123,14 @@ def test_an_admin_cancels_and_retries_a_job_and_a_visitor_cannot(
     visitor.page.click("#cancel-button")
     expect(visitor.page.locator("#toast")).to_contain_text("401")
     truck = open_browser()
-    _use_token(truck, idle_service.url, "truck-07")
+    truck.use_token(idle_service.url, "truck-07")
     truck.page.goto(page_url)
     truck.page.click("#cancel-button")
     expect(truck.page.locator("#toast")).to_contain_text("403")
     assert db.job(job).state == "queued"
 
     admin = open_browser()
-    _use_token(admin, idle_service.url, "lead")
+    admin.use_token(idle_service.url, "lead")
     admin.page.goto(page_url)
     with admin.page.expect_navigation():  # done: the page shows it again
         admin.page.click("#cancel-button")

@@ -14,14 +14,6 @@ from dashboard_world import CANARY, OTHER, TOKENS, Browser, World
 pytestmark = pytest.mark.xdist_group("dashboard")  # one world, one browser per run
 
 
-def _use_token(b: Browser, url: str, who: str) -> None:
-    from playwright.sync_api import expect
-
-    b.page.goto(url + "/")
-    b.page.fill("#token-input", TOKENS[who])
-    b.page.click("#token-form button[type=submit]")
-    expect(b.page.locator("#token-state")).to_have_text("token set (this tab)")
-
 
 def test_the_trucks_page_shows_each_trucks_telemetry(
         world: World, open_browser: Callable[..., Browser]) -> None:
@@ -103,14 +95,14 @@ def test_an_admin_stops_a_rollout_and_nobody_else_can(
         visitor.page.click(button)
         expect(visitor.page.locator("#toast")).to_contain_text("refused, 401")
         truck = open_browser()
-        _use_token(truck, world.url, CANARY)
+        truck.use_token(world.url, CANARY)
         truck.page.goto(site)
         truck.page.click(button)
         expect(truck.page.locator("#toast")).to_contain_text("403")
         assert fleet.store.rollout(rollout.id).state == "active"
 
         admin = open_browser()
-        _use_token(admin, world.url, "lead")
+        admin.use_token(world.url, "lead")
         admin.page.goto(site)
         with admin.page.expect_navigation():  # done: the page shows it again
             admin.page.click(button)

@@ -146,7 +146,7 @@ def evaluate_command(
     payload: dict[str, Any] = {
         "track": trk.name, "model": version_name, "feedback": feedback, "site": site,
         "linearisation": mpc.linearisation, "cautious": mpc.cautious,
-        "qp_budget": {"solver": mpc.solver, "max_iterations": mpc.iteration_cap,
+        "qp_budget": {"solver": mpc.qp_solver, "max_iterations": mpc.iteration_cap,
                       "cold_max_iterations": mpc.cold_cap, "ms": mpc.step_budget_ms,
                       "cap_residual_factor": mpc.cap_residual_factor},
         "report": str(report),

@@ -86,10 +86,7 @@ class CondensedQp:
                    cap_residual_factor: float) -> None:
         """A new budget for the next solves (``MpcSettings``'s ``osqp_max_iter``,
         ``step_budget_ms`` [ms] or None, ``cap_residual_factor``), validated like them."""
-        st = MpcSettings.model_validate({
-            **self.settings.model_dump(), "osqp_max_iter": max_iter,
-            "step_budget_ms": step_budget_ms, "cap_residual_factor": cap_residual_factor})
-        self.settings = st
+        self.settings = self.settings.with_budget(max_iter, step_budget_ms, cap_residual_factor)
         self._max_iter = -1  # applied at the next solve
 
     def solve(self, x0: FloatArray, Ad: FloatArray, Bd: FloatArray, cd: FloatArray,

@@ -152,7 +152,7 @@ class LtvMpc:
         self.dead_time = params.T_d if s.dead_time is None else s.dead_time
         self._delay = self.dead_time if s.delay_compensation else 0.0
         self._qp: TrackingQp | CondensedQp = (
-            CondensedQp(s) if s.solver == "active-set" else TrackingQp(s))
+            CondensedQp(s) if s.qp_solver == "active-set" else TrackingQp(s))
         self._omega_observer = ArticulationRateObserver(
             params, self.dead_time, s.omega_feedback_gain, max_gap=4.0 * s.Ts)
         self._tau: FloatArray = self._delay + s.Ts * np.arange(s.N, dtype=np.float64)
@@ -180,7 +180,7 @@ class LtvMpc:
 
     @property
     def qp(self) -> TrackingQp | CondensedQp:
-        """The QP each step solves, in the form its solver takes (``MpcSettings.solver``;
+        """The QP each step solves, in the form its solver takes (``MpcSettings.qp_solver``;
         it is solved through :meth:`step`)."""
         return self._qp
 

@@ -255,9 +255,7 @@ class TrackingQp:
         """A new budget for the next solves (``MpcSettings``'s ``osqp_max_iter``,
         ``step_budget_ms`` [ms] or None, ``cap_residual_factor``), validated like them; the
         warm start is kept."""
-        st = MpcSettings.model_validate({
-            **self.settings.model_dump(), "osqp_max_iter": max_iter,
-            "step_budget_ms": step_budget_ms, "cap_residual_factor": cap_residual_factor})
+        st = self.settings.with_budget(max_iter, step_budget_ms, cap_residual_factor)
         self.settings = st
         self._max_iter = st.iteration_cap if self._settled else st.cold_cap
         self._solver.update_settings(

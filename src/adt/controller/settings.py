@@ -180,10 +180,13 @@ class MpcSettings(BaseModel):
             return self.osqp_max_iter
         return max(DEFAULT_COLD_CAP, self.iteration_cap)
 
-    @property
-    def solver(self) -> QpSolverName:
-        """The QP's solver (``qp_solver``)."""
-        return self.qp_solver
+    def with_budget(self, max_iter: int, step_budget_ms: float | None,
+                    cap_residual_factor: float) -> MpcSettings:
+        """These settings with another QP budget (``osqp_max_iter``, ``step_budget_ms`` [ms]
+        or None, ``cap_residual_factor``), validated like them."""
+        return MpcSettings.model_validate({
+            **self.model_dump(), "osqp_max_iter": max_iter,
+            "step_budget_ms": step_budget_ms, "cap_residual_factor": cap_residual_factor})
 
     @property
     def iteration_cap(self) -> int:
